@@ -18,7 +18,7 @@ except PackageNotFoundError:  # pragma: no cover - running from a source tree
 _LAZY = {
     "Arm": "flexcontrol.model",
     "ArmParameters": "flexcontrol.parameters",
-    "simulate": "flexcontrol.simulate",
+    "simulate": "flexcontrol.simulation",
     "Trajectory": "flexcontrol.trajectory",
     "ParameterError": "flexcontrol.errors",
     "InputError": "flexcontrol.errors",

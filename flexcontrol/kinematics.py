@@ -1,0 +1,87 @@
+"""Kinematics of the deformed arm, written once for numpy (batched) and CasADi.
+
+Consistent with the model (Book's formulation): link 1's frame is turned by ``theta1``; link 2's
+frame by ``theta1``, then by link 1's tip slope in small-angle form ``E(alpha1) = [[1, -alpha1],
+[alpha1, 1]]``, then by ``theta2``. Positions are in metres in the base frame.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["joint2_position", "tip_position", "link_points"]
+
+
+def _split(q, n1, n2):
+    if isinstance(q, np.ndarray):
+        return q[..., 0], q[..., 1], [q[..., 2 + k] for k in range(n1)], [q[..., 2 + n1 + k] for k in range(n2)]
+    return q[0], q[1], [q[2 + k] for k in range(n1)], [q[2 + n1 + k] for k in range(n2)]
+
+
+def _dot(coefs, xs):
+    out = 0.0
+    for a, x in zip(coefs, xs):
+        out = out + float(a) * x
+    return out
+
+
+def joint2_position(modes, lengths, q, ns):
+    """Position (x, y) of joint 2, m, as a pair of arrays/expressions."""
+    th1, _, d1, _ = _split(q, modes[0].n, modes[1].n)
+    w1e = _dot(modes[0].phi_e, d1)
+    c1, s1 = ns.cos(th1), ns.sin(th1)
+    l1 = lengths[0]
+    return (c1 * l1 - s1 * w1e, s1 * l1 + c1 * w1e)
+
+
+def _link2_point(modes, lengths, q, ns, x2, w2):
+    th1, th2, d1, _ = _split(q, modes[0].n, modes[1].n)
+    a1 = _dot(modes[0].dphi_e, d1)
+    jx, jy = joint2_position(modes, lengths, q, ns)
+    c2, s2 = ns.cos(th2), ns.sin(th2)
+    # R(theta2) [x2, w2]
+    u = c2 * x2 - s2 * w2
+    v = s2 * x2 + c2 * w2
+    # E(alpha1)
+    u, v = u - a1 * v, a1 * u + v
+    c1, s1 = ns.cos(th1), ns.sin(th1)
+    return (jx + c1 * u - s1 * v, jy + s1 * u + c1 * v)
+
+
+def tip_position(modes, lengths, q, ns):
+    """Tip position (x, y), m, including both links' deflections."""
+    _, _, _, d2 = _split(q, modes[0].n, modes[1].n)
+    w2e = _dot(modes[1].phi_e, d2)
+    return _link2_point(modes, lengths, q, ns, lengths[1], w2e)
+
+
+def link_points(modes, lengths, q: np.ndarray, n_points: int = 41):
+    """Points along both deformed links for drawing.
+
+    Parameters
+    ----------
+    q : ndarray, shape (nq,) or (N, nq)
+    n_points : int
+        Points per link.
+
+    Returns
+    -------
+    ndarray, shape (2, n_points, 2) or (N, 2, n_points, 2)
+        ``[..., link, point, (x, y)]`` in metres.
+    """
+    q = np.asarray(q, dtype=float)
+    single = q.ndim == 1
+    qq = np.atleast_2d(q)
+    n1, n2 = modes[0].n, modes[1].n
+    x1 = np.linspace(0.0, lengths[0], n_points)
+    x2 = np.linspace(0.0, lengths[1], n_points)
+    w1 = qq[:, 2:2 + n1] @ modes[0].shape(x1)  # (N, P)
+    w2 = qq[:, 2 + n1:] @ modes[1].shape(x2)
+    th1 = qq[:, :1]
+    c1, s1 = np.cos(th1), np.sin(th1)
+    p1 = np.stack([c1 * x1 - s1 * w1, s1 * x1 + c1 * w1], axis=-1)
+    qe = qq[:, None, :]
+    p2x, p2y = _link2_point(modes, lengths, qe, np, x2[None, :], w2)
+    p2 = np.stack([p2x, p2y], axis=-1)
+    out = np.stack([p1, p2], axis=1)
+    return out[0] if single else out
