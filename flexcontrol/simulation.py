@@ -256,7 +256,7 @@ def _run_bdf(arm, grid, x0, uff, controller, sensor, umax, opts, progress):
     dae = {"x": xs, "p": ps, "ode": ps[2] * f(xs, ps[:2])}
     F = ca.integrator("fc_bdf", "cvodes", dae, 0.0, 1.0,
                       {"abstol": opts["atol"], "reltol": opts["rtol"], "linear_multistep_method": "bdf",
-                       "max_num_steps": 100000})
+                       "max_num_steps": 100000, "disable_internal_warnings": True})
     n = len(grid)
     X = np.empty((n, nx))
     U = np.empty((n - 1, 2))

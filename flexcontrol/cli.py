@@ -1,0 +1,209 @@
+"""The ``flexcontrol`` command line.
+
+Every command prints data to stdout (``--json`` where the output is data), progress and
+messages to stderr. Bad input ends with one line ``error: ...`` naming the field, value and
+reason, and exit status 2; Ctrl-C ends with status 130. Output files are written atomically:
+a failed command leaves no new or partial file behind.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import sys
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+app = typer.Typer(
+    name="flexcontrol",
+    help="Model, simulate and control planar two-link flexible arms (SI units throughout).",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+_STATE = {"quiet": False}
+
+
+def fail(message: str) -> None:
+    """Print a one-line error and exit with status 2."""
+    typer.echo(f"error: {message}", err=True)
+    raise typer.Exit(2)
+
+
+def info(message: str) -> None:
+    """A message on stderr, unless --quiet."""
+    if not _STATE["quiet"]:
+        typer.echo(message, err=True)
+
+
+def quiet() -> bool:
+    return _STATE["quiet"]
+
+
+@app.callback()
+def _main(quiet_: bool = typer.Option(False, "--quiet", "-q", help="Only print results and errors.")):
+    _STATE["quiet"] = quiet_
+
+
+def load_arm(preset: Optional[str], params: Optional[Path]):
+    """The arm selected by --preset / --params (default: the benchmark arm)."""
+    from .model import Arm
+
+    if preset is not None and params is not None:
+        fail("--preset and --params are exclusive (give one)")
+    if params is not None:
+        return Arm.from_file(params)
+    return Arm.from_preset(preset or "deluca-siciliano-1991")
+
+
+PresetOpt = typer.Option(None, "--preset", help="Built-in arm (default deluca-siciliano-1991).")
+ParamsOpt = typer.Option(None, "--params", help="TOML parameter file (see 'flexcontrol params').")
+
+
+@app.command("params")
+def params_cmd(preset: Optional[str] = PresetOpt):
+    """Print a preset as a TOML parameter file that --params accepts."""
+    from .parameters import ArmParameters
+
+    typer.echo(ArmParameters.from_preset(preset or "deluca-siciliano-1991").to_toml(), nl=False)
+
+
+@app.command("modes")
+def modes_cmd(preset: Optional[str] = PresetOpt, params: Optional[Path] = ParamsOpt,
+              json_: bool = typer.Option(False, "--json", help="Print JSON.")):
+    """Print the modal table: frequencies, tip values and integrals of each link's modes."""
+    arm = load_arm(preset, params)
+    links = []
+    for i, m in enumerate(arm.modes, start=1):
+        links.append({"link": i, "modes": [
+            {"mode": j + 1, "frequency_hz": float(m.frequency_hz[j]), "omega_rad_s": float(m.omega[j]),
+             "phi_e": float(m.phi_e[j]), "dphi_e": float(m.dphi_e[j]), "v": float(m.v[j]), "w": float(m.w[j])}
+            for j in range(m.n)]})
+    if json_:
+        typer.echo(json.dumps({"arm": arm.parameters.name, "links": links}, indent=2))
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title=f"Clamped-mass modes of {arm.parameters.name}")
+    for col in ("link", "mode", "f (Hz)", "omega (rad/s)", "phi_e (-)", "phi'_e (1/m)", "v (kg)", "w (kg m)"):
+        t.add_column(col, justify="right")
+    for lk in links:
+        for md in lk["modes"]:
+            t.add_row(str(lk["link"]), str(md["mode"]), f"{md['frequency_hz']:.4f}", f"{md['omega_rad_s']:.4f}",
+                      f"{md['phi_e']:.4f}", f"{md['dphi_e']:.4f}", f"{md['v']:.5f}", f"{md['w']:.5f}")
+    Console().print(t)
+
+
+def _floats(text: str, n: int, field: str) -> list[float]:
+    try:
+        vals = [float(v) for v in text.replace(",", " ").split()]
+    except ValueError:
+        fail(f"{field} must be {n} numbers (got {text!r})")
+    if len(vals) != n or not all(math.isfinite(v) for v in vals):
+        fail(f"{field} must be {n} finite numbers (got {text!r})")
+    return vals
+
+
+@app.command("simulate")
+def simulate_cmd(
+    preset: Optional[str] = PresetOpt,
+    params: Optional[Path] = ParamsOpt,
+    q0: Optional[str] = typer.Option(None, "--q0", help="Initial coordinates 'th1 th2 d11 d12 d21 d22' (rad, m)."),
+    qd0: Optional[str] = typer.Option(None, "--qd0", help="Initial rates (rad/s, m/s)."),
+    torque: Optional[str] = typer.Option(None, "--torque", help="Torque PROFILE, e.g. 'pulse:0.2,0,0.5' (see docs)."),
+    duration: float = typer.Option(..., "--duration", help="Simulated time, s."),
+    dt: Optional[float] = typer.Option(None, "--dt", help="Output step, s (default 1e-3)."),
+    method: str = typer.Option("dop853", "--method", help="Integrator: dop853, rk4 or bdf."),
+    rtol: float = typer.Option(1e-8, "--rtol", help="Relative tolerance."),
+    out: Path = typer.Option(..., "--out", help="Trajectory file (.npz or .csv)."),
+    plot: Optional[Path] = typer.Option(None, "--plot", help="Also write a plot (.png/.pdf)."),
+    json_: bool = typer.Option(False, "--json", help="Print the outcome as JSON."),
+):
+    """Simulate the nonlinear arm under an open-loop torque PROFILE.
+
+    PROFILE terms (N m, s), joined with '+': zero | const:U1,U2 | step:U1,U2,T0 |
+    pulse:U1,U2,T[,T0] (bang-bang +U for T then -U for T) | csv:FILE (rows t,u1,u2, held).
+    """
+    from .simulation import simulate
+    from .profiles import TorqueProfile
+
+    arm = load_arm(preset, params)
+    if out.suffix not in (".npz", ".csv"):
+        fail(f"--out must end in .npz or .csv (got {str(out)!r})")
+    if plot is not None and plot.suffix not in (".png", ".pdf", ".svg"):
+        fail(f"--plot must end in .png, .pdf or .svg (got {str(plot)!r})")
+    q = _floats(q0, arm.nq, "--q0") if q0 else [0.0] * arm.nq
+    qd = _floats(qd0, arm.nq, "--qd0") if qd0 else None
+    prof = TorqueProfile.parse(torque) if torque else None
+    tr = simulate(arm, q, qd, duration=duration, torque=prof, dt=dt, method=method, rtol=rtol)
+    tr.save(out)
+    if plot is not None:
+        from .plotting import plot_trajectory, save_figure
+
+        save_figure(plot_trajectory(arm, tr), plot)
+    summary = {"success": tr.success, "status": tr.status, "message": tr.message, "out": str(out),
+               "samples": len(tr), "wall_time_s": tr.info["wall_time_s"]}
+    if json_:
+        typer.echo(json.dumps(summary))
+    else:
+        info(f"{tr.status}: {tr.message}; wrote {out}")
+    if not tr.success:
+        raise typer.Exit(1)
+
+
+def _register_extensions() -> None:
+    """Add the command groups of the design, planning and study modules."""
+    import importlib
+
+    for mod in ("flexcontrol.cli_linear", "flexcontrol.cli_study"):
+        try:
+            m = importlib.import_module(mod)
+        except ModuleNotFoundError as err:
+            if err.name == mod:
+                continue
+            raise
+        m.register(app)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: run the CLI, mapping errors to one line and exit status 2."""
+    from .errors import FlexcontrolError
+
+    _register_extensions()
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        app(args=argv, standalone_mode=False)
+    except typer.Exit as e:
+        return e.exit_code
+    except KeyboardInterrupt:
+        typer.echo("interrupted", err=True)
+        return 130
+    except FlexcontrolError as err:
+        typer.echo(f"error: {err}", err=True)
+        return 2
+    except (ValueError, TypeError) as err:
+        typer.echo(f"error: {str(err).splitlines()[0] if str(err) else type(err).__name__}", err=True)
+        return 2
+    except OSError as err:
+        typer.echo(f"error: {err}", err=True)
+        return 2
+    except Exception as err:  # click usage errors and the like
+        import click
+
+        if isinstance(err, click.exceptions.ClickException):
+            typer.echo(f"error: {err.format_message()}", err=True)
+            return 2
+        if isinstance(err, click.exceptions.Abort):
+            typer.echo("interrupted", err=True)
+            return 130
+        raise
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
