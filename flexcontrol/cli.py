@@ -177,9 +177,12 @@ def main(argv: list[str] | None = None) -> int:
     _register_extensions()
     signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        app(args=argv, standalone_mode=False)
+        rc = app(args=argv, standalone_mode=False)
     except typer.Exit as e:
         return e.exit_code
+    except typer.Abort:
+        typer.echo("interrupted", err=True)
+        return 130
     except KeyboardInterrupt:
         typer.echo("interrupted", err=True)
         return 130
@@ -192,17 +195,11 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as err:
         typer.echo(f"error: {err}", err=True)
         return 2
-    except Exception as err:  # click usage errors and the like
-        import click
-
-        if isinstance(err, click.exceptions.ClickException):
-            typer.echo(f"error: {err.format_message()}", err=True)
-            return 2
-        if isinstance(err, click.exceptions.Abort):
-            typer.echo("interrupted", err=True)
-            return 130
-        raise
-    return 0
+    except typer.TyperException as err:  # usage errors: unknown command, bad option value
+        msg = err.format_message() if hasattr(err, "format_message") else str(err)
+        typer.echo(f"error: {' '.join(msg.split())}", err=True)
+        return 2
+    return rc if isinstance(rc, int) else 0
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -200,3 +200,19 @@ def test_damping_matrix():
     m = arm.modes[0]
     np.testing.assert_allclose(np.diag(arm.damping_matrix)[2:4], 2 * np.array([0.01, 0.02]) * m.omega * m.mass, rtol=1e-15)
     assert np.all(np.diag(arm.damping_matrix)[[0, 1, 4, 5]] == 0)
+
+
+def test_printed_list_violates_energy_identity(arm, rng):
+    """q̇ᵀh = ½ q̇ᵀ Ḃ q̇ (energy conservation) holds with the corrections, fails without."""
+    q, qd = random_states(rng, 200)
+    qs, qds = ca.SX.sym("q", 6), ca.SX.sym("qd", 6)
+    B, _, _ = arm.symbolic(qs, qds)
+    half_bdot = ca.Function("w", [qs, qds], [0.5 * ca.dot(qds, ca.jtimes(B @ qds, qs, qds) - B @ ca.SX.zeros(6))])
+    ref = np.asarray(half_bdot.map(200)(q.T, qd.T)).ravel()
+    pub = published_coefficients(arm.parameters, arm.modes)
+    h_pub = np.stack(np.broadcast_arrays(*bias_entries(pub, q, qd, NUMPY)), axis=-1)
+    corr = np.sum(qd * arm.bias_forces(q, qd), axis=1)
+    printed = np.sum(qd * h_pub, axis=1)
+    scale = np.max(np.abs(ref))
+    assert np.max(np.abs(corr - ref)) < 1e-12 * scale
+    assert np.max(np.abs(printed - ref)) > 1e-2 * scale

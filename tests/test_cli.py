@@ -1,0 +1,88 @@
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from flexcontrol.cli import main
+
+EXE = [sys.executable, "-m", "flexcontrol.cli"]
+
+
+def run(args, cwd=None):
+    return subprocess.run(EXE + args, capture_output=True, text=True, cwd=cwd, timeout=300)
+
+
+def test_params_round_trip(tmp_path, capsys):
+    assert main(["params"]) == 0
+    text = capsys.readouterr().out
+    f = tmp_path / "arm.toml"
+    f.write_text(text)
+    assert main(["modes", "--params", str(f), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert main(["modes", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out) == data
+
+
+def test_modes_json_schema(capsys):
+    assert main(["modes", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert [lk["link"] for lk in data["links"]] == [1, 2]
+    m = data["links"][1]["modes"][1]
+    assert set(m) == {"mode", "frequency_hz", "omega_rad_s", "phi_e", "dphi_e", "v", "w"}
+    assert round(m["frequency_hz"], 2) == 15.91
+
+
+def test_simulate_writes_npz_and_plot(tmp_path, capsys):
+    out, png = tmp_path / "r.npz", tmp_path / "r.png"
+    assert main(["simulate", "--duration", "0.5", "--torque", "pulse:0.1,0,0.2", "--out", str(out),
+                 "--plot", str(png), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["success"] is True
+    with np.load(out, allow_pickle=False) as z:
+        assert set(["t", "q", "qd", "u", "tip", "energy"]) <= set(z.files)
+        assert z["q"].shape == (501, 6)
+    assert png.stat().st_size > 1000
+
+
+BAD = [
+    (["simulate", "--duration", "-1", "--out", "X.npz"], "duration must be a finite number > 0"),
+    (["simulate", "--duration", "1", "--torque", "pulse:a,b,c", "--out", "X.npz"], "torque"),
+    (["simulate", "--duration", "1", "--q0", "1 2", "--out", "X.npz"], "--q0 must be 6"),
+    (["simulate", "--duration", "1", "--out", "X.txt"], "--out must end in .npz or .csv"),
+    (["simulate", "--duration", "1", "--method", "euler", "--out", "X.npz"], "method is not an integrator"),
+    (["simulate", "--duration", "abc", "--out", "X.npz"], "duration"),
+    (["simulate", "--duration", "1", "--params", "missing.toml", "--out", "X.npz"], "cannot be read"),
+    (["simulate", "--duration", "1", "--q0", "0 0 1 0 0 0", "--out", "X.npz"], None),
+    (["modes", "--preset", "nope"], "preset is not a known preset"),
+    (["modes", "--params", "bad.toml"], "is not valid TOML"),
+    (["modes", "--params", "neg.toml"], "link2.flexural_rigidity must be > 0"),
+    (["nonsense"], "No such command"),
+]
+
+
+@pytest.mark.parametrize("args,message", BAD)
+def test_bad_cli_input(tmp_path, args, message):
+    (tmp_path / "bad.toml").write_text("x = = 1")
+    from flexcontrol.parameters import ArmParameters
+
+    text = ArmParameters.from_preset().to_toml()
+    i = text.index("[link2]")
+    (tmp_path / "neg.toml").write_text(text[:i] + text[i:].replace("flexural_rigidity = 1.0", "flexural_rigidity = -2.0", 1))
+    r = run(args, cwd=tmp_path)
+    if message is None:  # a run that starts outside the model's validity: status 1, file with the one state
+        assert r.returncode == 1 and "deflection" in r.stderr
+        return
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and message in lines[0], r.stderr
+    assert "Traceback" not in r.stderr
+    assert not (tmp_path / "X.npz").exists() and not (tmp_path / "X.txt").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml", "neg.toml"]
+
+
+def test_help_everywhere():
+    for cmd in ([], ["params"], ["modes"], ["simulate"]):
+        r = run(cmd + ["--help"])
+        assert r.returncode == 0 and "Usage" in r.stdout
