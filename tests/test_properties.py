@@ -1,0 +1,60 @@
+"""Property-based tests over random valid arms and states."""
+
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from flexcontrol import Arm
+from flexcontrol.derivation import LagrangianModel
+from flexcontrol.parameters import ArmParameters, Hub, Link, Payload
+
+pos = lambda lo, hi: st.floats(lo, hi, allow_nan=False, allow_infinity=False)
+
+
+@st.composite
+def arms(draw):
+    links = [Link(length=draw(pos(0.2, 1.5)), density=draw(pos(0.05, 3.0)),
+                  flexural_rigidity=draw(pos(0.2, 50.0))) for _ in range(2)]
+    return ArmParameters(link1=links[0], link2=links[1],
+                         hub1=Hub(mass=0.0, inertia=draw(pos(0.0, 0.5))),
+                         hub2=Hub(mass=draw(pos(0.0, 3.0)), inertia=draw(pos(0.0, 0.5))),
+                         payload=Payload(mass=draw(st.one_of(st.just(0.0), pos(0.0, 1.0))),
+                                         inertia=draw(st.one_of(st.just(0.0), pos(0.0, 0.01)))),
+                         name="random")
+
+
+SETTINGS = settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+@SETTINGS
+@given(arms(), st.integers(0, 2**32 - 1))
+def test_explicit_equals_derivation_for_random_arms(p, seed):
+    arm = Arm(p)
+    d = LagrangianModel(p, arm.modes)
+    rng = np.random.default_rng(seed)
+    n = 64
+    q = np.column_stack([rng.uniform(-np.pi, np.pi, (n, 2)), rng.uniform(-0.02, 0.02, (n, 4)) * p.link1.length])
+    qd = rng.normal(size=(n, 6))
+    Be, Bd = arm.mass_matrix(q), d.mass_matrix(q)
+    he, hd = arm.bias_forces(q, qd), d.bias_forces(q, qd)
+    # same truncated Lagrangian, two independent routes: round-off only
+    assert np.max(np.linalg.norm(Be - Bd, axis=(1, 2)) / np.linalg.norm(Bd, axis=(1, 2))) < 1e-10
+    assert np.max(np.linalg.norm(he - hd, axis=1) / np.linalg.norm(hd, axis=1)) < 1e-10
+
+
+@SETTINGS
+@given(arms())
+def test_modes_orthonormal_and_B_positive_definite(p):
+    arm = Arm(p)
+    for m in arm.modes:
+        np.testing.assert_allclose(m.gram(), m.mass * np.eye(m.n), atol=1e-11 * m.mass)
+        assert np.all(m.v > 0) and np.all(np.diff(m.omega) > 0)
+    q = np.zeros((5, 6))
+    q[:, 1] = np.linspace(-3, 3, 5)
+    assert np.all(np.linalg.eigvalsh(arm.mass_matrix(q))[:, 0] > 0)
+
+
+@SETTINGS
+@given(arms())
+def test_parameter_file_round_trip(p):
+    assert ArmParameters.from_toml(p.to_toml()) == p
