@@ -12,7 +12,7 @@ Examples
 >>> import numpy as np
 >>> from flexcontrol import Arm
 >>> arm = Arm.from_preset("deluca-siciliano-1991")
->>> [round(f, 2) for f in arm.modes[0].frequency_hz]
+>>> [round(float(f), 2) for f in arm.modes[0].frequency_hz]
 [0.48, 1.8]
 >>> arm.forward_dynamics(np.zeros(6), np.zeros(6), np.array([0.1, 0.0])).shape
 (6,)

@@ -26,7 +26,7 @@ and the sign of each mode is chosen so that ``v_j = int rho phi_j dx > 0``.
 Examples
 --------
 >>> from flexcontrol.modes import frequency_roots
->>> [round(b, 4) for b in frequency_roots(0.0, 0.0, 2)]   # clamped-free beam
+>>> [round(float(b), 4) for b in frequency_roots(0.0, 0.0, 2)]   # clamped-free beam
 [1.8751, 4.6941]
 """
 
@@ -264,7 +264,7 @@ def clamped_mass_modes(
     Examples
     --------
     >>> m = clamped_mass_modes(0.5, 0.2, 1.0, 0.1, 0.0005, 2)
-    >>> [round(f, 2) for f in m.frequency_hz]
+    >>> [round(float(f), 2) for f in m.frequency_hz]
     [2.18, 15.91]
     """
     mu = tip_mass / (density * length)
