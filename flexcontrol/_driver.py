@@ -166,6 +166,14 @@ static int fc_dop853(double* x, const double* u, double t0, double t1, double* h
   return 0;
 }}
 
+/* Batched model evaluation: out[k] = f(x[k], u[k]) for k < n (row-major arrays). */
+int fc_ode_batch(int n, const double* x, const double* u, double* out) {{
+  int k;
+  for (k = 0; k < n; ++k)
+    if (fc_f(x + (long)k * FC_NX, u + (long)k * FC_NU, out + (long)k * FC_NX)) return 5;
+  return 0;
+}}
+
 /* Integrate over the output grid. Returns the status; *n_done = number of grid points filled. */
 int fc_simulate(int n_out, const double* tgrid, const double* x0, const double* uff,
                 const double* gain, const double* xref, const double* umax, const fc_opts* o,

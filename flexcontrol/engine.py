@@ -108,7 +108,33 @@ class Engine:
         self._Opts = _opts_type(self.nq)
         fn.argtypes = [ctypes.c_int, _P, _P, _P, _P, _P, _P, ctypes.POINTER(self._Opts), _P, _P,
                        ctypes.POINTER(ctypes.c_long), _P, ctypes.POINTER(ctypes.c_int)]
+        dll.fc_ode_batch.restype = ctypes.c_int
+        dll.fc_ode_batch.argtypes = [ctypes.c_int, _P, _P, _P]
         return dll
+
+    def forward_dynamics(self, q, qd, u) -> np.ndarray:
+        """Compiled accelerations qdd(q, qd, u) for one state or a batch along the leading axis.
+
+        Same equations as :meth:`flexcontrol.model.Arm.forward_dynamics` (explicit model,
+        unrolled Cholesky solve), evaluated in C; non-finite results mean B(q) was not positive
+        definite. Falls back to CasADi's virtual machine without a compiler.
+        """
+        q = np.asarray(q, dtype=float)
+        single = q.ndim == 1
+        qq = np.atleast_2d(q)
+        n = qq.shape[0]
+        x = np.empty((n, self.nx))
+        x[:, : self.nq] = qq
+        x[:, self.nq:] = np.atleast_2d(np.asarray(qd, dtype=float))
+        uu = np.ascontiguousarray(np.broadcast_to(np.asarray(u, dtype=float), (n, 2)))
+        if self._lib is None:
+            out = np.asarray(self._ode.map(n)(x.T, uu.T)).T
+        else:
+            out = np.empty((n, self.nx))
+            if self._lib.fc_ode_batch(n, _ptr(x), _ptr(uu), _ptr(out)):
+                raise RuntimeError("model evaluation failed")
+        acc = out[:, self.nq:]
+        return acc[0] if single else acc
 
     # ------------------------------------------------------------------ run
     def run(self, tgrid, x0, uff=None, *, gain=None, xref=None, umax=None, method="dop853",

@@ -147,3 +147,15 @@ def test_deterministic(arm):
     a = simulate(arm, np.zeros(6), duration=0.5, torque="pulse:0.1,0,0.2")
     b = simulate(arm, np.zeros(6), duration=0.5, torque="pulse:0.1,0,0.2")
     assert np.array_equal(a.x, b.x)
+
+
+def test_compiled_forward_dynamics_equals_numpy(arm, rng):
+    from flexcontrol.engine import engine_for
+
+    q = np.column_stack([rng.uniform(-3, 3, (400, 2)), rng.uniform(-0.02, 0.02, (400, 4))])
+    qd, u = rng.normal(size=(400, 6)), rng.normal(size=(400, 2))
+    a = arm.forward_dynamics(q, qd, u)
+    b = engine_for(arm).forward_dynamics(q, qd, u)
+    # unrolled Cholesky in C vs LAPACK: round-off amplified by cond(B) ~ 1e4
+    np.testing.assert_allclose(b, a, rtol=1e-9, atol=1e-10 * np.max(np.abs(a)))
+    np.testing.assert_allclose(engine_for(arm).forward_dynamics(q[0], qd[0], u[0]), a[0], rtol=1e-9, atol=1e-12)
