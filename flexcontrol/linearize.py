@@ -29,6 +29,7 @@ Examples
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
@@ -57,6 +58,9 @@ __all__ = [
 OUTPUT_GROUPS = ("joints", "tip", "deflection", "joint2", "curvature")
 
 _JOINT_MODES = ("pinned", "clamped")
+
+#: CasADi Jacobian functions per arm, built once (arms are immutable).
+_FUNCTIONS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
 
 # ---------------------------------------------------------------------- validation helpers
@@ -168,9 +172,8 @@ def root_curvature_matrix(arm: Arm) -> np.ndarray:
 # ---------------------------------------------------------------------- symbolic Jacobians
 def _jacobian_functions(arm: Arm):
     """CasADi functions giving (f, df/dx, df/du) and (y, dy/dq) for every output group (cached)."""
-    cache = arm.__dict__.setdefault("_flexcontrol_linearize_cache", {})
-    if "fns" in cache:
-        return cache["fns"]
+    if arm in _FUNCTIONS:
+        return _FUNCTIONS[arm]
     import casadi as ca
 
     nq = arm.nq
@@ -191,8 +194,8 @@ def _jacobian_functions(arm: Arm):
         "curvature": ca.mtimes(ca.DM(Cq), q),
     }
     outs = {g: ca.Function(f"lin_{g}", [x], [e, ca.jacobian(e, x)], ["x"], ["y", "C"]) for g, e in exprs.items()}
-    cache["fns"] = (dyn, outs)
-    return cache["fns"]
+    _FUNCTIONS[arm] = (dyn, outs)
+    return _FUNCTIONS[arm]
 
 
 @dataclass(frozen=True, eq=False)
@@ -498,7 +501,11 @@ def modal_analysis(arm: Arm, theta2_grid, *, joints="pinned", theta1: float = 0.
     Dm = arm.damping_matrix
     fr, zs, es = [], [], []
     for k, th2 in enumerate(grid):
-        check_configuration(arm, (theta1, th2), field_name=f"theta2_grid[{k}]")
+        try:
+            check_configuration(arm, (theta1, th2))
+        except InputError as err:
+            name = "theta1" if err.field == "theta[0]" else f"theta2_grid[{k}]"
+            raise InputError(name, err.value, err.reason) from None
         q = np.zeros(nq)
         q[:2] = theta1, th2
         B = arm.mass_matrix(q)
