@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures as cf
+import contextvars
 import hashlib
 import importlib
 import json
@@ -49,7 +50,7 @@ from .io import atomic_path, atomic_write_text
 __all__ = [
     "StudyResult", "Study", "STUDIES", "EXECUTORS", "get_study", "run_study", "run_cases", "case_key",
     "save_figure_pair", "save_table_csv", "save_npz", "dump_json", "load_results", "main", "StudyError",
-    "RESULTS_FILE", "TIMING_FILE",
+    "RESULTS_FILE", "TIMING_FILE", "check_executor",
 ]
 
 #: File names inside ``RESULTS/NAME``.
@@ -220,7 +221,8 @@ def get_study(name: str) -> Study:
 
 
 def run_study(name: str, arm, out_dir: str | Path, *, quick: bool = False,
-              progress: Progress | None = None) -> StudyResult:
+              progress: Progress | None = None, executor: str = "local",
+              scheduler: str | None = None) -> StudyResult:
     """Run a registered study and write ``OUT_DIR/NAME/results.json`` and ``timing.json``.
 
     Parameters
@@ -235,6 +237,9 @@ def run_study(name: str, arm, out_dir: str | Path, *, quick: bool = False,
         Smaller problem sizes (for CI); recorded in the results.
     progress : callable, optional
         ``progress(done, total, label)``.
+    executor, scheduler : str
+        Executor of the study's sweeps (:func:`run_cases` calls that do not name one) and the
+        dask scheduler address.
 
     Returns
     -------
@@ -245,8 +250,13 @@ def run_study(name: str, arm, out_dir: str | Path, *, quick: bool = False,
     study = get_study(name)
     sdir = Path(out_dir) / name
     sdir.mkdir(parents=True, exist_ok=True)
+    check_executor(executor, scheduler)
     started = time.perf_counter()
-    result = study.run(arm, sdir, quick=bool(quick), progress=progress or _no_progress)
+    token = _SWEEP.set((executor, scheduler))
+    try:
+        result = study.run(arm, sdir, quick=bool(quick), progress=progress or _no_progress)
+    finally:
+        _SWEEP.reset(token)
     wall = time.perf_counter() - started
     if not isinstance(result, StudyResult):
         raise StudyError(f"study {name!r} returned {type(result).__name__}, not a StudyResult")
@@ -348,8 +358,6 @@ def _serial(fn, pending, scheduler, on_done):
 
 
 def _local(fn, pending, scheduler, on_done):
-    if scheduler is not None:
-        raise InputError("scheduler", scheduler, "is only used with executor 'dask'")
     ctx = multiprocessing.get_context("spawn")
     with cf.ProcessPoolExecutor(max_workers=min(2, len(pending)), mp_context=ctx) as pool:
         futs = {pool.submit(fn, case): i for i, case in pending}
@@ -374,11 +382,8 @@ def _local(fn, pending, scheduler, on_done):
 
 
 def _dask(fn, pending, scheduler, on_done):
-    try:
-        from dask.distributed import Client, as_completed
-    except ImportError:
-        raise InputError("executor", "dask", "needs dask.distributed (pip install 'dask[distributed]'); "
-                         "use --executor local") from None
+    from dask.distributed import Client, as_completed
+
     client = Client(scheduler) if scheduler else Client(processes=True, n_workers=2, threads_per_worker=1)
     try:
         futs = {client.submit(fn, case, pure=False): i for i, case in pending}
@@ -391,9 +396,28 @@ def _dask(fn, pending, scheduler, on_done):
 #: Sweep executors by name.
 EXECUTORS: dict[str, Callable] = {"local": _local, "dask": _dask, "serial": _serial}
 
+#: Executor and scheduler for sweeps that do not name one (set by :func:`run_study` for the
+#: duration of a study, so the study functions keep the plain ``run(arm, out_dir, ...)`` form).
+_SWEEP: contextvars.ContextVar[tuple[str, str | None]] = contextvars.ContextVar(
+    "flexcontrol_sweep_executor", default=("local", None))
+
+
+def check_executor(executor: str, scheduler: str | None = None) -> None:
+    """Raise :class:`InputError` if ``executor`` is unknown or cannot be used here."""
+    if executor not in EXECUTORS:
+        raise InputError("executor", executor, f"is not an executor (known: {', '.join(EXECUTORS)})")
+    if scheduler is not None and executor != "dask":
+        raise InputError("scheduler", scheduler, "is only used with executor 'dask' (--executor dask)")
+    if executor == "dask":
+        try:
+            import dask.distributed  # noqa: F401
+        except ImportError:
+            raise InputError("executor", "dask", "needs dask.distributed, which is not installed "
+                             "(pip install 'dask[distributed]'), or use --executor local") from None
+
 
 def run_cases(cases: Sequence[Mapping], fn: Callable[[Mapping], Any], *, out_dir: str | Path,
-              executor: str = "local", scheduler: str | None = None,
+              executor: str | None = None, scheduler: str | None = None,
               progress: Progress | None = None, label: str = "cases") -> list:
     """Evaluate ``fn(case)`` for every case, storing each result as ``out_dir/KEY.json``.
 
@@ -410,8 +434,8 @@ def run_cases(cases: Sequence[Mapping], fn: Callable[[Mapping], Any], *, out_dir
         process executors).
     out_dir : path
         Directory of the case files.
-    executor : {"local", "dask", "serial"}
-        ``local``: a process pool of at most 2 workers; ``dask``: a dask.distributed cluster
+    executor : {"local", "dask", "serial"}, optional
+        Default: the one :func:`run_study` was given (``local`` outside a study). ``local``: a process pool of at most 2 workers; ``dask``: a dask.distributed cluster
         (``scheduler`` address, or a local cluster); ``serial``: in this process.
     scheduler : str, optional
         Address of a dask scheduler (``tcp://host:8786``).
@@ -430,8 +454,10 @@ def run_cases(cases: Sequence[Mapping], fn: Callable[[Mapping], Any], *, out_dir
     >>> run_cases([{"x": 1}, {"x": 2}], dict, out_dir=d, executor="serial")
     [{'x': 1}, {'x': 2}]
     """
-    if executor not in EXECUTORS:
-        raise InputError("executor", executor, f"is not an executor (known: {', '.join(EXECUTORS)})")
+    if executor is None:
+        executor, default_scheduler = _SWEEP.get()
+        scheduler = scheduler if scheduler is not None else default_scheduler
+    check_executor(executor, scheduler)
     progress = progress or _no_progress
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -470,12 +496,14 @@ def main(name: str, argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="small problem sizes (CI)")
     ap.add_argument("--out", default="results", help="results directory (default ./results)")
     ap.add_argument("--params", default=None, help="TOML parameter file (default: benchmark arm)")
+    ap.add_argument("--executor", default="local", help="sweep executor: local, dask or serial")
+    ap.add_argument("--scheduler", default=None, help="dask scheduler address (with --executor dask)")
     args = ap.parse_args(argv)
     from .model import Arm
 
     try:
         arm = Arm.from_file(args.params) if args.params else Arm.from_preset()
-        res = run_study(name, arm, args.out, quick=args.quick)
+        res = run_study(name, arm, args.out, quick=args.quick, executor=args.executor, scheduler=args.scheduler)
     except FlexcontrolError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

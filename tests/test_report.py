@@ -1,0 +1,95 @@
+"""Tests of flexcontrol.report (PDF typesetting of stored study results) and its CLI."""
+
+import dataclasses
+import re
+
+import pytest
+from pypdf import PdfReader
+
+from flexcontrol import Arm, ArmParameters
+from flexcontrol.cli import main
+from flexcontrol.errors import InputError
+from flexcontrol.report import ReportError, build_report, find_results
+from flexcontrol.studies import run_study
+
+NASTY = '#panic("x") *bold* _u_ $x$ <lab> @ref [c] `code` \\ "q" // not a comment'
+DESCRIPTION = '#set text(fill: red) = heading? #{1 + 1}'
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory):
+    p = ArmParameters.from_preset()
+    arm = Arm(dataclasses.replace(p, name=NASTY, description=DESCRIPTION))
+    out = tmp_path_factory.mktemp("results")
+    for name in ("model-validation", "open-loop-response"):
+        run_study(name, arm, out, quick=True)
+    return out, arm
+
+
+def _text(pdf):
+    reader = PdfReader(pdf)
+    return reader, re.sub(r"\s+", " ", " ".join(page.extract_text() for page in reader.pages))
+
+
+def test_report_renders(results, tmp_path):
+    out, arm = results
+    pdf = build_report(None, out, tmp_path / "report.pdf")
+    reader, text = _text(pdf)
+    assert len(reader.pages) >= 2
+    assert sum(len(page.images) for page in reader.pages) >= 4  # the PNG figures are embedded
+    for needle in ("Model validation", "Open-loop bang-bang response", "Reproducibility", "Errata",
+                   arm.parameters.digest(), "numpy", "casadi"):
+        assert needle in text, needle
+    assert find_results(out) == ["model-validation", "open-loop-response"]
+
+
+def test_user_text_is_typeset_literally(results, tmp_path):
+    out, _ = results
+    title = "*not bold* #panic(\"title\") $y$"
+    _, text = _text(build_report(["open-loop-response"], out, tmp_path / "r.pdf", title=title))
+    for piece in ('#panic("x")', "*bold*", "_u_", "$x$", "<lab>", "@ref", "[c]", "`code`", '"q"',
+                  "// not a comment", "#set text(fill: red)", "#{1 + 1}", '*not bold* #panic("title") $y$'):
+        assert piece in text, piece
+
+
+def test_failed_typesetting_leaves_no_file(results, tmp_path, monkeypatch):
+    import typst
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("simulated typesetting failure")
+
+    monkeypatch.setattr(typst, "compile", broken)
+    target = tmp_path / "report.pdf"
+    with pytest.raises(ReportError, match="simulated"):
+        build_report(None, results[0], target)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_missing_results_are_an_input_error(tmp_path):
+    with pytest.raises(InputError, match="study all"):
+        build_report(None, tmp_path, tmp_path / "r.pdf")
+    with pytest.raises(InputError, match="study run model-validation"):
+        build_report(["model-validation"], tmp_path, tmp_path / "r.pdf")
+    assert not (tmp_path / "r.pdf").exists()
+
+
+def test_cli_report_and_errors(results, tmp_path, capsys):
+    out, _ = results
+    pdf = tmp_path / "cli.pdf"
+    assert main(["--quiet", "report", "--results", str(out), "-o", str(pdf)]) == 0
+    assert len(PdfReader(pdf).pages) >= 2
+    assert main(["report", "--results", str(out), "--study", "nope", "-o", str(tmp_path / "x.pdf")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "known: model-validation" in err[0]
+    assert main(["study", "run", "nope"]) == 2
+    assert "known:" in capsys.readouterr().err
+    assert main(["study", "list"]) == 0
+    assert "open-loop-response" in capsys.readouterr().out
+    assert not (tmp_path / "x.pdf").exists()
+
+
+def test_cli_study_run(tmp_path, capsys):
+    assert main(["--quiet", "study", "run", "open-loop-response", "--quick", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "open-loop-response" / "results.json").exists()
+    assert main(["study", "run", "open-loop-response", "--executor", "nope", "--out", str(tmp_path)]) == 2
+    assert "executor" in capsys.readouterr().err
