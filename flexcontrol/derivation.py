@@ -149,6 +149,75 @@ class LagrangianModel:
         """The CasADi function ``B(q)``, ``h(q, qd)``, ``T(q, qd)``, ``tip(q)`` or ``joint2(q)``."""
         return self._functions[name]
 
+    # ------------------------------------------------------------------ compact form
+    @cached_property
+    def structure(self) -> dict:
+        """Exact structure of the truncated inertia matrix, identified from the derivation.
+
+        ``B(q) = sum_a sum_b g_a(theta2) d_b M[a, b]`` with ``g = (1, cos theta2, sin theta2)``
+        and ``d = (1, delta_1, ..., delta_m)``: the truncated B is affine in the deflections
+        and, by the planar kinematics, a first-degree trigonometric polynomial in theta2 (and
+        independent of theta1). The matrices are read off the derivation at a few exact points
+        and the form is verified at random states (relative 1e-11), so evaluating it gives the
+        derivation's B with a small expression for any number of modes.
+
+        Returns
+        -------
+        dict
+            ``M`` of shape (3, 1 + m, nq, nq) and ``max_error`` of the verification.
+        """
+        nq = self.nq
+        m = nq - 2
+        Bf = self._functions["B"]
+
+        def B(th2, d):
+            return np.asarray(Bf(np.r_[0.3, th2, d]))
+
+        z = np.zeros(m)
+        M = np.zeros((3, 1 + m, nq, nq))
+        for b in range(1 + m):
+            d = z.copy()
+            if b:
+                d[b - 1] = 1.0
+            b0, bpi, bh = B(0.0, d), B(np.pi, d), B(np.pi / 2, d)
+            if b:
+                b0, bpi, bh = b0 - B(0.0, z), bpi - B(np.pi, z), bh - B(np.pi / 2, z)
+            M[0, b] = 0.5 * (b0 + bpi)
+            M[1, b] = 0.5 * (b0 - bpi)
+            M[2, b] = bh - M[0, b]
+        rng = np.random.default_rng(12345)
+        err = 0.0
+        for _ in range(8):
+            q = np.r_[rng.uniform(-3, 3, 2), rng.uniform(-0.05, 0.05, m)]
+            Bq = np.asarray(Bf(q))
+            g = np.array([1.0, np.cos(q[1]), np.sin(q[1])])
+            dd = np.r_[1.0, q[2:]]
+            Bs = np.einsum("a,b,abij->ij", g, dd, M)
+            err = max(err, float(np.max(np.abs(Bs - Bq)) / np.max(np.abs(Bq))))
+        if err > 1e-11:
+            raise RuntimeError(f"inertia matrix does not have the expected structure (error {err:.2e})")
+        return {"M": M, "max_error": err}
+
+    def compact_inertia(self, q):
+        """B(q) as a compact CasADi expression of ``q`` (see :attr:`structure`)."""
+        M = self.structure["M"]
+        nq = self.nq
+        g = [1.0, ca.cos(q[1]), ca.sin(q[1])]
+        d = [1.0] + [q[2 + k] for k in range(nq - 2)]
+        B = ca.SX.zeros(nq, nq) if isinstance(q, ca.SX) else ca.MX.zeros(nq, nq)
+        for a in range(3):
+            for b in range(nq - 1):
+                Mab = M[a, b]
+                if np.max(np.abs(Mab)) == 0.0:
+                    continue
+                B = B + (g[a] * d[b]) * ca.DM(Mab)
+        return B
+
+    def compact_bias(self, q, qd, B=None):
+        """h(q, qd) from the Christoffel symbols of the compact B (CasADi expression)."""
+        B = self.compact_inertia(q) if B is None else B
+        return ca.jtimes(B @ qd, q, qd) - 0.5 * ca.gradient(ca.dot(qd, B @ qd), q)
+
     # ------------------------------------------------------------------ numeric, batched
     def _eval(self, name, *args):
         f = self._functions[name]

@@ -141,6 +141,17 @@ class Arm:
             raise InputError(name, q.shape, f"must have shape ({self.nq},) or (N, {self.nq})")
         return q
 
+    def _eval_general(self, name, *args):
+        f = self.casadi_function(name)
+        arrs = [np.atleast_2d(a) for a in args]
+        n = arrs[0].shape[0]
+        out = np.asarray(f.map(n)(*[a.T for a in arrs]))
+        if name == "mass_matrix":
+            res = out.reshape(self.nq, n, self.nq).transpose(1, 0, 2)
+        else:
+            res = out.T
+        return res[0] if args[0].ndim == 1 else res
+
     @cached_property
     def _derived(self):
         from .derivation import LagrangianModel
@@ -162,7 +173,7 @@ class Arm:
         """
         q = self._check_q(q)
         if not self.explicit:
-            return self._derived.mass_matrix(q)
+            return self._eval_general("mass_matrix", q)
         ent = equations.inertia_entries(self._coefficients, q, equations.NUMPY)
         B = np.empty(q.shape[:-1] + (6, 6))
         for (i, j), v in ent.items():
@@ -175,7 +186,7 @@ class Arm:
         q = self._check_q(q)
         qd = self._check_q(qd, "qd")
         if not self.explicit:
-            return self._derived.bias_forces(q, qd)
+            return self._eval_general("bias_forces", q, qd)
         return np.stack(np.broadcast_arrays(*equations.bias_entries(self._coefficients, q, qd, equations.NUMPY)), axis=-1)
 
     def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -285,9 +296,10 @@ class Arm:
             Bent = equations.inertia_entries(self._coefficients, q, ns)
             hl = equations.bias_entries(self._coefficients, q, qd, ns)
         else:
-            Bm = self._derived.function("B")(q)
+            # compact exact form of the derivation's truncated B, h from its Christoffel symbols
+            Bm = self._derived.compact_inertia(q)
             Bent = {(i, j): Bm[i, j] for i in range(nq) for j in range(i, nq)}
-            hv = self._derived.function("h")(q, qd)
+            hv = self._derived.compact_bias(q, qd, Bm)
             hl = [hv[i] for i in range(nq)]
         B = ca.SX.zeros(nq, nq) if isinstance(q, ca.SX) else ca.MX.zeros(nq, nq)
         for (i, j), v in Bent.items():
