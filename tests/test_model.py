@@ -216,3 +216,18 @@ def test_printed_list_violates_energy_identity(arm, rng):
     scale = np.max(np.abs(ref))
     assert np.max(np.abs(corr - ref)) < 1e-12 * scale
     assert np.max(np.abs(printed - ref)) > 1e-2 * scale
+
+
+@pytest.mark.parametrize("n", [1, 3])
+def test_compact_general_model_equals_derivation(n):
+    base = Arm.from_preset().parameters
+    p = dataclasses.replace(base, link1=dataclasses.replace(base.link1, modes=n, damping=()),
+                            link2=dataclasses.replace(base.link2, modes=n, damping=()))
+    arm = Arm(p)
+    d = LagrangianModel(p, arm.modes)
+    rng = np.random.default_rng(5)
+    q = np.column_stack([rng.uniform(-3, 3, (100, 2)), rng.uniform(-0.02, 0.02, (100, 2 * n))])
+    qd = rng.normal(size=q.shape)
+    # the compact form is read off the derivation exactly (structure verified to 1e-11)
+    assert np.max(_rel(arm.mass_matrix(q), d.mass_matrix(q), (1, 2))) < 1e-10
+    assert np.max(_rel(arm.bias_forces(q, qd), d.bias_forces(q, qd), 1)) < 1e-10
