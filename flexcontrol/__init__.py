@@ -27,6 +27,16 @@ _LAZY = {
     "FlexcontrolError": "flexcontrol.errors",
     "FlexcontrolWarning": "flexcontrol.errors",
     "LinearStateFeedback": "flexcontrol.controllers",
+    "linearize": "flexcontrol.linearize",
+    "modal_analysis": "flexcontrol.linearize",
+    "tip_zeros": "flexcontrol.linearize",
+    "design_pd": "flexcontrol.designs",
+    "design_place": "flexcontrol.designs",
+    "design_lqr": "flexcontrol.designs",
+    "design_lqe": "flexcontrol.designs",
+    "design_lqg": "flexcontrol.designs",
+    "design_scheduled": "flexcontrol.designs",
+    "evaluate": "flexcontrol.metrics",
 }
 
 __all__ = sorted(_LAZY) + ["__version__"]
