@@ -37,6 +37,8 @@ _LAZY = {
     "design_lqg": "flexcontrol.designs",
     "design_scheduled": "flexcontrol.designs",
     "evaluate": "flexcontrol.metrics",
+    "LinearMPC": "flexcontrol.mpc_linear",
+    "NonlinearMPC": "flexcontrol.mpc_nonlinear",
 }
 
 __all__ = sorted(_LAZY) + ["__version__"]

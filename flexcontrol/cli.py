@@ -179,6 +179,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         rc = app(args=argv, standalone_mode=False)
     except typer.Exit as e:
+        if e.exit_code == 130:  # the command line layer turned Ctrl-C into an abort
+            typer.echo("interrupted", err=True)
         return e.exit_code
     except typer.Abort:
         typer.echo("interrupted", err=True)
@@ -199,6 +201,8 @@ def main(argv: list[str] | None = None) -> int:
         msg = err.format_message() if hasattr(err, "format_message") else str(err)
         typer.echo(f"error: {' '.join(msg.split())}", err=True)
         return 2
+    if rc == 130:  # Ctrl-C, turned into an abort status by the command-line layer
+        typer.echo("interrupted", err=True)
     return rc if isinstance(rc, int) else 0
 
 

@@ -246,7 +246,44 @@ def _run_loop(engine, grid, x0, uff, controller, sensor, umax, method, opts, pro
                 nsteps=nsteps, nfev=nfev, nrejected=nrej, kind="loop")
 
 
+class _SigintFlag:
+    """Record SIGINT while native solvers run (CasADi turns it into a solver failure), and
+    re-raise it as KeyboardInterrupt once control is back in Python."""
+
+    def __enter__(self):
+        import signal
+        import threading
+
+        self.hit = False
+        self._old = None
+        if threading.current_thread() is threading.main_thread():
+            self._old = signal.getsignal(signal.SIGINT)
+            signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def _handler(self, signum, frame):
+        self.hit = True
+
+    def check(self):
+        if self.hit:
+            raise KeyboardInterrupt
+
+    def __exit__(self, *exc):
+        import signal
+
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+        if self.hit and exc[0] is None:
+            raise KeyboardInterrupt
+        return False
+
+
 def _run_bdf(arm, grid, x0, uff, controller, sensor, umax, opts, progress):
+    with _SigintFlag() as flag:
+        return _run_bdf_inner(arm, grid, x0, uff, controller, sensor, umax, opts, progress, flag)
+
+
+def _run_bdf_inner(arm, grid, x0, uff, controller, sensor, umax, opts, progress, flag):
     import casadi as ca
 
     f = arm.casadi_function("ode")
@@ -282,6 +319,7 @@ def _run_bdf(arm, grid, x0, uff, controller, sensor, umax, opts, progress):
             xn = np.asarray(F(x0=x, p=np.r_[u, grid[k + 1] - grid[k]])["xf"]).ravel()
         except RuntimeError:
             xn = np.full(nx, np.nan)
+        flag.check()
         if not F.stats().get("success", True) or not np.all(np.isfinite(xn)):
             status, t_fail, k_done = 1, float(grid[k + 1]), k + 1
             break

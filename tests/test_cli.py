@@ -86,3 +86,18 @@ def test_help_everywhere():
     for cmd in ([], ["params"], ["modes"], ["simulate"]):
         r = run(cmd + ["--help"])
         assert r.returncode == 0 and "Usage" in r.stdout
+
+
+def test_ctrl_c_exits_130_without_output(tmp_path):
+    import signal
+    import time
+
+    out = tmp_path / "long.npz"
+    proc = subprocess.Popen(EXE + ["simulate", "--duration", "500", "--method", "bdf", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    time.sleep(4.0)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines()[-1] == "interrupted" and "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []

@@ -1,0 +1,193 @@
+"""Benchmark: MPC of the benchmark arm, flexcontrol (OSQP / CasADi) against do-mpc (IPOPT).
+
+Problem: rest-to-rest joint manoeuvre theta (0, 0) -> (0.5, 0.5) rad of the De Luca-Siciliano
+arm, torque limits |u| <= (0.3, 0.15) N m (they bind for most of the transfer), controller at
+``--rate`` Hz, the same OCP (:class:`flexcontrol.mpc.MPCProblem`) for every solver. Closed loop
+on the nonlinear simulator (dop853, rtol 1e-8).
+
+Controllers: LinearMPC (OSQP, horizon 50), NonlinearMPC RTI (one Gauss-Newton QP on OSQP per
+sample), NonlinearMPC IPOPT (converged reference) and, if importable, do-mpc with the same
+stage, terminal and torque-rate costs, the same RK4 discretisation (as a discrete model) and
+IPOPT. Printed: closed-loop cost (the OCP's stage cost summed over the run), largest
+constraint violations, median and 99th-percentile wall time per controller step.
+
+Usage::
+
+    python benchmarks/bench_mpc.py            # full run (several minutes: IPOPT and do-mpc)
+    python benchmarks/bench_mpc.py --quick    # short horizons and run, < 30 s
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import math
+import os
+import sys
+import time
+import warnings
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(__file__))
+from _util import fmt_time, machine_info, print_header, print_table, section, write_json  # noqa: E402
+
+from flexcontrol import Arm, simulate  # noqa: E402
+from flexcontrol.mpc import MPCConstraints, MPCProblem, closed_loop_cost, constraint_violation  # noqa: E402
+from flexcontrol.mpc_linear import LinearMPC, rk4_step_function  # noqa: E402
+from flexcontrol.mpc_nonlinear import NonlinearMPC  # noqa: E402
+
+LIMIT = (0.3, 0.15)
+TARGET = (0.5, 0.5)
+
+
+class DoMPCController:
+    """do-mpc (IPOPT) on the same OCP, in the simulator's controller convention."""
+
+    def __init__(self, ocp: MPCProblem, rk4_steps: int = 1):
+        import casadi as ca
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            import do_mpc
+
+        self.ocp = ocp
+        arm, nx, nq = ocp.arm, ocp.nx, ocp.arm.nq
+        F = rk4_step_function(arm, ocp.dt, rk4_steps, jacobians=False)
+        model = do_mpc.model.Model("discrete")
+        x = model.set_variable("_x", "x", shape=(nx, 1))
+        up = model.set_variable("_x", "u_prev", shape=(2, 1))
+        u = model.set_variable("_u", "u", shape=(2, 1))
+        model.set_rhs("x", F(x, u))
+        model.set_rhs("u_prev", u)
+        model.setup()
+        mpc = do_mpc.controller.MPC(model)
+        mpc.settings.n_horizon = ocp.horizon
+        mpc.settings.t_step = ocp.dt
+        mpc.settings.store_full_solution = False
+        mpc.settings.nlpsol_opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-8}
+        xr = ca.DM(ocp.x_ref[-1])
+        W = ca.DM(ocp.cost_weight)
+        tip = arm.casadi_function("tip_position")
+
+        def z(v):
+            y = v[:2] if ocp.output == "joints" else tip(v[:nq])
+            return ca.vertcat(y, v[2:])
+
+        e = z(x) - z(xr)
+        Sd = ocp.weights.torque_rate / ocp.dt
+        R = ocp.weights.torque * ocp.dt
+        du = u - up
+        lterm = ocp.dt * ca.bilin(W, e, e) + ca.bilin(ca.DM(R), u, u) + ca.bilin(ca.DM(Sd), du, du)
+        eN = x - xr
+        mterm = ca.bilin(ca.DM(ocp.terminal), eN, eN)
+        # do-mpc adds lterm over k = 0..N-1 and mterm at N, and the torque cost via set_rterm only
+        # as a rate penalty: both torque terms are in lterm here (on u and on u - u_prev).
+        mpc.set_objective(lterm=lterm, mterm=mterm)
+        mpc.bounds["lower", "_u", "u"] = -np.asarray(LIMIT)
+        mpc.bounds["upper", "_u", "u"] = np.asarray(LIMIT)
+        with contextlib.redirect_stdout(io.StringIO()):
+            mpc.setup()
+        self.mpc = mpc
+        self.stats = []
+
+    def reset(self):
+        self.stats = []
+        self._first = True
+        self._u_prev = np.zeros(2)
+
+    def __call__(self, t, x):
+        t0 = time.perf_counter()
+        s = np.concatenate([np.asarray(x, float), self._u_prev])[:, None]
+        if self._first:
+            self.mpc.x0 = s
+            self.mpc.set_initial_guess()
+            self._first = False
+        with contextlib.redirect_stdout(io.StringIO()):
+            u = np.asarray(self.mpc.make_step(s)).ravel()
+        u = np.clip(u, -np.asarray(LIMIT), LIMIT)
+        self._u_prev = u.copy()
+        self.stats.append(time.perf_counter() - t0)
+        return u
+
+
+def run(ctrl, arm, rate, duration):
+    tr = simulate(arm, np.zeros(6), duration=duration, controller=ctrl, rate=rate, torque_limit=LIMIT)
+    steps = np.asarray(ctrl.stats if isinstance(ctrl, DoMPCController) else ctrl.statistics().solve_time)
+    fb = 0 if isinstance(ctrl, DoMPCController) else int(ctrl.statistics().summary()["fallbacks"])
+    return tr, steps, fb
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="short run (< 30 s)")
+    ap.add_argument("--rate", type=float, default=100.0, help="controller rate, Hz")
+    ap.add_argument("--json", default=None, help="write results to this file")
+    args = ap.parse_args(argv)
+    quick = args.quick
+    rate = args.rate
+    arm = Arm.from_preset()
+    print_header("MPC benchmark: theta (0, 0) -> (0.5, 0.5) rad, |u| <= (0.3, 0.15) N m", machine_info(),
+                 "quick" if quick else "full")
+    n_lin = 50
+    n_nl = 10 if quick else 20
+    duration = 1.0 if quick else 3.0
+    cons = MPCConstraints(torque=LIMIT)
+    ocp_lin = MPCProblem.create(arm, target=TARGET, horizon=n_lin, rate=rate, constraints=cons)
+    ocp_nl = MPCProblem.create(arm, target=TARGET, horizon=n_nl, rate=rate, constraints=cons)
+    rows, results = [], {}
+
+    def add(name, ocp, make):
+        t0 = time.perf_counter()
+        ctrl = make()
+        build = time.perf_counter() - t0
+        tr, st, fb = run(ctrl, arm, rate, duration)
+        viol = constraint_violation(ocp, tr)
+        cost = closed_loop_cost(ocp, tr)
+        results[name] = dict(cost=cost, median=float(np.median(st)), p99=float(np.percentile(st, 99)),
+                             build=build, violation_torque=viol["torque"], fallbacks=fb, N=ocp.horizon,
+                             final_error=float(np.max(np.abs(tr.q[-1, :2] - TARGET))))
+        r = results[name]
+        rows.append([name, ocp.horizon, f"{cost:.5g}", f"{viol['torque']:.1e}", fb, fmt_time(r["median"]),
+                     fmt_time(r["p99"]), fmt_time(build), f"{r['final_error']:.3g}"])
+
+    section(f"closed loop, {duration:g} s at {rate:g} Hz")
+    add("LinearMPC (OSQP)", ocp_lin, lambda: LinearMPC(ocp_lin))
+    add("NMPC-RTI (OSQP)", ocp_nl, lambda: NonlinearMPC(ocp_nl, mode="rti"))
+    add("NMPC (IPOPT)", ocp_nl, lambda: NonlinearMPC(ocp_nl, mode="ipopt"))
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            import do_mpc  # noqa: F401
+        have_dompc = True
+    except ImportError:
+        have_dompc = False
+        print("do-mpc not importable: its row is skipped (pip install do-mpc)")
+    if have_dompc:
+        add("do-mpc (IPOPT)", ocp_nl, lambda: DoMPCController(ocp_nl))
+    print_table(["controller", "N", "cost", "max u viol (N m)", "fallbacks", "median step", "p99 step", "build",
+                 "final |err| (rad)"], rows)
+    section("targets")
+    lin, rti, ip = results["LinearMPC (OSQP)"], results["NMPC-RTI (OSQP)"], results["NMPC (IPOPT)"]
+    lines = [
+        ("LinearMPC N=50 median <= 1 ms", fmt_time(lin["median"]), lin["median"] <= 1e-3),
+        ("LinearMPC N=50 p99 <= 3 ms", fmt_time(lin["p99"]), lin["p99"] <= 3e-3),
+        ("NMPC-RTI median <= 5 ms", fmt_time(rti["median"]), rti["median"] <= 5e-3),
+        ("NMPC-RTI cost within 2 % of IPOPT", f"{100 * (rti['cost'] / ip['cost'] - 1):+.3f} %",
+         abs(rti["cost"] / ip["cost"] - 1) <= 0.02),
+    ]
+    if have_dompc:
+        dm = results["do-mpc (IPOPT)"]
+        lines.append(("RTI >= 10x faster per step than do-mpc", f"{dm['median'] / rti['median']:.1f}x",
+                      dm["median"] / rti["median"] >= 10))
+        lines.append(("  at equal closed-loop cost (+-1 %)", f"{100 * (rti['cost'] / dm['cost'] - 1):+.3f} %",
+                      abs(rti["cost"] / dm["cost"] - 1) <= 0.01))
+        lines.append(("IPOPT NMPC vs do-mpc cost (same OCP)", f"{100 * (ip['cost'] / dm['cost'] - 1):+.3f} %", None))
+        lines.append(("IPOPT NMPC vs do-mpc step time", f"{dm['median'] / ip['median']:.2f}x", None))
+    print_table(["check", "measured", "met"], [[a, b, "-" if c is None else ("yes" if c else "NO")] for a, b, c in lines])
+    write_json(args.json, {"rate": rate, "duration": duration, "results": results})
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
