@@ -189,7 +189,8 @@ def simulate(
     if hasattr(controller, "reset"):
         controller.reset()
     if method == "bdf":
-        res = _run_bdf(arm, grid, x0, uff, controller, sensor, umax, opts, progress)
+        with _SigintFlag() as flag:
+            res = _run_loop(_bdf_step(arm, opts, flag), grid, x0, uff, controller, sensor, umax, progress, "bdf")
     elif controller is None or (isinstance(controller, LinearStateFeedback) and sensor is None):
         gain = xref = None
         if controller is not None:
@@ -201,12 +202,14 @@ def simulate(
         res = engine.run(grid, x0, uff, gain=gain, xref=xref, umax=umax, method=method, **opts)
         res["kind"] = "compiled" if engine.compiled else "python"
     else:
-        res = _run_loop(engine, grid, x0, uff, controller, sensor, umax, method, opts, progress)
+        res = _run_loop(_engine_step(engine, method, opts), grid, x0, uff, controller, sensor, umax, progress, "loop")
     wall = time.perf_counter() - started
     return _trajectory(arm, grid, res, wall, method, rate, umax)
 
 
-def _run_loop(engine, grid, x0, uff, controller, sensor, umax, method, opts, progress):
+def _run_loop(step, grid, x0, uff, controller, sensor, umax, progress, kind):
+    """Sample loop: evaluate the controller (if any) at each sample, hold the torque, and
+    integrate one interval with ``step(x, u, t0, t1) -> dict(status, x, t_fail, nsteps, ...)``."""
     n = len(grid)
     X = np.empty((n, len(x0)))
     U = np.empty((n - 1, 2))
@@ -217,19 +220,20 @@ def _run_loop(engine, grid, x0, uff, controller, sensor, umax, method, opts, pro
     every = max(1, (n - 1) // 200)
     for k in range(n - 1):
         t = float(grid[k])
-        y = x if sensor is None else sensor(t, x.copy())
-        u = np.asarray(controller(t, y), dtype=float).reshape(-1)
-        if u.shape != (2,):
-            raise InputError("controller", u.shape, "must return two torques")
-        if uff is not None:
-            u = u + uff[k]
+        u = np.zeros(2) if uff is None else uff[k].copy()
+        if controller is not None:
+            y = x if sensor is None else sensor(t, x.copy())
+            uc = np.asarray(controller(t, y), dtype=float).reshape(-1)
+            if uc.shape != (2,):
+                raise InputError("controller", uc.shape, "must return two torques")
+            u = u + uc
         if not np.all(np.isfinite(u)):
             status, t_fail, k_done = -1, t, k + 1
             break
         if umax is not None:
             u = np.clip(u, -umax, umax)
         U[k] = u
-        r = engine.run(grid[k:k + 2], x, u[None, :], method=method, **opts)
+        r = step(x, u, t, float(grid[k + 1]))
         nsteps += r["nsteps"]
         nfev += r["nfev"]
         nrej += r["nrejected"]
@@ -243,7 +247,14 @@ def _run_loop(engine, grid, x0, uff, controller, sensor, umax, method, opts, pro
     if progress is not None:
         progress(1.0)
     return dict(x=X[:k_done], u=U[:k_done] if status else U, status=status, t_fail=t_fail,
-                nsteps=nsteps, nfev=nfev, nrejected=nrej, kind="loop")
+                nsteps=nsteps, nfev=nfev, nrejected=nrej, kind=kind)
+
+
+def _engine_step(engine, method, opts):
+    def step(x, u, t0, t1):
+        return engine.run(np.array([t0, t1]), x, u[None, :], method=method, **opts)
+
+    return step
 
 
 class _SigintFlag:
@@ -278,12 +289,8 @@ class _SigintFlag:
         return False
 
 
-def _run_bdf(arm, grid, x0, uff, controller, sensor, umax, opts, progress):
-    with _SigintFlag() as flag:
-        return _run_bdf_inner(arm, grid, x0, uff, controller, sensor, umax, opts, progress, flag)
-
-
-def _run_bdf_inner(arm, grid, x0, uff, controller, sensor, umax, opts, progress, flag):
+def _bdf_step(arm, opts, flag):
+    """One interval of SUNDIALS CVODES (BDF) through CasADi, with the simulator's checks."""
     import casadi as ca
 
     f = arm.casadi_function("ode")
@@ -294,45 +301,24 @@ def _run_bdf_inner(arm, grid, x0, uff, controller, sensor, umax, opts, progress,
     F = ca.integrator("fc_bdf", "cvodes", dae, 0.0, 1.0,
                       {"abstol": opts["atol"], "reltol": opts["rtol"], "linear_multistep_method": "bdf",
                        "max_num_steps": 100000, "disable_internal_warnings": True})
-    n = len(grid)
-    X = np.empty((n, nx))
-    U = np.empty((n - 1, 2))
-    X[0] = x0
-    x = x0
     phie = np.concatenate([arm.modes[0].phi_e, arm.modes[1].phi_e])
     n1 = arm.modes[0].n
     lim = opts["max_deflection"] * np.array(arm.lengths)
-    status, t_fail, k_done = 0, float(grid[-1]), n
-    for k in range(n - 1):
-        t = float(grid[k])
-        u = np.zeros(2) if uff is None else uff[k].copy()
-        if controller is not None:
-            y = x if sensor is None else sensor(t, x.copy())
-            u = u + np.asarray(controller(t, y), dtype=float).reshape(2)
-        if not np.all(np.isfinite(u)):
-            status, t_fail, k_done = -1, t, k + 1
-            break
-        if umax is not None:
-            u = np.clip(u, -umax, umax)
-        U[k] = u
+
+    def step(x, u, t0, t1):
         try:
-            xn = np.asarray(F(x0=x, p=np.r_[u, grid[k + 1] - grid[k]])["xf"]).ravel()
+            xn = np.asarray(F(x0=x, p=np.r_[u, t1 - t0])["xf"]).ravel()
         except RuntimeError:
             xn = np.full(nx, np.nan)
         flag.check()
+        st = 0
         if not F.stats().get("success", True) or not np.all(np.isfinite(xn)):
-            status, t_fail, k_done = 1, float(grid[k + 1]), k + 1
-            break
-        w = np.array([phie[:n1] @ xn[2:2 + n1], phie[n1:] @ xn[2 + n1:arm.nq]])
-        if np.any(np.abs(w) > lim):
-            status, t_fail, k_done = 2, float(grid[k + 1]), k + 1
-            break
-        x = xn
-        X[k + 1] = x
-        if progress is not None and k % max(1, (n - 1) // 200) == 0:
-            progress((k + 1) / (n - 1))
-    return dict(x=X[:k_done], u=U[:k_done] if status else U, status=status, t_fail=t_fail,
-                nsteps=0, nfev=0, nrejected=0, kind="bdf")
+            st = 1
+        elif np.any(np.abs([phie[:n1] @ xn[2:2 + n1], phie[n1:] @ xn[2 + n1:arm.nq]]) > lim):
+            st = 2
+        return dict(status=st, x=xn[None, :], t_fail=t1, nsteps=0, nfev=0, nrejected=0)
+
+    return step
 
 
 def _trajectory(arm, grid, res, wall, method, rate, umax) -> Trajectory:
