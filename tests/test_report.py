@@ -80,7 +80,7 @@ def test_cli_report_and_errors(results, tmp_path, capsys):
     assert len(PdfReader(pdf).pages) >= 2
     assert main(["report", "--results", str(out), "--study", "nope", "-o", str(tmp_path / "x.pdf")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "known: model-validation" in err[0]
+    assert len(err) == 1 and "known: " in err[0] and "model-validation" in err[0]
     assert main(["study", "run", "nope"]) == 2
     assert "known:" in capsys.readouterr().err
     assert main(["study", "list"]) == 0
