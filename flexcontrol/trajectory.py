@@ -85,10 +85,15 @@ class Trajectory:
 
     # ------------------------------------------------------------------ files
     def save(self, path: str | Path) -> Path:
-        """Write to ``.npz`` or ``.csv`` (by suffix), atomically. Returns the path."""
+        """Write to ``.npz`` or ``.csv`` (by suffix), atomically. Returns the path.
+
+        The file holds data only and is bit-identical for identical inputs: the volatile
+        ``info["wall_time_s"]`` is not written.
+        """
         p = Path(path)
+        info = {k: v for k, v in self.info.items() if k != "wall_time_s"}
         meta = json.dumps({"success": self.success, "status": self.status, "message": self.message,
-                           "info": self.info, "names": list(self.names)}, sort_keys=True, default=float)
+                           "info": info, "names": list(self.names)}, sort_keys=True, default=float)
         if p.suffix == ".npz":
             with atomic_path(p) as tmp:
                 with open(tmp, "wb") as fh:
