@@ -120,6 +120,25 @@ class Arm:
         return np.diag(np.concatenate([[0.0, 0.0], m1.stiffness, m2.stiffness]))
 
     @cached_property
+    def highest_frequency_hz(self) -> float:
+        """Highest natural frequency of the arm with free (pinned) joints at rest, Hz.
+
+        The pinned frequencies vary little with theta2; the maximum over theta2 in {0, pi/2, pi}
+        is returned. A controller must sample above twice this (Nyquist) to resolve every
+        modelled mode.
+        """
+        from scipy.linalg import eigh
+
+        K = self.stiffness_matrix
+        best = 0.0
+        for th2 in (0.0, 0.5 * math.pi, math.pi):
+            q = np.zeros(self.nq)
+            q[1] = th2
+            w2 = eigh(K, self.mass_matrix(q), eigvals_only=True)
+            best = max(best, math.sqrt(max(float(w2[-1]), 0.0)) / (2 * math.pi))
+        return best
+
+    @cached_property
     def damping_matrix(self) -> np.ndarray:
         """D = diag(0, 0, 2 zeta_ij omega_ij m_i), N s/m."""
         m1, m2 = self._modes

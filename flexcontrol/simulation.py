@@ -175,6 +175,14 @@ def simulate(
         if dt is not None:
             raise InputError("dt", dt, "is set by the controller rate (give rate instead)")
         rate = 1000.0 if rate is None else _positive("rate", rate)
+        f_max = arm.highest_frequency_hz
+        if rate < 2.0 * f_max:
+            import warnings
+
+            from .errors import FlexcontrolWarning
+
+            warnings.warn(f"rate = {rate:g} Hz cannot resolve the highest modelled mode ({f_max:.4g} Hz; "
+                          f"Nyquist rate {2 * f_max:.4g} Hz)", FlexcontrolWarning, stacklevel=2)
         n = max(1, int(round(duration * rate)))
         grid = np.arange(n + 1) / rate
     if sensor is not None and not callable(sensor):

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from flexcontrol import Arm, LinearStateFeedback, ModeSolveError, Trajectory, simulate
+from flexcontrol import Arm, FlexcontrolWarning, LinearStateFeedback, ModeSolveError, Trajectory, simulate
 from flexcontrol import modes as modes_module
 
 SETTINGS = settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -24,8 +24,9 @@ def test_time_step_far_too_large_is_a_status(arm):
     K = np.zeros((2, 12))
     K[0, 0] = K[1, 1] = 1.0
     # RK4 at 0.1 s is unstable for the 100 rad/s mode (|lambda h| = 10 > 2.8)
-    tr = simulate(arm, np.r_[0, 0, 0, 0, 0, 1e-3], duration=20.0, controller=LinearStateFeedback(K), rate=10.0,
-                  method="rk4", substeps=1)
+    with pytest.warns(FlexcontrolWarning, match=r"rate = 10 Hz cannot resolve the highest modelled mode \(29.\d+ Hz; Nyquist rate 5"):
+        tr = simulate(arm, np.r_[0, 0, 0, 0, 0, 1e-3], duration=20.0, controller=LinearStateFeedback(K), rate=10.0,
+                      method="rk4", substeps=1)
     assert not tr.success and tr.status in ("non-finite", "deflection-limit")
     assert all(np.all(np.isfinite(a)) for a in (tr.q, tr.qd, tr.u, tr.tip, tr.energy))
 
