@@ -19,7 +19,8 @@ One :class:`MPCProblem` describes the optimal control problem (OCP) shared by ev
 Controllers built on it (imported lazily from :mod:`flexcontrol.mpc_linear` and
 :mod:`flexcontrol.mpc_nonlinear`):
 
-* :class:`LinearMPC`: sparse QP on OSQP, linearised at a fixed point or along the reference (LTV);
+* :class:`LinearMPC`: QP on OSQP, linearised at a fixed point (condensed in the torques, the
+  default) or along the reference (LTV, sparse in states and torques);
 * :class:`NonlinearMPC`: multiple shooting with RK4 on the nonlinear model, IPOPT to convergence
   (``mode="ipopt"``) or one Gauss-Newton SQP step per sample solved by OSQP (``mode="rti"``).
 

@@ -1,15 +1,56 @@
-"""Linear MPC of the flexible arm on OSQP: a sparse QP built once, updated per sample.
+"""Linear MPC of the flexible arm on OSQP: a QP built once, updated per sample.
 
-The QP is written in deviations ``dx_k = x_k - xbar_k``, ``du_k = u_k - ubar_k`` from a
-linearisation trajectory (a fixed operating point, the reference for the linear time-varying
-variant, or the previous plan in the nonlinear real-time iteration)::
+Two formulations of the same QP (:data:`FORMULATIONS`), both set up once and warm-started:
+
+**condensed** (default for ``mode="fixed"``). The states are eliminated with the prediction
+``dX = Phi dx0 + Gamma dU`` of the fixed linearisation; the decision variables are the ``2 N``
+torques only (plus the slacks of soft bounds). ``H = Gamma' Qbar Gamma + Rbar + D' Sbar D``
+(dense ``2N x 2N``) and the constraint matrix are built once; per sample only the linear term
+(from ``dx0``, the references and the previous torque) and the bounds change. Torque bounds are
+identity rows, torque-rate rows are bidiagonal, joint-range and deflection rows (dense rows of
+``Gamma``) exist only when those constraints are set. Primal and dual are warm-started from the
+previous solution shifted by one sample, row group by row group.
+
+**sparse** (the only one for ``mode="ltv"``). All variables ``(dx_0..dx_N, du_0..du_(N-1),
+slacks)`` are kept, in deviations from a linearisation trajectory (a fixed operating point, the
+reference for the linear time-varying variant, or the previous plan in the nonlinear real-time
+iteration)::
 
     dx_0 = x - xbar_0,   dx_(k+1) = A_k dx_k + B_k du_k + r_k,   r_k = Phi(xbar_k, ubar_k) - xbar_(k+1)
 
-with all variables ``(dx_0..dx_N, du_0..du_(N-1), slacks)`` kept (the sparse, non-condensed
-form). The sparsity pattern is fixed when the controller is built; every sample only the vectors
-``q, l, u`` (and, for time-varying models, the values ``Px``, ``Ax``) are updated and the solver
-is warm-started from the shifted previous solution.
+The sparsity pattern is fixed when the controller is built; every sample only ``q, l, u`` (and,
+for time-varying models, the values ``Px``, ``Ax``) are updated. States are scaled by the
+Cholesky factor of the terminal weight (see :class:`_StructuredQP`).
+
+Why condensed is the default. Measured on the benchmark (``benchmarks/bench_mpc.py``: preset arm,
+(0, 0) -> (0.5, 0.5) rad, ``|u| <= (0.3, 0.15)`` N m, N = 50, 100 Hz, OSQP 1.1, 2 cores; best of
+repeated runs): the sparse QP (712 variables, 712 rows, dense 12 x 12 dynamics blocks) takes about
+55 us per OSQP iteration and 65 (median) to 400 (saturated transient) iterations, i.e. a
+median step of 1.4-3 ms and p99 of 6-17 ms. The condensed QP has a 100 x 100 dense Hessian and
+100 identity rows (about 20 us per iteration) and needs about 25 (median) and at most 90
+iterations: median 0.6-0.8 ms, p99 1.7-2.5 ms, the same closed-loop cost and no limit violation.
+At 200 Hz it needs about 55 (median) and 130 iterations: median 1.2 ms, p99 2.6 ms (sparse:
+2.1 ms and 9 ms).
+Its Hessian is ill-conditioned (cond ~8e5 at 100 Hz, ~2e5 at 200 Hz) but OSQP's Ruiz
+equilibration copes with that, since the torque rows stay simple boxes.
+
+Options tried and not kept:
+
+* a pre-stabilised prediction ``du = -K dx + v`` (``K`` the problem's LQR gain) optimising
+  ``v``: the Hessian becomes well conditioned (cond ~1e3), but the torque bounds turn into dense
+  lower-triangular rows ``Psi dx0 + Lambda v`` and OSQP needs about 8x more iterations
+  (190 median, 2300 at most): median 5 ms. (``_CondensedQP(..., prestabilise=True)`` keeps it
+  for reference.)
+* OSQP settings: the duality-gap termination test of OSQP 1.x (``check_dualgap``) is switched
+  off for the condensed QP (the primal and dual residual tests with ``eps_abs``/``eps_rel`` still
+  decide): 25 instead of 30 median iterations. ``rho`` 0.01 or 1, a shorter adaptive-rho interval,
+  fixed rho, more scaling passes or ``check_termination`` 1 or 10 did not help at 100 Hz
+  (``check_termination=1`` doubles the time per iteration). Looser tolerances
+  (``eps = 1e-3``) halve the step time but are the user's choice (:class:`OSQPSettings`).
+* warm starts: shifting the dual with the primal matters most: 25 median iterations, against
+  90 with the unshifted previous dual, 80 with a zero dual and 120 without warm start.
+* LTV condensing: ``Gamma`` and ``H`` would change every sample (a dense re-factorisation per
+  step), so ``mode="ltv"`` stays sparse.
 
 Examples
 --------
@@ -36,10 +77,14 @@ import numpy as np
 from .errors import InputError
 from .mpc import MPCProblem, OSQPSettings, _StatsMixin
 
-__all__ = ["LinearMPC", "MODES", "rk4_step_function"]
+__all__ = ["LinearMPC", "MODES", "FORMULATIONS", "rk4_step_function"]
 
 #: Linearisations of :class:`LinearMPC`.
 MODES = ("fixed", "ltv")
+#: QP formulations of :class:`LinearMPC`.
+FORMULATIONS = ("condensed", "sparse")
+#: OSQP settings of the condensed QP beyond :class:`OSQPSettings`.
+_CONDENSED_OSQP = {"check_dualgap": False}
 
 _RK4_CACHE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
@@ -416,6 +461,256 @@ class _StructuredQP:
         return z
 
 
+# ---------------------------------------------------------------------- the condensed QP
+class _CondensedQP:
+    """The condensed MPC QP of one time-invariant linearisation, built once on OSQP.
+
+    Decision variables: the ``2 N`` torque variables ``v`` (and the slacks of soft bounds). The
+    predictions are affine in the start deviation ``dx0`` and in ``v``::
+
+        dX_(1..N) = Phi dx0 + Gamma v,      dU = Psi dx0 + Lambda v
+
+    With ``prestabilise`` the torques are ``du_k = -K dx_k + v_k`` (``K`` the problem's LQR
+    gain), so that ``Gamma`` is built from the stable ``A - B K``; otherwise ``v = dU``
+    (``Psi = 0``, ``Lambda = I``). The Hessian and the constraint matrix are constant; per
+    sample only the linear term and the bounds change.
+
+    Parameters
+    ----------
+    problem : MPCProblem
+    A, B : ndarray
+        The ZOH linearisation (nx x nx, nx x 2).
+    Cz : ndarray
+        Cost-output Jacobian at the linearisation point.
+    xbar, zbar : ndarray
+        Linearisation state and its cost outputs.
+    settings : OSQPSettings
+    prestabilise : bool
+    """
+
+    varying = False
+
+    def __init__(self, problem: MPCProblem, A, B, Cz, xbar, zbar, *, settings: OSQPSettings,
+                 prestabilise: bool = False, extra_settings: dict | None = None):
+        import osqp
+        import scipy.sparse as sp
+
+        p = problem
+        c = p.constraints
+        N, nx, nu = p.horizon, p.nx, 2
+        self.problem, self.N, self.nx, self.nu = p, N, nx, nu
+        self.xbar, self.zbar = np.asarray(xbar, float), np.asarray(zbar, float)
+        self.prestabilise = prestabilise
+        K = np.asarray(p.lqr_gain) if prestabilise else np.zeros((nu, nx))
+        self.K = K
+        Acl = A - B @ K
+        # ------------------------------------------------ prediction matrices
+        # X_k = Phi_k dx0 + sum_j G_(k,j) v_j (k = 0..N); U_k = -K X_k + v_k
+        Phi = np.empty((N + 1, nx, nx))
+        Phi[0] = np.eye(nx)
+        for k in range(N):
+            Phi[k + 1] = Acl @ Phi[k]
+        AkB = np.einsum("kij,jl->kil", Phi[:N], B)  # Acl^k B, k = 0..N-1
+        G = np.zeros((N + 1, nx, N, nu))
+        for k in range(1, N + 1):
+            for j in range(k):
+                G[k, :, j, :] = AkB[k - 1 - j]
+        G = G.reshape(N + 1, nx, N * nu)
+        Lam = np.eye(N * nu) - np.einsum("ij,kjl->kil", K, G[:N]).reshape(N * nu, N * nu)
+        Psi = -np.einsum("ij,kjl->kil", K, Phi[:N]).reshape(N * nu, nx)
+        self.Phi, self.G, self.Lam, self.Psi = Phi, G, Lam, Psi
+        # ------------------------------------------------ cost
+        W = p.cost_weight
+        self.W = W
+        self.Cz = Cz
+        nz = Cz.shape[0]
+        self.nz = nz
+        Wz = p.dt * Cz.T @ W @ Cz                       # stage weight on dx_k
+        R = p.weights.torque * p.dt
+        S = p.weights.torque_rate / p.dt
+        self.R, self.S = R, S
+        Pt = p.terminal
+        Gs = G[1:N]                                      # stages 1..N-1
+        GN = G[N]
+        Hx = np.einsum("kia,ij,kjb->ab", Gs, Wz, Gs) + GN.T @ Pt @ GN
+        D = np.eye(N * nu) - np.eye(N * nu, k=-nu)       # (D U)_k = u_k - u_(k-1)
+        self.D = D
+        Rb = np.kron(np.eye(N), R)
+        Sb = np.kron(np.eye(N), S)
+        DL = D @ Lam
+        H = Hx + Lam.T @ Rb @ Lam + DL.T @ Sb @ DL
+        H = 0.5 * (H + H.T)
+        # linear term q = Fx dx0 + Fz ez + FN eN + Fu eu + Fd d0 (all times 2)
+        #   ez_k = zbar - zref_k (k = 1..N-1), eN = xbar - xref_N, eu = ubar - uref, d0 = D ubar - e0
+        PhiS, PhiN = Phi[1:N], Phi[N]
+        Fx = (np.einsum("kia,ij,kjb->ab", Gs, Wz, PhiS) + GN.T @ Pt @ PhiN
+              + Lam.T @ Rb @ Psi + DL.T @ Sb @ (D @ Psi))
+        Fz = p.dt * np.einsum("kia,zi,zw->akw", Gs, Cz, W).reshape(N * nu, (N - 1) * nz)
+        self.Fx, self.Fz = 2 * Fx, 2 * Fz
+        self.FN = 2 * GN.T @ Pt
+        self.Fu = 2 * Lam.T @ Rb
+        self.Fd = 2 * DL.T @ Sb
+        # ------------------------------------------------ constraints (rows grouped per stage)
+        nv = N * nu
+        self.has_theta = c.theta1 is not None or c.theta2 is not None
+        self.has_defl = c.deflection is not None
+        self.soft_theta = self.has_theta and "theta" in c.soft
+        self.soft_defl = self.has_defl and "deflection" in c.soft
+        nvar = nv
+        self.is_theta = nvar
+        nvar += 2 * N if self.soft_theta else 0
+        self.is_defl = nvar
+        nvar += 2 * N if self.soft_defl else 0
+        self.nv, self.nvar, self.ns = nv, nvar, nvar - nv
+        blocks, self.groups = [], []      # groups: (first row, rows per stage) for dual shifting
+        rows = 0
+
+        def add(M, per_stage):
+            nonlocal rows
+            self.groups.append((rows, per_stage))
+            blocks.append(M)
+            rows += M.shape[0]
+            return rows - M.shape[0]
+
+        pad = lambda M: np.hstack([M, np.zeros((M.shape[0], nvar - M.shape[1]))])  # noqa: E731
+        self.row_u = add(pad(Lam), nu) if c.torque is not None else None
+        self.row_du = add(pad(DL), nu) if c.torque_rate is not None else None
+        Sel = np.zeros((2, nx))
+        Sel[0, 0] = Sel[1, 1] = 1.0
+        self.Sel, self.Cw = Sel, p.deflection_matrix()
+        self.row_th = self.row_w = None
+        for name, has, soft, C, i_s in (("th", self.has_theta, self.soft_theta, Sel, self.is_theta),
+                                        ("w", self.has_defl, self.soft_defl, self.Cw, self.is_defl)):
+            if not has:
+                continue
+            CG = np.einsum("ij,kjl->kil", C, G[1:]).reshape(2 * N, nv)
+            if soft:  # per stage: c + s >= lo (2 rows), c - s <= hi (2 rows)
+                M = np.zeros((4 * N, nvar))
+                Is = np.eye(2 * N).reshape(N, 2, 2 * N)
+                M.reshape(N, 4, nvar)[:, :2, :nv] = CG.reshape(N, 2, nv)
+                M.reshape(N, 4, nvar)[:, 2:, :nv] = CG.reshape(N, 2, nv)
+                M.reshape(N, 4, nvar)[:, :2, i_s:i_s + 2 * N] = Is
+                M.reshape(N, 4, nvar)[:, 2:, i_s:i_s + 2 * N] = -Is
+                r0 = add(M, 4)
+            else:
+                r0 = add(pad(CG), 2)
+            if name == "th":
+                self.row_th = r0
+            else:
+                self.row_w = r0
+        self.row_s = None
+        if self.ns:
+            self.row_s = add(np.hstack([np.zeros((self.ns, nv)), np.eye(self.ns)]), 0)
+        self.nrows = rows
+        Hfull = np.zeros((nvar, nvar))
+        Hfull[:nv, :nv] = 2 * H
+        if self.ns:
+            Hfull[nv:, nv:] = 2 * p.constraints.penalty_quadratic * np.eye(self.ns)
+        Amat = np.vstack(blocks) if blocks else np.zeros((0, nvar))
+        Amat[np.abs(Amat) < 1e-14 * max(1.0, np.max(np.abs(Amat), initial=0.0))] = 0.0
+        self.H = Hfull
+        self.Amat = Amat
+        self._Hcsc = sp.triu(sp.csc_matrix(Hfull), format="csc")
+        self._Acsc = sp.csc_matrix(Amat)
+        self.q_slack = np.full(self.ns, c.penalty)
+        opts = settings.as_dict()
+        opts.update(extra_settings or {})
+        self.settings = settings
+        self._opts = opts
+        self.solver = osqp.OSQP()
+        self._osqp = osqp
+        self.setup_count = 0
+        inf = math.inf
+        rng = [c.theta1 or (-inf, inf), c.theta2 or (-inf, inf)]
+        self._tlo = np.array([rng[0][0], rng[1][0]])
+        self._thi = np.array([rng[0][1], rng[1][1]])
+
+    # ------------------------------------------------------------------ vectors
+    def _vectors(self, dx0, u_prev, ubar, zref, xref, uref):
+        p, N, nu = self.problem, self.N, self.nu
+        c = p.constraints
+        ez = (self.zbar[None] - zref[1:N]).ravel()
+        eN = self.xbar - xref[N]
+        eu = (ubar - uref).ravel()
+        d0 = np.diff(np.vstack([u_prev[None], ubar]), axis=0)  # (N, nu): D ubar - e0
+        q = np.empty(self.nvar)
+        q[:self.nv] = self.Fx @ dx0 + self.Fz @ ez + self.FN @ eN + self.Fu @ eu + self.Fd @ d0.ravel()
+        q[self.nv:] = self.q_slack
+        lo = np.empty(self.nrows)
+        hi = np.empty(self.nrows)
+        psi = self.Psi @ dx0
+        if self.row_u is not None:
+            um = np.asarray(c.torque)
+            sl = slice(self.row_u, self.row_u + N * nu)
+            lo[sl] = (-um[None] - ubar).ravel() - psi
+            hi[sl] = (um[None] - ubar).ravel() - psi
+        if self.row_du is not None:
+            dm = np.asarray(c.torque_rate) * p.dt
+            sl = slice(self.row_du, self.row_du + N * nu)
+            dpsi = self.D @ psi
+            lo[sl] = (-dm[None] - d0).ravel() - dpsi
+            hi[sl] = (dm[None] - d0).ravel() - dpsi
+        if self.has_theta or self.has_defl:
+            X0 = self.xbar[None] + np.einsum("kij,j->ki", self.Phi[1:], dx0)  # (N, nx) free response
+            if self.has_theta:
+                th = X0[:, :2]
+                self._bounds(lo, hi, self.row_th, self.soft_theta, self._tlo[None] - th, self._thi[None] - th)
+            if self.has_defl:
+                wm = np.asarray(c.deflection)
+                wb = X0 @ self.Cw.T
+                self._bounds(lo, hi, self.row_w, self.soft_defl, -wm[None] - wb, wm[None] - wb)
+        if self.ns:
+            lo[self.row_s:] = 0.0
+            hi[self.row_s:] = math.inf
+        return q, np.maximum(lo, -1e30), np.minimum(hi, 1e30)
+
+    _bounds = _StructuredQP._bounds
+
+    # ------------------------------------------------------------------ solve
+    def solve(self, *, dx0, u_prev, ubar, zref, xref, uref, warm_x=None, warm_y=None):
+        q, lo, hi = self._vectors(dx0, u_prev, ubar, zref, xref, uref)
+        if self.setup_count == 0:
+            self.solver.setup(self._Hcsc, q, self._Acsc, lo, hi, verbose=False, warm_starting=True, **self._opts)
+            self.setup_count += 1
+        else:
+            self.solver.update(q=q, l=lo, u=hi)
+        if warm_x is not None:
+            self.solver.warm_start(x=warm_x, y=warm_y)
+        return self.solver.solve(raise_error=False)
+
+    accepted = _StructuredQP.accepted
+
+    def split(self, z, dx0):
+        """QP solution -> state and torque deviations (dX (N + 1, nx), dU (N, nu))."""
+        v = z[:self.nv]
+        dX = np.einsum("kij,j->ki", self.Phi, dx0) + self.G @ v
+        dU = (self.Psi @ dx0 + self.Lam @ v).reshape(self.N, self.nu)
+        return dX, dU
+
+    def shift(self, z, y, s):
+        """Primal and dual of a previous solution moved ``s`` samples on (last stage held)."""
+        N, nu = self.N, self.nu
+        v = z[:self.nv].reshape(N, nu)
+        idx = np.minimum(np.arange(s, s + N), N - 1)
+        vs = v[idx]
+        if self.prestabilise:
+            vs[np.arange(s, s + N) > N - 1] = 0.0  # beyond the plan: the LQR
+        zs = z.copy()
+        zs[:self.nv] = vs.ravel()
+        if self.ns:
+            sl = z[self.nv:].reshape(-1, N, 2)
+            zs[self.nv:] = sl[:, idx].ravel()
+        ys = y.copy()
+        for r0, m in self.groups:
+            if m == 0:
+                continue
+            blk = y[r0:r0 + N * m].reshape(N, m)
+            ys[r0:r0 + N * m] = blk[idx].ravel()
+        if self.row_s is not None:
+            ys[self.row_s:] = y[self.row_s:].reshape(-1, N, 2)[:, idx].ravel()
+        return zs, ys
+
+
 # ---------------------------------------------------------------------- shared controller logic
 class _MPCBase(_StatsMixin):
     """Sample bookkeeping, fallback policy and statistics of the MPC controllers."""
@@ -470,7 +765,7 @@ class _MPCBase(_StatsMixin):
 
 # ---------------------------------------------------------------------- linear MPC
 class LinearMPC(_MPCBase):
-    """Linear MPC on OSQP (sparse, built once, warm-started).
+    """Linear MPC on OSQP (condensed or sparse QP, built once, warm-started).
 
     Parameters
     ----------
@@ -487,12 +782,18 @@ class LinearMPC(_MPCBase):
         Solver settings (real-time defaults).
     warm_start : bool
         Warm-start each QP from the shifted previous solution (else from zero).
+    formulation : {"condensed", "sparse"} or None
+        QP formulation (see the module notes). None: the faster one for ``mode``, ``"condensed"``
+        for ``"fixed"`` and ``"sparse"`` for ``"ltv"`` (the only one there). The formulation used
+        is the attribute ``formulation``.
 
     Notes
     -----
     Torques returned are clipped to the torque limits (the QP meets them to OSQP's tolerance);
     if a QP fails, the shifted previous plan (or, beyond it, the saturated LQR) is applied and
-    ``fallback`` is set in the statistics.
+    ``fallback`` is set in the statistics. Both formulations solve the same QP; the objective in
+    the statistics is OSQP's, without the terms constant in the decision variables, so it
+    differs between them by a constant.
 
     Examples
     --------
@@ -506,12 +807,20 @@ class LinearMPC(_MPCBase):
     """
 
     def __init__(self, problem: MPCProblem, *, mode: str = "fixed", theta=None,
-                 settings: OSQPSettings | None = None, warm_start: bool = True):
+                 settings: OSQPSettings | None = None, warm_start: bool = True,
+                 formulation: str | None = None):
         from .linearize import check_configuration, linearize_matrices
 
         self._init_common(problem)
         if mode not in MODES:
             raise InputError("mode", mode, f"must be one of {', '.join(MODES)}")
+        if formulation is None:
+            formulation = "condensed" if mode == "fixed" else "sparse"
+        if formulation not in FORMULATIONS:
+            raise InputError("formulation", formulation, f"must be one of {', '.join(FORMULATIONS)}")
+        if formulation == "condensed" and mode != "fixed":
+            raise InputError("formulation", formulation, "applies to mode='fixed' only (use 'sparse' for 'ltv')")
+        self.formulation = formulation
         settings = OSQPSettings() if settings is None else settings
         if not isinstance(settings, OSQPSettings):
             raise InputError("settings", type(settings).__name__, "must be an OSQPSettings")
@@ -555,7 +864,11 @@ class LinearMPC(_MPCBase):
             cz_mask = np.abs(self._Cs).max(axis=0) > 0
             if p.output == "tip":
                 cz_mask[:2, :nq] = True
-        self._qp = _StructuredQP(p, cz_mask, settings=settings, varying=(mode == "ltv"))
+        if formulation == "condensed":
+            self._qp = _CondensedQP(p, lm.A, lm.B, Cz, self._xlin, self._zbar, settings=settings,
+                                    extra_settings=_CONDENSED_OSQP)
+        else:
+            self._qp = _StructuredQP(p, cz_mask, settings=settings, varying=(mode == "ltv"))
         self.reset()
 
     def _cz(self, C):
@@ -568,6 +881,7 @@ class LinearMPC(_MPCBase):
         self._plan_k = 0
         self._plan_X = None
         self._prev_y = None
+        self._prev_z = None
         self._u_prev = np.zeros(2)
 
     def __call__(self, t: float, x) -> np.ndarray:
@@ -579,6 +893,8 @@ class LinearMPC(_MPCBase):
         Xr, Ur = p.reference_window(k, N)
         M = p.x_ref.shape[0]
         zref = self._zref_all[np.minimum(np.arange(k, k + N), M - 1)]
+        if self.formulation == "condensed":
+            return self._step_condensed(t0, t, k, x, Xr, Ur, zref)
         if self.mode == "fixed":
             xbar = np.repeat(self._xlin[None], N + 1, axis=0)
             ubar = np.zeros((N, 2))
@@ -611,6 +927,38 @@ class LinearMPC(_MPCBase):
             self._plan, self._plan_X, self._plan_k = U.copy(), xbar + dX, k
             self._prev_y = np.array(res.y, copy=True)
             u = self._clip(U[0].copy())
+            how = ""
+        else:
+            u, how = self._fallback(k, x)
+        if start_issue is not None:
+            status = f"infeasible-start: {start_issue}; {status}"
+        self._u_prev = u.copy()
+        self._record(t=float(t), solve_time=time.perf_counter() - t0, solver_time=float(res.info.run_time),
+                     iterations=int(res.info.iter), status=status,
+                     objective=float(res.info.obj_val) if ok else math.nan, fallback=not ok, fallback_kind=how,
+                     u=u.copy())
+        return u
+
+    def _step_condensed(self, t0, t, k, x, Xr, Ur, zref):
+        qp, N = self._qp, self.problem.horizon
+        dx0 = x - self._xlin
+        ubar = np.zeros((N, 2))
+        warm_x = warm_y = None
+        if self.warm and self._prev_z is not None:
+            warm_x, warm_y = qp.shift(self._prev_z, self._prev_y, k - self._plan_k)
+        elif not self.warm and qp.setup_count:
+            warm_x, warm_y = np.zeros(qp.nvar), np.zeros(qp.nrows)
+        start_issue = self._start_violation(x) if not self.stats else None
+        res = qp.solve(dx0=dx0, u_prev=self._u_prev, ubar=ubar, zref=zref, xref=Xr, uref=Ur,
+                       warm_x=warm_x, warm_y=warm_y)
+        status = res.info.status
+        ok = qp.accepted(res)
+        if ok:
+            dX, dU = qp.split(res.x, dx0)
+            self._plan, self._plan_X, self._plan_k = ubar + dU, self._xlin + dX, k
+            self._prev_z = np.array(res.x, copy=True)
+            self._prev_y = np.array(res.y, copy=True)
+            u = self._clip(self._plan[0].copy())
             how = ""
         else:
             u, how = self._fallback(k, x)

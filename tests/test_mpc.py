@@ -107,6 +107,73 @@ def test_lmpc_ltv_tracks_reference_built_once(arm):
     assert np.max(np.abs(tr.q[:, :2] - ref.q[:len(tr.q), :2])) < 1e-3
 
 
+def test_formulation_choice(arm):
+    ocp = _ocp(arm)
+    assert LinearMPC(ocp).formulation == "condensed"
+    assert LinearMPC(ocp, formulation="sparse").formulation == "sparse"
+    xr = np.zeros((3, 12))
+    ltv = MPCProblem.create(arm, x_ref=xr, horizon=5, rate=RATE, constraints=MPCConstraints(torque=LIMIT))
+    assert LinearMPC(ltv, mode="ltv").formulation == "sparse"
+    with pytest.raises(InputError, match="formulation.*fixed"):
+        LinearMPC(ltv, mode="ltv", formulation="condensed")
+    with pytest.raises(InputError, match="formulation"):
+        LinearMPC(ocp, formulation="dense")
+
+
+@pytest.mark.parametrize("cons, eps, atol, steps", [
+    (MPCConstraints(torque=LIMIT), 1e-9, 2e-5, 2),
+    (MPCConstraints(torque=LIMIT, torque_rate=(20.0, 10.0), theta1=(-0.05, 0.18)), 1e-9, 2e-5, 2),
+    (MPCConstraints(torque=LIMIT, deflection=(2e-3, 2e-3), theta2=(-0.1, 0.3), soft=("deflection", "theta")),
+     1e-7, 5e-4, 1),
+], ids=["torque", "rate+theta", "soft"])
+def test_condensed_matches_sparse(arm, cons, eps, atol, steps):
+    # Both formulations are the same QP: on the same state and previous torque they give the
+    # same first torque. With eps 1e-9 the residuals are ~1e-9 in OSQP's scaled units; through the
+    # Hessian's condition number (~1e6) that leaves differences of order 1e-5 N m. With the exact
+    # (linear) slack penalty ADMM converges slowly: at eps 1e-7 the torques agree to ~1e-4 N m.
+    ocp = _ocp(arm, horizon=20, constraints=cons)
+    tight = OSQPSettings(eps_abs=eps, eps_rel=eps, max_iter=200000)
+    rng = np.random.default_rng(3)
+    states = [np.zeros(12), np.r_[0.15, 0.05, 1e-3 * rng.standard_normal(4), 0.3, -0.2, 1e-2 * rng.standard_normal(4)]]
+    for x in states:
+        u = {}
+        for f in ("condensed", "sparse"):
+            mpc = LinearMPC(ocp, formulation=f, settings=tight)
+            for k in range(steps):  # a second step: the previous torque enters the rate cost
+                u[f] = mpc(k / RATE, x)
+            assert not np.any(mpc.statistics().fallback)
+            u[f + " plan"] = mpc._plan
+        np.testing.assert_allclose(u["condensed"], u["sparse"], atol=atol)
+        if eps <= 1e-9:  # the whole plan too (with soft bounds its tail is weakly determined)
+            np.testing.assert_allclose(u["condensed plan"], u["sparse plan"], atol=atol)
+
+
+@pytest.mark.parametrize("formulation", ["condensed", "sparse"])
+def test_lmpc_set_up_once(arm, formulation):
+    mpc = LinearMPC(_ocp(arm, horizon=15), formulation=formulation)
+    assert mpc.setup_count == 0
+    solver = mpc._qp.solver
+    _run(arm, mpc, 0.3)
+    assert mpc.setup_count == 1 and mpc._qp.solver is solver
+    mpc.reset()
+    _run(arm, mpc, 0.3)
+    assert mpc.setup_count == 1 and mpc._qp.solver is solver and not np.any(mpc.statistics().fallback)
+
+
+def test_condensed_keeps_limits_exactly_on_nonlinear_arm(arm):
+    # the benchmark's horizon and a larger move: the limits bind for most of the transfer
+    ocp = _ocp(arm, horizon=50, target=(0.5, 0.5))
+    mpc = LinearMPC(ocp)
+    tr = _run(arm, mpc, 5.0)
+    assert mpc.formulation == "condensed" and not np.any(mpc.statistics().fallback)
+    # the simulator does not saturate: the controller's own clip keeps the bounds exactly
+    assert np.all(np.abs(tr.u) <= np.asarray(LIMIT))
+    assert np.all(np.max(np.abs(tr.u), axis=0) == np.asarray(LIMIT))  # both limits bind
+    assert constraint_violation(ocp, tr)["torque"] == 0.0
+    assert np.max(np.abs(tr.q[-1, :2] - np.asarray((0.5, 0.5)))) < 0.02
+    assert np.max(np.abs(arm.tip_deflections(tr.q[-1]))) < 5e-3
+
+
 def test_warm_start_reduces_iterations(arm):
     ocp = _ocp(arm, horizon=15)
     its = {}
