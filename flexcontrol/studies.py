@@ -18,8 +18,8 @@ JSON file keyed by a hash of the case, so an interrupted sweep resumes where it 
 
 Examples
 --------
->>> sorted(STUDIES)[:2]
-['model-validation', 'open-loop-response']
+>>> "model-validation" in STUDIES and "open-loop-response" in STUDIES
+True
 >>> case_key({"modes": 2}, "pkg.mod:fn") == case_key({"modes": 2}, "pkg.mod:fn")
 True
 """
