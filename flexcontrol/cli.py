@@ -160,7 +160,7 @@ def _register_extensions() -> None:
     """Add the command groups of the design, planning and study modules."""
     import importlib
 
-    for mod in ("flexcontrol.cli_linear", "flexcontrol.cli_plan", "flexcontrol.cli_mpc", "flexcontrol.cli_study"):
+    for mod in ("flexcontrol.cli_linear", "flexcontrol.cli_plan", "flexcontrol.cli_mpc", "flexcontrol.cli_animate", "flexcontrol.cli_study"):
         try:
             m = importlib.import_module(mod)
         except ModuleNotFoundError as err:

@@ -384,11 +384,22 @@ def _local(fn, pending, scheduler, on_done):
 def _dask(fn, pending, scheduler, on_done):
     from dask.distributed import Client, as_completed
 
-    client = Client(scheduler) if scheduler else Client(processes=True, n_workers=2, threads_per_worker=1)
+    # the built-in cluster listens on loopback only and opens no dashboard
+    client = Client(scheduler) if scheduler else Client(processes=True, n_workers=2, threads_per_worker=1,
+                                                        host="127.0.0.1", dashboard_address=None)
     try:
         futs = {client.submit(fn, case, pure=False): i for i, case in pending}
-        for f in as_completed(list(futs)):
-            on_done(futs[f], f.result())
+        recorded = set()
+        try:
+            for f in as_completed(list(futs)):
+                on_done(futs[f], f.result())
+                recorded.add(f)
+        except BaseException:
+            # keep every case that did finish, so that a rerun resumes after it
+            for f in futs:
+                if f not in recorded and f.status == "finished":
+                    on_done(futs[f], f.result())
+            raise
     finally:
         client.close()
 

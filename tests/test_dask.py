@@ -1,0 +1,69 @@
+"""The Dask executor of flexcontrol.studies.run_cases on a local cluster (loopback only)."""
+
+import json
+
+import pytest
+
+distributed = pytest.importorskip("distributed")
+
+from flexcontrol.studies import run_cases  # noqa: E402
+from flexcontrol.study_defs import robustness as rb  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None) as c:
+        yield c
+
+
+@pytest.fixture(scope="module")
+def cases(arm):
+    """A small robustness sweep: short runs of cheap controllers on two plants."""
+    out = []
+    for c in rb.make_cases(arm, quick=True):
+        if c["controller"] in ("joint PD", "DLQR", "LQG") and c["family"] in ("nominal", "stiffness"):
+            out.append(dict(c, duration=0.3, window=0.1))
+    assert len(out) == 6
+    return out
+
+
+@pytest.fixture(scope="module")
+def local_results(cases, tmp_path_factory):
+    return run_cases(cases, rb.evaluate_case, out_dir=tmp_path_factory.mktemp("local"), executor="local")
+
+
+def test_dask_equals_local_and_resumes(cluster, cases, local_results, tmp_path):
+    out = tmp_path / "cases"
+    got = run_cases(cases, rb.evaluate_case, out_dir=out, executor="dask", scheduler=cluster.scheduler_address)
+    assert got == local_results  # same numbers, whichever process computed them
+    assert all(r["sim_status"] == "success" for r in got)  # short runs: all reach their end time
+    files = sorted(out.glob("*.json"))
+    assert len(files) == len(cases)
+    for f in files:
+        doc = json.loads(f.read_text())
+        assert doc["case"] in cases and doc["fn"].endswith("robustness:evaluate_case")
+
+    # resume: remove one case; only that one is computed again, the others are not touched
+    stamps = {f.name: f.stat().st_mtime_ns for f in files}
+    files[2].unlink()
+    again = run_cases(cases, rb.evaluate_case, out_dir=out, executor="dask", scheduler=cluster.scheduler_address)
+    assert again == local_results
+    for f in sorted(out.glob("*.json")):
+        if f.name != files[2].name:
+            assert f.stat().st_mtime_ns == stamps[f.name]
+    assert files[2].is_file()
+
+    # a complete sweep needs no cluster at all: nothing listens on this address
+    done = run_cases(cases, rb.evaluate_case, out_dir=out, executor="dask", scheduler="tcp://127.0.0.1:9")
+    assert done == local_results
+
+
+def test_dask_error_in_a_case_propagates(cluster, tmp_path):
+    with pytest.raises(KeyError):
+        run_cases([{"x": 1}, {"y": 2}], _needs_x, out_dir=tmp_path, executor="dask",
+                  scheduler=cluster.scheduler_address)
+
+
+def _needs_x(case):
+    return case["x"]
