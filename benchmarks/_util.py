@@ -111,8 +111,13 @@ def print_footer(results: dict, monitor: CpuMonitor) -> None:
     cpus = os.cpu_count() or 1
     print(f"\nother processes used {o['other_cpus']:.2f} of {cpus} CPUs on average during this run "
           f"({o['wall_s']:.0f} s); hypervisor steal {o['steal_cpus']:.2f} CPUs")
-    if o["other_cpus"] > 0.15 or o["steal_cpus"] > 0.15:
-        print("WARNING: the machine was busy with other work; the timings are inflated and noisy -- rerun on an idle machine")
+    load = o["other_cpus"] + o["steal_cpus"]
+    if load > max(cpus - 1.0, 0.0) - 0.1:
+        print("WARNING: other work competed for the CPU this run used; the timings are inflated and noisy "
+              "-- rerun on an idle machine")
+    elif load > 0.1:
+        print(f"note: some background load (on average under one of the {cpus} CPUs): single-threaded figures are "
+              "probably little affected, but bursts may have inflated individual figures")
 
 
 def section(title: str) -> None:

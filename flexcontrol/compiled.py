@@ -8,7 +8,8 @@ builds a new library and an unchanged one is reused across runs.
 
 Where no C compiler is available (or ``FLEXCONTROL_NO_COMPILE=1``) the CasADi function is used
 as is, evaluated by CasADi's virtual machine: the results are identical to round-off, and
-evaluation is about 2-4 times slower (``benchmarks/bench_model.py`` prints both).
+evaluation is about 1.8 times slower including the numpy/CasADi conversions and about 4.5
+times slower for the kernel alone (``benchmarks/bench_model.py`` prints both).
 """
 
 from __future__ import annotations

@@ -186,7 +186,14 @@ def _discover() -> dict[str, Study]:
         doc = (mod.__doc__ or "").strip().splitlines()
         found[name] = Study(name=name, title=getattr(mod, "TITLE", name), description=doc[0] if doc else "",
                             module=modname)
-    return dict(sorted(found.items()))
+    # the order of the data flow (model, then open loop, then designs); other studies follow by name
+    rank = {n: i for i, n in enumerate(STUDY_ORDER)}
+    return dict(sorted(found.items(), key=lambda kv: (rank.get(kv[0], len(rank)), kv[0])))
+
+
+#: Order in which studies are listed, run by ``study all`` and typeset in reports.
+STUDY_ORDER = ("model-validation", "open-loop-response", "configuration-dependence", "controller-comparison",
+               "tip-tracking", "robustness")
 
 
 class _Registry(Mapping):
