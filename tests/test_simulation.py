@@ -159,3 +159,21 @@ def test_compiled_forward_dynamics_equals_numpy(arm, rng):
     # unrolled Cholesky in C vs LAPACK: round-off amplified by cond(B) ~ 1e4
     np.testing.assert_allclose(b, a, rtol=1e-9, atol=1e-10 * np.max(np.abs(a)))
     np.testing.assert_allclose(engine_for(arm).forward_dynamics(q[0], qd[0], u[0]), a[0], rtol=1e-9, atol=1e-12)
+
+
+def test_fallback_engine_without_compiler_agrees(tmp_path):
+    import json
+    import os
+    import subprocess
+    import sys
+
+    code = ("import json, numpy as np\nfrom flexcontrol import Arm, simulate\n"
+            "tr = simulate(Arm.from_preset(), np.zeros(6), duration=0.3, dt=0.01, torque='pulse:0.1,0,0.1', rtol=1e-10, atol=1e-12)\n"
+            "print(json.dumps({'engine': tr.info['engine'], 'x': tr.x[-1].tolist()}))\n")
+    env = dict(os.environ, FLEXCONTROL_NO_COMPILE="1", FLEXCONTROL_CACHE=str(tmp_path))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300, check=True)
+    res = json.loads(out.stdout)
+    assert res["engine"] == "python"
+    ref = simulate(Arm.from_preset(), np.zeros(6), duration=0.3, dt=0.01, torque="pulse:0.1,0,0.1", rtol=1e-10, atol=1e-12)
+    # same method and tolerances, different step sequences: agreement at the tolerance level
+    np.testing.assert_allclose(res["x"], ref.x[-1], atol=1e-8)
