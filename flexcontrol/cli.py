@@ -84,7 +84,7 @@ def modes_cmd(preset: Optional[str] = PresetOpt, params: Optional[Path] = Params
              "phi_e": float(m.phi_e[j]), "dphi_e": float(m.dphi_e[j]), "v": float(m.v[j]), "w": float(m.w[j])}
             for j in range(m.n)]})
     if json_:
-        typer.echo(json.dumps({"arm": arm.parameters.name, "links": links}, indent=2))
+        typer.echo(json.dumps({"links": links}, indent=2))
         return
     from rich.console import Console
     from rich.table import Table
