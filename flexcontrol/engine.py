@@ -229,15 +229,11 @@ class Engine:
             U.append(u)
             t0, t1 = tgrid[k], tgrid[k + 1]
             if method == "rk4":
-                h = (t1 - t0) / substeps
-                for _ in range(substeps):
-                    k1 = np.asarray(f(x, u)).ravel()
-                    k2 = np.asarray(f(x + 0.5 * h * k1, u)).ravel()
-                    k3 = np.asarray(f(x + 0.5 * h * k2, u)).ravel()
-                    k4 = np.asarray(f(x + h * k3, u)).ravel()
-                    x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-                    nfev += 4
-                    nsteps += 1
+                from .discretize import rk4
+
+                x = rk4(lambda xv, uv: np.asarray(f(xv, uv)).ravel(), x, u, t1 - t0, substeps)
+                nfev += 4 * substeps
+                nsteps += substeps
             else:
                 sol = solve_ivp(lambda t, y: np.asarray(f(y, u)).ravel(), (t0, t1), x, method="DOP853",
                                 rtol=rtol, atol=atol)

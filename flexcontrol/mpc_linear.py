@@ -112,14 +112,9 @@ def rk4_step_function(arm, dt: float, steps: int, *, jacobians: bool = True):
     nx = 2 * arm.nq
     x = ca.SX.sym("x", nx)
     u = ca.SX.sym("u", 2)
-    h = dt / steps
-    xk = x
-    for _ in range(steps):
-        k1 = f(xk, u)
-        k2 = f(xk + 0.5 * h * k1, u)
-        k3 = f(xk + 0.5 * h * k2, u)
-        k4 = f(xk + h * k3, u)
-        xk = xk + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    from .discretize import rk4
+
+    xk = rk4(f, x, u, dt, steps)
     if jacobians:
         F = ca.Function("rk4_step", [x, u], [xk, ca.jacobian(xk, x), ca.jacobian(xk, u)], ["x", "u"],
                         ["x_next", "A", "B"])

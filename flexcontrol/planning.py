@@ -454,14 +454,9 @@ def _step_functions(arm, dt: float, substeps: int):
     nx = 2 * arm.nq
     ode = arm.casadi_function("ode")
     x, u = ca.SX.sym("x", nx), ca.SX.sym("u", 2)
-    h = dt / substeps
-    xk = x
-    for _ in range(substeps):
-        k1 = ode(xk, u)
-        k2 = ode(xk + 0.5 * h * k1, u)
-        k3 = ode(xk + 0.5 * h * k2, u)
-        k4 = ode(xk + h * k3, u)
-        xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    from .discretize import rk4
+
+    xk = rk4(ode, x, u, dt, substeps)
     step = ca.Function("plan_zoh_step", [x, u], [xk])
     jac = ca.Function("plan_zoh_step_jac", [x, u], [ca.jacobian(xk, x), ca.jacobian(xk, u)])
     qs = ca.SX.sym("q", arm.nq)
