@@ -44,6 +44,25 @@ def quiet() -> bool:
     return _STATE["quiet"]
 
 
+def _plain(obj):
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if hasattr(obj, "tolist"):
+        return _plain(obj.tolist())
+    if hasattr(obj, "item"):
+        return _plain(obj.item())
+    return obj
+
+
+def to_json(obj, **kwargs) -> str:
+    """Strict JSON for ``--json`` output: numpy values as numbers, non-finite numbers as null."""
+    return json.dumps(_plain(obj), allow_nan=False, **kwargs)
+
+
 @app.callback()
 def _main(quiet_: bool = typer.Option(False, "--quiet", "-q", help="Only print results and errors.")):
     _STATE["quiet"] = quiet_
@@ -84,7 +103,7 @@ def modes_cmd(preset: Optional[str] = PresetOpt, params: Optional[Path] = Params
              "phi_e": float(m.phi_e[j]), "dphi_e": float(m.dphi_e[j]), "v": float(m.v[j]), "w": float(m.w[j])}
             for j in range(m.n)]})
     if json_:
-        typer.echo(json.dumps({"links": links}, indent=2))
+        typer.echo(to_json({"links": links}, indent=2))
         return
     from rich.console import Console
     from rich.table import Table
@@ -109,6 +128,10 @@ def _floats(text: str, n: int, field: str) -> list[float]:
     return vals
 
 
+_DESIGNS = ("pd", "place", "lqr", "dlqr", "lqg")
+_MPCS = ("lmpc", "nmpc", "nmpc-rti")
+
+
 @app.command("simulate")
 def simulate_cmd(
     preset: Optional[str] = PresetOpt,
@@ -116,15 +139,24 @@ def simulate_cmd(
     q0: Optional[str] = typer.Option(None, "--q0", help="Initial coordinates 'th1 th2 d11 d12 d21 d22' (rad, m)."),
     qd0: Optional[str] = typer.Option(None, "--qd0", help="Initial rates (rad/s, m/s)."),
     torque: Optional[str] = typer.Option(None, "--torque", help="Torque PROFILE, e.g. 'pulse:0.2,0,0.5' (see docs)."),
-    duration: float = typer.Option(..., "--duration", help="Simulated time, s."),
+    duration: Optional[float] = typer.Option(None, "--duration", help="Simulated time, s."),
     dt: Optional[float] = typer.Option(None, "--dt", help="Output step, s (default 1e-3)."),
     method: str = typer.Option("dop853", "--method", help="Integrator: dop853, rk4 or bdf."),
     rtol: float = typer.Option(1e-8, "--rtol", help="Relative tolerance."),
-    out: Path = typer.Option(..., "--out", help="Trajectory file (.npz or .csv)."),
+    controller: Optional[str] = typer.Option(
+        None, "--controller",
+        help="Closed loop: pd, place, lqr, dlqr, lqg, lmpc, nmpc or nmpc-rti; with --plan: the feedback (lqr or pd)."),
+    target: Optional[str] = typer.Option(None, "--target", help="Joint set-point 'th1 th2' (rad) for --controller."),
+    horizon: int = typer.Option(30, "--horizon", help="MPC horizon, samples."),
+    rate: float = typer.Option(100.0, "--rate", help="MPC rate, Hz (designs run at 1 kHz)."),
+    torque_limit: Optional[str] = typer.Option(None, "--torque-limit", help="MPC torque limits 'u1 u2', N m."),
+    plan: Optional[Path] = typer.Option(None, "--plan", help="Plan file from 'flexcontrol plan' (feedforward + feedback)."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Trajectory file (.npz or .csv)."),
     plot: Optional[Path] = typer.Option(None, "--plot", help="Also write a plot (.png/.pdf)."),
     json_: bool = typer.Option(False, "--json", help="Print the outcome as JSON."),
 ):
-    """Simulate the nonlinear arm under an open-loop torque PROFILE.
+    """Simulate the nonlinear arm: open loop under a torque PROFILE, closed loop under a
+    designed controller or MPC (--controller, --target), or a plan (--plan).
 
     PROFILE terms (N m, s), joined with '+': zero | const:U1,U2 | step:U1,U2,T0 |
     pulse:U1,U2,T[,T0] (bang-bang +U for T then -U for T) | csv:FILE (rows t,u1,u2, held).
@@ -133,25 +165,78 @@ def simulate_cmd(
     from .profiles import TorqueProfile
 
     arm = load_arm(preset, params)
-    if out.suffix not in (".npz", ".csv"):
+    if out is not None and out.suffix not in (".npz", ".csv"):
         fail(f"--out must end in .npz or .csv (got {str(out)!r})")
     if plot is not None and plot.suffix not in (".png", ".pdf", ".svg"):
         fail(f"--plot must end in .png, .pdf or .svg (got {str(plot)!r})")
-    q = _floats(q0, arm.nq, "--q0") if q0 else [0.0] * arm.nq
-    qd = _floats(qd0, arm.nq, "--qd0") if qd0 else None
-    prof = TorqueProfile.parse(torque) if torque else None
-    tr = simulate(arm, q, qd, duration=duration, torque=prof, dt=dt, method=method, rtol=rtol)
-    tr.save(out)
+    extra: dict = {}
+    if plan is not None:
+        from .planning import FeedforwardPlan, feedback_gain, track_plan
+
+        kind = controller or "lqr"
+        if kind not in ("lqr", "pd"):
+            fail(f"--controller with --plan must be 'lqr' or 'pd' (got {kind!r})")
+        fp = FeedforwardPlan.load(plan)
+        if fp.x_ref.shape[1] != 2 * arm.nq:
+            fail(f"--plan {str(plan)!r} has {fp.x_ref.shape[1]} states; the arm has {2 * arm.nq}")
+        settle = 0.5 if duration is None else duration - fp.duration
+        if settle < 0:
+            fail(f"--duration must cover the plan ({fp.duration:.4g} s) (got {duration})")
+        tr, err = track_plan(arm, fp, feedback_gain(arm, fp, kind), settle=settle)
+        extra = {"plan_method": fp.method, "feedback": kind, **{f"{k}_m": v for k, v in err.items()}}
+    elif controller is not None:
+        if duration is None:
+            fail("--duration is required")
+        tgt = _floats(target, 2, "--target") if target else fail("--target is required with --controller")
+        start = _floats(q0, arm.nq, "--q0")[:2] if q0 else [0.0, 0.0]
+        if controller in _DESIGNS:
+            from .cli_linear import _make_design
+            from .metrics import Manoeuvre, evaluate
+
+            d = _make_design(arm, controller, tuple(tgt), (2.0, 1.0), (0.3, 0.05), None)
+            r = evaluate(arm, d, Manoeuvre(start=tuple(start), target=tuple(tgt), duration=duration,
+                                           window=min(1.0, duration / 2)))
+            tr = r.trajectory
+            extra = {"controller": controller, "metrics": r.metrics}
+        elif controller in _MPCS:
+            from .cli_mpc import run_mpc
+
+            if q0:
+                fail("--q0 is not used with MPC (the manoeuvre starts at rest at 0)")
+            lim = tuple(_floats(torque_limit, 2, "--torque-limit")) if torque_limit else None
+            tr, _, _, m = run_mpc(arm, controller, horizon=horizon, rate=rate, torque_limit=lim,
+                                  target=tuple(tgt), duration=duration)
+            extra = {"controller": controller, "metrics": m}
+        else:
+            fail(f"--controller must be one of {', '.join(_DESIGNS + _MPCS)} (got {controller!r})")
+    else:
+        if duration is None:
+            fail("--duration is required")
+        if out is None:
+            fail("--out is required")
+        q = _floats(q0, arm.nq, "--q0") if q0 else [0.0] * arm.nq
+        qd = _floats(qd0, arm.nq, "--qd0") if qd0 else None
+        prof = TorqueProfile.parse(torque) if torque else None
+        tr = simulate(arm, q, qd, duration=duration, torque=prof, dt=dt, method=method, rtol=rtol)
+    if out is not None:
+        tr.save(out)
     if plot is not None:
         from .plotting import plot_trajectory, save_figure
 
         save_figure(plot_trajectory(arm, tr), plot)
-    summary = {"success": tr.success, "status": tr.status, "message": tr.message, "out": str(out),
-               "samples": len(tr), "wall_time_s": tr.info["wall_time_s"]}
+    summary = {"success": tr.success, "status": tr.status, "message": tr.message,
+               "out": None if out is None else str(out), "samples": len(tr),
+               "wall_time_s": tr.info.get("wall_time_s"), **extra}
     if json_:
-        typer.echo(json.dumps(summary))
+        typer.echo(to_json(summary))
     else:
-        info(f"{tr.status}: {tr.message}; wrote {out}")
+        info(f"{tr.status}: {tr.message}" + (f"; wrote {out}" if out is not None else ""))
+        for k, v in extra.items():
+            if isinstance(v, dict):
+                for kk, vv in v.items():
+                    typer.echo(f"{kk}: {vv}")
+            elif k.endswith("_m"):
+                typer.echo(f"{k}: {v:.4g}")
     if not tr.success:
         raise typer.Exit(1)
 

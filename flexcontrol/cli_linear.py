@@ -49,7 +49,7 @@ def _make_design(arm, name, target, kp, kd, integral):
 
 def register(app: typer.Typer) -> None:
     """Add the ``linearize``, ``design`` and ``run-design`` commands to ``app``."""
-    from .cli import info, load_arm
+    from .cli import info, load_arm, to_json
 
     preset_opt = typer.Option(None, "--preset", help="Built-in arm (default deluca-siciliano-1991).")
     params_opt = typer.Option(None, "--params", help="TOML parameter file.")
@@ -75,7 +75,7 @@ def register(app: typer.Typer) -> None:
                "D": lm.D.tolist(), "poles": _cplx(poles), "tip_zeros": _cplx(z.zeros),
                "tip_rhp_zeros": _cplx(z.rhp), "tip_minimum_phase": z.minimum_phase}
         if json_:
-            typer.echo(json.dumps(out))
+            typer.echo(to_json(out))
             return
         typer.echo(f"linearised at theta = {th} rad" + ("" if dt is None else f", ZOH dt = {dt} s"))
         typer.echo("poles: " + ", ".join(f"{p:.4g}" for p in poles))
@@ -103,7 +103,7 @@ def register(app: typer.Typer) -> None:
                "closed_loop_poles": _cplx(d.poles), "sampled_spectral_radius": d.spectral_radius,
                "stable": d.stable, "margins": margins}
         if json_:
-            typer.echo(json.dumps(out))
+            typer.echo(to_json(out))
             return
         typer.echo(f"{d.name}: stable={d.stable}, max |z| = {d.spectral_radius:.8f} at {d.rate:g} Hz")
         typer.echo("gain:\n" + np.array2string(d.gain, precision=4, max_line_width=160))
@@ -137,7 +137,7 @@ def register(app: typer.Typer) -> None:
         summary = {"design": r.name, "success": r.success, "status": r.status, "message": r.message,
                    "out": str(out), "metrics": r.metrics}
         if json_:
-            typer.echo(json.dumps(summary))
+            typer.echo(to_json(summary))
         else:
             info(f"{r.status}: {r.message}; wrote {out}")
             for k, v in r.metrics.items():

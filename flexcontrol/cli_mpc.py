@@ -77,7 +77,7 @@ def run_mpc(arm, kind: str, *, horizon: int = 30, rate: float = 100.0, torque_li
 
 def register(app: typer.Typer) -> None:
     """Add the ``mpc`` command to ``app``."""
-    from .cli import info, load_arm
+    from .cli import info, load_arm, to_json
 
     @app.command("mpc")
     def mpc_cmd(
@@ -108,7 +108,7 @@ def register(app: typer.Typer) -> None:
             tr.save(out)
             m["out"] = str(out)
         if json_:
-            typer.echo(json.dumps(m))
+            typer.echo(to_json(m))
         else:
             e = m["final_joint_error_rad"]
             typer.echo(f"controller         {controller}  (N = {horizon}, {rate:g} Hz, {m['steps']} steps)")

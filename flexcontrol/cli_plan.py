@@ -61,7 +61,7 @@ def _plot_plan(plan, path: Path) -> None:
 
 def register(app: typer.Typer) -> None:
     """Add the ``plan`` and ``simulate-plan`` commands to ``app``."""
-    from .cli import fail, info, load_arm
+    from .cli import fail, info, load_arm, to_json
 
     preset_opt = typer.Option(None, "--preset", help="Built-in arm (default deluca-siciliano-1991).")
     params_opt = typer.Option(None, "--params", help="TOML parameter file.")
@@ -99,7 +99,7 @@ def register(app: typer.Typer) -> None:
             _plot_plan(plan, plot)
         summary = _summary(plan)
         if json_:
-            typer.echo(json.dumps(summary))
+            typer.echo(to_json(summary))
         else:
             typer.echo(f"{plan.method}: {plan.status} ({plan.message})")
             typer.echo(f"  iterations {plan.iterations}, tip residual on the model {plan.residual:.3g} m, "
@@ -139,7 +139,7 @@ def register(app: typer.Typer) -> None:
         summary = {"plan_method": plan.method, "controller": controller, "success": tr.success,
                    "status": tr.status, **{f"{k}_m": v for k, v in err.items()}}
         if json_:
-            typer.echo(json.dumps(summary))
+            typer.echo(to_json(summary))
         else:
             typer.echo(f"{plan.method} + {controller}: tip RMS during the move {err['tip_rms_move'] * 1e3:.4g} mm, "
                        f"max {err['tip_max_move'] * 1e3:.4g} mm; residual vibration {err['residual_vibration'] * 1e3:.4g} mm")

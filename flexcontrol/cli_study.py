@@ -18,7 +18,7 @@ from typing import List, Optional
 
 import typer
 
-from .cli import ParamsOpt, PresetOpt, fail, info, load_arm, quiet
+from .cli import ParamsOpt, PresetOpt, fail, info, load_arm, quiet, to_json
 
 DEFAULT_RESULTS = Path("results")
 
@@ -85,7 +85,7 @@ def list_cmd(json_: bool = typer.Option(False, "--json", help="Print JSON.")):
 
     rows = [{"name": s.name, "title": s.title, "description": s.description} for s in STUDIES.values()]
     if json_:
-        typer.echo(json.dumps(rows, indent=2))
+        typer.echo(to_json(rows, indent=2))
         return
     for r in rows:
         typer.echo(f"{r['name']:<24} {r['description']}")

@@ -101,3 +101,33 @@ def test_ctrl_c_exits_130_without_output(tmp_path):
     assert proc.returncode == 130, err
     assert err.strip().splitlines()[-1] == "interrupted" and "Traceback" not in err
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("args", [
+    ["--controller", "dlqr", "--target", "0.2 0.5", "--q0", "0 0.3 0 0 0 0", "--duration", "1.5"],
+    ["--controller", "pd", "--target", "0.1 0.1", "--duration", "1"],
+    ["--controller", "lmpc", "--target", "0.2 0.2", "--duration", "0.5", "--horizon", "10", "--torque-limit", "1 0.5"],
+])
+def test_simulate_with_controllers_strict_json(tmp_path, args):
+    out = tmp_path / "cl.npz"
+    r = run(["simulate"] + args + ["--out", str(out), "--json"], cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    data = json.loads(r.stdout, parse_constant=lambda c: pytest.fail(f"non-JSON constant {c}"))
+    assert data["success"] is True and out.exists()
+    if "--torque-limit" in args:
+        with np.load(out, allow_pickle=False) as z:
+            assert np.all(np.abs(z["u"]) <= np.array([1.0, 0.5]))
+
+
+def test_plan_then_simulate_plan(tmp_path):
+    plan = tmp_path / "p.npz"
+    r = run(["plan", "--from", "0.2828", "0.2828", "--to", "0.5657", "0.5657", "--duration", "1.5", "--out", str(plan)],
+            cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    r = run(["simulate", "--plan", str(plan), "--controller", "lqr", "--json"], cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    data = json.loads(r.stdout)
+    # inversion + LQR on the benchmark move: sub-millimetre tip tracking (target <= 1 mm residual)
+    assert data["tip_rms_move_m"] < 1e-3 and data["residual_vibration_m"] < 1e-3
+    r = run(["simulate", "--plan", str(plan), "--controller", "lqg"], cwd=tmp_path)
+    assert r.returncode == 2 and "must be 'lqr' or 'pd'" in r.stderr
