@@ -102,9 +102,10 @@ def print_header(title: str, info: dict, mode: str) -> None:
     print("=" * 100)
 
 
-def print_footer(results: dict, monitor: CpuMonitor) -> None:
-    """How busy the machine was with other work during the run."""
-    o = monitor.others()
+def print_footer(results: dict, monitor: CpuMonitor | None = None) -> None:
+    """How busy the machine was with other work during the run (since ``monitor`` was made, or
+    since this module was imported)."""
+    o = (monitor or _IMPORT_MONITOR).others()
     results["other_processes"] = o
     if o is None:
         return
@@ -186,3 +187,6 @@ def write_json(path: str | None, payload: dict) -> None:
         with open(path, "w") as fh:
             json.dump(payload, fh, indent=2, default=float)
         print(f"\nresults written to {path}")
+
+
+_IMPORT_MONITOR = CpuMonitor()
