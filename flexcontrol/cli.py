@@ -13,7 +13,7 @@ import math
 import signal
 import sys
 from pathlib import Path
-from typing import Optional
+from typing import Optional, Tuple
 
 import typer
 
@@ -128,6 +128,13 @@ def _floats(text: str, n: int, field: str) -> list[float]:
     return vals
 
 
+def _pair_values(values, field: str) -> list[float]:
+    vals = [float(v) for v in values]
+    if not all(math.isfinite(v) for v in vals):
+        fail(f"{field} must be two finite numbers (got {vals})")
+    return vals
+
+
 _DESIGNS = ("pd", "place", "lqr", "dlqr", "lqg")
 _MPCS = ("lmpc", "nmpc", "nmpc-rti")
 
@@ -146,10 +153,10 @@ def simulate_cmd(
     controller: Optional[str] = typer.Option(
         None, "--controller",
         help="Closed loop: pd, place, lqr, dlqr, lqg, lmpc, nmpc or nmpc-rti; with --plan: the feedback (lqr or pd)."),
-    target: Optional[str] = typer.Option(None, "--target", help="Joint set-point 'th1 th2' (rad) for --controller."),
+    target: Optional[Tuple[float, float]] = typer.Option(None, "--target", help="Joint set-point theta1 theta2 (rad) for --controller."),
     horizon: int = typer.Option(30, "--horizon", help="MPC horizon, samples."),
     rate: float = typer.Option(100.0, "--rate", help="MPC rate, Hz (designs run at 1 kHz)."),
-    torque_limit: Optional[str] = typer.Option(None, "--torque-limit", help="MPC torque limits 'u1 u2', N m."),
+    torque_limit: Optional[Tuple[float, float]] = typer.Option(None, "--torque-limit", help="MPC torque limits u1 u2, N m."),
     plan: Optional[Path] = typer.Option(None, "--plan", help="Plan file from 'flexcontrol plan' (feedforward + feedback)."),
     out: Optional[Path] = typer.Option(None, "--out", help="Trajectory file (.npz or .csv)."),
     plot: Optional[Path] = typer.Option(None, "--plot", help="Also write a plot (.png/.pdf)."),
@@ -187,7 +194,9 @@ def simulate_cmd(
     elif controller is not None:
         if duration is None:
             fail("--duration is required")
-        tgt = _floats(target, 2, "--target") if target else fail("--target is required with --controller")
+        if target is None:
+            fail("--target is required with --controller")
+        tgt = _pair_values(target, "--target")
         start = _floats(q0, arm.nq, "--q0")[:2] if q0 else [0.0, 0.0]
         if controller in _DESIGNS:
             from .cli_linear import _make_design
@@ -203,7 +212,11 @@ def simulate_cmd(
 
             if q0:
                 fail("--q0 is not used with MPC (the manoeuvre starts at rest at 0)")
-            lim = tuple(_floats(torque_limit, 2, "--torque-limit")) if torque_limit else None
+            lim = None
+            if torque_limit is not None:
+                lim = tuple(_pair_values(torque_limit, "--torque-limit"))
+                if min(lim) <= 0:
+                    fail(f"--torque-limit must be two torques > 0 in N m (got {list(lim)})")
             tr, _, _, m = run_mpc(arm, controller, horizon=horizon, rate=rate, torque_limit=lim,
                                   target=tuple(tgt), duration=duration)
             extra = {"controller": controller, "metrics": m}

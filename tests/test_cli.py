@@ -104,9 +104,9 @@ def test_ctrl_c_exits_130_without_output(tmp_path):
 
 
 @pytest.mark.parametrize("args", [
-    ["--controller", "dlqr", "--target", "0.2 0.5", "--q0", "0 0.3 0 0 0 0", "--duration", "1.5"],
-    ["--controller", "pd", "--target", "0.1 0.1", "--duration", "1"],
-    ["--controller", "lmpc", "--target", "0.2 0.2", "--duration", "0.5", "--horizon", "10", "--torque-limit", "1 0.5"],
+    ["--controller", "dlqr", "--target", "0.2", "0.5", "--q0", "0 0.3 0 0 0 0", "--duration", "1.5"],
+    ["--controller", "pd", "--target", "0.1", "0.1", "--duration", "1"],
+    ["--controller", "lmpc", "--target", "0.2", "0.2", "--duration", "0.5", "--horizon", "10", "--torque-limit", "1", "0.5"],
 ])
 def test_simulate_with_controllers_strict_json(tmp_path, args):
     out = tmp_path / "cl.npz"
