@@ -109,7 +109,8 @@ def all_cmd(quick: bool = QuickOpt, out: Path = OutOpt, preset: Optional[str] = 
     _run(list(STUDIES), preset, params, out, quick, executor, scheduler)
 
 
-def report_cmd(study: Optional[List[str]] = typer.Option(None, "--study", help="Study to include (repeatable; default: all in DIR)."),
+def report_cmd(study: Optional[List[str]] = typer.Option(None, "--study", help="Studies to include: --study A B ... or repeated (default: all in DIR)."),
+               more: Optional[List[str]] = typer.Argument(None, metavar="[NAME...]", help="More study names after --study.", show_default=False),
                results: Path = typer.Option(DEFAULT_RESULTS, "--results", help="Results directory (as given to 'study run --out')."),
                out: Path = typer.Option(..., "--out", "-o", help="PDF file to write."),
                title: Optional[str] = typer.Option(None, "--title", help="Report title (plain text).")):
@@ -119,6 +120,9 @@ def report_cmd(study: Optional[List[str]] = typer.Option(None, "--study", help="
 
     if out.suffix.lower() != ".pdf":
         fail(f"-o must end in .pdf (got {str(out)!r})")
+    if more and not study:
+        fail(f"study names must follow --study (got {' '.join(more)!r})")
+    study = list(dict.fromkeys(list(study or []) + list(more or []))) or None
     found = find_results(results)
     for name in study or []:
         if name not in found:

@@ -93,3 +93,20 @@ def test_cli_study_run(tmp_path, capsys):
     assert (tmp_path / "open-loop-response" / "results.json").exists()
     assert main(["study", "run", "open-loop-response", "--executor", "nope", "--out", str(tmp_path)]) == 2
     assert "executor" in capsys.readouterr().err
+
+
+def test_report_accepts_several_names_after_one_study_option(tmp_path):
+    import subprocess
+    import sys
+
+    from flexcontrol.studies import run_study
+    from flexcontrol import Arm
+
+    arm = Arm.from_preset()
+    for name in ("open-loop-response",):
+        run_study(name, arm, tmp_path, quick=True)
+    r = subprocess.run([sys.executable, "-m", "flexcontrol.cli", "-q", "report", "--study", "open-loop-response",
+                        "open-loop-response", "--results", str(tmp_path), "-o", str(tmp_path / "r.pdf")],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "r.pdf").stat().st_size > 1000
