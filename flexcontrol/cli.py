@@ -63,8 +63,18 @@ def to_json(obj, **kwargs) -> str:
     return json.dumps(_plain(obj), allow_nan=False, **kwargs)
 
 
+def _version(value: bool):
+    if value:
+        from . import __version__
+
+        typer.echo(f"flexcontrol {__version__}")
+        raise typer.Exit(0)
+
+
 @app.callback()
-def _main(quiet_: bool = typer.Option(False, "--quiet", "-q", help="Only print results and errors.")):
+def _main(quiet_: bool = typer.Option(False, "--quiet", "-q", help="Only print results and errors."),
+          version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
+                                       help="Print the version and exit.")):
     _STATE["quiet"] = quiet_
 
 
