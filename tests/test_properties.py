@@ -58,3 +58,30 @@ def test_modes_orthonormal_and_B_positive_definite(p):
 @given(arms())
 def test_parameter_file_round_trip(p):
     assert ArmParameters.from_toml(p.to_toml()) == p
+
+
+@settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(arms(), st.integers(0, 2**32 - 1))
+def test_Bdot_minus_2C_skew_for_random_arms(p, seed):
+    import casadi as ca
+
+    arm = Arm(p)
+    q, qd = ca.SX.sym("q", 6), ca.SX.sym("qd", 6)
+    B, h, _ = arm.symbolic(q, qd)
+    # C(q, qd) from the Christoffel symbols of B; N = Bdot - 2C must be skew and C qd = h
+    dB = [ca.jacobian(B[:, j], q) for j in range(6)]  # dB[j][i, k] = d B_ij / d q_k
+    C = ca.SX.zeros(6, 6)
+    for i in range(6):
+        for j in range(6):
+            C[i, j] = sum(0.5 * (dB[j][i, k] + dB[k][i, j] - dB[k][j, i]) * qd[k] for k in range(6))
+    Bdot = ca.reshape(ca.jtimes(ca.vec(B), q, qd), 6, 6)
+    f = ca.Function("f", [q, qd], [Bdot - 2 * C, C @ qd - h, Bdot])
+    rng = np.random.default_rng(seed)
+    for _ in range(10):
+        qq = np.r_[rng.uniform(-3, 3, 2), rng.uniform(-0.02, 0.02, 4) * p.link1.length]
+        vv = rng.normal(size=6)
+        N, r, Bd = (np.asarray(v) for v in f(qq, vv))
+        scale = max(np.max(np.abs(Bd)), 1e-12)
+        assert np.max(np.abs(N + N.T)) <= 1e-12 * scale  # skew to round-off
+        h_scale = max(np.max(np.abs(arm.bias_forces(qq, vv))), 1e-12)
+        assert np.max(np.abs(r)) <= 1e-10 * h_scale  # h = C(q, qd) qd to round-off
