@@ -914,25 +914,13 @@ class LinearMPC(_MPCBase):
         start_issue = self._start_violation(x) if not self.stats else None
         res = self._qp.solve(x=x, u_prev=self._u_prev, xbar=xbar, ubar=ubar, A=A, B=B, r=r, zbar=zbar, Cz=Cz,
                              zref=zref, xref=Xr, uref=Ur, warm_x=warm_x, warm_y=warm_y)
-        status = res.info.status
         ok = self._qp.accepted(res)
         if ok:
             dX, dU = self._qp.split(res.x)
             U = ubar + dU
             self._plan, self._plan_X, self._plan_k = U.copy(), xbar + dX, k
             self._prev_y = np.array(res.y, copy=True)
-            u = self._clip(U[0].copy())
-            how = ""
-        else:
-            u, how = self._fallback(k, x)
-        if start_issue is not None:
-            status = f"infeasible-start: {start_issue}; {status}"
-        self._u_prev = u.copy()
-        self._record(t=float(t), solve_time=time.perf_counter() - t0, solver_time=float(res.info.run_time),
-                     iterations=int(res.info.iter), status=status,
-                     objective=float(res.info.obj_val) if ok else math.nan, fallback=not ok, fallback_kind=how,
-                     u=u.copy())
-        return u
+        return self._finish(t0, t, k, x, res, ok, start_issue)
 
     def _step_condensed(self, t0, t, k, x, Xr, Ur, zref):
         qp, N = self._qp, self.problem.horizon
@@ -946,17 +934,21 @@ class LinearMPC(_MPCBase):
         start_issue = self._start_violation(x) if not self.stats else None
         res = qp.solve(dx0=dx0, u_prev=self._u_prev, ubar=ubar, zref=zref, xref=Xr, uref=Ur,
                        warm_x=warm_x, warm_y=warm_y)
-        status = res.info.status
         ok = qp.accepted(res)
         if ok:
             dX, dU = qp.split(res.x, dx0)
             self._plan, self._plan_X, self._plan_k = ubar + dU, self._xlin + dX, k
             self._prev_z = np.array(res.x, copy=True)
             self._prev_y = np.array(res.y, copy=True)
-            u = self._clip(self._plan[0].copy())
-            how = ""
+        return self._finish(t0, t, k, x, res, ok, start_issue)
+
+    def _finish(self, t0, t, k, x, res, ok, start_issue):
+        """Torque of this step (first planned torque, or the fallback) and its statistics."""
+        if ok:
+            u, how = self._clip(self._plan[0].copy()), ""
         else:
             u, how = self._fallback(k, x)
+        status = res.info.status
         if start_issue is not None:
             status = f"infeasible-start: {start_issue}; {status}"
         self._u_prev = u.copy()
