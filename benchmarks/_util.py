@@ -72,7 +72,7 @@ class CpuMonitor:
 
 def machine_info() -> dict:
     """What the figures were measured on."""
-    from flexcontrol.compiled import compiler_available
+    from flexcontrol.sim.native import compiler_available
 
     return {
         "load_average_1min_at_start": load_average(),

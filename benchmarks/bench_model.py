@@ -5,7 +5,7 @@ Three evaluation paths are timed on the same random states:
 * numpy     ``arm.forward_dynamics(q, qd, u)`` with arrays of shape (N, 6), (N, 6), (N, 2);
 * casadi    ``arm.casadi_function("forward_dynamics")`` (CasADi's virtual machine), mapped over
             the batch with ``f.map(N)`` and called with transposed arrays (6, N), (6, N), (2, N);
-* compiled  the same function through ``flexcontrol.compiled.compile_function`` (generated C,
+* compiled  the same function through ``flexcontrol.sim.native.compile_function`` (generated C,
             ``-O3``), mapped with ``.map(N)``.
 
 Printed: time per state for N = 1e3, 1e4, 1e5 (target <= 2 us/state), the per-call overhead of a
@@ -56,7 +56,7 @@ _COMPILE_PROBE = r"""
 import json, time
 t0 = time.perf_counter()
 from flexcontrol import Arm
-from flexcontrol.compiled import compile_function
+from flexcontrol.sim.native import compile_function
 import numpy as np
 arm = Arm.from_preset()
 f = arm.casadi_function("forward_dynamics")
@@ -98,7 +98,7 @@ def main(argv=None) -> int:
     import casadi as ca
 
     from flexcontrol import Arm
-    from flexcontrol.compiled import compile_function
+    from flexcontrol.sim.native import compile_function
 
     sizes = (1_000, 10_000) if args.quick else (1_000, 10_000, 100_000)
     repeat = 3 if args.quick else 7
@@ -170,7 +170,7 @@ def main(argv=None) -> int:
         fct, t_tmap = wall(lambda: fc.map(n, "thread", 2))
         cases.append(("compiled", "fc.map(N, 'thread', 2)(...)", t_tmap,
                       lambda fct=fct: np.asarray(fct(qT, qdT, uT))))
-        from flexcontrol.engine import engine_for
+        from flexcontrol.sim.engine import engine_for
 
         eng = engine_for(arm)
         cases.append(("engine", "engine_for(arm).forward_dynamics(q, qd, u)", None,

@@ -2,7 +2,7 @@
 
 Problem: rest-to-rest joint manoeuvre theta (0, 0) -> (0.5, 0.5) rad of the De Luca-Siciliano
 arm, torque limits |u| <= (0.3, 0.15) N m (they bind for most of the transfer), controller at
-``--rate`` Hz, the same OCP (:class:`flexcontrol.mpc.MPCProblem`) for every solver. Closed loop
+``--rate`` Hz, the same OCP (:class:`flexcontrol.mpc.problem.MPCProblem`) for every solver. Closed loop
 on the nonlinear simulator (dop853, rtol 1e-8).
 
 Controllers: LinearMPC (OSQP, horizon 50) in both QP formulations (condensed: the 2N torques
@@ -39,9 +39,9 @@ sys.path.insert(0, os.path.dirname(__file__))
 from _util import fmt_time, machine_info, print_header, print_table, section, write_json  # noqa: E402
 
 from flexcontrol import Arm, simulate  # noqa: E402
-from flexcontrol.mpc import MPCConstraints, MPCProblem, closed_loop_cost, constraint_violation  # noqa: E402
-from flexcontrol.mpc_linear import LinearMPC, rk4_step_function  # noqa: E402
-from flexcontrol.mpc_nonlinear import NonlinearMPC  # noqa: E402
+from flexcontrol.mpc.problem import MPCConstraints, MPCProblem, closed_loop_cost, constraint_violation  # noqa: E402
+from flexcontrol.mpc.linear import LinearMPC, rk4_step_function  # noqa: E402
+from flexcontrol.mpc.nonlinear import NonlinearMPC  # noqa: E402
 
 LIMIT = (0.3, 0.15)
 TARGET = (0.5, 0.5)

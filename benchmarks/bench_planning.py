@@ -41,8 +41,8 @@ MOVES = {"radial": (0.4, 0.8), "stretched": (0.55, 0.95)}
 
 
 def run_move(arm, name, repeat):
-    from flexcontrol.paths import line
-    from flexcontrol.planning import PLANNERS, feedback_gain, track_plan
+    from flexcontrol.planning.paths import line
+    from flexcontrol.planning.inversion import PLANNERS, feedback_gain, track_plan
 
     r0, r1 = MOVES[name]
     path = line((r0 * C45, r0 * C45), (r1 * C45, r1 * C45), 1.5)

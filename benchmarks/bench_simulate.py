@@ -156,7 +156,7 @@ def numpy_rhs(arm, counter):
 
 def compiled_rhs(arm, counter):
     """xdot from the compiled CasADi ``ode`` function (one state per call)."""
-    from flexcontrol.compiled import compile_function
+    from flexcontrol.sim.native import compile_function
 
     fo = compile_function(arm.casadi_function("ode"))
 
@@ -169,7 +169,7 @@ def compiled_rhs(arm, counter):
 
 def torque_segments(horizon: float):
     """[(t0, t1, u)] with constant torque, from the profile's breakpoints."""
-    from flexcontrol.profiles import TorqueProfile
+    from flexcontrol.sim.profiles import TorqueProfile
 
     prof = TorqueProfile.parse(SPEC)
     pts = sorted({0.0, float(horizon)} | {b for b in prof.breakpoints if 0.0 < b < horizon})
@@ -214,7 +214,7 @@ def pc_system(arm, counter):
 def pc_open(arm, grid, method, rtol, atol):
     """python-control input_output_response with the torque sampled on the 1 ms grid."""
     import control
-    from flexcontrol.profiles import TorqueProfile
+    from flexcontrol.sim.profiles import TorqueProfile
 
     prof = TorqueProfile.parse(SPEC)
 

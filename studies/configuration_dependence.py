@@ -1,11 +1,257 @@
-"""Run the 'configuration-dependence' study: `python studies/configuration_dependence.py [--quick] [--out DIR] [--params FILE]`.
+"""Configuration dependence: modes and tip transmission zeros of the linearised arm over the elbow angle.
 
-The study itself lives in `flexcontrol.study_defs.configuration_dependence`; results go to DIR/configuration-dependence/.
+The arm is linearised about rest at ``theta = (0, theta2)`` for ``theta2`` in [0, pi] (the dynamics
+do not depend on the shoulder angle). Reported:
+
+* natural frequencies and damping ratios with the joints pinned (zero torque), clamped (locked)
+  and under a joint PD (``tau_i = -KP theta_i - KD theta_i_dot`` on both joints);
+* the transmission zeros from the joint torques to the tip position (x, y), in particular the
+  right-half-plane zeros that make the tip channel non-minimum-phase;
+* the pole-zero map of the torque-to-tip channel at the configuration :data:`THETA_MAP`.
+
+Checks (the study succeeds when all pass):
+
+* the clamped frequencies equal the square roots of the generalised eigenvalues of the deflection
+  block, ``K_dd v = w^2 B_dd(theta) v`` (undamped arm), to ``EIG_TOL`` (relative);
+* the tip channel has right-half-plane zeros at every sampled elbow angle away from the singular
+  configurations ``sin(theta2) = 0`` (arm stretched or folded).
 """
 
-import sys
+from __future__ import annotations
 
-from flexcontrol.studies import main
+import math
+from pathlib import Path
+
+import numpy as np
+
+from flexcontrol.studies.framework import StudyResult, save_figure_pair, save_npz, save_table_csv
+
+NAME = "configuration-dependence"
+TITLE = "Configuration dependence of modes and tip zeros"
+
+#: Joint PD gains of the "pd" joint condition (N m/rad, N m s/rad), equal on both joints
+#: (those of :func:`flexcontrol.design.laws.design_pd` on joint 1).
+KP, KD = 2.0, 0.3
+#: Relative agreement of the clamped frequencies and the deflection-block eigenvalues.
+EIG_TOL = 1e-9
+#: Configurations with |sin(theta2)| below this are singular (tip Jacobian loses rank).
+SINGULAR_TOL = 1e-6
+#: Configuration of the pole-zero map, rad (that of the examples and near the manoeuvres' targets).
+THETA_MAP = (0.0, 0.5)
+#: Elbow angles of the table, rad.
+TABLE_THETA2 = (0.0, math.pi / 4, math.pi / 2, 3 * math.pi / 4, math.pi)
+
+
+def elbow_grid(quick: bool) -> np.ndarray:
+    """Elbow angles of the sweep, rad: 7 (quick) or 61 points over [0, pi], plus the table's."""
+    g = np.linspace(0.0, math.pi, 7 if quick else 61)
+    g = np.sort(np.concatenate([g, TABLE_THETA2, [THETA_MAP[1]]]))
+    return g[np.concatenate([[True], np.diff(g) > 1e-9])]
+
+
+def _undamped(arm):
+    from flexcontrol.studies.setup import undamped
+
+    return undamped(arm)
+
+
+def eigen_check(arm, grid) -> tuple[np.ndarray, np.ndarray, float]:
+    """Clamped frequencies of :func:`modal_analysis` against ``eigh(K_dd, B_dd(theta))``.
+
+    Both on the undamped arm. Returns (frequencies from modal_analysis, from the eigenproblem, Hz,
+    shape (n, nq - 2)) and the maximum relative difference.
+    """
+    import scipy.linalg
+
+    from flexcontrol.linear.system import modal_analysis
+
+    a = _undamped(arm)
+    got = modal_analysis(a, grid, joints="clamped").frequencies_hz
+    K = a.stiffness_matrix[2:, 2:]
+    ref = []
+    for th2 in grid:
+        q = np.zeros(a.nq)
+        q[1] = th2
+        B = a.mass_matrix(q)[2:, 2:]
+        ev = scipy.linalg.eigh(K, B, eigvals_only=True)
+        ref.append(np.sqrt(np.maximum(np.sort(ev), 0.0)) / (2 * math.pi))
+    ref = np.array(ref)
+    return got, ref, float(np.max(np.abs(got - ref) / ref))
+
+
+def zero_sweep(arm, grid) -> list:
+    """Tip zeros (:func:`flexcontrol.linear.system.tip_zeros`) at ``(0, theta2)`` for every grid point."""
+    from flexcontrol.linear.system import tip_zeros
+
+    return [tip_zeros(arm, (0.0, float(th2))) for th2 in grid]
+
+
+def is_singular(theta2: float) -> bool:
+    """True at the stretched and folded configurations (|sin theta2| < SINGULAR_TOL)."""
+    return abs(math.sin(theta2)) < SINGULAR_TOL
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def frequency_figure(pinned, clamped, pd):
+    plt = _plt()
+    fig, ax = plt.subplots(1, 3, figsize=(11, 3.8), layout="constrained")
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for j in range(pinned.frequencies_hz.shape[1]):
+        c = colors[j % len(colors)]
+        ax[0].plot(pinned.theta2, pinned.frequencies_hz[:, j], "o-", ms=3, color=c, label=f"pinned, mode {j + 1}")
+        ax[0].plot(clamped.theta2, clamped.frequencies_hz[:, j], "s--", ms=3, color=c, label=f"clamped, mode {j + 1}")
+    for j in range(pd.frequencies_hz.shape[1]):
+        c = colors[j % len(colors)]
+        ax[1].plot(pd.theta2, pd.frequencies_hz[:, j], "o-", ms=3, color=c, label=f"mode {j + 1}")
+        ax[2].plot(pd.theta2, pd.damping[:, j], "o-", ms=3, color=c, label=f"mode {j + 1}")
+    ax[0].set(ylabel="natural frequency (Hz)", yscale="log", title="flexible modes: pinned vs clamped joints")
+    ax[1].set(ylabel="natural frequency (Hz)", yscale="log", title=f"joint PD (kp = {KP:g}, kd = {KD:g})")
+    ax[2].set(ylabel="damping ratio (-)", title="damping ratio under the joint PD")
+    ax[2].set_yscale("symlog", linthresh=1e-7)
+    for a in ax:
+        a.set_xlabel(r"elbow angle $\theta_2$ (rad)")
+        a.grid(True, alpha=0.3, which="both")
+        a.legend(fontsize=6.5, loc="best", ncol=2 if a is ax[0] else 1)
+    return fig
+
+
+def zeros_figure(grid, zeros):
+    plt = _plt()
+    fig, ax = plt.subplots(1, 2, figsize=(9, 3.8), layout="constrained")
+    for th2, z in zip(grid, zeros):
+        r = np.asarray(z.rhp, dtype=complex)
+        if r.size:
+            ax[0].plot(np.full(r.size, th2), r.real, "o", mfc="none", color="#d62728", ms=5)
+        ax[1].plot(th2, r.size, "o", color="#d62728" if r.size else "0.4", ms=5)
+    ax[0].plot([], [], "o", mfc="none", color="#d62728", label="RHP zeros (real part)")
+    sing = [g for g in grid if is_singular(g)]
+    for a in ax:
+        for g in sing:
+            a.axvline(g, color="0.6", lw=0.8, ls=":")
+        a.set_xlabel(r"elbow angle $\theta_2$ (rad)")
+        a.grid(True, alpha=0.3, which="both")
+    ax[0].set(ylabel="real part of the zero (1/s)", yscale="log", title="right-half-plane tip zeros")
+    ax[0].legend(fontsize=8, loc="best")
+    ax[1].set(ylabel="number of RHP zeros (-)", title="count (dotted: singular configurations)")
+    return fig
+
+
+def _fmt(v) -> str:
+    return ", ".join(f"{x:.4g}" for x in np.ravel(v))
+
+
+def _row(grid, th2):
+    return int(np.argmin(np.abs(grid - th2)))
+
+
+def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
+    """Run the sweep (see the module docstring) and write its files to ``out_dir``."""
+    from flexcontrol.linear.system import modal_analysis, plot_pole_zero, tip_zeros
+
+    out_dir = Path(out_dir)
+    steps = 5
+    grid = elbow_grid(quick)
+    progress(0, steps, "modal analysis")
+    pinned = modal_analysis(arm, grid, joints="pinned")
+    clamped = modal_analysis(arm, grid, joints="clamped")
+    pd = modal_analysis(arm, grid, joints=("pd", KP, KD))
+
+    progress(1, steps, "eigenvalue check")
+    got, ref, eig_err = eigen_check(arm, grid)
+
+    progress(2, steps, "tip zeros")
+    zeros = zero_sweep(arm, grid)
+    n_rhp = np.array([z.rhp.size for z in zeros])
+    regular = np.array([not is_singular(g) for g in grid])
+    rhp_real = [np.sort(np.real(z.rhp)) for z in zeros]
+    min_rhp = np.array([r[0] if r.size else np.nan for r in rhp_real])
+    zmap = tip_zeros(arm, THETA_MAP)
+
+    progress(3, steps, "figures")
+    figures = [*save_figure_pair(frequency_figure(pinned, clamped, pd), out_dir, "frequencies"),
+               *save_figure_pair(zeros_figure(grid, zeros), out_dir, "rhp_zeros"),
+               *save_figure_pair(plot_pole_zero(zmap, title=f"poles and zeros, joint torques to tip position, "
+                                                          f"theta = ({THETA_MAP[0]:g}, {THETA_MAP[1]:g}) rad"),
+                                 out_dir, "pole_zero")]
+
+    progress(4, steps, "tables")
+    rows = []
+    for th2 in TABLE_THETA2:
+        i = _row(grid, th2)
+        rows.append([f"{grid[i]:.4f}", _fmt(pinned.frequencies_hz[i]), _fmt(clamped.frequencies_hz[i]),
+                     _fmt(pd.frequencies_hz[i]), _fmt(pd.damping[i]),
+                     _fmt(rhp_real[i]) if rhp_real[i].size else "none"])
+    table = {"title": "Natural frequencies (Hz), damping under the joint PD and RHP tip zeros (1/s) "
+                      "at selected elbow angles",
+             "columns": ["theta2 (rad)", "pinned f (Hz)", "clamped f (Hz)", "joint PD f (Hz)", "joint PD zeta (-)",
+                         "RHP tip zeros (1/s)"],
+             "rows": rows}
+    checks = [
+        ("clamped frequencies equal the deflection-block generalised eigenvalues", eig_err < EIG_TOL,
+         f"max rel. difference {eig_err:.2e} < {EIG_TOL:g} over {len(grid)} configurations"),
+        ("RHP tip zeros at every regular sampled configuration", bool(np.all(n_rhp[regular] > 0)),
+         f"{int(np.sum(n_rhp[regular] > 0))}/{int(np.sum(regular))} regular configurations "
+         f"(min count {int(np.min(n_rhp[regular])) if regular.any() else 0})"),
+    ]
+    check_table = {"title": "Checks", "columns": ["check", "passed", "detail"],
+                   "rows": [[c, "yes" if ok else "NO", d] for c, ok, d in checks]}
+    data = [save_table_csv(table, out_dir / "configurations.csv"),
+            save_npz(out_dir / "sweep.npz", theta2=grid, pinned_hz=pinned.frequencies_hz,
+                     clamped_hz=clamped.frequencies_hz, clamped_eig_hz=ref, pd_hz=pd.frequencies_hz,
+                     pd_damping=pd.damping, pinned_damping=pinned.damping, clamped_damping=clamped.damping,
+                     rhp_count=n_rhp, min_rhp_zero=min_rhp)]
+    progress(5, steps, "done")
+
+    fp, fc = pinned.frequencies_hz, clamped.frequencies_hz
+    metrics = {
+        "configurations": int(len(grid)),
+        "clamped_vs_eigenproblem_max_rel": eig_err,
+        "regular_configurations_with_rhp_zeros": int(np.sum(n_rhp[regular] > 0)),
+        "regular_configurations": int(np.sum(regular)),
+        "min_rhp_zero_count_regular": int(np.min(n_rhp[regular])) if regular.any() else 0,
+        "smallest_rhp_zero_regular_1_s": float(np.nanmin(min_rhp[regular])) if regular.any() else math.nan,
+        "pinned_f1_min_hz": float(fp[:, 0].min()), "pinned_f1_max_hz": float(fp[:, 0].max()),
+        "clamped_f1_min_hz": float(fc[:, 0].min()), "clamped_f1_max_hz": float(fc[:, 0].max()),
+        "pd_min_damping": float(np.min(pd.damping)),
+    }
+    for k in range(fp.shape[1]):
+        metrics[f"pinned_f{k + 1}_variation_rel"] = float((fp[:, k].max() - fp[:, k].min()) / fp[:, k].min())
+        metrics[f"clamped_f{k + 1}_variation_rel"] = float((fc[:, k].max() - fc[:, k].min()) / fc[:, k].min())
+    failed = [c for c, ok, _ in checks if not ok]
+    zm = np.sort(np.real(zmap.rhp))
+    summary = "\n\n".join([
+        f"The arm was linearised about rest at {len(grid)} elbow angles in [0, pi] rad. With the joints "
+        f"clamped the first flexible frequency ranges from {fc[:, 0].min():.4g} to {fc[:, 0].max():.4g} Hz; "
+        f"with the joints pinned (free) from {fp[:, 0].min():.4g} to {fp[:, 0].max():.4g} Hz. The clamped "
+        f"frequencies equal the square roots of the generalised eigenvalues of the deflection block "
+        f"(K_dd, B_dd(theta)) to {eig_err:.1e} (relative).",
+        f"Under the joint PD (kp = {KP:g} N m/rad, kd = {KD:g} N m s/rad on both joints) the rigid modes are "
+        f"damped but the smallest damping ratio over the sweep is only {np.min(pd.damping):.2g}: collocated "
+        "joint feedback barely damps the higher flexible modes.",
+        f"The torque-to-tip channel has {int(np.min(n_rhp[regular])) if regular.any() else 0} or more "
+        f"right-half-plane zeros at every regular configuration "
+        f"({int(np.sum(n_rhp[regular] > 0))} of {int(np.sum(regular))}); at theta = "
+        f"({THETA_MAP[0]:g}, {THETA_MAP[1]:g}) rad they lie at {_fmt(zm)} 1/s. The tip is a "
+        "non-minimum-phase output: high-gain tip feedback is not possible, which is why the controllers "
+        "act on the joints and damp the deflections through the state.",
+    ])
+    return StudyResult(
+        name=NAME, title=TITLE, summary=summary, figures=figures, tables=[check_table, table], metrics=metrics,
+        success=not failed, status="success" if not failed else "check-failed",
+        message="all checks passed" if not failed else "failed: " + "; ".join(failed), data=data)
+
 
 if __name__ == "__main__":
-    sys.exit(main("configuration-dependence"))
+    import sys
+
+    from flexcontrol.studies.framework import main
+
+    sys.exit(main(NAME))

@@ -1,11 +1,148 @@
-"""Run the 'open-loop-response' study: `python studies/open_loop_response.py [--quick] [--out DIR] [--params FILE]`.
+"""Open-loop response: a bang-bang joint-torque manoeuvre and the vibration it leaves.
 
-The study itself lives in `flexcontrol.study_defs.open_loop_response`; results go to DIR/open-loop-response/.
+The arm starts at rest in its straight configuration; joint 1 gets +U1 for T then -U1 for T
+(joint 2 likewise with U2), then no torque. The rigid-body impulse of the profile is zero, so a
+rigid arm would stop at rest; the flexible arm is left vibrating. Reported: joint angles, tip
+deflections, the tip path, the energy and the torques' work, the peak tip deflections during
+the manoeuvre and the residual vibration amplitude after it.
 """
 
-import sys
+from __future__ import annotations
 
-from flexcontrol.studies import main
+from pathlib import Path
+
+import numpy as np
+
+from flexcontrol.studies.framework import StudyResult, save_figure_pair, save_npz
+
+NAME = "open-loop-response"
+TITLE = "Open-loop bang-bang response"
+
+#: Bang-bang torque amplitudes (N m) and the length of each half (s).
+TORQUE = (0.2, 0.05)
+HALF = 0.5
+RTOL, ATOL = 1e-10, 1e-12
+
+
+def manoeuvre(arm, duration: float):
+    """Simulate the manoeuvre; returns the trajectory and the profile text."""
+    from flexcontrol.sim.simulator import simulate
+
+    spec = f"pulse:{TORQUE[0]:g},{TORQUE[1]:g},{HALF:g}"
+    tr = simulate(arm, np.zeros(arm.nq), duration=duration, torque=spec, rtol=RTOL, atol=ATOL)
+    return tr, spec
+
+
+def response_metrics(arm, tr) -> dict:
+    """Peak tip deflections (during the manoeuvre), residual vibration after it, energies."""
+    w = arm.tip_deflections(tr.q)
+    during = tr.t <= 2 * HALF
+    after = tr.t > 2 * HALF
+    m = {
+        "peak_tip_deflection_link1_mm": 1e3 * float(np.max(np.abs(w[:, 0]))),
+        "peak_tip_deflection_link2_mm": 1e3 * float(np.max(np.abs(w[:, 1]))),
+        "peak_tip_deflection_during_link2_mm": 1e3 * float(np.max(np.abs(w[during, 1]))),
+        "final_theta1_rad": float(tr.q[-1, 0]),
+        "final_theta2_rad": float(tr.q[-1, 1]),
+        "peak_energy_J": float(np.max(tr.energy)),
+    }
+    if np.any(after):
+        m["residual_vibration_link1_mm"] = 1e3 * float(np.max(np.abs(w[after, 0])))
+        m["residual_vibration_link2_mm"] = 1e3 * float(np.max(np.abs(w[after, 1])))
+        tip = tr.tip[after]
+        m["residual_tip_motion_mm"] = 1e3 * float(np.max(np.linalg.norm(tip - tip.mean(axis=0), axis=1)))
+        m["residual_energy_J"] = float(np.mean(tr.energy[after]))
+        m["residual_joint_rate_rad_s"] = float(np.max(np.abs(tr.qd[after, :2])))
+    return m
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def response_figure(arm, tr, work):
+    plt = _plt()
+    fig, ax = plt.subplots(2, 2, figsize=(9, 6.2), layout="constrained", sharex=True)
+    ax[0, 0].plot(tr.t, tr.q[:, 0], label=r"$\theta_1$")
+    ax[0, 0].plot(tr.t, tr.q[:, 1], label=r"$\theta_2$")
+    ax[0, 0].set(ylabel="joint angle (rad)")
+    w = arm.tip_deflections(tr.q)
+    ax[0, 1].plot(tr.t, 1e3 * w[:, 0], label="link 1")
+    ax[0, 1].plot(tr.t, 1e3 * w[:, 1], label="link 2")
+    ax[0, 1].set(ylabel="tip deflection (mm)")
+    ax[1, 0].step(tr.t, tr.u[:, 0], where="post", label=r"$\tau_1$")
+    ax[1, 0].step(tr.t, tr.u[:, 1], where="post", label=r"$\tau_2$")
+    ax[1, 0].set(xlabel="time (s)", ylabel="torque (N m)")
+    ax[1, 1].plot(tr.t, 1e3 * tr.energy, label="energy E")
+    ax[1, 1].plot(tr.t, 1e3 * work, "--", label="work of the torques")
+    ax[1, 1].set(xlabel="time (s)", ylabel="energy (mJ)")
+    for a in ax.flat:
+        a.axvline(2 * HALF, color="0.6", lw=0.8, ls=":")
+        a.grid(True, alpha=0.3)
+        a.legend(loc="best", fontsize=8)
+    return fig
+
+
+def tip_path_figure(arm, tr):
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(9, 4.2), layout="constrained")
+    idx = np.linspace(0, np.searchsorted(tr.t, 2 * HALF), 6).astype(int)
+    pts = arm.link_points(tr.q[idx])
+    for k, i in enumerate(idx):
+        shade = str(0.75 - 0.6 * k / (len(idx) - 1))
+        for link in range(2):
+            ax.plot(pts[k, link, :, 0], pts[k, link, :, 1], color=shade, lw=1.5,
+                    label=f"arm at t = {tr.t[i]:.2f} s" if link == 0 else None)
+    ax.plot(tr.tip[:, 0], tr.tip[:, 1], color="#d62728", lw=1.0, label="tip path")
+    ax.plot(tr.tip[-1:, 0], tr.tip[-1:, 1], "s", color="#d62728", label="tip at the end")
+    ys = np.concatenate([pts[..., 1].ravel(), tr.tip[:, 1]])
+    ax.set(xlabel="x (m)", ylabel="y (m)", aspect="equal", title="tip path and arm during the manoeuvre",
+           xlim=(-0.05, 1.1), ylim=(min(ys.min(), 0.0) - 0.1, max(ys.max(), 0.0) + 0.1))
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    return fig
+
+
+def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
+    """Run the manoeuvre, write trajectory data and figures to ``out_dir``."""
+    out_dir = Path(out_dir)
+    duration = 3.0 if quick else 8.0
+    progress(0, 3, "simulating")
+    tr, spec = manoeuvre(arm, duration)
+    work = np.concatenate([[0.0], np.cumsum(np.sum(tr.u[:-1] * np.diff(tr.q[:, :2], axis=0), axis=1))])
+    progress(1, 3, "metrics")
+    m = response_metrics(arm, tr)
+    m["duration_s"] = duration
+    data = [save_npz(out_dir / "trajectory.npz", t=tr.t, q=tr.q, qd=tr.qd, u=tr.u, tip=tr.tip, energy=tr.energy)]
+    progress(2, 3, "figures")
+    figures = [*save_figure_pair(response_figure(arm, tr, work), out_dir, "response"),
+               *save_figure_pair(tip_path_figure(arm, tr), out_dir, "tip_path")]
+    progress(3, 3, "done")
+    table = {"title": "Manoeuvre", "columns": ["quantity", "value"], "rows": [
+        ["torque profile", spec], ["duration (s)", duration], ["integrator", f"dop853, rtol {RTOL:g}"],
+        ["outcome", f"{tr.status}: {tr.message}"]]}
+    summary = "\n\n".join([
+        f"Bang-bang torques of {TORQUE[0]:g} N m (joint 1) and {TORQUE[1]:g} N m (joint 2), {HALF:g} s each way, "
+        f"turn the arm to theta = ({m['final_theta1_rad']:.3f}, {m['final_theta2_rad']:.3f}) rad. "
+        f"The tip of link 2 deflects by up to {m['peak_tip_deflection_link2_mm']:.3g} mm "
+        f"(link 1: {m['peak_tip_deflection_link1_mm']:.3g} mm).",
+        (f"With no damping and no feedback the manoeuvre leaves a residual vibration of "
+         f"{m['residual_vibration_link2_mm']:.3g} mm at the tip of link 2 and {m['residual_vibration_link1_mm']:.3g} mm "
+         f"at the tip of link 1 (energy {1e3 * m['residual_energy_J']:.3g} mJ): the motivation for the "
+         "closed-loop designs." if "residual_vibration_link2_mm" in m else ""),
+    ]).strip()
+    return StudyResult(name=NAME, title=TITLE, summary=summary, figures=figures, tables=[table], metrics=m,
+                       success=tr.success, status=tr.status, message=tr.message, data=data)
+
 
 if __name__ == "__main__":
-    sys.exit(main("open-loop-response"))
+    import sys
+
+    from flexcontrol.studies.framework import main
+
+    sys.exit(main(NAME))

@@ -1,11 +1,549 @@
-"""Run the 'tip-tracking' study: `python studies/tip_tracking.py [--quick] [--out DIR] [--params FILE]`.
+"""Tip tracking: one planned tip manoeuvre, every controller, against the same desired tip(t).
 
-The study itself lives in `flexcontrol.study_defs.tip_tracking`; results go to DIR/tip-tracking/.
+The tip moves along the straight line ``START_TIP -> END_TIP`` (0.4 m at 45 degrees, septic timing
+law) in ``MOVE`` s. All runs share one time origin, the start of the pre-actuation interval
+``t_pre`` of the nonlinear stable inversion (:func:`flexcontrol.planning.inversion.plan_inversion`); the
+desired tip rests at ``START_TIP`` until ``t_pre``, moves, and rests at ``END_TIP`` after
+``t_pre + MOVE``. Every controller runs on the same nonlinear simulator (1 kHz zero-order-hold
+loop, dop853) with the same torque saturation ``TORQUE_LIMIT`` (that of controller-comparison):
+
+* joint PD, pole placement, discrete LQR and gain-scheduled LQR (gains interpolated in the
+  measured elbow angle), each as state feedback ``u = -K (x - x_ref(t))`` around the rigid
+  inverse-kinematics joint path (:func:`flexcontrol.planning.inversion.joint_pd_plan`, no feedforward);
+* LQG from noisy joint encoders and root strain gauges around the same path: the design's
+  Kalman filter and regulator, with the regulator acting on ``xhat - x_ref(t)``;
+* rigid computed torque (:func:`flexcontrol.planning.inversion.computed_torque_plan`) + DLQR feedback;
+* inversion (:func:`flexcontrol.planning.inversion.plan_inversion`) + DLQR feedback, started from the
+  plan's initial state;
+* linear MPC (LTV, linearised along the inversion reference) and NMPC by real-time iteration
+  at ``MPC_RATE``, both tracking the inversion plan's reference (states and 10 ms block means of
+  its torques), with the torque limits as constraints.
+
+The feedback gain ``K`` of the trackers is the discrete LQR at the middle of the path
+(:func:`flexcontrol.planning.inversion.feedback_gain`) unless the design family defines its own (PD, pole
+placement, scheduled LQR, LQG). Rigid-path runs start at rest at the start of the path with no
+deflection, the inversion and MPC runs at rest at the plan's initial coordinates.
+
+Metrics per controller: tip RMS and largest tip error during the move, residual vibration
+(largest tip error after the move), settling time after the move (tip error inside
+``SETTLE_TOL``), peak torques, actuator energy ``int |tau . theta_dot| dt`` and the wall time of
+one controller sample. Checks: every run completes (a failure is recorded with its status, not
+raised) and inversion + feedback has a tip RMS error at least ``INVERSION_GAIN`` times smaller
+than rigid computed torque + feedback.
 """
 
-import sys
+from __future__ import annotations
 
-from flexcontrol.studies import main
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from flexcontrol.studies.framework import StudyResult, save_figure_pair, save_npz, save_table_csv
+from flexcontrol.studies.setup import MPC_RATE, PD_GAINS, PLACE_FLEXIBLE, SEED, SIM_RATE, TORQUE_LIMIT, HeldController
+
+NAME = "tip-tracking"
+TITLE = "Tip tracking of a planned manoeuvre by every controller"
+
+_C = math.cos(math.pi / 4)
+#: Tip path: start and end (m) and duration of the move (s).
+START_TIP = (0.4 * _C, 0.4 * _C)
+END_TIP = (0.8 * _C, 0.8 * _C)
+MOVE = 1.5
+#: Time simulated after the move, s: (quick, full).
+POST = (0.5, 3.0)
+#: Horizons (samples at MPC_RATE) of linear MPC and NMPC-RTI: (quick, full).
+LMPC_HORIZON = (10, 20)
+NMPC_HORIZON = (5, 10)
+#: Elbow angles of the gain-scheduled LQR, rad (the path runs from theta2 = 2.32 to 1.29 rad).
+SCHEDULE_GRID = (1.2, 1.5, 1.8, 2.1, 2.4)
+#: Settling band on the tip error after the move, m.
+SETTLE_TOL = 1e-3
+#: Required ratio of the tip RMS errors of rigid computed torque and of inversion (both + DLQR).
+INVERSION_GAIN = 20.0
+
+#: Controllers in the order of tables and legends.
+CONTROLLERS = ("joint PD", "pole placement", "DLQR", "scheduled LQR", "LQG", "computed torque + DLQR",
+               "inversion + DLQR", "linear MPC", "NMPC-RTI")
+
+
+def tip_path():
+    """The desired tip path (a :class:`flexcontrol.planning.paths.TipPath`)."""
+    from flexcontrol.planning.paths import line
+
+    return line(START_TIP, END_TIP, MOVE)
+
+
+# ---------------------------------------------------------------------- controllers around a reference
+class ScheduledTracker:
+    """``u = u_ff(t) - K(theta2) (x - x_ref(t))`` with the gain of a scheduled controller.
+
+    ``scheduled`` is a :class:`flexcontrol.design.laws.ScheduledFeedback` (its ``gain_at`` gives the
+    gain interpolated in the measured elbow angle); ``plan`` a :class:`FeedforwardPlan`.
+    """
+
+    def __init__(self, plan, scheduled):
+        self.plan, self.scheduled = plan, scheduled
+
+    def reset(self) -> None:
+        """Stateless."""
+
+    def __call__(self, t: float, x) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        return self.plan.feedforward(t)[0] - self.scheduled.gain_at(float(x[1])) @ (x - self.plan.reference(t)[0])
+
+
+class LQGTracker:
+    """The Kalman filter and regulator of an LQG design around a time-varying reference.
+
+    ``xhat = xpred + M (y - y_lin - C xpred)``, ``u = u_ff(t) - K (xhat - (x_ref(t) - x_lin))``,
+    ``xpred = Ad xhat + Bd (u - u_lin)`` with the matrices of ``lqg`` (a
+    :class:`flexcontrol.design.laws.LQGController`, linearised at rest, so ``u_lin = 0``). On the
+    first call after :meth:`reset` the joint-angle estimates start from the encoder readings.
+    """
+
+    def __init__(self, plan, lqg):
+        self.plan = plan
+        self.K, self.M, self.Ad, self.Bd, self.C = lqg.K, lqg.M, lqg.Ad, lqg.Bd, lqg.C
+        self.x_lin, self.y_lin = np.asarray(lqg.x_lin, dtype=float), np.asarray(lqg.y_lin, dtype=float)
+        self._xpred = None
+
+    def reset(self) -> None:
+        """Forget the estimate."""
+        self._xpred = None
+
+    def __call__(self, t: float, y) -> np.ndarray:
+        dy = np.asarray(y, dtype=float) - self.y_lin
+        if self._xpred is None:
+            self._xpred = np.zeros(len(self.x_lin))
+            self._xpred[:2] = dy[:2]
+        xhat = self._xpred + self.M @ (dy - self.C @ self._xpred)
+        u = self.plan.feedforward(t)[0] - self.K @ (xhat - (self.plan.reference(t)[0] - self.x_lin))
+        self._xpred = self.Ad @ xhat + self.Bd @ u
+        return u
+
+
+def delayed(plan, t_pre: float, duration: float):
+    """``plan`` on the common time grid: rest at its start for ``t_pre`` s, then the plan, then rest
+    at its end, ``duration`` s in all (sampled at the plan's period)."""
+    from flexcontrol.planning.inversion import FeedforwardPlan
+
+    dt = plan.dt
+    n = int(math.ceil(duration / dt - 1e-9)) + 1
+    t = np.arange(n) * dt
+    s = t - t_pre
+    x = plan.reference(s)
+    u = plan.feedforward(s)
+    u[s < 0] = plan.u_ff[0]
+    tip = np.stack([np.interp(s, plan.t, plan.tip_ref[:, i]) for i in range(2)], axis=1)
+    return FeedforwardPlan(t=t, u_ff=u, x_ref=x, tip_ref=tip, t_pre=t_pre + plan.t_pre,
+                           t_post=duration - t_pre - plan.t_pre - plan.move_duration,
+                           move_duration=plan.move_duration, method=plan.method, success=plan.success,
+                           status=plan.status, message=plan.message, iterations=plan.iterations,
+                           residual=plan.residual, solve_time=plan.solve_time, info=dict(plan.info))
+
+
+def build_plans(arm, quick: bool) -> dict:
+    """The inversion, computed-torque and joint-path plans on the common time grid, and the DLQR gain."""
+    from flexcontrol.planning.inversion import computed_torque_plan, feedback_gain, joint_pd_plan, plan_inversion
+
+    path = tip_path()
+    dt = 1.0 / SIM_RATE
+    t0 = time.perf_counter()
+    inv = plan_inversion(arm, path, dt=dt)
+    inv_time = time.perf_counter() - t0
+    t_pre = inv.t_pre
+    duration = t_pre + MOVE + POST[0 if quick else 1]
+    plans = {"inversion": delayed(inv, 0.0, duration),
+             "computed torque": delayed(computed_torque_plan(arm, path, dt=dt), t_pre, duration),
+             "joint path": delayed(joint_pd_plan(arm, path, dt=dt), t_pre, duration)}
+    return {"plans": plans, "raw_inversion": inv, "inversion_time_s": inv_time, "duration": duration,
+            "t_pre": t_pre, "gain": feedback_gain(arm, plans["joint path"], "lqr")}
+
+
+def _mid_theta(plan):
+    k = int(np.argmin(np.abs(plan.t - (plan.t_pre + 0.5 * plan.move_duration))))
+    return tuple(float(v) for v in plan.x_ref[k, :2])
+
+
+def mpc_reference(plan, rate: float, duration: float):
+    """Reference states at ``rate`` and the block means of the plan's held torques."""
+    ratio = int(round(rate ** -1 / plan.dt))
+    M = int(round(duration * rate)) + 1
+    tk = np.arange(M) / rate
+    X = plan.reference(tk)
+    U = np.array([plan.feedforward(tk[k] + np.arange(ratio) * plan.dt).mean(axis=0) for k in range(M)])
+    return X, U
+
+
+def build_controller(arm, name: str, P: dict, quick: bool) -> dict:
+    """``dict(controller, sensor, rate, plan, q0, info[, mpc])`` of one controller."""
+    from flexcontrol.design.laws import design_lqg, design_pd, design_place, design_scheduled
+
+    i = 0 if quick else 1
+    plans, K = P["plans"], P["gain"]
+    ref = plans["joint path"]
+    th_mid = _mid_theta(ref)
+    rigid_q0 = ref.q0
+    if name == "joint PD":
+        d = design_pd(arm, kp=PD_GAINS[0], kd=PD_GAINS[1], theta_ref=th_mid, rate=SIM_RATE)
+        return {"controller": ref.tracker(d.gain), "sensor": None, "rate": SIM_RATE, "plan": ref, "q0": rigid_q0,
+                "info": f"rigid IK path, kp = {PD_GAINS[0]}, kd = {PD_GAINS[1]}"}
+    if name == "pole placement":
+        d = design_place(arm, theta_ref=th_mid, flexible=PLACE_FLEXIBLE, rate=SIM_RATE)
+        return {"controller": ref.tracker(d.gain), "sensor": None, "rate": SIM_RATE, "plan": ref, "q0": rigid_q0,
+                "info": f"rigid IK path, discrete placement at mid-path, flexible damping {PLACE_FLEXIBLE}"}
+    if name == "DLQR":
+        return {"controller": ref.tracker(K), "sensor": None, "rate": SIM_RATE, "plan": ref, "q0": rigid_q0,
+                "info": "rigid IK path, DLQR at mid-path"}
+    if name == "scheduled LQR":
+        s = design_scheduled(arm, SCHEDULE_GRID, theta_ref=th_mid, discrete=True, rate=SIM_RATE)
+        return {"controller": ScheduledTracker(ref, s.controller), "sensor": None, "rate": SIM_RATE, "plan": ref,
+                "q0": rigid_q0, "info": f"rigid IK path, gains interpolated on theta2 grid {list(SCHEDULE_GRID)} rad"}
+    if name == "LQG":
+        d = design_lqg(arm, theta_ref=th_mid, seed=SEED, rate=SIM_RATE)
+        return {"controller": LQGTracker(ref, d.controller), "sensor": d.sensor, "rate": SIM_RATE, "plan": ref,
+                "q0": rigid_q0, "info": "rigid IK path, encoders + strain gauges, noise std "
+                + ", ".join(f"{float(v):g}" for v in d.info["noise_std"]) + f" (rad, 1/m), seed {SEED}"}
+    if name == "computed torque + DLQR":
+        p = plans["computed torque"]
+        return {"controller": p.tracker(K), "sensor": None, "rate": SIM_RATE, "plan": p, "q0": p.q0,
+                "info": "rigid-arm inverse dynamics along the rigid IK path + DLQR at mid-path"}
+    if name == "inversion + DLQR":
+        p = plans["inversion"]
+        return {"controller": p.tracker(K), "sensor": None, "rate": SIM_RATE, "plan": p, "q0": p.q0,
+                "info": f"nonlinear stable inversion (t_pre = {p.t_pre:.3g} s) + DLQR at mid-path"}
+    if name in ("linear MPC", "NMPC-RTI"):
+        from flexcontrol.mpc.problem import MPCConstraints, MPCProblem
+        from flexcontrol.mpc.linear import LinearMPC
+        from flexcontrol.mpc.nonlinear import NonlinearMPC
+
+        p = plans["inversion"]
+        X, U = mpc_reference(p, MPC_RATE, P["duration"])
+        N = (LMPC_HORIZON if name == "linear MPC" else NMPC_HORIZON)[i]
+        ocp = MPCProblem.create(arm, x_ref=X, u_ref=U, horizon=N, rate=MPC_RATE,
+                                constraints=MPCConstraints(torque=TORQUE_LIMIT))
+        mpc = LinearMPC(ocp, mode="ltv") if name == "linear MPC" else NonlinearMPC(ocp, mode="rti")
+        kind = "LTV along the reference" if name == "linear MPC" else "real-time iteration"
+        return {"controller": HeldController(mpc, rate=MPC_RATE, sim_rate=SIM_RATE), "mpc": mpc, "sensor": None,
+                "rate": MPC_RATE, "plan": p, "q0": p.q0,
+                "info": f"inversion reference, {kind}, N = {N}, {MPC_RATE:g} Hz, OSQP"}
+    raise ValueError(f"unknown controller {name!r}")
+
+
+def _call_time(controller, sensor, tr, n: int = 200) -> float:
+    """Mean wall time of one call of a (re-settable) controller on recorded states, s."""
+    k = min(n, len(tr.t))
+    if hasattr(controller, "reset"):
+        controller.reset()
+    ys = [tr.x[j] if sensor is None else sensor(float(tr.t[j]), tr.x[j].copy()) for j in range(k)]
+    t0 = time.perf_counter()
+    for j in range(k):
+        controller(float(tr.t[j]), ys[j])
+    dt = (time.perf_counter() - t0) / max(k, 1)
+    if hasattr(controller, "reset"):
+        controller.reset()
+    return dt
+
+
+def tip_metrics(arm, tr, plan, desired) -> dict:
+    """Tip errors against ``desired`` (the common desired tip plan), settling, torques and energy."""
+    from flexcontrol.design.metrics import Manoeuvre, manoeuvre_metrics
+    from flexcontrol.planning.inversion import tracking_errors
+
+    e = tracking_errors(desired, tr)
+    err = tip_error(tr, desired)
+    t_end = desired.t_pre + desired.move_duration
+    after = tr.t > t_end
+    out = np.flatnonzero(after & (err > SETTLE_TOL))
+    if len(out) == 0:
+        settling = 0.0
+    elif out[-1] == len(tr.t) - 1:
+        settling = math.inf
+    else:
+        settling = float(tr.t[out[-1] + 1] - t_end)
+    man = Manoeuvre(start=tuple(float(v) for v in plan.x_ref[0, :2]), target=tuple(float(v) for v in plan.x_ref[-1, :2]),
+                    duration=float(tr.t[-1]), kind="tip")
+    m = manoeuvre_metrics(arm, tr, man)
+    return {"tip_rms_move_m": e["tip_rms_move"], "tip_max_move_m": e["tip_max_move"],
+            "residual_vibration_m": e["residual_vibration"], "tip_max_before_m": e["tip_max_before"],
+            "settling_time_s": settling, "peak_torque1_nm": m["peak_torque1_nm"],
+            "peak_torque2_nm": m["peak_torque2_nm"], "energy_j": m["energy_j"], "effort_n2m2s": m["effort_n2m2s"]}
+
+
+def tip_error(tr, desired) -> np.ndarray:
+    """Distance of the simulated tip from the desired tip at the trajectory's times, m."""
+    d = np.stack([np.interp(tr.t, desired.t, desired.tip_ref[:, i]) for i in range(2)], axis=1)
+    return np.linalg.norm(np.asarray(tr.tip) - d, axis=1)
+
+
+_NAN_METRICS = dict.fromkeys(("tip_rms_move_m", "tip_max_move_m", "residual_vibration_m", "tip_max_before_m",
+                              "settling_time_s", "peak_torque1_nm", "peak_torque2_nm", "energy_j", "effort_n2m2s"),
+                             math.nan)
+
+
+def run_controller(arm, name: str, P: dict, quick: bool) -> dict:
+    """Build and simulate one controller; a failure is returned as data (status and message)."""
+    from flexcontrol.sim.simulator import simulate
+
+    r = {"name": name, "trajectory": None, "metrics": dict(_NAN_METRICS), "per_sample_s": math.nan,
+         "fallbacks": 0, "rate_hz": math.nan, "info": "", "wall_s": math.nan}
+    desired = P["plans"]["inversion"]
+    try:
+        spec = build_controller(arm, name, P, quick)
+        r["rate_hz"], r["info"] = spec["rate"], spec["info"]
+        t0 = time.perf_counter()
+        tr = simulate(arm, spec["q0"], duration=P["duration"], controller=spec["controller"], rate=SIM_RATE,
+                      sensor=spec["sensor"], torque_limit=TORQUE_LIMIT)
+        r["wall_s"] = time.perf_counter() - t0
+        if "mpc" in spec:
+            st = spec["mpc"].statistics()
+            r["per_sample_s"] = float(np.mean(st.solve_time)) if len(st) else math.nan
+            r["fallbacks"] = int(np.sum(st.fallback))
+        else:
+            r["per_sample_s"] = _call_time(spec["controller"], spec["sensor"], tr)
+        r["trajectory"] = tr
+        r["metrics"] = tip_metrics(arm, tr, spec["plan"], desired)
+        r.update(success=bool(tr.success), status=tr.status, message=tr.message)
+    except Exception as err:  # a failing controller is a result, not a crash
+        r.update(success=False, status="error", message=f"{type(err).__name__}: {err}")
+    return r
+
+
+# ---------------------------------------------------------------------- figures
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _done(runs):
+    return [r for r in runs if r["trajectory"] is not None]
+
+
+def _move_lines(ax, desired):
+    for tv in (desired.t_pre, desired.t_pre + desired.move_duration):
+        ax.axvline(tv, color="0.6", lw=0.8, ls=":")
+
+
+def tip_path_figure(runs, desired):
+    from flexcontrol.viz.plotting import color_for
+
+    plt = _plt()
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4.6), layout="constrained")
+    a, b = np.asarray(START_TIP), np.asarray(END_TIP)
+    along = (b - a) / np.linalg.norm(b - a)
+    normal = np.array([-along[1], along[0]])
+    ax[0].plot(desired.tip_ref[:, 0], desired.tip_ref[:, 1], color="k", lw=2.5, alpha=0.35, label="desired")
+    ax[1].axhline(0.0, color="k", lw=2.5, alpha=0.35, label="desired")
+    for r in _done(runs):
+        tip = r["trajectory"].tip
+        c = color_for(r["name"])
+        ax[0].plot(tip[:, 0], tip[:, 1], color=c, lw=1.0, label=r["name"])
+        ax[1].plot(1e3 * (tip - a) @ along, 1e3 * (tip - a) @ normal, color=c, lw=1.0, label=r["name"])
+    ax[0].plot(*a, "o", color="k", ms=7, mfc="none", label="start")
+    ax[0].plot(*b, "*", color="k", ms=11, label="end")
+    ax[0].set(xlabel="x (m)", ylabel="y (m)", aspect="equal", title="tip paths in the plane")
+    ax[1].set(xlabel="distance along the line (mm)", ylabel="distance across the line (mm)",
+              yscale="symlog", title="deviation across the desired line")
+    ax[1].set_yscale("symlog", linthresh=0.01)
+    for x in ax:
+        x.grid(True, alpha=0.3, which="both")
+    ax[1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    return fig
+
+
+def tip_error_figure(runs, desired):
+    from flexcontrol.viz.plotting import color_for
+
+    plt = _plt()
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4.0), layout="constrained")
+    for r in _done(runs):
+        tr = r["trajectory"]
+        e = 1e3 * tip_error(tr, desired)
+        for x in ax:
+            x.plot(tr.t, e, color=color_for(r["name"]), lw=0.9, label=r["name"])
+    ax[0].set(ylabel="tip error (mm)", title="distance from the desired tip")
+    ax[1].set(ylabel="tip error (mm)", yscale="log", title="tip error (log scale)")
+    ax[1].axhline(1e3 * SETTLE_TOL, color="0.4", lw=0.8, ls="--")
+    ax[1].set_ylim(bottom=1e-4)
+    for x in ax:
+        _move_lines(x, desired)
+        x.set_xlabel("time (s)")
+        x.grid(True, alpha=0.3, which="both")
+    ax[1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    fig.suptitle("tip error (dotted: start and end of the move; dashed: settling band)")
+    return fig
+
+
+def deflection_figure(arm, runs, desired):
+    from flexcontrol.viz.plotting import color_for
+
+    plt = _plt()
+    fig, ax = plt.subplots(2, 1, figsize=(9, 5.2), layout="constrained", sharex=True)
+    for r in _done(runs):
+        tr = r["trajectory"]
+        w = 1e3 * arm.tip_deflections(tr.q)
+        for i in range(2):
+            ax[i].plot(tr.t, w[:, i], color=color_for(r["name"]), lw=0.9, label=r["name"])
+    for i in range(2):
+        _move_lines(ax[i], desired)
+        ax[i].set(ylabel=f"tip deflection of link {i + 1} (mm)")
+        ax[i].grid(True, alpha=0.3)
+    ax[1].set_xlabel("time (s)")
+    ax[0].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    return fig
+
+
+def torque_figure(runs, desired):
+    from flexcontrol.viz.plotting import color_for
+
+    plt = _plt()
+    fig, ax = plt.subplots(2, 1, figsize=(9, 5.2), layout="constrained", sharex=True)
+    for r in _done(runs):
+        tr = r["trajectory"]
+        for i in range(2):
+            ax[i].step(tr.t, tr.u[:, i], where="post", color=color_for(r["name"]), lw=0.9, label=r["name"])
+    for i in range(2):
+        _move_lines(ax[i], desired)
+        ax[i].set(ylabel=rf"$\tau_{i + 1}$ (N m)")
+        ax[i].grid(True, alpha=0.3)
+    ax[1].set_xlabel("time (s)")
+    ax[0].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    fig.suptitle(f"joint torques (limits {TORQUE_LIMIT} N m)")
+    return fig
+
+
+# ---------------------------------------------------------------------- tables and run
+def _slug(name: str) -> str:
+    s = "".join(c if c.isalnum() else "_" for c in name.lower())
+    while "__" in s:
+        s = s.replace("__", "_")
+    return s.strip("_")
+
+
+def _g(v, fmt="{:.4g}"):
+    if isinstance(v, float) and math.isnan(v):
+        return "-"
+    return "not settled" if isinstance(v, float) and math.isinf(v) else fmt.format(v)
+
+
+def metrics_table(runs) -> dict:
+    rows = []
+    for r in runs:
+        m = r["metrics"]
+        rows.append([r["name"], _g(1e3 * m["tip_rms_move_m"]), _g(1e3 * m["tip_max_move_m"]),
+                     _g(1e3 * m["residual_vibration_m"]), _g(m["settling_time_s"], "{:.3g}"),
+                     _g(m["peak_torque1_nm"], "{:.3g}"), _g(m["peak_torque2_nm"], "{:.3g}"), _g(m["energy_j"]),
+                     _g(1e6 * r["per_sample_s"], "{:.3g}"), _g(r["rate_hz"], "{:g}"), r["status"]])
+    return {"title": "Tip tracking metrics per controller (same desired tip(t), simulator and torque limits)",
+            "columns": ["controller", "tip RMS error (mm)", "max tip error (mm)", "residual vibration (mm)",
+                        "settling time after the move (s)", "peak tau1 (N m)", "peak tau2 (N m)", "energy (J)",
+                        "compute per sample (us)", "rate (Hz)", "status"],
+            "rows": rows}
+
+
+def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
+    """Plan the tip manoeuvre, run every controller on it and write figures, tables and data."""
+    out_dir = Path(out_dir)
+    steps = len(CONTROLLERS) + 2
+    progress(0, steps, "plans")
+    P = build_plans(arm, quick)
+    desired = P["plans"]["inversion"]
+    runs = []
+    for k, name in enumerate(CONTROLLERS):
+        progress(k + 1, steps, name)
+        runs.append(run_controller(arm, name, P, quick))
+
+    progress(len(CONTROLLERS) + 1, steps, "figures")
+    figures = [*save_figure_pair(tip_path_figure(runs, desired), out_dir, "tip_paths"),
+               *save_figure_pair(tip_error_figure(runs, desired), out_dir, "tip_error"),
+               *save_figure_pair(deflection_figure(arm, runs, desired), out_dir, "tip_deflections"),
+               *save_figure_pair(torque_figure(runs, desired), out_dir, "torques")]
+    table = metrics_table(runs)
+    by = {r["name"]: r for r in runs}
+    rms_inv = by["inversion + DLQR"]["metrics"]["tip_rms_move_m"]
+    rms_ct = by["computed torque + DLQR"]["metrics"]["tip_rms_move_m"]
+    ratio = rms_ct / rms_inv if rms_inv > 0 else math.nan
+    failed = [r["name"] for r in runs if not r["success"]]
+    checks = [["every run completes", not failed, "failed: " + ", ".join(failed) if failed else f"{len(runs)} runs"],
+              [f"inversion tip RMS >= {INVERSION_GAIN:g}x smaller than computed torque", bool(ratio >= INVERSION_GAIN),
+               f"ratio {ratio:.3g}"]]
+    inv = P["raw_inversion"]
+    setup = {"title": "Manoeuvre, plans and controllers", "columns": ["item", "value"], "rows": [
+        ["tip path", f"line {tuple(round(v, 4) for v in START_TIP)} -> {tuple(round(v, 4) for v in END_TIP)} m "
+                     f"in {MOVE:g} s (septic)"],
+        ["time origin", f"start of pre-actuation; the tip moves from t = {P['t_pre']:.3g} s to "
+                        f"{P['t_pre'] + MOVE:.3g} s; simulated {P['duration']:.3g} s"],
+        ["inversion plan", f"{inv.status}, {inv.iterations} iterations, model tip residual "
+                           f"{1e6 * inv.residual:.3g} um, t_pre {inv.t_pre:.3g} s, t_post {inv.t_post:.3g} s, "
+                           f"{P['inversion_time_s']:.3g} s to obtain"],
+        ["torque limits (N m)", f"{TORQUE_LIMIT}"], ["simulator", f"dop853, {SIM_RATE:g} Hz zero-order hold"],
+        ["settling band", f"tip error {1e3 * SETTLE_TOL:g} mm, time counted from the end of the move"],
+        *[[r["name"], f"{r['info']}; {r['status']}" + (f" ({r['message']})" if r["status"] == "error" else "")
+           + (f"; {r['fallbacks']} fallbacks" if r["fallbacks"] else "")] for r in runs]]}
+    check_table = {"title": "Checks", "columns": ["check", "passed", "detail"],
+                   "rows": [[c, "yes" if ok else "NO", d] for c, ok, d in checks]}
+    data = [save_table_csv(table, out_dir / "metrics.csv")]
+    arrays = {"desired_t": desired.t, "desired_tip": desired.tip_ref, "inversion_x_ref": desired.x_ref,
+              "inversion_u_ff": desired.u_ff}
+    for r in _done(runs):
+        tr, s = r["trajectory"], _slug(r["name"])
+        arrays.update({f"{s}_t": tr.t, f"{s}_q": tr.q, f"{s}_qd": tr.qd, f"{s}_u": tr.u, f"{s}_tip": tr.tip})
+    data.append(save_npz(out_dir / "trajectories.npz", **arrays))
+    progress(steps, steps, "done")
+
+    metrics: dict = {"duration_s": P["duration"], "t_pre_s": P["t_pre"], "controllers": len(runs),
+                     "controllers_completed": len(runs) - len(failed), "inversion_plan_time_s": P["inversion_time_s"],
+                     "inversion_plan_residual_m": float(inv.residual),
+                     "computed_torque_over_inversion_tip_rms": ratio}
+    for r in runs:
+        s, m = _slug(r["name"]), r["metrics"]
+        metrics[f"{s}_tip_rms_error_mm"] = 1e3 * m["tip_rms_move_m"]
+        metrics[f"{s}_tip_max_error_mm"] = 1e3 * m["tip_max_move_m"]
+        metrics[f"{s}_residual_vibration_mm"] = 1e3 * m["residual_vibration_m"]
+        metrics[f"{s}_settling_time_s"] = m["settling_time_s"]
+        metrics[f"{s}_peak_torque1_nm"] = m["peak_torque1_nm"]
+        metrics[f"{s}_peak_torque2_nm"] = m["peak_torque2_nm"]
+        metrics[f"{s}_energy_j"] = m["energy_j"]
+        metrics[f"{s}_compute_per_sample_s"] = r["per_sample_s"]
+    ok = all(c[1] for c in checks)
+    done = [r for r in runs if r["success"]]
+    best = min(done, key=lambda r: r["metrics"]["tip_rms_move_m"]) if done else None
+    summary = "\n\n".join(p for p in [
+        f"The tip moves {1e3 * math.dist(START_TIP, END_TIP):.0f} mm along a straight line in {MOVE:g} s. All "
+        f"{len(runs)} controllers run on the nonlinear simulator ({SIM_RATE:g} Hz loop, torques saturated at "
+        f"{TORQUE_LIMIT} N m) against the same desired tip(t), with the time origin at the start of the "
+        f"inversion's pre-actuation ({P['t_pre']:.3g} s before the tip moves). "
+        f"{len(runs) - len(failed)} of {len(runs)} runs complete" + (f"; failed: {', '.join(failed)}." if failed else "."),
+        (f"The smallest tip RMS error during the move is {1e3 * best['metrics']['tip_rms_move_m']:.3g} mm "
+         f"({best['name']}). " if best else "")
+        + f"Inversion + DLQR tracks the tip with an RMS error {ratio:.3g} times smaller than rigid computed "
+          f"torque + the same DLQR ({1e3 * rms_inv:.3g} mm against {1e3 * rms_ct:.3g} mm): the rigid plan ignores "
+          "the deflections the move itself causes, and feedback around the rigid path cannot remove them.",
+        "The trackers around the rigid inverse-kinematics path (joint PD, pole placement, DLQR, scheduled LQR, "
+        "LQG) follow the joint path, not the tip; their tip error is the deflection plus the lag of feedback "
+        "alone. The MPC controllers track the inversion reference at "
+        f"{MPC_RATE:g} Hz with the reference torques averaged over each sample, so they cannot reproduce the "
+        "1 kHz feedforward exactly. Computation times are wall times of one controller sample in this process.",
+        "Quick run: shorter window after the move and shorter MPC horizons." if quick else "",
+    ])
+    return StudyResult(
+        name=NAME, title=TITLE, summary=summary, figures=figures, tables=[table, check_table, setup],
+        metrics=metrics, success=ok, status="success" if ok else "check-failed",
+        message=("all runs completed; inversion tip RMS error "
+                 f"{ratio:.3g}x smaller than computed torque") if ok else
+                "; ".join(f"{c}: {d}" for c, passed, d in checks if not passed),
+        seeds={"lqg_sensor_noise": SEED}, data=data)
+
 
 if __name__ == "__main__":
-    sys.exit(main("tip-tracking"))
+    import sys
+
+    from flexcontrol.studies.framework import main
+
+    sys.exit(main(NAME))

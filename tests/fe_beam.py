@@ -1,7 +1,7 @@
 """A finite-element model of a clamped beam with tip mass and rotary inertia (test oracle).
 
 Hermite-cubic Euler-Bernoulli elements; the tip mass and inertia are lumped on the last node's
-translation and rotation. Independent of the analytic frequency equation in flexcontrol.modes.
+translation and rotation. Independent of the analytic frequency equation in flexcontrol.model.modes.
 """
 
 import numpy as np

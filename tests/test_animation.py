@@ -1,4 +1,4 @@
-"""Tests of flexcontrol.animation and the ``animate`` command."""
+"""Tests of flexcontrol.viz.animation and the ``animate`` command."""
 
 import numpy as np
 import pytest
@@ -7,8 +7,8 @@ from PIL import Image
 from typer.testing import CliRunner
 
 from flexcontrol import simulate
-from flexcontrol.animation import animate, frame_times
-from flexcontrol.cli_animate import register
+from flexcontrol.viz.animation import animate, frame_times
+from flexcontrol.cli.animate import register
 from flexcontrol.errors import InputError
 
 

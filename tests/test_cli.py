@@ -6,9 +6,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flexcontrol.cli import main
+from flexcontrol.cli.app import main
 
-EXE = [sys.executable, "-m", "flexcontrol.cli"]
+EXE = [sys.executable, "-m", "flexcontrol.cli.app"]
 
 
 def run(args, cwd=None):
@@ -65,7 +65,7 @@ BAD = [
 @pytest.mark.parametrize("args,message", BAD)
 def test_bad_cli_input(tmp_path, args, message):
     (tmp_path / "bad.toml").write_text("x = = 1")
-    from flexcontrol.parameters import ArmParameters
+    from flexcontrol.model.parameters import ArmParameters
 
     text = ArmParameters.from_preset().to_toml()
     i = text.index("[link2]")

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from flexcontrol import ParameterError
-from flexcontrol.parameters import ArmParameters
+from flexcontrol.model.parameters import ArmParameters
 
 CORPUS = Path(__file__).parent / "corpus"
 EXPECTED = json.loads((CORPUS / "expected.json").read_text())
@@ -48,7 +48,7 @@ def test_cli_corpus(tmp_path, args, message):
     out = tmp_path / "OUT.npz"
     out.write_bytes(b"keep")  # an existing file must not be overwritten by a failing run
     argv = [a.replace("CORPUS", str(CORPUS)).replace("OUT", str(tmp_path / "OUT")) for a in args]
-    r = subprocess.run([sys.executable, "-m", "flexcontrol.cli"] + argv, capture_output=True, text=True,
+    r = subprocess.run([sys.executable, "-m", "flexcontrol.cli.app"] + argv, capture_output=True, text=True,
                        cwd=tmp_path, timeout=300)
     assert r.returncode == 2, r.stderr
     lines = r.stderr.strip().splitlines()

@@ -1,4 +1,4 @@
-"""The Dask executor of flexcontrol.studies.run_cases on a local cluster (loopback only)."""
+"""The Dask executor of flexcontrol.studies.framework.run_cases on a local cluster (loopback only)."""
 
 import json
 
@@ -6,8 +6,8 @@ import pytest
 
 distributed = pytest.importorskip("distributed")
 
-from flexcontrol.studies import run_cases  # noqa: E402
-from flexcontrol.study_defs import robustness as rb  # noqa: E402
+from flexcontrol.studies.framework import run_cases  # noqa: E402
+from flexcontrol.studies.builtin import robustness as rb  # noqa: E402
 
 
 @pytest.fixture(scope="module")

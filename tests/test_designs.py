@@ -1,4 +1,4 @@
-"""Tests of flexcontrol.designs: stability on the linear and nonlinear models, bad input."""
+"""Tests of flexcontrol.design.laws: stability on the linear and nonlinear models, bad input."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from flexcontrol import Arm, InputError, simulate
-from flexcontrol.designs import (
+from flexcontrol.design.laws import (
     design_lqe,
     design_lqg,
     design_lqr,

@@ -1,4 +1,4 @@
-"""Tests of flexcontrol.linearize: Jacobians, sampling, modes and tip zeros."""
+"""Tests of flexcontrol.linear.system: Jacobians, sampling, modes and tip zeros."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import pytest
 import scipy.linalg
 
 from flexcontrol import Arm, InputError
-from flexcontrol.linearize import (
+from flexcontrol.linear.system import (
     OUTPUT_GROUPS,
     invariant_zeros,
     linearize,

@@ -1,4 +1,4 @@
-"""Tests of flexcontrol.metrics."""
+"""Tests of flexcontrol.design.metrics."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from flexcontrol import Arm, InputError, simulate
-from flexcontrol.designs import design_lqr, design_pd
-from flexcontrol.metrics import METRIC_KEYS, Manoeuvre, evaluate, manoeuvre_metrics
+from flexcontrol.design.laws import design_lqr, design_pd
+from flexcontrol.design.metrics import METRIC_KEYS, Manoeuvre, evaluate, manoeuvre_metrics
 
 
 @pytest.fixture(scope="module")

@@ -6,9 +6,9 @@ import pytest
 
 from conftest import random_states
 from flexcontrol import Arm
-from flexcontrol.coefficients import CORRECTIONS, _base, published_coefficients
-from flexcontrol.derivation import LagrangianModel
-from flexcontrol.equations import NUMPY, bias_entries
+from flexcontrol.model.coefficients import CORRECTIONS, _base, published_coefficients
+from flexcontrol.model.derivation import LagrangianModel
+from flexcontrol.model.equations import NUMPY, bias_entries
 
 # Explicit vs derived: both are exact expressions of the same truncated Lagrangian; the only
 # differences are round-off (quadrature of the kinetic energy, 48 Gauss nodes, and summation

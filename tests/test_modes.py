@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from flexcontrol.modes import clamped_mass_modes, frequency_roots
+from flexcontrol.model.modes import clamped_mass_modes, frequency_roots
 from fe_beam import fe_frequencies
 
 # Published modal data of the benchmark arm (De Luca & Siciliano 1991), as printed.

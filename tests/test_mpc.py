@@ -1,4 +1,4 @@
-"""Tests of flexcontrol.mpc (problem), mpc_linear (OSQP) and mpc_nonlinear (CasADi), cli_mpc."""
+"""Tests of flexcontrol.mpc.problem (problem), mpc_linear (OSQP) and mpc_nonlinear (CasADi), cli_mpc."""
 
 import json
 
@@ -7,10 +7,10 @@ import pytest
 import typer
 
 from flexcontrol import Arm, InputError, simulate
-from flexcontrol.mpc import (MPCConstraints, MPCProblem, MPCWeights, OSQPSettings, closed_loop_cost,
+from flexcontrol.mpc.problem import (MPCConstraints, MPCProblem, MPCWeights, OSQPSettings, closed_loop_cost,
                              constraint_violation)
-from flexcontrol.mpc_linear import LinearMPC
-from flexcontrol.mpc_nonlinear import NonlinearMPC
+from flexcontrol.mpc.linear import LinearMPC
+from flexcontrol.mpc.nonlinear import NonlinearMPC
 
 LIMIT = (0.3, 0.15)  # N m: binds during the manoeuvres below (unconstrained LQR asks for > 1 N m)
 TARGET = (0.2, 0.1)  # rad
@@ -259,7 +259,7 @@ def test_ipopt_nmpc_stabilises(arm):
 
 # ---------------------------------------------------------------------- CLI
 def _app():
-    from flexcontrol.cli_mpc import register
+    from flexcontrol.cli.mpc import register
 
     app = typer.Typer()
     register(app)

@@ -5,7 +5,7 @@ import pytest
 
 from flexcontrol import ParameterError
 from flexcontrol.errors import FlexcontrolWarning
-from flexcontrol.parameters import ArmParameters
+from flexcontrol.model.parameters import ArmParameters
 
 BASE = ArmParameters.from_preset().to_toml()
 

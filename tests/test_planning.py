@@ -7,8 +7,8 @@ import pytest
 
 from flexcontrol import Arm, simulate
 from flexcontrol.errors import InputError
-from flexcontrol.paths import line
-from flexcontrol.planning import (FeedforwardPlan, computed_torque_plan, feedback_gain, joint_pd_plan, plan_inversion,
+from flexcontrol.planning.paths import line
+from flexcontrol.planning.inversion import (FeedforwardPlan, computed_torque_plan, feedback_gain, joint_pd_plan, plan_inversion,
                                   plan_linear, track_plan)
 
 C45 = math.cos(math.pi / 4)
@@ -154,7 +154,7 @@ def test_baselines_still_work(arm, path):
 
 
 def test_cli_plan_and_simulate(tmp_path, capsys):
-    from flexcontrol.cli import main
+    from flexcontrol.cli.app import main
 
     out = tmp_path / "plan.npz"
     args = ["plan", "--from", str(0.4 * C45), str(0.4 * C45), "--to", str(0.8 * C45), str(0.8 * C45),
@@ -169,7 +169,7 @@ def test_cli_plan_and_simulate(tmp_path, capsys):
 
 
 def test_cli_bad_input(capsys):
-    from flexcontrol.cli import main
+    from flexcontrol.cli.app import main
 
     rc = main(["plan", "--from", "0.3", "0.3", "--to", "0.9", "0.9", "--duration", "1.5"])
     err = capsys.readouterr().err.strip().splitlines()

@@ -5,8 +5,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from flexcontrol import Arm
-from flexcontrol.derivation import LagrangianModel
-from flexcontrol.parameters import ArmParameters, Hub, Link, Payload
+from flexcontrol.model.derivation import LagrangianModel
+from flexcontrol.model.parameters import ArmParameters, Hub, Link, Payload
 
 pos = lambda lo, hi: st.floats(lo, hi, allow_nan=False, allow_infinity=False)
 

@@ -8,7 +8,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from flexcontrol import Arm, FlexcontrolWarning, LinearStateFeedback, ModeSolveError, Trajectory, simulate
-from flexcontrol import modes as modes_module
+from flexcontrol.model import modes as modes_module
 
 SETTINGS = settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
@@ -83,7 +83,7 @@ def test_trajectory_file_round_trip(n, seed, tmp_path_factory):
 @SETTINGS
 @given(th1=st.floats(-3, 3), th2=st.floats(0.2, 2.9))
 def test_linearisation_matches_finite_differences(arm, th1, th2):
-    from flexcontrol.linearize import linearize_matrices
+    from flexcontrol.linear.system import linearize_matrices
 
     lm = linearize_matrices(arm, theta=(th1, th2), outputs=("tip",))
     x0 = lm.x

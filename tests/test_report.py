@@ -1,4 +1,4 @@
-"""Tests of flexcontrol.report (PDF typesetting of stored study results) and its CLI."""
+"""Tests of flexcontrol.report.build (PDF typesetting of stored study results) and its CLI."""
 
 import dataclasses
 import re
@@ -7,10 +7,10 @@ import pytest
 from pypdf import PdfReader
 
 from flexcontrol import Arm, ArmParameters
-from flexcontrol.cli import main
+from flexcontrol.cli.app import main
 from flexcontrol.errors import InputError
-from flexcontrol.report import ReportError, build_report, find_results
-from flexcontrol.studies import run_study
+from flexcontrol.report.build import ReportError, build_report, find_results
+from flexcontrol.studies.framework import run_study
 
 NASTY = '#panic("x") *bold* _u_ $x$ <lab> @ref [c] `code` \\ "q" // not a comment'
 DESCRIPTION = '#set text(fill: red) = heading? #{1 + 1}'
@@ -99,13 +99,13 @@ def test_report_accepts_several_names_after_one_study_option(tmp_path):
     import subprocess
     import sys
 
-    from flexcontrol.studies import run_study
+    from flexcontrol.studies.framework import run_study
     from flexcontrol import Arm
 
     arm = Arm.from_preset()
     for name in ("open-loop-response",):
         run_study(name, arm, tmp_path, quick=True)
-    r = subprocess.run([sys.executable, "-m", "flexcontrol.cli", "-q", "report", "--study", "open-loop-response",
+    r = subprocess.run([sys.executable, "-m", "flexcontrol.cli.app", "-q", "report", "--study", "open-loop-response",
                         "open-loop-response", "--results", str(tmp_path), "-o", str(tmp_path / "r.pdf")],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr

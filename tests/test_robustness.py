@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from flexcontrol import Arm
-from flexcontrol.studies import RESULTS_FILE, STUDIES, run_study
-from flexcontrol.study_defs import controller_comparison as cc
-from flexcontrol.study_defs import robustness as rb
+from flexcontrol.studies.framework import RESULTS_FILE, STUDIES, run_study
+from flexcontrol.studies.builtin import controller_comparison as cc
+from flexcontrol.studies.builtin import robustness as rb
 
 OUTCOMES = {"settled", "converging", "not converging", "growing", "saturated", "diverged", "error"}
 
@@ -22,7 +22,7 @@ def study(tmp_path_factory, arm):
 
 @pytest.fixture(scope="module")
 def cases(study, arm):
-    from flexcontrol.studies import run_cases
+    from flexcontrol.studies.framework import run_cases
 
     out, _ = study
     cs = rb.make_cases(arm, True)
@@ -63,7 +63,7 @@ def test_state_map_keeps_the_deflection_field(arm):
 
 
 def test_embedded_feedback_equals_view(arm, rng):
-    from flexcontrol.designs import design_lqr
+    from flexcontrol.design.laws import design_lqr
 
     plant = Arm(rb.plant_parameters(arm.parameters, payload_kg=0.2, extra_modes=1))
     S = rb.design_state_map(arm, plant)

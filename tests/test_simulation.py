@@ -5,7 +5,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from flexcontrol import Arm, InputError, LinearStateFeedback, Trajectory, simulate
-from flexcontrol.profiles import TorqueProfile
+from flexcontrol.sim.profiles import TorqueProfile
 
 
 def test_energy_conserved_without_damping_or_torque(arm):
@@ -150,7 +150,7 @@ def test_deterministic(arm):
 
 
 def test_compiled_forward_dynamics_equals_numpy(arm, rng):
-    from flexcontrol.engine import engine_for
+    from flexcontrol.sim.engine import engine_for
 
     q = np.column_stack([rng.uniform(-3, 3, (400, 2)), rng.uniform(-0.02, 0.02, (400, 4))])
     qd, u = rng.normal(size=(400, 6)), rng.normal(size=(400, 2))

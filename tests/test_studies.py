@@ -1,4 +1,4 @@
-"""Tests of flexcontrol.studies: the registered studies (quick mode) and the sweep helper."""
+"""Tests of flexcontrol.studies.framework: the registered studies (quick mode) and the sweep helper."""
 
 import json
 import os
@@ -13,9 +13,9 @@ import pytest
 
 from flexcontrol import Arm
 from flexcontrol.errors import InputError
-from flexcontrol.studies import (RESULTS_FILE, STUDIES, TIMING_FILE, case_key, dump_json, get_study, run_cases,
+from flexcontrol.studies.framework import (RESULTS_FILE, STUDIES, TIMING_FILE, case_key, dump_json, get_study, run_cases,
                                  run_study)
-from flexcontrol.study_defs import model_validation as mv
+from flexcontrol.studies.builtin import model_validation as mv
 
 ROOT = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
@@ -199,7 +199,7 @@ def test_killed_sweep_resumes(tmp_path):
     cases, log, _ = _cases(tmp_path, n=8, sleep=0.4)
     d = tmp_path / "cases"
     script = (f"import sys; sys.path.insert(0, {str(TESTS)!r}); import json, test_studies as t; "
-              f"from flexcontrol.studies import run_cases; "
+              f"from flexcontrol.studies.framework import run_cases; "
               f"run_cases(json.loads(sys.argv[1]), t._record, out_dir=sys.argv[2], executor='serial')")
     proc = subprocess.Popen([sys.executable, "-c", script, json.dumps(cases), str(d)], start_new_session=True)
     try:

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from flexcontrol import Arm
-from flexcontrol.studies import RESULTS_FILE, STUDIES, TIMING_FILE, run_study
-from flexcontrol.study_defs import configuration_dependence as cd
-from flexcontrol.study_defs import controller_comparison as cc
+from flexcontrol.studies.framework import RESULTS_FILE, STUDIES, TIMING_FILE, run_study
+from flexcontrol.studies.builtin import configuration_dependence as cd
+from flexcontrol.studies.builtin import controller_comparison as cc
 
 
 @pytest.fixture(scope="module")
@@ -97,7 +97,7 @@ def test_controller_comparison_quick(results, arm):
     move = max(abs(b - a) for a, b in zip(cc.START, cc.TARGET))
     lim = np.asarray(cc.TORQUE_LIMIT)
     for name in cc.CONTROLLERS:
-        s = cc._slug(name)
+        s = cc.slug(name)
         t, q, u = trajs[f"{s}_t"], trajs[f"{s}_q"], trajs[f"{s}_u"]
         # the run reached the end of the manoeuvre (no divergence, deflections valid)
         assert np.isclose(t[-1], cc.DURATION[0]), name

@@ -1,0 +1,141 @@
+"""The ``flexcontrol study ...`` and ``flexcontrol report`` commands.
+
+``study list`` names the registered studies; ``study run NAME`` and ``study all`` write
+``RESULTS/NAME/`` (default ``./results``); ``report`` typesets the stored results as a PDF::
+
+    flexcontrol study all && flexcontrol report -o report.pdf
+
+Progress bars go to stderr (not with ``--quiet``); bad input ends with one ``error:`` line and
+exit status 2; a study whose checks fail ends with status 1.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+from flexcontrol.cli.app import ParamsOpt, PresetOpt, fail, info, load_arm, quiet, to_json
+
+DEFAULT_RESULTS = Path("results")
+
+study_app = typer.Typer(help="Run the registered studies and store their results.", no_args_is_help=True,
+                        add_completion=False, pretty_exceptions_enable=False)
+
+OutOpt = typer.Option(DEFAULT_RESULTS, "--out", help="Results directory (each study writes DIR/NAME/).")
+QuickOpt = typer.Option(False, "--quick", help="Small problem sizes (seconds; for CI).")
+ExecutorOpt = typer.Option("local", "--executor", help="Sweep executor: local (2 processes), dask or serial.")
+SchedulerOpt = typer.Option(None, "--scheduler", help="Dask scheduler address (with --executor dask).")
+
+
+@contextlib.contextmanager
+def _progress():
+    """A progress callback ``(done, total, label)`` drawing rich bars on stderr (none if --quiet)."""
+    if quiet():
+        yield lambda name: (lambda done, total, label: None)
+        return
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    bars = Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed:.0f}/{task.total:.0f}"),
+                    TimeElapsedColumn(), console=Console(stderr=True), transient=False)
+    with bars:
+        def for_study(name: str):
+            task = bars.add_task(name, total=1)
+
+            def cb(done, total, label):
+                bars.update(task, completed=done, total=max(total, 1), description=f"{name}: {label}")
+            return cb
+
+        yield for_study
+
+
+def _known(name: str) -> None:
+    from flexcontrol.studies.framework import STUDIES
+
+    if name not in STUDIES:
+        fail(f"unknown study {name!r} (known: {', '.join(STUDIES)})")
+
+
+def _run(names: list[str], preset, params, out: Path, quick: bool, executor: str, scheduler) -> None:
+    from flexcontrol.studies.framework import check_executor, run_study
+
+    check_executor(executor, scheduler)
+    arm = load_arm(preset, params)
+    failed = []
+    with _progress() as bar:
+        for name in names:
+            res = run_study(name, arm, out, quick=quick, progress=bar(name), executor=executor, scheduler=scheduler)
+            typer.echo(f"{name}\t{res.status}\t{out / name}")
+            info(f"{name}: {res.status}: {res.message}")
+            if not res.success:
+                failed.append(name)
+    if failed:
+        info(f"checks failed in: {', '.join(failed)}")
+        raise typer.Exit(1)
+
+
+@study_app.command("list")
+def list_cmd(json_: bool = typer.Option(False, "--json", help="Print JSON.")):
+    """List the registered studies."""
+    from flexcontrol.studies.framework import STUDIES
+
+    rows = [{"name": s.name, "title": s.title, "description": s.description} for s in STUDIES.values()]
+    if json_:
+        typer.echo(to_json(rows, indent=2))
+        return
+    for r in rows:
+        typer.echo(f"{r['name']:<24} {r['description']}")
+
+
+@study_app.command("run")
+def run_cmd(name: str = typer.Argument(..., help="Study name (see 'flexcontrol study list')."),
+            quick: bool = QuickOpt, out: Path = OutOpt, preset: Optional[str] = PresetOpt,
+            params: Optional[Path] = ParamsOpt, executor: str = ExecutorOpt, scheduler: Optional[str] = SchedulerOpt):
+    """Run one study and write DIR/NAME/ (results.json, data, figures)."""
+    _known(name)
+    _run([name], preset, params, out, quick, executor, scheduler)
+
+
+@study_app.command("all")
+def all_cmd(quick: bool = QuickOpt, out: Path = OutOpt, preset: Optional[str] = PresetOpt,
+            params: Optional[Path] = ParamsOpt, executor: str = ExecutorOpt, scheduler: Optional[str] = SchedulerOpt):
+    """Run every registered study."""
+    from flexcontrol.studies.framework import STUDIES
+
+    _run(list(STUDIES), preset, params, out, quick, executor, scheduler)
+
+
+def report_cmd(study: Optional[List[str]] = typer.Option(None, "--study", help="Studies to include: --study A B ... or repeated (default: all in DIR)."),
+               more: Optional[List[str]] = typer.Argument(None, metavar="[NAME...]", help="More study names after --study.", show_default=False),
+               results: Path = typer.Option(DEFAULT_RESULTS, "--results", help="Results directory (as given to 'study run --out')."),
+               out: Path = typer.Option(..., "--out", "-o", help="PDF file to write."),
+               title: Optional[str] = typer.Option(None, "--title", help="Report title (plain text).")):
+    """Typeset the stored study results as a PDF report."""
+    from flexcontrol.report.build import build_report, find_results
+    from flexcontrol.studies.framework import STUDIES
+
+    if out.suffix.lower() != ".pdf":
+        fail(f"-o must end in .pdf (got {str(out)!r})")
+    if more and not study:
+        fail(f"study names must follow --study (got {' '.join(more)!r})")
+    study = list(dict.fromkeys(list(study or []) + list(more or []))) or None
+    found = find_results(results)
+    for name in study or []:
+        if name not in found:
+            if name not in STUDIES:
+                fail(f"unknown study {name!r} (known: {', '.join(STUDIES)})")
+            fail(f"no results of study {name!r} in {str(results)!r} (run 'flexcontrol study run {name} --out {results}')")
+    if not study and not found:
+        fail(f"no study results in {str(results)!r} (run 'flexcontrol study all --out {results}' first)")
+    build_report(study, results, out, title=title)
+    info(f"wrote {out}")
+
+
+def register(app: typer.Typer) -> None:
+    """Add the ``study`` group and the ``report`` command to the flexcontrol CLI."""
+    app.add_typer(study_app, name="study")
+    app.command("report")(report_cmd)

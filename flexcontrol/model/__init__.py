@@ -1,0 +1,15 @@
+"""Parameters -> assumed modes -> the explicit model of the arm (first layer of the data flow)."""
+
+from flexcontrol._lazy import lazy_exports
+
+__getattr__, __dir__, __all__ = lazy_exports(__name__, {
+    "ArmParameters": ".parameters",
+    "Link": ".parameters",
+    "Hub": ".parameters",
+    "Payload": ".parameters",
+    "Limits": ".parameters",
+    "LinkModes": ".modes",
+    "clamped_mass_modes": ".modes",
+    "Arm": ".arm",
+    "LagrangianModel": ".derivation",
+})

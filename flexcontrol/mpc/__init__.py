@@ -1,0 +1,15 @@
+"""Model predictive control: the problem statement, linear MPC on OSQP, nonlinear MPC on CasADi (IPOPT, RTI)."""
+
+from flexcontrol._lazy import lazy_exports
+
+__getattr__, __dir__, __all__ = lazy_exports(__name__, {
+    "MPCProblem": ".problem",
+    "MPCWeights": ".problem",
+    "MPCConstraints": ".problem",
+    "OSQPSettings": ".problem",
+    "MPCStatistics": ".problem",
+    "closed_loop_cost": ".problem",
+    "constraint_violation": ".problem",
+    "LinearMPC": ".linear",
+    "NonlinearMPC": ".nonlinear",
+})

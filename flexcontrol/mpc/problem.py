@@ -1,0 +1,709 @@
+"""Model predictive control of the flexible arm: the optimal control problem and its controllers.
+
+One :class:`MPCProblem` describes the optimal control problem (OCP) shared by every solver:
+
+* sample period ``dt = 1 / rate`` (s), horizon ``N`` samples, zero-order-hold torques;
+* stage cost (per second, summed as ``dt * l``)::
+
+      l(x, u) = (z(x) - z(x_ref))' W (z(x) - z(x_ref)) + (u - u_ref)' R (u - u_ref)
+                + (du / dt)' S (du / dt),       du = u_k - u_(k-1)
+
+  with the cost outputs ``z = (y, delta, qd)``: ``y`` the joint angles (rad) or the tip position
+  (m) (``output=``), ``delta`` the modal deflections (m), ``qd`` the joint and deflection rates,
+  and ``W = blkdiag(Q_output, diag(Q_deflection), diag(Q_rates))``;
+* terminal cost ``(x_N - x_ref)' P (x_N - x_ref)`` with ``P`` the discrete LQR Riccati solution of
+  the ZOH linearisation at the end of the reference (so the horizon is a truncated infinite one);
+* constraints: torques (N m), torque rates (N m/s), joint ranges (rad) and tip deflections (m);
+  joint and deflection bounds may be soft (slack with an exact linear penalty).
+
+Controllers built on it (imported lazily from :mod:`flexcontrol.mpc.linear` and
+:mod:`flexcontrol.mpc.nonlinear`):
+
+* :class:`LinearMPC`: QP on OSQP, linearised at a fixed point (condensed in the torques, the
+  default) or along the reference (LTV, sparse in states and torques);
+* :class:`NonlinearMPC`: multiple shooting with RK4 on the nonlinear model, IPOPT to convergence
+  (``mode="ipopt"``) or one Gauss-Newton SQP step per sample solved by OSQP (``mode="rti"``).
+
+All are built once; per sample only the state, references and bounds change. They follow the
+simulator's controller convention ``u = controller(t, x)`` with ``reset()`` and keep per-step
+statistics (:meth:`statistics`).
+
+Examples
+--------
+>>> from flexcontrol import Arm
+>>> from flexcontrol.mpc.problem import MPCProblem, MPCConstraints
+>>> ocp = MPCProblem.create(Arm.from_preset(), target=(0.5, 0.5), horizon=10, rate=100.0,
+...                         constraints=MPCConstraints(torque=(0.5, 0.2)))
+>>> ocp.dt, ocp.nx, ocp.constraints.torque
+(0.01, 12, (0.5, 0.2))
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+from importlib import import_module
+from typing import Any
+
+import numpy as np
+
+from flexcontrol.errors import InputError
+from flexcontrol.model.arm import Arm
+
+__all__ = [
+    "OUTPUTS",
+    "SOFT_GROUPS",
+    "MPCWeights",
+    "MPCConstraints",
+    "OSQPSettings",
+    "MPCProblem",
+    "MPCStatistics",
+    "LinearMPC",
+    "NonlinearMPC",
+    "closed_loop_cost",
+    "constraint_violation",
+]
+
+#: Cost outputs ``y``: joint angles (rad) or tip position (m).
+OUTPUTS = ("joints", "tip")
+#: Constraint groups that may be softened.
+SOFT_GROUPS = ("theta", "deflection")
+
+_LAZY = {"LinearMPC": "flexcontrol.mpc.linear", "NonlinearMPC": "flexcontrol.mpc.nonlinear"}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        return getattr(import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'flexcontrol.mpc.problem' has no attribute {name!r}")
+
+
+# ---------------------------------------------------------------------- validation helpers
+def _positive(name, v, *, integer=False):
+    if integer:
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v <= 0:
+            raise InputError(name, v, "must be an integer > 0")
+        return int(v)
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or not math.isfinite(v) or v <= 0:
+        raise InputError(name, v, "must be a finite number > 0")
+    return float(v)
+
+
+def _matrix(name, W, n, *, definite: bool) -> np.ndarray:
+    """A symmetric PSD (or PD) weight from a scalar, n diagonal entries or an n x n matrix."""
+    try:
+        M = np.array(W, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(name, W, f"must be a number, {n} diagonal weights or a {n} x {n} matrix") from None
+    if M.ndim == 0:
+        M = np.eye(n) * float(M)
+    elif M.ndim == 1 and M.shape == (n,):
+        M = np.diag(M)
+    if M.shape != (n, n):
+        raise InputError(name, W if M.size < 20 else M.shape, f"must be a number, {n} diagonal weights or a {n} x {n} matrix")
+    if not np.all(np.isfinite(M)):
+        raise InputError(name, W, "must be finite")
+    scale = max(1.0, float(np.max(np.abs(M))))
+    if not np.allclose(M, M.T, rtol=0.0, atol=1e-12 * scale):
+        raise InputError(name, M.tolist(), "must be symmetric")
+    M = 0.5 * (M + M.T)
+    ev = np.linalg.eigvalsh(M)
+    tol = 1e-12 * scale
+    if definite and ev.min() <= tol:
+        raise InputError(name, M.tolist(), "must be positive definite")
+    if ev.min() < -tol:
+        raise InputError(name, M.tolist(), "must be positive semidefinite")
+    M.setflags(write=False)
+    return M
+
+
+def _pair_or_none(name, v, *, positive=True):
+    if v is None:
+        return None
+    try:
+        a = np.broadcast_to(np.asarray(v, dtype=float), (2,))
+    except (TypeError, ValueError):
+        raise InputError(name, v, "must be one or two numbers") from None
+    if not np.all(np.isfinite(a)) or (positive and np.any(a <= 0)):
+        raise InputError(name, v, "must be finite numbers > 0")
+    return (float(a[0]), float(a[1]))
+
+
+def _range_or_none(name, v):
+    if v is None:
+        return None
+    try:
+        a = np.asarray(v, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise InputError(name, v, "must be a range (min, max) in rad") from None
+    if a.shape != (2,) or np.any(np.isnan(a)) or not a[0] < a[1]:
+        raise InputError(name, v, "must be a range (min, max) with min < max, rad")
+    return (float(a[0]), float(a[1]))
+
+
+# ---------------------------------------------------------------------- value objects
+@dataclass(frozen=True)
+class MPCWeights:
+    """Weights of the stage cost (all per second of the manoeuvre).
+
+    Parameters
+    ----------
+    output : float, 2 values or 2 x 2 matrix
+        Weight of the output error: 1/(rad^2 s) for joints, 1/(m^2 s) for the tip.
+    deflection : float or nq - 2 values
+        Diagonal weight of the modal deflections delta_ij, 1/(m^2 s).
+    rates : float or nq values
+        Diagonal weight of the joint rates (s/rad^2) and deflection rates (s/m^2).
+    torque : float, 2 values or 2 x 2 matrix
+        Torque weight R, 1/((N m)^2 s); positive definite.
+    torque_rate : float, 2 values or 2 x 2 matrix
+        Torque-rate weight S, s/(N m)^2 (applied to ``(u_k - u_(k-1)) / dt``).
+
+    Examples
+    --------
+    >>> MPCWeights(output=(100.0, 50.0)).output.diagonal().tolist()
+    [100.0, 50.0]
+    """
+
+    output: Any = 1000.0
+    deflection: Any = 1000.0
+    rates: Any = 1.0
+    torque: Any = 1.0
+    torque_rate: Any = 1e-5
+
+    def __post_init__(self):
+        object.__setattr__(self, "output", _matrix("weights.output", self.output, 2, definite=False))
+        for nm in ("deflection", "rates"):
+            v = getattr(self, nm)
+            try:
+                r = np.atleast_1d(np.array(v, dtype=float))
+            except (TypeError, ValueError):
+                raise InputError(f"weights.{nm}", v, "must be finite diagonal weights >= 0") from None
+            if r.ndim == 2:
+                r = _matrix(f"weights.{nm}", r, r.shape[0], definite=False)
+                if np.any(r != np.diag(r.diagonal())):
+                    raise InputError(f"weights.{nm}", v, "must be diagonal (give the diagonal entries)")
+                r = r.diagonal().copy()
+            if r.ndim != 1 or not np.all(np.isfinite(r)) or np.any(r < 0):
+                raise InputError(f"weights.{nm}", v, "must be finite diagonal weights >= 0")
+            r.setflags(write=False)
+            object.__setattr__(self, nm, r)
+        object.__setattr__(self, "torque", _matrix("weights.torque", self.torque, 2, definite=True))
+        object.__setattr__(self, "torque_rate", _matrix("weights.torque_rate", self.torque_rate, 2, definite=False))
+
+
+@dataclass(frozen=True)
+class MPCConstraints:
+    """Constraints of the OCP.
+
+    Parameters
+    ----------
+    torque : (float, float) or None
+        ``|u_i| <= torque_i``, N m. Default (``"arm"``): the arm's ``limits.torque``.
+    torque_rate : (float, float) or None
+        ``|u_i,k - u_i,k-1| / dt <= torque_rate_i``, N m/s.
+    theta1, theta2 : (float, float) or None
+        Joint ranges (min, max), rad, imposed on the predicted states. Default (``"arm"``): the
+        arm's finite joint ranges.
+    deflection : (float, float) or None
+        ``|w_i| <= deflection_i``: tip-deflection bounds of the links, m.
+    soft : tuple of str
+        Groups from :data:`SOFT_GROUPS` relaxed by slacks ``s >= 0`` with cost
+        ``penalty * s + penalty_quadratic * s^2`` (an exact penalty when ``penalty`` exceeds the
+        constraint's multiplier).
+    penalty, penalty_quadratic : float
+        Slack weights, per unit of violation (1/rad or 1/m) and its square.
+
+    Examples
+    --------
+    >>> MPCConstraints(torque=0.2, deflection=(0.02, 0.02), soft=("deflection",)).torque
+    (0.2, 0.2)
+    """
+
+    torque: Any = "arm"
+    torque_rate: Any = None
+    theta1: Any = "arm"
+    theta2: Any = "arm"
+    deflection: Any = None
+    soft: tuple[str, ...] = ()
+    penalty: float = 1e4
+    penalty_quadratic: float = 1e2
+
+    def __post_init__(self):
+        if not (isinstance(self.torque, str) and self.torque == "arm"):
+            object.__setattr__(self, "torque", _pair_or_none("constraints.torque", self.torque))
+        object.__setattr__(self, "torque_rate", _pair_or_none("constraints.torque_rate", self.torque_rate))
+        for nm in ("theta1", "theta2"):
+            v = getattr(self, nm)
+            if not (isinstance(v, str) and v == "arm"):
+                object.__setattr__(self, nm, _range_or_none(f"constraints.{nm}", v))
+        object.__setattr__(self, "deflection", _pair_or_none("constraints.deflection", self.deflection))
+        soft = (self.soft,) if isinstance(self.soft, str) else tuple(self.soft)
+        for s in soft:
+            if s not in SOFT_GROUPS:
+                raise InputError("constraints.soft", s, f"is not a soft group (known: {', '.join(SOFT_GROUPS)})")
+        object.__setattr__(self, "soft", soft)
+        _positive("constraints.penalty", self.penalty)
+        if not (isinstance(self.penalty_quadratic, (int, float)) and math.isfinite(self.penalty_quadratic)
+                and self.penalty_quadratic >= 0):
+            raise InputError("constraints.penalty_quadratic", self.penalty_quadratic, "must be a finite number >= 0")
+
+    def resolved(self, arm: Arm) -> "MPCConstraints":
+        """The constraints with ``"arm"`` defaults replaced by the arm's limits."""
+        lim = arm.parameters.limits
+        out = {}
+        if isinstance(self.torque, str):
+            out["torque"] = lim.torque
+        for nm in ("theta1", "theta2"):
+            if isinstance(getattr(self, nm), str):
+                lo, hi = getattr(lim, nm)
+                out[nm] = None if (math.isinf(lo) and math.isinf(hi)) else (lo, hi)
+        return replace(self, **out) if out else self
+
+
+@dataclass(frozen=True)
+class OSQPSettings:
+    """OSQP settings with real-time defaults (see the OSQP documentation for each).
+
+    ``time_limit`` is in s (None: no limit). ``polishing`` refines the active set after convergence.
+
+    Examples
+    --------
+    >>> OSQPSettings(max_iter=50).as_dict()["max_iter"]
+    50
+    """
+
+    eps_abs: float = 1e-4
+    eps_rel: float = 1e-4
+    max_iter: int = 4000
+    polishing: bool = False
+    time_limit: float | None = None
+    check_termination: int = 5
+    adaptive_rho: bool = True
+    rho: float = 0.1
+    scaling: int = 10
+
+    def __post_init__(self):
+        for nm in ("eps_abs", "eps_rel"):
+            v = getattr(self, nm)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                raise InputError(f"osqp.{nm}", v, "must be a finite tolerance >= 0")
+        _positive("osqp.max_iter", self.max_iter, integer=True)
+        _positive("osqp.rho", self.rho)
+        if self.time_limit is not None:
+            _positive("osqp.time_limit", self.time_limit)
+        if isinstance(self.check_termination, bool) or not isinstance(self.check_termination, int) or self.check_termination < 0:
+            raise InputError("osqp.check_termination", self.check_termination, "must be an integer >= 0")
+
+    def as_dict(self) -> dict:
+        d = {f.name: getattr(self, f.name) for f in fields(self)}
+        if d["time_limit"] is None:
+            del d["time_limit"]
+        else:
+            d["time_limit"] = float(d["time_limit"])
+        return d
+
+
+def _ro(a):
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class MPCProblem:
+    """The optimal control problem shared by all MPC solvers (build with :meth:`create`).
+
+    Attributes
+    ----------
+    arm : Arm
+        The model.
+    horizon : int
+        Prediction horizon N, samples.
+    rate : float
+        Controller rate, Hz.
+    output : str
+        ``"joints"`` or ``"tip"`` (see :data:`OUTPUTS`).
+    weights : MPCWeights
+    constraints : MPCConstraints
+        With the arm's defaults resolved.
+    x_ref : ndarray, shape (M, 2 nq)
+        Reference states at the samples ``t = k dt`` (the last one is held).
+    u_ref : ndarray, shape (M, 2)
+        Reference torques, N m.
+    terminal : ndarray, shape (2 nq, 2 nq)
+        Terminal weight P (discrete Riccati solution), 1/rad^2, 1/m^2, ...
+    lqr_gain : ndarray, shape (2, 2 nq)
+        The matching discrete LQR gain (used as the saturated fallback).
+    """
+
+    arm: Arm
+    horizon: int
+    rate: float
+    output: str
+    weights: MPCWeights
+    constraints: MPCConstraints
+    x_ref: np.ndarray
+    u_ref: np.ndarray
+    terminal: np.ndarray
+    lqr_gain: np.ndarray
+    terminal_time_constant: float | None = None
+
+    @classmethod
+    def create(cls, arm: Arm, *, target=None, x_ref=None, u_ref=None, horizon: int = 30,
+               rate: float = 100.0, output: str = "joints", weights: MPCWeights | None = None,
+               constraints: MPCConstraints | None = None,
+               terminal_time_constant: float | None = None) -> "MPCProblem":
+        """Validate and build an OCP.
+
+        Parameters
+        ----------
+        arm : Arm
+            The model.
+        target : (float, float), optional
+            Rest configuration (theta1, theta2) to reach, rad (default (0, 0)). Exclusive with
+            ``x_ref``.
+        x_ref : array_like, shape (M, 2 nq) or (2 nq,), optional
+            Reference states sampled at ``rate`` from t = 0 (rad, m, rad/s, m/s).
+        u_ref : array_like, shape (M, 2) or (2,), optional
+            Reference torques at the same samples, N m (default 0).
+        horizon : int
+            Samples of prediction (> 0).
+        rate : float
+            Controller rate, Hz (> 0).
+        output : {"joints", "tip"}
+            Output whose error is weighted.
+        weights : MPCWeights, optional
+        constraints : MPCConstraints, optional
+        terminal_time_constant : float or None
+            The terminal weight is the Riccati solution of the LQR problem discounted by
+            ``gamma = exp(-dt / terminal_time_constant)`` per sample (s; None: undiscounted).
+            The arm's flexible modes are undamped and some are barely controllable at the
+            sample rate; their undiscounted cost-to-go makes the terminal weight ill-conditioned
+            (condition numbers ~1e8) and slows first-order QP solvers by orders of magnitude,
+            while a discount over a few tenths of a second keeps the closed loop unchanged in
+            practice.
+
+        Returns
+        -------
+        MPCProblem
+
+        Raises
+        ------
+        InputError
+            For a malformed argument, a reference outside the joint ranges or weights that
+            give no stabilising Riccati solution.
+
+        Examples
+        --------
+        >>> from flexcontrol import Arm
+        >>> ocp = MPCProblem.create(Arm.from_preset(), target=(0.2, 0.0), horizon=5)
+        >>> ocp.x_ref.shape, ocp.terminal.shape
+        ((1, 12), (12, 12))
+        """
+        from flexcontrol.linear.system import equilibrium_state
+
+        if not isinstance(arm, Arm):
+            raise InputError("arm", type(arm).__name__, "must be an Arm")
+        horizon = _positive("horizon", horizon, integer=True)
+        rate = _positive("rate", rate)
+        if output not in OUTPUTS:
+            raise InputError("output", output, f"must be one of {', '.join(OUTPUTS)}")
+        weights = MPCWeights() if weights is None else weights
+        if not isinstance(weights, MPCWeights):
+            raise InputError("weights", type(weights).__name__, "must be an MPCWeights")
+        constraints = MPCConstraints() if constraints is None else constraints
+        if not isinstance(constraints, MPCConstraints):
+            raise InputError("constraints", type(constraints).__name__, "must be an MPCConstraints")
+        constraints = constraints.resolved(arm)
+        nq, nx = arm.nq, 2 * arm.nq
+        for nm, n in (("deflection", nq - 2), ("rates", nq)):
+            v = getattr(weights, nm)
+            if v.shape == (1,):
+                weights = replace(weights, **{nm: np.full(n, v[0])})
+            elif v.shape != (n,):
+                raise InputError(f"weights.{nm}", v.tolist(), f"must be one or {n} weights")
+        if x_ref is not None and target is not None:
+            raise InputError("target", target, "must not be given together with x_ref")
+        if x_ref is None:
+            X = equilibrium_state(arm, (0.0, 0.0) if target is None else target)[None, :]
+        else:
+            try:
+                X = np.array(x_ref, dtype=float)
+            except (TypeError, ValueError):
+                raise InputError("x_ref", x_ref, f"must be an (M, {nx}) array") from None
+            X = np.atleast_2d(X)
+            if X.ndim != 2 or X.shape[1] != nx or not np.all(np.isfinite(X)):
+                raise InputError("x_ref", X.shape, f"must be a finite (M, {nx}) array")
+        M = X.shape[0]
+        if u_ref is None:
+            Ur = np.zeros((M, 2))
+        else:
+            try:
+                Ur = np.atleast_2d(np.array(u_ref, dtype=float))
+            except (TypeError, ValueError):
+                raise InputError("u_ref", u_ref, "must be an (M, 2) array in N m") from None
+            if Ur.shape == (1, 2):
+                Ur = np.repeat(Ur, M, axis=0)
+            if Ur.shape != (M, 2) or not np.all(np.isfinite(Ur)):
+                raise InputError("u_ref", Ur.shape, f"must be a finite ({M}, 2) array in N m")
+        lim = constraints.torque
+        if lim is not None and np.any(np.abs(Ur) > np.asarray(lim) + 1e-12):
+            k = int(np.argmax(np.max(np.abs(Ur) / np.asarray(lim), axis=1)))
+            raise InputError(f"u_ref[{k}]", Ur[k].tolist(), f"exceeds the torque limit {list(lim)} N m")
+        if terminal_time_constant is not None:
+            terminal_time_constant = _positive("terminal_time_constant", terminal_time_constant)
+        P, K = _terminal_weight(arm, X[-1], Ur[-1], rate, output, weights, terminal_time_constant)
+        return cls(arm=arm, horizon=horizon, rate=rate, output=output, weights=weights, constraints=constraints,
+                   x_ref=_ro(X), u_ref=_ro(Ur), terminal=_ro(P), lqr_gain=_ro(K),
+                   terminal_time_constant=terminal_time_constant)
+
+    # ------------------------------------------------------------------ derived quantities
+    @property
+    def dt(self) -> float:
+        """Sample period, s."""
+        return 1.0 / self.rate
+
+    @property
+    def nx(self) -> int:
+        return 2 * self.arm.nq
+
+    @property
+    def cost_weight(self) -> np.ndarray:
+        """W = blkdiag(Q_output, diag(Q_deflection), diag(Q_rates)) of the cost outputs z."""
+        from scipy.linalg import block_diag
+
+        w = self.weights
+        return block_diag(w.output, np.diag(w.deflection), np.diag(w.rates))
+
+    def reference_window(self, k: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Reference states (n + 1) and torques (n) from sample ``k`` on, the last one held."""
+        M = self.x_ref.shape[0]
+        ix = np.minimum(np.arange(k, k + n + 1), M - 1)
+        return self.x_ref[ix], self.u_ref[np.minimum(ix[:-1], M - 1)]
+
+    def deflection_matrix(self) -> np.ndarray:
+        """Map from x to the tip deflections (w1, w2), m, shape (2, 2 nq)."""
+        arm = self.arm
+        n1 = arm.modes[0].n
+        Cw = np.zeros((2, self.nx))
+        Cw[0, 2:2 + n1] = arm.modes[0].phi_e
+        Cw[1, 2 + n1:arm.nq] = arm.modes[1].phi_e
+        return Cw
+
+    def cost_outputs(self, X: np.ndarray) -> np.ndarray:
+        """z(x) = (y, delta, qd) for states X, shape (n, 2 nq) -> (n, 2 nq)."""
+        X = np.atleast_2d(X)
+        nq = self.arm.nq
+        y = X[:, :2] if self.output == "joints" else self.arm.tip_position(X[:, :nq])
+        return np.hstack([y, X[:, 2:]])
+
+    def stage_costs(self, X, U, U_prev, k0: int = 0) -> np.ndarray:
+        """Stage costs ``dt * l(x_k, u_k)`` for states X (n, 2 nq), torques U (n, 2) from sample k0."""
+        X, U = np.atleast_2d(X), np.atleast_2d(U)
+        n = X.shape[0]
+        Xr, Ur = self.reference_window(k0, n)
+        e = self.cost_outputs(X) - self.cost_outputs(Xr[:n])
+        W = self.cost_weight
+        du = np.diff(np.vstack([np.asarray(U_prev, dtype=float).reshape(1, 2), U]), axis=0) * self.rate
+        eu = U - Ur[:n]
+        return self.dt * (np.einsum("ij,jk,ik->i", e, W, e) + np.einsum("ij,jk,ik->i", eu, self.weights.torque, eu)
+                          + np.einsum("ij,jk,ik->i", du, self.weights.torque_rate, du))
+
+    def check_start(self, x0) -> None:
+        """Raise :class:`InputError` if the hard state constraints cannot hold from ``x0``.
+
+        The joint ranges and deflection bounds are imposed from the first predicted state on;
+        a start state outside a hard bound (or a start state that is not finite) cannot be
+        repaired by any torque within one sample, so it is reported here.
+
+        Examples
+        --------
+        >>> from flexcontrol import Arm
+        >>> ocp = MPCProblem.create(Arm.from_preset(), horizon=5,
+        ...                         constraints=MPCConstraints(theta1=(-0.1, 0.1)))
+        >>> ocp.check_start([0.3] + [0.0] * 11)
+        Traceback (most recent call last):
+        ...
+        flexcontrol.errors.InputError: x0[theta1] must lie in the hard joint range [-0.1, 0.1] rad (got 0.3)
+        """
+        x0 = np.asarray(x0, dtype=float).ravel()
+        if x0.shape != (self.nx,) or not np.all(np.isfinite(x0)):
+            raise InputError("x0", x0.tolist(), f"must be {self.nx} finite numbers")
+        c = self.constraints
+        for i, nm in enumerate(("theta1", "theta2")):
+            rng = getattr(c, nm)
+            if rng is not None and "theta" not in c.soft and not rng[0] <= x0[i] <= rng[1]:
+                raise InputError(f"x0[{nm}]", float(x0[i]), f"must lie in the hard joint range [{rng[0]:g}, {rng[1]:g}] rad")
+        if c.deflection is not None and "deflection" not in c.soft:
+            w = self.deflection_matrix() @ x0
+            for i in range(2):
+                if abs(w[i]) > c.deflection[i]:
+                    raise InputError(f"x0[w{i + 1}]", float(w[i]),
+                                     f"exceeds the hard tip-deflection bound {c.deflection[i]:g} m")
+
+
+def _terminal_weight(arm, x, u, rate, output, weights, tau):
+    """Discrete (discounted) LQR (P, K) at (x, u) for the stage cost, sampled at ``rate``."""
+    import scipy.linalg as sla
+    from scipy.linalg import block_diag
+
+    from flexcontrol.linear.system import linearize_matrices
+
+    dt = 1.0 / rate
+    lm = linearize_matrices(arm, x=x, u=u, dt=dt, outputs=(output,))
+    nx = 2 * arm.nq
+    Cz = np.vstack([lm.C, np.eye(nx)[2:]])
+    W = block_diag(weights.output, np.diag(weights.deflection), np.diag(weights.rates))
+    Q = Cz.T @ W @ Cz * dt + 1e-9 * np.eye(nx)
+    R = weights.torque * dt
+    g = 1.0 if tau is None else math.exp(-dt / tau)
+    Ad, Bd = math.sqrt(g) * lm.A, math.sqrt(g) * lm.B
+    try:
+        P = sla.solve_discrete_are(Ad, Bd, Q, R)
+    except (ValueError, np.linalg.LinAlgError) as err:
+        raise InputError("weights", "stage weights", f"give no stabilising Riccati solution ({err})") from None
+    P = 0.5 * (P + P.T)
+    K = np.linalg.solve(R + Bd.T @ P @ Bd, Bd.T @ P @ Ad)
+    if not np.all(np.isfinite(P)) or np.max(np.abs(np.linalg.eigvals(lm.A - lm.B @ K))) >= 1.0:
+        raise InputError("weights", "stage weights", "give no stabilising Riccati solution")
+    return P, K
+
+
+# ---------------------------------------------------------------------- statistics
+@dataclass(frozen=True, eq=False)
+class MPCStatistics:
+    """Per-step statistics of an MPC run.
+
+    Attributes
+    ----------
+    t : ndarray
+        Sample times, s.
+    solve_time : ndarray
+        Wall time of the whole controller step (state in, torque out), s.
+    solver_time : ndarray
+        Time reported by the QP/NLP solver itself, s.
+    iterations : ndarray of int
+        Solver iterations.
+    status : ndarray of str
+        Solver status per step.
+    objective : ndarray
+        Optimal value (NaN when the solve failed).
+    fallback : ndarray of bool
+        True where the shifted previous plan or the saturated LQR was applied.
+    u : ndarray, shape (n, 2)
+        Torques returned, N m.
+    """
+
+    t: np.ndarray
+    solve_time: np.ndarray
+    solver_time: np.ndarray
+    iterations: np.ndarray
+    status: np.ndarray
+    objective: np.ndarray
+    fallback: np.ndarray
+    u: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def summary(self) -> dict:
+        """Median / 99th percentile step time (s), iterations, fallback count."""
+        st = self.solve_time
+        return {
+            "steps": int(len(st)),
+            "median_step_s": float(np.median(st)) if len(st) else math.nan,
+            "p99_step_s": float(np.percentile(st, 99)) if len(st) else math.nan,
+            "max_step_s": float(np.max(st)) if len(st) else math.nan,
+            "median_iterations": float(np.median(self.iterations)) if len(st) else math.nan,
+            "fallbacks": int(np.sum(self.fallback)),
+        }
+
+
+class _StatsMixin:
+    """Per-step statistics kept by the controllers (``stats``: list of dicts)."""
+
+    def _record(self, **row):
+        self.stats.append(row)
+
+    def statistics(self) -> MPCStatistics:
+        """The statistics of the steps since the last :meth:`reset` as arrays."""
+        s = self.stats
+
+        def col(key, dtype=float):
+            return np.array([r[key] for r in s], dtype=dtype)
+
+        return MPCStatistics(t=col("t"), solve_time=col("solve_time"), solver_time=col("solver_time"),
+                             iterations=col("iterations", int), status=np.array([r["status"] for r in s], dtype=str),
+                             objective=col("objective"), fallback=col("fallback", bool),
+                             u=np.array([r["u"] for r in s], dtype=float).reshape(-1, 2))
+
+
+# ---------------------------------------------------------------------- closed-loop metrics
+def closed_loop_cost(problem: MPCProblem, trajectory, *, rate: float | None = None) -> float:
+    """The OCP's stage cost summed over a closed-loop run at the controller samples.
+
+    Parameters
+    ----------
+    problem : MPCProblem
+    trajectory : Trajectory
+        From :func:`flexcontrol.simulate` with a controller at ``problem.rate`` (or ``rate``).
+
+    Returns
+    -------
+    float
+        ``sum_k dt l(x_k, u_k)`` (dimensionless), the first previous torque taken as zero.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from flexcontrol import Arm, simulate
+    >>> arm = Arm.from_preset()
+    >>> ocp = MPCProblem.create(arm, horizon=5)
+    >>> tr = simulate(arm, np.zeros(6), duration=0.05, controller=lambda t, x: np.zeros(2), rate=100.0)
+    >>> closed_loop_cost(ocp, tr)
+    0.0
+    """
+    rate = problem.rate if rate is None else rate
+    t = np.asarray(trajectory.t)
+    X = np.hstack([trajectory.q, trajectory.qd])
+    step = max(1, int(round((t[1] - t[0]) ** -1 / rate))) if len(t) > 1 else 1
+    idx = np.arange(0, len(t) - 1, step)
+    if len(idx) == 0:
+        return 0.0
+    return float(np.sum(problem.stage_costs(X[idx], trajectory.u[idx], np.zeros(2), 0)))
+
+
+def constraint_violation(problem: MPCProblem, trajectory) -> dict:
+    """Largest violations (>= 0) of the OCP's constraints along a trajectory.
+
+    Returns a dict with ``torque`` (N m), ``torque_rate`` (N m/s), ``theta`` (rad) and
+    ``deflection`` (m); zero where a constraint is absent or met.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from flexcontrol import Arm, simulate
+    >>> arm = Arm.from_preset()
+    >>> ocp = MPCProblem.create(arm, horizon=5, constraints=MPCConstraints(torque=0.1))
+    >>> tr = simulate(arm, np.zeros(6), duration=0.05, controller=lambda t, x: np.r_[0.1, 0.0], rate=100.0)
+    >>> constraint_violation(ocp, tr)["torque"]
+    0.0
+    """
+    c = problem.constraints
+    U = np.asarray(trajectory.u)
+    q = np.asarray(trajectory.q)
+    out = {"torque": 0.0, "torque_rate": 0.0, "theta": 0.0, "deflection": 0.0}
+    if c.torque is not None:
+        out["torque"] = float(max(0.0, np.max(np.abs(U) - np.asarray(c.torque))))
+    if c.torque_rate is not None and len(U) > 1:
+        du = np.abs(np.diff(U, axis=0)) * problem.rate
+        out["torque_rate"] = float(max(0.0, np.max(du - np.asarray(c.torque_rate))))
+    for i, nm in enumerate(("theta1", "theta2")):
+        r = getattr(c, nm)
+        if r is not None:
+            out["theta"] = max(out["theta"], float(max(0.0, np.max(q[:, i] - r[1]), np.max(r[0] - q[:, i]))))
+    if c.deflection is not None:
+        w = np.abs(problem.arm.tip_deflections(q))
+        out["deflection"] = float(max(0.0, np.max(w - np.asarray(c.deflection))))
+    return out

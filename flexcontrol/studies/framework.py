@@ -1,0 +1,529 @@
+"""Studies: registered, reproducible computations whose results are written to disk.
+
+A study is a module in :mod:`flexcontrol.studies` that defines ``NAME`` (the registry key,
+e.g. ``"model-validation"``), ``TITLE`` and a function::
+
+    run(arm, out_dir, *, quick, progress) -> StudyResult
+
+``out_dir`` is the study's own directory (``RESULTS/NAME``); the study writes its data files
+(CSV, NPZ) and figures (PNG and vector PDF, :func:`save_figure_pair`) there, and
+:func:`run_study` writes ``results.json`` (everything in the :class:`StudyResult`, the arm's
+parameters and digest) and ``timing.json`` (wall times; the only file that changes from run to
+run). Every file is written atomically. Adding a study means adding one module to
+``flexcontrol/study_defs`` (it is discovered by name) and, optionally, a thin script in
+``studies/`` that calls :func:`main`.
+
+Sweeps over independent cases use :func:`run_cases`: each finished case is stored as its own
+JSON file keyed by a hash of the case, so an interrupted sweep resumes where it stopped.
+
+Examples
+--------
+>>> "model-validation" in STUDIES and "open-loop-response" in STUDIES
+True
+>>> case_key({"modes": 2}, "pkg.mod:fn") == case_key({"modes": 2}, "pkg.mod:fn")
+True
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures as cf
+import contextvars
+import hashlib
+import importlib
+import json
+import math
+import multiprocessing
+import pkgutil
+import sys
+import time
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+from flexcontrol.errors import FlexcontrolError, InputError
+from flexcontrol.io import atomic_path, atomic_write_text
+
+__all__ = [
+    "StudyResult", "Study", "STUDIES", "EXECUTORS", "get_study", "run_study", "run_cases", "case_key",
+    "save_figure_pair", "save_table_csv", "save_npz", "dump_json", "load_results", "main", "StudyError",
+    "RESULTS_FILE", "TIMING_FILE", "check_executor",
+]
+
+#: File names inside ``RESULTS/NAME``.
+RESULTS_FILE = "results.json"
+TIMING_FILE = "timing.json"
+
+#: Signature of progress callbacks: ``progress(done, total, label)``.
+Progress = Callable[[float, float, str], None]
+
+
+class StudyError(FlexcontrolError, RuntimeError):
+    """A study or a sweep case failed to compute."""
+
+
+def _no_progress(done: float, total: float, label: str) -> None:
+    return None
+
+
+# ---------------------------------------------------------------------------------- JSON
+def _plain(obj: Any) -> Any:
+    """Convert numpy scalars/arrays, tuples and paths to JSON types; non-finite floats to None."""
+    if isinstance(obj, Mapping):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _plain(obj.tolist())
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if isinstance(obj, Path):
+        return obj.as_posix()
+    if obj is None or isinstance(obj, str):
+        return obj
+    raise TypeError(f"cannot store {type(obj).__name__} in a results file")
+
+
+def dump_json(obj: Any) -> str:
+    """Canonical JSON text (sorted keys, fixed layout): equal inputs give equal bytes."""
+    return json.dumps(_plain(obj), sort_keys=True, indent=2, allow_nan=False, ensure_ascii=False) + "\n"
+
+
+# ---------------------------------------------------------------------------------- results
+@dataclass(frozen=True)
+class StudyResult:
+    """The outcome of one study.
+
+    Attributes
+    ----------
+    name, title : str
+        Registry name and human title.
+    summary : str
+        Plain text; paragraphs separated by blank lines.
+    figures : tuple of str
+        Figure files relative to the study directory, PNG and PDF of each figure
+        (``"modes.png", "modes.pdf", ...``).
+    tables : tuple of dict
+        Each ``{"title": str, "columns": [str, ...], "rows": [[cell, ...], ...]}``; cells are
+        strings or numbers.
+    metrics : dict
+        Scalar results, names carry their unit (``peak_tip_deflection_mm``).
+    success : bool
+        True when all of the study's checks passed.
+    status, message : str
+        ``"success"`` or the reason, and a one-line explanation.
+    seeds : dict
+        Random seeds used (recorded for reproduction).
+    data : tuple of str
+        Data files (CSV, NPZ) relative to the study directory.
+    """
+
+    name: str
+    title: str
+    summary: str
+    figures: tuple[str, ...] = ()
+    tables: tuple[dict, ...] = ()
+    metrics: dict = field(default_factory=dict)
+    success: bool = True
+    status: str = "success"
+    message: str = ""
+    seeds: dict = field(default_factory=dict)
+    data: tuple[str, ...] = ()
+
+    def __post_init__(self):
+        for t in self.tables:
+            if set(t) != {"title", "columns", "rows"}:
+                raise InputError("tables", sorted(t), "entries must have keys title, columns, rows")
+            if any(len(r) != len(t["columns"]) for r in t["rows"]):
+                raise InputError(f"tables[{t['title']!r}]", len(t["columns"]), "rows must match the columns")
+        object.__setattr__(self, "figures", tuple(str(f) for f in self.figures))
+        object.__setattr__(self, "data", tuple(str(f) for f in self.data))
+        object.__setattr__(self, "tables", tuple(self.tables))
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "title": self.title, "summary": self.summary,
+                "figures": list(self.figures), "tables": [dict(t) for t in self.tables],
+                "metrics": dict(self.metrics), "success": self.success, "status": self.status,
+                "message": self.message, "seeds": dict(self.seeds), "data": list(self.data)}
+
+
+@dataclass(frozen=True)
+class Study:
+    """A registered study: its name, title, one-line description and module."""
+
+    name: str
+    title: str
+    description: str
+    module: str
+
+    def load(self):
+        return importlib.import_module(self.module)
+
+    def run(self, arm, out_dir: Path, *, quick: bool, progress: Progress) -> StudyResult:
+        return self.load().run(arm, out_dir, quick=quick, progress=progress)
+
+
+def _discover() -> dict[str, Study]:
+    from flexcontrol.studies import builtin as study_defs
+
+    found: dict[str, Study] = {}
+    for info in sorted(pkgutil.iter_modules(study_defs.__path__), key=lambda m: m.name):
+        if info.name.startswith("_"):
+            continue
+        modname = f"{study_defs.__name__}.{info.name}"
+        mod = importlib.import_module(modname)
+        name = getattr(mod, "NAME", None)
+        if not isinstance(name, str) or not callable(getattr(mod, "run", None)):
+            continue
+        doc = (mod.__doc__ or "").strip().splitlines()
+        found[name] = Study(name=name, title=getattr(mod, "TITLE", name), description=doc[0] if doc else "",
+                            module=modname)
+    # the order of the data flow (model, then open loop, then designs); other studies follow by name
+    rank = {n: i for i, n in enumerate(STUDY_ORDER)}
+    return dict(sorted(found.items(), key=lambda kv: (rank.get(kv[0], len(rank)), kv[0])))
+
+
+#: Order in which studies are listed, run by ``study all`` and typeset in reports.
+STUDY_ORDER = ("model-validation", "open-loop-response", "configuration-dependence", "controller-comparison",
+               "tip-tracking", "robustness")
+
+
+class _Registry(Mapping):
+    """Name -> :class:`Study`, discovered on first use from :mod:`flexcontrol.studies`."""
+
+    _items: dict[str, Study] | None = None
+
+    def _get(self) -> dict[str, Study]:
+        if self._items is None:
+            self._items = _discover()
+        return self._items
+
+    def __getitem__(self, key):
+        return self._get()[key]
+
+    def __iter__(self):
+        return iter(self._get())
+
+    def __len__(self):
+        return len(self._get())
+
+
+#: Registered studies by name.
+STUDIES: Mapping[str, Study] = _Registry()
+
+
+def get_study(name: str) -> Study:
+    """The study called ``name``; the error lists the known ones."""
+    if name not in STUDIES:
+        raise InputError("study", name, f"is not a known study (known: {', '.join(STUDIES)})")
+    return STUDIES[name]
+
+
+def run_study(name: str, arm, out_dir: str | Path, *, quick: bool = False,
+              progress: Progress | None = None, executor: str = "local",
+              scheduler: str | None = None) -> StudyResult:
+    """Run a registered study and write ``OUT_DIR/NAME/results.json`` and ``timing.json``.
+
+    Parameters
+    ----------
+    name : str
+        Registry name (see :data:`STUDIES`).
+    arm : Arm
+        The arm to study.
+    out_dir : path
+        Results directory; the study writes into ``out_dir / name``.
+    quick : bool
+        Smaller problem sizes (for CI); recorded in the results.
+    progress : callable, optional
+        ``progress(done, total, label)``.
+    executor, scheduler : str
+        Executor of the study's sweeps (:func:`run_cases` calls that do not name one) and the
+        dask scheduler address.
+
+    Returns
+    -------
+    StudyResult
+    """
+    from flexcontrol import __version__
+
+    study = get_study(name)
+    sdir = Path(out_dir) / name
+    sdir.mkdir(parents=True, exist_ok=True)
+    check_executor(executor, scheduler)
+    started = time.perf_counter()
+    token = _SWEEP.set((executor, scheduler))
+    try:
+        result = study.run(arm, sdir, quick=bool(quick), progress=progress or _no_progress)
+    finally:
+        _SWEEP.reset(token)
+    wall = time.perf_counter() - started
+    if not isinstance(result, StudyResult):
+        raise StudyError(f"study {name!r} returned {type(result).__name__}, not a StudyResult")
+    p = arm.parameters
+    doc = result.to_dict() | {
+        "quick": bool(quick),
+        "flexcontrol_version": __version__,
+        "arm": {"name": p.name, "description": p.description, "digest": p.digest(),
+                "n_modes": list(p.n_modes), "parameters": p.to_dict()},
+    }
+    atomic_write_text(sdir / RESULTS_FILE, dump_json(doc))
+    atomic_write_text(sdir / TIMING_FILE, dump_json({
+        "study": name, "wall_time_s": wall, "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z")}))
+    return result
+
+
+def load_results(results_dir: str | Path, name: str) -> dict:
+    """The stored ``results.json`` of study ``name`` in ``results_dir``."""
+    path = Path(results_dir) / name / RESULTS_FILE
+    try:
+        return json.loads(path.read_text("utf-8"))
+    except FileNotFoundError:
+        raise InputError("results", str(path.parent), f"has no results of study {name!r} "
+                         f"(run 'flexcontrol study run {name}')") from None
+    except (OSError, ValueError) as err:
+        raise InputError("results", str(path), f"is not a readable results file ({err})") from None
+
+
+# ---------------------------------------------------------------------------------- files
+def save_figure_pair(fig, out_dir: str | Path, stem: str) -> tuple[str, str]:
+    """Save ``fig`` as ``STEM.png`` (150 dpi) and vector ``STEM.pdf``, atomically, and close it.
+
+    No timestamps are embedded, so equal figures give equal bytes. Returns the two file names
+    relative to ``out_dir``.
+    """
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    names = (f"{stem}.png", f"{stem}.pdf")
+    try:
+        for nm, meta in zip(names, ({"Software": None}, {"CreationDate": None, "Producer": None, "Creator": None})):
+            with atomic_path(out / nm) as tmp:
+                fig.savefig(tmp, format=nm.rsplit(".", 1)[1], dpi=150, metadata=meta)
+    finally:
+        plt.close(fig)
+    return names
+
+
+def save_table_csv(table: Mapping, path: str | Path) -> str:
+    """Write a ``{title, columns, rows}`` table as CSV (atomically); returns the file name."""
+    import csv
+    import io as _io
+
+    buf = _io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(table["columns"])
+    for r in table["rows"]:
+        w.writerow([repr(float(c)) if isinstance(c, (float, np.floating)) else c for c in r])
+    atomic_write_text(path, buf.getvalue())
+    return Path(path).name
+
+
+def save_npz(path: str | Path, **arrays: np.ndarray) -> str:
+    """Write arrays to an NPZ file with fixed zip timestamps (bit-identical for equal data)."""
+    with atomic_path(path) as tmp:
+        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+            for key in sorted(arrays):
+                info = zipfile.ZipInfo(f"{key}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+                info.compress_type = zipfile.ZIP_DEFLATED
+                with zf.open(info, "w") as fh:
+                    np.lib.format.write_array(fh, np.ascontiguousarray(arrays[key]), allow_pickle=False)
+    return Path(path).name
+
+
+# ---------------------------------------------------------------------------------- sweeps
+def case_key(case: Mapping, fn_name: str = "") -> str:
+    """SHA-256 (first 20 hex digits) of the canonical JSON of ``case`` and the function name."""
+    text = json.dumps({"case": _plain(case), "fn": fn_name}, sort_keys=True, allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()[:20]
+
+
+def _fn_name(fn: Callable) -> str:
+    return f"{getattr(fn, '__module__', '?')}:{getattr(fn, '__qualname__', repr(fn))}"
+
+
+def _load_case(path: Path, case: Any) -> tuple[bool, Any]:
+    try:
+        doc = json.loads(path.read_text("utf-8"))
+    except (OSError, ValueError):
+        return False, None
+    if not isinstance(doc, dict) or doc.get("case") != _plain(case) or "result" not in doc:
+        return False, None
+    return True, doc["result"]
+
+
+def _serial(fn, pending, scheduler, on_done):
+    for i, case in pending:
+        on_done(i, fn(case))
+
+
+def _local(fn, pending, scheduler, on_done):
+    ctx = multiprocessing.get_context("spawn")
+    with cf.ProcessPoolExecutor(max_workers=min(2, len(pending)), mp_context=ctx) as pool:
+        futs = {pool.submit(fn, case): i for i, case in pending}
+        recorded = set()
+        try:
+            for f in cf.as_completed(futs):
+                on_done(futs[f], f.result())
+                recorded.add(f)
+        except BaseException:
+            for f in futs:
+                f.cancel()
+            # keep what the running workers still finish, then re-raise
+            for f in futs:
+                if f in recorded or f.cancelled():
+                    continue
+                try:
+                    res = f.result()
+                except BaseException:
+                    continue
+                on_done(futs[f], res)
+            raise
+
+
+def _dask(fn, pending, scheduler, on_done):
+    from dask.distributed import Client, as_completed
+
+    # the built-in cluster listens on loopback only and opens no dashboard
+    client = Client(scheduler) if scheduler else Client(processes=True, n_workers=2, threads_per_worker=1,
+                                                        host="127.0.0.1", dashboard_address=None)
+    try:
+        futs = {client.submit(fn, case, pure=False): i for i, case in pending}
+        recorded = set()
+        try:
+            for f in as_completed(list(futs)):
+                on_done(futs[f], f.result())
+                recorded.add(f)
+        except BaseException:
+            # keep every case that did finish, so that a rerun resumes after it
+            for f in futs:
+                if f not in recorded and f.status == "finished":
+                    on_done(futs[f], f.result())
+            raise
+    finally:
+        client.close()
+
+
+#: Sweep executors by name.
+EXECUTORS: dict[str, Callable] = {"local": _local, "dask": _dask, "serial": _serial}
+
+#: Executor and scheduler for sweeps that do not name one (set by :func:`run_study` for the
+#: duration of a study, so the study functions keep the plain ``run(arm, out_dir, ...)`` form).
+_SWEEP: contextvars.ContextVar[tuple[str, str | None]] = contextvars.ContextVar(
+    "flexcontrol_sweep_executor", default=("local", None))
+
+
+def check_executor(executor: str, scheduler: str | None = None) -> None:
+    """Raise :class:`InputError` if ``executor`` is unknown or cannot be used here."""
+    if executor not in EXECUTORS:
+        raise InputError("executor", executor, f"is not an executor (known: {', '.join(EXECUTORS)})")
+    if scheduler is not None and executor != "dask":
+        raise InputError("scheduler", scheduler, "is only used with executor 'dask' (--executor dask)")
+    if executor == "dask":
+        try:
+            import dask.distributed  # noqa: F401
+        except ImportError:
+            raise InputError("executor", "dask", "needs dask.distributed, which is not installed "
+                             "(pip install 'dask[distributed]'), or use --executor local") from None
+
+
+def run_cases(cases: Sequence[Mapping], fn: Callable[[Mapping], Any], *, out_dir: str | Path,
+              executor: str | None = None, scheduler: str | None = None,
+              progress: Progress | None = None, label: str = "cases") -> list:
+    """Evaluate ``fn(case)`` for every case, storing each result as ``out_dir/KEY.json``.
+
+    Cases already stored (same case, same function) are loaded instead of recomputed, so an
+    interrupted sweep resumes. Each file is written atomically by this process as soon as its
+    case finishes; a file is either complete or absent.
+
+    Parameters
+    ----------
+    cases : sequence of dict
+        JSON-serialisable case descriptions (they are the key).
+    fn : callable
+        Module-level function ``fn(case) -> JSON-serialisable result`` (picklable for the
+        process executors).
+    out_dir : path
+        Directory of the case files.
+    executor : {"local", "dask", "serial"}, optional
+        Default: the one :func:`run_study` was given (``local`` outside a study). ``local``: a process pool of at most 2 workers; ``dask``: a dask.distributed cluster
+        (``scheduler`` address, or a local cluster); ``serial``: in this process.
+    scheduler : str, optional
+        Address of a dask scheduler (``tcp://host:8786``).
+    progress : callable, optional
+        ``progress(done, total, label)``.
+
+    Returns
+    -------
+    list
+        Results in the order of ``cases``.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> d = tempfile.mkdtemp()
+    >>> run_cases([{"x": 1}, {"x": 2}], dict, out_dir=d, executor="serial")
+    [{'x': 1}, {'x': 2}]
+    """
+    if executor is None:
+        executor, default_scheduler = _SWEEP.get()
+        scheduler = scheduler if scheduler is not None else default_scheduler
+    check_executor(executor, scheduler)
+    progress = progress or _no_progress
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    name = _fn_name(fn)
+    cases = [_plain(c) for c in cases]
+    keys = [case_key(c, name) for c in cases]
+    if len(set(keys)) != len(keys):
+        raise InputError("cases", len(cases), "must be distinct")
+    results: list = [None] * len(cases)
+    pending = []
+    for i, (c, k) in enumerate(zip(cases, keys)):
+        ok, res = _load_case(out / f"{k}.json", c)
+        if ok:
+            results[i] = res
+        else:
+            pending.append((i, c))
+    done = [len(cases) - len(pending)]
+    progress(done[0], len(cases), label)
+
+    def on_done(i, res):
+        res = _plain(res)
+        atomic_write_text(out / f"{keys[i]}.json", dump_json({"case": cases[i], "fn": name, "result": res}))
+        results[i] = res
+        done[0] += 1
+        progress(done[0], len(cases), label)
+
+    if pending:
+        EXECUTORS[executor](fn, pending, scheduler, on_done)
+    return results
+
+
+# ---------------------------------------------------------------------------------- scripts
+def main(name: str, argv: Sequence[str] | None = None) -> int:
+    """Command-line entry of a study script: ``python studies/NAME.py [--quick] [--out DIR]``."""
+    ap = argparse.ArgumentParser(description=f"Run the study {name!r} and write RESULTS/{name}/.")
+    ap.add_argument("--quick", action="store_true", help="small problem sizes (CI)")
+    ap.add_argument("--out", default="results", help="results directory (default ./results)")
+    ap.add_argument("--params", default=None, help="TOML parameter file (default: benchmark arm)")
+    ap.add_argument("--executor", default="local", help="sweep executor: local, dask or serial")
+    ap.add_argument("--scheduler", default=None, help="dask scheduler address (with --executor dask)")
+    args = ap.parse_args(argv)
+    from flexcontrol.model.arm import Arm
+
+    try:
+        arm = Arm.from_file(args.params) if args.params else Arm.from_preset()
+        res = run_study(name, arm, args.out, quick=args.quick, executor=args.executor, scheduler=args.scheduler)
+    except FlexcontrolError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    print(f"{res.name}: {res.status}: {res.message}; wrote {Path(args.out) / name}", file=sys.stderr)
+    return 0 if res.success else 1
