@@ -268,7 +268,8 @@ def _register_extensions() -> None:
     """Add the command groups of the design, planning and study modules."""
     import importlib
 
-    for mod in ("flexcontrol.cli.linear", "flexcontrol.cli.plan", "flexcontrol.cli.mpc", "flexcontrol.cli.animate", "flexcontrol.cli.study"):
+    for mod in ("flexcontrol.cli.linear", "flexcontrol.cli.plan", "flexcontrol.cli.mpc", "flexcontrol.cli.animate", "flexcontrol.cli.study",
+                "flexcontrol.cli.export"):
         try:
             m = importlib.import_module(mod)
         except ModuleNotFoundError as err:
