@@ -1,4 +1,4 @@
-"""Tests of flexcontrol.design.laws: stability on the linear and nonlinear models, bad input."""
+"""Tests of flexcontrol.design (pd, placement, lqr, estimation, scheduling, margins): stability on the linear and nonlinear models, bad input."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from flexcontrol import Arm, InputError, simulate
-from flexcontrol.design.laws import (
+from flexcontrol.design import (
     design_lqe,
     design_lqg,
     design_lqr,
@@ -108,8 +108,8 @@ def test_scheduled_gain_interpolates(designs):
 
 def test_margins_of_static_designs(arm, designs):
     m = loop_margins(arm, designs["dlqr"])
-    assert set(m) == {"tau1", "tau2"}
-    assert m["tau1"]["phase_margin_deg"] > 20  # LQR-like robustness survives sampling at 1 kHz
+    assert set(m.channels) == {"tau1", "tau2"}
+    assert m["tau1"].phase_margin_deg > 20  # LQR-like robustness survives sampling at 1 kHz
 
 
 def test_integral_tip_design_is_stable(arm):

@@ -1,4 +1,4 @@
-"""Tests of flexcontrol.linear.system: Jacobians, sampling, modes and tip zeros."""
+"""Tests of flexcontrol.linear (system, modal, zeros): Jacobians, sampling, modes and tip zeros."""
 
 from __future__ import annotations
 
@@ -7,16 +7,10 @@ import pytest
 import scipy.linalg
 
 from flexcontrol import Arm, InputError
-from flexcontrol.linear.system import (
-    OUTPUT_GROUPS,
-    invariant_zeros,
-    linearize,
-    linearize_matrices,
-    modal_analysis,
-    plot_modal,
-    plot_pole_zero,
-    tip_zeros,
-)
+from flexcontrol.linear.modal import modal_analysis
+from flexcontrol.linear.system import OUTPUT_GROUPS, linearize, linearize_matrices
+from flexcontrol.linear.zeros import invariant_zeros, tip_zeros
+from flexcontrol.viz.linear_plots import plot_modal, plot_pole_zero
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from flexcontrol import Arm, InputError, simulate
-from flexcontrol.design.laws import design_lqr, design_pd
+from flexcontrol.design import design_lqr, design_pd
 from flexcontrol.design.metrics import METRIC_KEYS, Manoeuvre, evaluate, manoeuvre_metrics
 
 

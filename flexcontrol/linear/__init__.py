@@ -3,9 +3,15 @@
 from flexcontrol._lazy import lazy_exports
 
 __getattr__, __dir__, __all__ = lazy_exports(__name__, {
+    "OUTPUT_GROUPS": ".system",
+    "LinearModel": ".system",
     "linearize": ".system",
     "linearize_matrices": ".system",
-    "LinearModel": ".system",
-    "modal_analysis": ".system",
-    "tip_zeros": ".system",
+    "equilibrium_state": ".system",
+    "check_configuration": ".system",
+    "ModalResult": ".modal",
+    "modal_analysis": ".modal",
+    "ZerosResult": ".zeros",
+    "invariant_zeros": ".zeros",
+    "tip_zeros": ".zeros",
 })

@@ -1,4 +1,4 @@
-"""Linear models of the arm: exact Jacobians, modal analysis and tip transmission zeros.
+"""Linear models of the arm: exact Jacobians about any configuration or state.
 
 :func:`linearize` returns a :class:`control.StateSpace` with labelled signals, built from the
 CasADi expression of the equations of motion (exact Jacobians, no finite differences), about an
@@ -30,8 +30,8 @@ from __future__ import annotations
 
 import math
 import weakref
-from dataclasses import dataclass, field
-from typing import Any, Sequence
+from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 
@@ -45,26 +45,32 @@ __all__ = [
     "linearize_matrices",
     "equilibrium_state",
     "check_configuration",
-    "ModalResult",
-    "modal_analysis",
-    "ZerosResult",
-    "tip_zeros",
-    "invariant_zeros",
-    "plot_modal",
-    "plot_pole_zero",
+    "root_curvature_matrix",
 ]
+
+#: Names that moved to :mod:`flexcontrol.linear.modal` and :mod:`flexcontrol.linear.zeros`;
+#: still importable from here.
+_MOVED = {"ModalResult": "modal", "modal_analysis": "modal", "ZerosResult": "zeros", "tip_zeros": "zeros",
+          "invariant_zeros": "zeros"}
 
 #: Output groups of :func:`linearize`, in the order they are stacked.
 OUTPUT_GROUPS = ("joints", "tip", "deflection", "joint2", "curvature")
-
-_JOINT_MODES = ("pinned", "clamped")
 
 #: CasADi Jacobian functions per arm, built once (arms are immutable).
 _FUNCTIONS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
 
+def __getattr__(name: str):
+    if name in _MOVED:
+        from importlib import import_module
+
+        return getattr(import_module(f"flexcontrol.linear.{_MOVED[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 # ---------------------------------------------------------------------- validation helpers
-def _check_arm(arm) -> Arm:
+def check_arm(arm) -> Arm:
+    """Raise :class:`InputError` unless ``arm`` is an :class:`Arm`; return it."""
     if not isinstance(arm, Arm):
         raise InputError("arm", type(arm).__name__, "must be an Arm")
     return arm
@@ -127,7 +133,7 @@ def equilibrium_state(arm: Arm, theta) -> np.ndarray:
     >>> equilibrium_state(Arm.from_preset(), (0.1, 0.2))[:3].tolist()
     [0.1, 0.2, 0.0]
     """
-    th = check_configuration(_check_arm(arm), theta)
+    th = check_configuration(check_arm(arm), theta)
     x = np.zeros(2 * arm.nq)
     x[:2] = th
     return x
@@ -264,7 +270,7 @@ def linearize_matrices(arm: Arm, theta=None, *, x=None, u=None, dt: float | None
     >>> lm.A.shape, lm.C.shape, lm.is_equilibrium
     ((12, 12), (2, 12), True)
     """
-    _check_arm(arm)
+    check_arm(arm)
     nx = 2 * arm.nq
     if x is None:
         x0 = equilibrium_state(arm, (0.0, 0.0) if theta is None else theta)
@@ -364,325 +370,3 @@ def linearize(arm: Arm, theta=None, *, x=None, u=None, dt: float | None = None,
     True
     """
     return linearize_matrices(arm, theta, x=x, u=u, dt=dt, outputs=outputs).to_statespace()
-
-
-# ---------------------------------------------------------------------- modal analysis
-def _pair_modes(eigs: np.ndarray, n_modes: int) -> tuple[np.ndarray, np.ndarray]:
-    """Group 2 n eigenvalues into n second-order modes (natural frequency rad/s, damping ratio).
-
-    Complex-conjugate pairs give one mode each; real eigenvalues are paired in order of
-    magnitude so that ``(s - l1)(s - l2) = s^2 + 2 zeta w s + w^2``.
-    """
-    scale = max(1.0, float(np.max(np.abs(eigs))))
-    tol = 1e-9 * scale
-    cplx = eigs[eigs.imag > tol]
-    real = np.sort(eigs[np.abs(eigs.imag) <= tol].real)
-    real = real[np.argsort(np.abs(real))]
-    wn = list(np.abs(cplx))
-    zeta = list(-cplx.real / np.abs(cplx))
-    for k in range(0, len(real) - 1, 2):
-        a, b = real[k], real[k + 1]
-        w = math.sqrt(max(a * b, 0.0))
-        wn.append(w)
-        zeta.append(-(a + b) / (2 * w) if w > 0 else math.inf)
-    order = np.argsort(wn)
-    wn, zeta = np.asarray(wn)[order], np.asarray(zeta)[order]
-    if len(wn) != n_modes:
-        raise InputError("joints", n_modes, f"gave {len(wn)} modes instead of the expected count")
-    return wn, zeta
-
-
-@dataclass(frozen=True, eq=False)
-class ModalResult:
-    """Natural frequencies and damping ratios of the linearised arm over a grid of elbow angles.
-
-    Attributes
-    ----------
-    theta2 : ndarray, shape (n,)
-        Elbow angles of the grid, rad.
-    joints : str
-        ``"pinned"`` (free joints, zero torque), ``"clamped"`` (joints locked) or ``"pd"``.
-    frequencies_hz : ndarray, shape (n, n_modes)
-        Undamped natural frequencies, Hz, ascending per configuration.
-    damping : ndarray, shape (n, n_modes)
-        Damping ratios (dimensionless).
-    eigenvalues : ndarray, shape (n, 2 n_modes)
-        The eigenvalues the modes come from, 1/s.
-    gains : tuple of float or None
-        (kp N m/rad, kd N m s/rad) for ``"pd"``.
-    """
-
-    theta2: np.ndarray
-    joints: str
-    frequencies_hz: np.ndarray
-    damping: np.ndarray
-    eigenvalues: np.ndarray
-    gains: tuple[float, float] | None = None
-    success: bool = True
-    message: str = ""
-
-    def __post_init__(self):
-        for name in ("theta2", "frequencies_hz", "damping", "eigenvalues"):
-            a = np.array(getattr(self, name))
-            a.setflags(write=False)
-            object.__setattr__(self, name, a)
-
-
-def _joint_option(joints):
-    if isinstance(joints, str):
-        if joints not in _JOINT_MODES:
-            raise InputError("joints", joints, "must be 'pinned', 'clamped' or ('pd', kp, kd)")
-        return joints, None
-    if isinstance(joints, (tuple, list)) and len(joints) == 3 and joints[0] == "pd":
-        kp, kd = joints[1], joints[2]
-        for nm, v in (("kp", kp), ("kd", kd)):
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-                raise InputError(f"joints.{nm}", v, "must be a finite gain >= 0")
-        if kp <= 0:
-            raise InputError("joints.kp", kp, "must be > 0 (N m/rad) for a PD joint")
-        return "pd", (float(kp), float(kd))
-    raise InputError("joints", joints, "must be 'pinned', 'clamped' or ('pd', kp, kd)")
-
-
-def _second_order(M, Cd, K):
-    n = M.shape[0]
-    Minv = np.linalg.inv(M)
-    A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ K, -Minv @ Cd]])
-    return np.linalg.eigvals(A)
-
-
-def modal_analysis(arm: Arm, theta2_grid, *, joints="pinned", theta1: float = 0.0) -> ModalResult:
-    """Natural frequencies and damping of the arm over elbow angles.
-
-    The arm is linearised about rest at each ``(theta1, theta2)``; ``B(theta)`` is the inertia
-    matrix there, K and D the modal stiffness and damping.
-
-    * ``"pinned"``: joints free (zero torque). The rigid motion is condensed out, so the
-      flexible modes solve ``(B_dd - B_dt B_tt^-1 B_td) ddelta + D_d ddelta + K_d delta = 0``.
-    * ``"clamped"``: joints locked, ``B_dd ddelta + D_d ddelta + K_d delta = 0``: the generalised
-      eigenproblem of the deflection block of B(theta) and K.
-    * ``("pd", kp, kd)``: joint PD ``tau_i = -kp theta_i - kd theta_i_dot`` (N m/rad, N m s/rad);
-      all ``nq`` modes, rigid ones included.
-
-    Parameters
-    ----------
-    arm : Arm
-        The arm.
-    theta2_grid : array_like
-        Elbow angles, rad, inside ``arm.parameters.limits.theta2``.
-    joints : str or tuple
-        Joint condition (see above).
-    theta1 : float
-        Shoulder angle, rad (the dynamics do not depend on it; kept for the range check).
-
-    Returns
-    -------
-    ModalResult
-
-    Examples
-    --------
-    >>> from flexcontrol import Arm
-    >>> r = modal_analysis(Arm.from_preset(), [0.0, 0.5], joints="clamped")
-    >>> r.frequencies_hz.shape
-    (2, 4)
-    >>> bool(r.frequencies_hz[0, 0] > 0)
-    True
-    """
-    _check_arm(arm)
-    kind, gains = _joint_option(joints)
-    try:
-        grid = np.atleast_1d(np.asarray(theta2_grid, dtype=float))
-    except (TypeError, ValueError):
-        raise InputError("theta2_grid", theta2_grid, "must be elbow angles in rad") from None
-    if grid.ndim != 1 or grid.size == 0:
-        raise InputError("theta2_grid", theta2_grid, "must be a non-empty 1-D sequence of angles in rad")
-    nq = arm.nq
-    K = arm.stiffness_matrix
-    Dm = arm.damping_matrix
-    fr, zs, es = [], [], []
-    for k, th2 in enumerate(grid):
-        try:
-            check_configuration(arm, (theta1, th2))
-        except InputError as err:
-            name = "theta1" if err.field == "theta[0]" else f"theta2_grid[{k}]"
-            raise InputError(name, err.value, err.reason) from None
-        q = np.zeros(nq)
-        q[:2] = theta1, th2
-        B = arm.mass_matrix(q)
-        if kind == "clamped":
-            M, Cd, Ks, n = B[2:, 2:], Dm[2:, 2:], K[2:, 2:], nq - 2
-        elif kind == "pinned":
-            M = B[2:, 2:] - B[2:, :2] @ np.linalg.solve(B[:2, :2], B[:2, 2:])
-            Cd, Ks, n = Dm[2:, 2:], K[2:, 2:], nq - 2
-        else:
-            kp, kd = gains
-            Ks = K.copy()
-            Cd = Dm.copy()
-            Ks[0, 0] = Ks[1, 1] = kp
-            Cd[0, 0] = Cd[1, 1] = kd
-            M, n = B, nq
-        eig = _second_order(M, Cd, Ks)
-        wn, zeta = _pair_modes(eig, n)
-        fr.append(wn / (2 * math.pi))
-        zs.append(zeta)
-        es.append(eig[np.argsort(np.abs(eig))])
-    return ModalResult(theta2=grid, joints=kind, frequencies_hz=np.array(fr), damping=np.array(zs),
-                       eigenvalues=np.array(es), gains=gains, success=True,
-                       message=f"{len(grid)} configurations, {kind} joints")
-
-
-# ---------------------------------------------------------------------- transmission zeros
-def invariant_zeros(A, B, C, D) -> np.ndarray:
-    """Finite invariant zeros of a square system from the Rosenbrock pencil (1/s).
-
-    The zeros are the finite generalised eigenvalues ``s`` of
-    ``[[A, B], [C, D]] v = s [[I, 0], [0, 0]] v``.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> A = np.array([[0.0, 1.0], [-2.0, -3.0]]); B = np.array([[0.0], [1.0]])
-    >>> C = np.array([[-1.0, 1.0]]); D = np.zeros((1, 1))
-    >>> invariant_zeros(A, B, C, D).round(6).tolist()   # numerator s - 1
-    [1.0]
-    """
-    from scipy.linalg import eig
-
-    A, B, C, D = (np.atleast_2d(np.asarray(M, dtype=float)) for M in (A, B, C, D))
-    n, m = B.shape
-    p = C.shape[0]
-    if p != m:
-        raise InputError("C", C.shape, f"must give a square system ({m} outputs for {m} inputs)")
-    M = np.block([[A, B], [C, D]])
-    N = np.zeros_like(M)
-    N[:n, :n] = np.eye(n)
-    w = eig(M, N, right=False, homogeneous_eigvals=True)
-    alpha, beta = w
-    scale = max(1.0, float(np.max(np.abs(A))))
-    finite = np.abs(beta) > 1e-10 * np.abs(alpha) / scale
-    z = alpha[finite] / beta[finite]
-    z = z[np.abs(z) < 1e8 * scale]
-    z = np.where(np.abs(z.imag) < 1e-9 * np.maximum(1.0, np.abs(z)), z.real + 0j, z)
-    order = np.lexsort((z.imag, z.real))
-    z = z[order]
-    return z.real if np.all(z.imag == 0) else z
-
-
-@dataclass(frozen=True, eq=False)
-class ZerosResult:
-    """Transmission zeros of a square channel of the linearised arm.
-
-    Attributes
-    ----------
-    theta : ndarray, shape (2,)
-        Configuration, rad.
-    zeros : ndarray
-        Finite transmission zeros, 1/s, sorted by real part.
-    rhp : ndarray
-        The right-half-plane zeros (real part > 0): non-minimum-phase behaviour.
-    poles : ndarray
-        Open-loop poles, 1/s.
-    output : str
-        The output group (``"tip"``).
-    """
-
-    theta: np.ndarray
-    zeros: np.ndarray
-    rhp: np.ndarray
-    poles: np.ndarray
-    output: str = "tip"
-
-    @property
-    def minimum_phase(self) -> bool:
-        """False if any zero lies in the right half plane."""
-        return self.rhp.size == 0
-
-
-def tip_zeros(arm: Arm, theta=(0.0, 0.0), *, output: str = "tip") -> ZerosResult:
-    """Transmission zeros from the joint torques to the tip position (x, y).
-
-    Parameters
-    ----------
-    arm : Arm
-        The arm.
-    theta : array_like, shape (2,)
-        Configuration at rest, rad.
-    output : str
-        A two-signal output group from :data:`OUTPUT_GROUPS` (default ``"tip"``; ``"joints"``
-        gives the collocated, minimum-phase channel).
-
-    Returns
-    -------
-    ZerosResult
-        The invariant zeros of the square 2 x 2 system; those with positive real part make the
-        tip channel non-minimum-phase (a torque step first moves the tip the wrong way).
-
-    Examples
-    --------
-    >>> from flexcontrol import Arm
-    >>> z = tip_zeros(Arm.from_preset(), (0.0, 0.5))
-    >>> z.minimum_phase, bool(z.rhp.real.min() > 0)
-    (False, True)
-    """
-    lm = linearize_matrices(arm, theta, outputs=(output,))
-    z = invariant_zeros(lm.A, lm.B, lm.C, lm.D)
-    rhp = z[np.real(z) > 1e-9 * max(1.0, float(np.max(np.abs(z), initial=1.0)))]
-    poles = np.linalg.eigvals(lm.A)
-    return ZerosResult(theta=lm.x[:2].copy(), zeros=z, rhp=rhp, poles=poles, output=output)
-
-
-# ---------------------------------------------------------------------- plots
-def plot_modal(result: ModalResult, *, title: str | None = None):
-    """Natural frequency (Hz) and damping ratio against the elbow angle (rad).
-
-    Examples
-    --------
-    >>> from flexcontrol import Arm
-    >>> fig = plot_modal(modal_analysis(Arm.from_preset(), [0.0, 1.0], joints="pinned"))
-    >>> [a.get_xlabel() for a in fig.axes]
-    ['elbow angle theta2 (rad)', 'elbow angle theta2 (rad)']
-    """
-    from flexcontrol.viz.plotting import _plt
-
-    plt = _plt()
-    fig, ax = plt.subplots(1, 2, figsize=(9, 3.8), layout="constrained")
-    for j in range(result.frequencies_hz.shape[1]):
-        ax[0].plot(result.theta2, result.frequencies_hz[:, j], "o-", ms=3, label=f"mode {j + 1}")
-        ax[1].plot(result.theta2, result.damping[:, j], "o-", ms=3, label=f"mode {j + 1}")
-    ax[0].set(xlabel="elbow angle theta2 (rad)", ylabel="natural frequency (Hz)", yscale="log")
-    ax[1].set(xlabel="elbow angle theta2 (rad)", ylabel="damping ratio (-)")
-    for a in ax:
-        a.grid(True, alpha=0.3)
-        a.legend(loc="best", fontsize=8)
-    fig.suptitle(title or f"Modes with {result.joints} joints")
-    return fig
-
-
-def plot_pole_zero(result: ZerosResult, *, title: str | None = None):
-    """Pole-zero map (1/s) of the torque-to-tip channel; right-half-plane zeros highlighted.
-
-    Examples
-    --------
-    >>> from flexcontrol import Arm
-    >>> fig = plot_pole_zero(tip_zeros(Arm.from_preset(), (0.0, 0.5)))
-    >>> fig.axes[0].get_xlabel()
-    'real part (1/s)'
-    """
-    from flexcontrol.viz.plotting import _plt
-
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(6, 5), layout="constrained")
-    p, z = np.asarray(result.poles), np.asarray(result.zeros, dtype=complex)
-    ax.plot(p.real, p.imag, "x", ms=8, label="poles")
-    lhp = z[z.real <= 0]
-    rhp = np.asarray(result.rhp, dtype=complex)
-    ax.plot(lhp.real, lhp.imag, "o", mfc="none", ms=8, label="zeros")
-    if rhp.size:
-        ax.plot(rhp.real, rhp.imag, "o", color="#d62728", mfc="none", ms=9, mew=2, label="RHP zeros")
-    ax.axvline(0.0, color="k", lw=0.8)
-    ax.set(xlabel="real part (1/s)", ylabel="imaginary part (1/s)")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
-    th = result.theta
-    ax.set_title(title or f"torque to {result.output} at theta = ({th[0]:.3g}, {th[1]:.3g}) rad")
-    return fig

@@ -1,0 +1,345 @@
+"""State estimation (Kalman filter) and LQG output feedback from encoders and strain gauges.
+
+Examples
+--------
+>>> from flexcontrol import Arm
+>>> from flexcontrol.design.estimation import design_lqg
+>>> design_lqg(Arm.from_preset(), theta_ref=(0.5, 0.5)).stable
+True
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from flexcontrol.design.base import DEFAULT_RATE, Design, LoopModel, _check_observable, _positive, _setup, _x_ref
+from flexcontrol.design.lqr import design_lqr
+from flexcontrol.errors import InputError
+from flexcontrol.linear.system import OUTPUT_GROUPS, check_arm, check_configuration, linearize_matrices, root_curvature_matrix
+from flexcontrol.model.arm import Arm
+
+__all__ = ["DEFAULT_NOISE", "Estimator", "LQGController", "measurement_model", "design_lqe", "design_lqg"]
+
+
+class LQGController:
+    """Kalman filter (current-estimator form) plus state feedback on the estimate.
+
+    At each sample: ``xhat = xpred + M (y - y_lin - C xpred)``, ``u = -K (xhat - dx_ref)``,
+    ``xpred = Ad xhat + Bd u`` (deviations from the linearisation point). On the first call
+    after :meth:`reset` the joint-angle estimates start from the encoder readings.
+    """
+
+    def __init__(self, *, K, M, Ad, Bd, C, x_lin, y_lin, x_ref, joint_rows=(0, 1)):
+        self.K, self.M, self.Ad, self.Bd, self.C = (np.array(a, dtype=float) for a in (K, M, Ad, Bd, C))
+        self.x_lin = np.array(x_lin, dtype=float)
+        self.y_lin = np.array(y_lin, dtype=float)
+        self.x_ref = np.array(x_ref, dtype=float)
+        self._dref = self.x_ref - self.x_lin
+        self._joint_rows = tuple(joint_rows)
+        self._xpred = None
+
+    def reset(self) -> None:
+        """Forget the estimate."""
+        self._xpred = None
+
+    @property
+    def estimate(self) -> np.ndarray | None:
+        """The last predicted state (absolute, rad, m, rad/s, m/s), or None before the first call."""
+        return None if self._xpred is None else self._xpred + self.x_lin
+
+    def __call__(self, t: float, y: np.ndarray) -> np.ndarray:
+        dy = np.asarray(y, dtype=float) - self.y_lin
+        if self._xpred is None:
+            self._xpred = np.zeros(len(self.x_lin))
+            for i, r in enumerate(self._joint_rows):
+                if r is not None:
+                    self._xpred[i] = dy[r]
+        xhat = self._xpred + self.M @ (dy - self.C @ self._xpred)
+        u = -self.K @ (xhat - self._dref)
+        self._xpred = self.Ad @ xhat + self.Bd @ u
+        return u
+
+
+_SENSOR_GROUPS = ("joints", "curvature")
+
+
+def _noise_vector(noise_std, n, field_name="noise_std"):
+    try:
+        s = np.broadcast_to(np.asarray(noise_std, dtype=float), (n,)).copy()
+    except (TypeError, ValueError):
+        raise InputError(field_name, noise_std, f"must be one or {n} standard deviations") from None
+    if not np.all(np.isfinite(s)) or np.any(s < 0):
+        raise InputError(field_name, noise_std, "must be finite standard deviations >= 0")
+    return s
+
+
+#: Default sensor noise (standard deviations): encoders 1e-4 rad, root curvature 1e-3 1/m.
+DEFAULT_NOISE = (1e-4, 1e-4, 1e-3, 1e-3)
+
+
+def measurement_model(arm: Arm, *, noise_std=DEFAULT_NOISE, seed: int = 0):
+    """Joint encoders and root strain gauges: ``y = (theta1, theta2, kappa1, kappa2) + noise``.
+
+    The noise is Gaussian, white, and deterministic: sample ``k = round(t * 1e9)`` (t in s)
+    always gets the same draw for a given seed, however often the sensor is called.
+
+    Parameters
+    ----------
+    arm : Arm
+        The arm.
+    noise_std : float or sequence of 4 floats
+        Standard deviations: encoders (rad), root curvatures (1/m).
+    seed : int
+        Seed of the noise.
+
+    Returns
+    -------
+    callable
+        ``y = sensor(t, x)``, shape (4,).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from flexcontrol import Arm
+    >>> sensor = measurement_model(Arm.from_preset(), noise_std=0.0)
+    >>> sensor(0.0, np.r_[0.1, 0.2, np.zeros(10)]).tolist()
+    [0.1, 0.2, 0.0, 0.0]
+    >>> noisy = measurement_model(Arm.from_preset(), seed=3)
+    >>> bool(np.array_equal(noisy(0.5, np.zeros(12)), noisy(0.5, np.zeros(12))))
+    True
+    """
+    check_arm(arm)
+    s = _noise_vector(noise_std, 4)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InputError("seed", seed, "must be an integer >= 0")
+    nq = arm.nq
+    Cq = np.vstack([np.eye(2, nq), root_curvature_matrix(arm)])
+    seed = int(seed)
+
+    def sensor(t, x, _C=Cq, _s=s, _seed=seed, _nq=nq):
+        y = _C @ np.asarray(x, dtype=float)[:_nq]
+        if np.any(_s > 0):
+            k = int(round(float(t) * 1e9))
+            y = y + _s * np.random.default_rng([_seed, abs(k), int(k < 0)]).standard_normal(4)
+        return y
+
+    sensor.noise_std = tuple(float(v) for v in s)
+    sensor.outputs = ("theta1", "theta2", "kappa1", "kappa2")
+    return sensor
+
+
+def _sensor_groups(sensors):
+    groups = (sensors,) if isinstance(sensors, str) else tuple(sensors)
+    if not groups or any(g not in OUTPUT_GROUPS for g in groups):
+        raise InputError("sensors", sensors, f"must be a non-empty subset of {OUTPUT_GROUPS}")
+    return groups
+
+
+@dataclass(frozen=True, eq=False)
+class Estimator:
+    """A Kalman filter design for the linearised arm.
+
+    Attributes
+    ----------
+    name : str
+        ``"dlqe"`` (discrete, at ``rate``) or ``"lqe"`` (continuous).
+    gain : ndarray, shape (nx, ny)
+        The filter gain L of python-control's ``lqe`` / ``dlqe`` (predictor form for ``dlqe``).
+    covariance : ndarray, shape (nx, nx)
+        Steady-state error covariance P (prior, for the discrete filter).
+    poles : ndarray
+        Estimator poles E (z-plane for the discrete filter, 1/s otherwise).
+    model : LinearModel
+        The (sampled) model the filter was designed on; its outputs are the sensors.
+    measurement_noise : ndarray, shape (ny,)
+        Standard deviations of the sensors used for the design.
+    rate : float
+        Sample rate, Hz.
+    arm : Arm
+        The design model.
+    """
+
+    name: str
+    gain: np.ndarray
+    covariance: np.ndarray
+    poles: np.ndarray
+    model: Any
+    measurement_noise: np.ndarray
+    rate: float
+    arm: Any
+    success: bool = True
+    status: str = "success"
+    message: str = ""
+
+    @property
+    def lqe(self) -> tuple:
+        """``(L, P, E)`` as returned by python-control."""
+        return (self.gain, self.covariance, self.poles)
+
+    @property
+    def current_gain(self) -> np.ndarray:
+        """Measurement-update gain ``M = P C^T (C P C^T + RN)^-1`` of the current-estimator form."""
+        C = self.model.C
+        S = C @ self.covariance @ C.T + np.diag(self.measurement_noise ** 2)
+        return self.covariance @ C.T @ np.linalg.inv(S)
+
+    @property
+    def stable(self) -> bool:
+        """True if the estimator error dynamics are asymptotically stable."""
+        if self.model.dt is None:
+            return bool(np.max(self.poles.real) < 0)
+        return bool(np.max(np.abs(self.poles)) < 1)
+
+
+def _process_noise(lm, pn, sn, dt, discrete):
+    """(G, QN) of the process noise: torque noise pn (N m) on the inputs plus sn on every state."""
+    nx = lm.A.shape[0]
+    if discrete:
+        QN = (pn ** 2) * dt * lm.B @ lm.B.T + (sn ** 2) * np.eye(nx)   # torque noise held over a sample
+        return np.eye(nx), 0.5 * (QN + QN.T)
+    G = np.hstack([lm.B, sn * np.eye(nx)]) if sn > 0 else lm.B
+    ng = G.shape[1]
+    QN = np.eye(ng)
+    QN[:2, :2] *= pn ** 2
+    return G, QN
+
+
+def design_lqe(arm: Arm, *, theta=(0.0, 0.0), sensors=_SENSOR_GROUPS, process_noise: float = 0.05,
+               state_noise: float = 1e-6, noise_std=DEFAULT_NOISE, discrete: bool = True,
+               rate: float = DEFAULT_RATE) -> Estimator:
+    """Kalman filter for the linearised arm (:func:`control.lqe` / :func:`control.dlqe`).
+
+    Process noise: torque disturbances of standard deviation ``process_noise`` (N m) on both
+    joints plus ``state_noise`` on every state (keeps the filter responsive to model error).
+
+    Parameters
+    ----------
+    arm : Arm
+        The arm.
+    theta : (float, float)
+        Configuration, rad.
+    sensors : sequence of str
+        Output groups measured (default joint encoders and root curvatures).
+    process_noise, state_noise : float
+        Standard deviations, N m and state units.
+    noise_std : float or sequence
+        Measurement noise standard deviations, one per measured signal.
+    discrete : bool
+        Design on the ZOH model at ``rate`` (default) or in continuous time.
+    rate : float
+        Sample rate, Hz.
+
+    Returns
+    -------
+    Estimator
+
+    Raises
+    ------
+    InputError
+        If the sensors leave a mode unobservable (e.g. root curvature only: the shoulder
+        angle is invisible).
+
+    Examples
+    --------
+    >>> from flexcontrol import Arm
+    >>> est = design_lqe(Arm.from_preset(), theta=(0.0, 0.5))
+    >>> est.gain.shape, est.model.output_names, est.stable
+    ((12, 4), ('theta1', 'theta2', 'kappa1', 'kappa2'), True)
+    """
+    import control as ct
+
+    check_arm(arm)
+    th = check_configuration(arm, theta)
+    rate = _positive("rate", rate)
+    groups = _sensor_groups(sensors)
+    lm = linearize_matrices(arm, th, dt=1.0 / rate if discrete else None, outputs=groups)
+    lmc = linearize_matrices(arm, th, outputs=groups)
+    _check_observable(lmc.A, lmc.C, "sensors", list(groups))
+    sv = np.maximum(_noise_vector(noise_std, lm.C.shape[0]), 1e-9)  # a noiseless channel still needs RN > 0
+    pn = _positive("process_noise", process_noise)
+    sn = float(state_noise)
+    if not math.isfinite(sn) or sn < 0:
+        raise InputError("state_noise", state_noise, "must be >= 0")
+    dt = 1.0 / rate
+    G, QN = _process_noise(lm, pn, sn, dt, discrete)
+    if discrete:
+        L, P, E = ct.dlqe(lm.A, G, lm.C, QN, np.diag(sv ** 2))
+    else:
+        L, P, E = ct.lqe(lm.A, G, lm.C, QN, np.diag(sv ** 2) * dt)
+    return Estimator(name="dlqe" if discrete else "lqe", gain=np.asarray(L), covariance=np.asarray(P),
+                     poles=np.asarray(E), model=lm, measurement_noise=sv, rate=rate, arm=arm,
+                     message=f"{', '.join(groups)} sensors")
+
+
+def _lqg_matrices(K, M, Ad, Bd, C):
+    """Closed loop of plant and current estimator, states (x, xpred); and the loop at the plant input."""
+    nx = Ad.shape[0]
+    I = np.eye(nx)
+    MC = M @ C
+    Ku_x, Ku_p = -K @ MC, -K @ (I - MC)          # u = Ku_x x + Ku_p xp + K Nx r
+    Acl = np.block([[Ad + Bd @ Ku_x, Bd @ Ku_p],
+                    [Ad @ MC + Bd @ Ku_x, Ad @ (I - MC) + Bd @ Ku_p]])
+    # broken at the plant input: the plant gets v, the estimator is fed the commanded u
+    Aloop = np.block([[Ad, np.zeros((nx, nx))], [Ad @ MC + Bd @ Ku_x, Ad @ (I - MC) + Bd @ Ku_p]])
+    Bloop = np.vstack([Bd, np.zeros((nx, Bd.shape[1]))])
+    Cloop = -np.hstack([Ku_x, Ku_p])
+    return Acl, (Ku_x, Ku_p), LoopModel(A=Aloop, B=Bloop, C=Cloop, dt=0.0)
+
+
+def design_lqg(arm: Arm, *, theta_ref=(0.0, 0.0), theta=None, Q=None, R=None,
+               process_noise: float = 0.05, state_noise: float = 1e-6, noise_std=DEFAULT_NOISE,
+               seed: int = 0, rate: float = DEFAULT_RATE) -> Design:
+    """LQG output feedback from joint encoders and root strain gauges, discrete at ``rate``.
+
+    A discrete LQR (as :func:`design_lqr` with ``discrete=True``) acts on the estimate of a
+    discrete Kalman filter (:func:`design_lqe`); the controller consumes
+    ``y = (theta1, theta2, kappa1, kappa2)`` from :func:`measurement_model` (returned as
+    :attr:`Design.sensor`, with the same noise level and ``seed``).
+
+    Returns
+    -------
+    Design
+        ``lqr = (K, S, E)``, ``estimator = (L, P, E)``; the closed loop has the plant states and
+        the predicted estimates as states (separation principle: its poles are the regulator's
+        and the estimator's).
+
+    Examples
+    --------
+    >>> from flexcontrol import Arm
+    >>> d = design_lqg(Arm.from_preset(), theta_ref=(0.5, 0.5))
+    >>> d.stable, d.closed_loop.nstates
+    (True, 24)
+    """
+    import control as ct
+
+    th, th_ref, rate = _setup(arm, theta, theta_ref, rate)
+    dt = 1.0 / rate
+    reg = design_lqr(arm, theta_ref=th_ref, theta=th, Q=Q, R=R, discrete=True, rate=rate)
+    K = reg.gain
+    est = design_lqe(arm, theta=th, process_noise=process_noise, state_noise=state_noise,
+                     noise_std=noise_std, discrete=True, rate=rate)
+    lm = est.model
+    M = est.current_gain
+    nx = lm.A.shape[0]
+    x_ref = _x_ref(arm, th_ref)
+    ctrl = LQGController(K=K, M=M, Ad=lm.A, Bd=lm.B, C=lm.C, x_lin=lm.x, y_lin=lm.y, x_ref=x_ref)
+    Acl, (Ku_x, Ku_p), loop = _lqg_matrices(K, M, lm.A, lm.B, lm.C)
+    loop = LoopModel(A=loop.A, B=loop.B, C=loop.C, dt=dt)
+    Nx = np.eye(nx, 2)
+    Br = np.vstack([lm.B @ K @ Nx, lm.B @ K @ Nx])
+    lmall = linearize_matrices(arm, th, dt=dt)
+    Cy = np.hstack([lmall.C, np.zeros((lmall.C.shape[0], nx))])
+    cl = ct.ss(Acl, Br, np.vstack([Cy, np.hstack([Ku_x, Ku_p])]), np.vstack([np.zeros((Cy.shape[0], 2)), K @ Nx]),
+               dt=dt, states=list(lmall.state_names) + [f"{n}_est" for n in lmall.state_names],
+               inputs=["theta1_ref", "theta2_ref"], outputs=list(lmall.output_names) + ["u_tau1", "u_tau2"])
+    poles = np.linalg.eigvals(Acl)
+    sensor = measurement_model(arm, noise_std=noise_std, seed=seed)
+    info = dict(reg.info, process_noise=process_noise, state_noise=state_noise,
+                noise_std=list(_noise_vector(noise_std, 4)), seed=seed, sensors=list(_SENSOR_GROUPS))
+    return Design(name="lqg", controller=ctrl, gain=K, closed_loop=cl, poles=poles, sampled_poles=poles,
+                  theta=th, x_ref=x_ref, rate=rate, lqr=reg.lqr, estimator=est.lqe, sensor=sensor,
+                  info=info, arm=arm, loop=loop)

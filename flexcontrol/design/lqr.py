@@ -1,0 +1,257 @@
+"""Linear-quadratic regulators, continuous or discrete at the controller rate, with optional
+integral action.
+
+Examples
+--------
+>>> import numpy as np
+>>> from flexcontrol import Arm
+>>> from flexcontrol.design.lqr import design_lqr
+>>> d = design_lqr(Arm.from_preset(), theta_ref=(0.5, 0.5), discrete=True)
+>>> d.gain.shape, d.stable
+((2, 12), True)
+>>> K, S, E = d.lqr
+>>> bool(np.all(np.abs(E) < 1))
+True
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+from flexcontrol.design.base import (DEFAULT_RATE, Design, LoopModel, _check_controllable, _closed_loop, _setup,
+                                     _static_design, _weight, _x_ref)
+from flexcontrol.errors import InputError
+from flexcontrol.linear.system import check_arm, check_configuration, linearize_matrices
+from flexcontrol.model.arm import Arm
+
+__all__ = ["DEFAULT_Q", "DEFAULT_R", "IntegralStateFeedback", "design_lqr"]
+
+#: Default LQR state weights per state group: joint angles (1/rad^2), deflections (1/m^2),
+#: joint rates (s^2/rad^2), deflection rates (s^2/m^2). The rate weights are small so that the
+#: joint-rate gains stay moderate and the 1 kHz sampled loop stays stable.
+DEFAULT_Q = (1000.0, 1000.0, 0.1, 0.1)
+#: Default LQR input weights (1/(N m)^2): joint 2 is weighted more (its loop is the fast one).
+DEFAULT_R = (1.0, 10.0)
+
+
+class IntegralStateFeedback:
+    """``u = -Kx (x - x_ref) - Ki z`` with ``z[k+1] = z[k] + T e[k]`` (integral action).
+
+    ``e`` is the joint-angle error ``theta - theta_ref`` (rad) or the tip-position error
+    ``tip(q) - tip_ref`` (m, exact kinematics). Call :meth:`reset` before a run (the simulator
+    does).
+
+    Parameters
+    ----------
+    gain_x : array_like, shape (2, nx)
+    gain_i : array_like, shape (2, 2)
+        Integrator gains, N m per (rad s) or per (m s).
+    x_ref : array_like, shape (nx,)
+    period : float
+        Sample period T, s (the rate the controller is called at).
+    error : callable
+        ``e = error(x)``, shape (2,).
+    """
+
+    def __init__(self, gain_x, gain_i, x_ref, *, period: float, error):
+        self.gain_x = np.array(gain_x, dtype=float)
+        self.gain_i = np.array(gain_i, dtype=float)
+        self.x_ref = np.array(x_ref, dtype=float)
+        self.period = float(period)
+        self._error = error
+        self._z = np.zeros(self.gain_i.shape[1])
+
+    def reset(self) -> None:
+        """Clear the integrator."""
+        self._z = np.zeros(self.gain_i.shape[1])
+
+    def __call__(self, t: float, y: np.ndarray) -> np.ndarray:
+        x = np.asarray(y, dtype=float)
+        u = -self.gain_x @ (x - self.x_ref) - self.gain_i @ self._z
+        self._z = self._z + self.period * self._error(x)
+        return u
+
+
+def _state_weights(arm, Q):
+    nq = arm.nq
+    if Q is None:
+        Q = DEFAULT_Q
+    a = np.asarray(Q, dtype=float) if not isinstance(Q, str) else None
+    if a is not None and a.shape == (4,):
+        qt, qd, qv, qw = a
+        return _weight("Q", np.diag([qt, qt] + [qd] * (nq - 2) + [qv, qv] + [qw] * (nq - 2)), 2 * nq,
+                       definite=False)
+    return _weight("Q", Q, 2 * nq, definite=False)
+
+
+_ACTUATORS = ("tau1", "tau2")
+
+
+def _tip_target_to_theta(arm, tip_ref, elbow_hint):
+    """Rigid (undeflected) inverse kinematics: joint angles putting the tip at tip_ref (m)."""
+    try:
+        p = np.asarray(tip_ref, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise InputError("tip_ref", tip_ref, "must be a tip position (x, y) in m") from None
+    if p.shape != (2,) or not np.all(np.isfinite(p)):
+        raise InputError("tip_ref", tip_ref, "must be a finite tip position (x, y) in m")
+    l1, l2 = arm.lengths
+    c2 = (p @ p - l1 * l1 - l2 * l2) / (2 * l1 * l2)
+    if not -1.0 <= c2 <= 1.0:
+        raise InputError("tip_ref", p.tolist(), f"is out of reach (|p| must lie in [{abs(l1 - l2):g}, {l1 + l2:g}] m)")
+    th2 = math.acos(c2) * (1.0 if elbow_hint >= 0 else -1.0)
+    th1 = math.atan2(p[1], p[0]) - math.atan2(l2 * math.sin(th2), l1 + l2 * math.cos(th2))
+    return check_configuration(arm, (th1, th2), field_name="tip_ref (joint solution)")
+
+
+def design_lqr(arm: Arm, *, theta_ref=(0.0, 0.0), tip_ref=None, theta=None, Q=None, R=None,
+               discrete: bool = False, integral: str | None = None, Qi=(100.0, 100.0),
+               actuators: Sequence[str] = _ACTUATORS, rate: float = DEFAULT_RATE) -> Design:
+    """Linear-quadratic regulator, continuous or discrete at the controller rate.
+
+    Minimises ``int (dx^T Q dx + du^T R du) dt`` (or the sum over samples for
+    ``discrete=True``, with the ZOH-sampled model and weights scaled by the period).
+
+    Parameters
+    ----------
+    arm : Arm
+        The arm.
+    theta_ref : (float, float)
+        Joint set-point, rad.
+    tip_ref : (float, float), optional
+        Tip set-point (x, y), m, instead of ``theta_ref`` (the undeflected joint solution on the
+        elbow side of ``theta_ref[1]`` is used).
+    theta : (float, float), optional
+        Design configuration, rad (default: the set-point).
+    Q : array_like, optional
+        State weights: a (2 nq, 2 nq) matrix, 2 nq diagonal entries, or 4 group values
+        (angles 1/rad^2, deflections 1/m^2, joint rates, deflection rates); default
+        :data:`DEFAULT_Q`. Symmetric positive semidefinite.
+    R : array_like, optional
+        Input weights (1/(N m)^2), symmetric positive definite; default :data:`DEFAULT_R`.
+    discrete : bool
+        Design on the ZOH model at ``rate`` with :func:`control.dlqr`.
+    integral : {None, "joints", "tip"}
+        Integral action on the joint-angle or tip-position error (a controller with memory).
+    Qi : array_like
+        Weights of the integrated errors (1/(rad^2 s^2) or 1/(m^2 s^2)).
+    actuators : sequence of str
+        Torques the regulator may use (``"tau1"``, ``"tau2"``); an unused torque is held at 0.
+    rate : float
+        Controller rate, Hz.
+
+    Returns
+    -------
+    Design
+        ``lqr`` holds ``(K, S, E)`` as returned by python-control (for the augmented system
+        with integral action).
+
+    Raises
+    ------
+    InputError
+        For non-symmetric or indefinite weights, an uncontrollable request (e.g. one actuator
+        only) or a set-point outside the joint ranges.
+
+    Examples
+    --------
+    >>> from flexcontrol import Arm
+    >>> d = design_lqr(Arm.from_preset(), theta_ref=(0.5, 0.5))
+    >>> d.name, d.stable, d.closed_loop.isctime()
+    ('lqr', True, True)
+    """
+    check_arm(arm)
+    if tip_ref is not None:
+        hint = check_configuration(arm, theta_ref, field_name="theta_ref")[1]
+        theta_ref = _tip_target_to_theta(arm, tip_ref, hint if hint != 0 else 1.0)
+    th, th_ref, rate = _setup(arm, theta, theta_ref, rate)
+    acts = tuple(actuators) if not isinstance(actuators, str) else (actuators,)
+    if not acts or any(a not in _ACTUATORS for a in acts) or len(set(acts)) != len(acts):
+        raise InputError("actuators", actuators, "must be a non-empty subset of ('tau1', 'tau2')")
+    cols = [_ACTUATORS.index(a) for a in acts]
+    Qm = _state_weights(arm, Q)
+    Rm = _weight("R", DEFAULT_R if R is None else R, 2, definite=True)[np.ix_(cols, cols)]
+    if integral not in (None, "joints", "tip"):
+        raise InputError("integral", integral, "must be None, 'joints' or 'tip'")
+    lmc = linearize_matrices(arm, th)
+    _check_controllable(lmc.A, lmc.B[:, cols], "actuators", list(acts))
+    Qim = None if integral is None else _weight("Qi", Qi, 2, definite=False)
+    lm = linearize_matrices(arm, th, dt=1.0 / rate if discrete else None, outputs=("joints", "tip"))
+    Kc, S, E = _solve_riccati(lm, cols, Qm, Rm, integral, Qim, 1.0 / rate, discrete)
+    Kfull = np.zeros((2, Kc.shape[1]))
+    Kfull[cols] = Kc
+    name = "dlqr" if discrete else "lqr"
+    info = {"Q": np.diag(Qm).tolist(), "R": np.diag(Rm).tolist(), "discrete": discrete,
+            "integral": integral, "actuators": list(acts)}
+    if tip_ref is not None:
+        info["tip_ref"] = [float(v) for v in np.ravel(tip_ref)]
+    if integral is None:
+        return _static_design(name, arm, th, th_ref, rate, Kfull, discrete=discrete, info=info, lqr=(Kc, S, E))
+    return _integral_design(name, arm, th, th_ref, rate, Kfull, integral=integral, discrete=discrete,
+                            info=info, lqr=(Kc, S, E))
+
+
+def _integrator_blocks(A, Ci, dt, discrete):
+    """State matrix of the plant augmented with the integrators of the error ``Ci x``."""
+    nx = A.shape[0]
+    if discrete:
+        return np.block([[A, np.zeros((nx, 2))], [dt * Ci, np.eye(2)]])
+    return np.block([[A, np.zeros((nx, 2))], [Ci, np.zeros((2, 2))]])
+
+
+def _solve_riccati(lm, cols, Qm, Rm, integral, Qim, dt, discrete):
+    """``(K, S, E)`` of python-control's ``lqr`` / ``dlqr`` (weights scaled by the period when discrete)."""
+    import control as ct
+
+    nx = lm.A.shape[0]
+    A, B = lm.A, lm.B[:, cols]
+    if integral is not None:
+        Ci = lm.C[:2] if integral == "joints" else lm.C[2:4]
+        A = _integrator_blocks(A, Ci, dt, discrete)
+        B = np.vstack([B, np.zeros((2, B.shape[1]))])
+        Qm = np.block([[Qm, np.zeros((nx, 2))], [np.zeros((2, nx)), Qim]])
+    try:
+        if discrete:
+            K, S, E = ct.dlqr(A, B, Qm * dt, Rm * dt)
+        else:
+            K, S, E = ct.lqr(A, B, Qm, Rm)
+    except (ValueError, np.linalg.LinAlgError, ct.ControlArgument) as err:
+        raise InputError("Q", "weights", f"give no stabilising Riccati solution ({str(err).splitlines()[0]})") from None
+    return np.asarray(K), np.asarray(S), np.asarray(E)
+
+
+def _integral_design(name, arm, th, th_ref, rate, Kfull, *, integral, discrete, info, lqr):
+    """Package ``u = -Kx (x - x_ref) - Ki z`` with integrators ``z`` of the joint or tip error."""
+    nq, nx = arm.nq, 2 * arm.nq
+    dt = 1.0 / rate
+    lmd = linearize_matrices(arm, th, dt=dt, outputs=("joints", "tip"))
+    lmall = linearize_matrices(arm, th, dt=dt if discrete else None)
+    lmo = linearize_matrices(arm, th, dt=dt if discrete else None, outputs=("joints", "tip"))
+    x_ref = _x_ref(arm, th_ref)
+    Kx, Ki = Kfull[:, :nx], Kfull[:, nx:]
+    Nx = np.eye(nx, 2)
+    Ci = lmo.C[:2] if integral == "joints" else lmo.C[2:4]
+    Aa = _integrator_blocks(lmall.A, Ci, dt, discrete)
+    Ba = np.vstack([lmall.B, np.zeros((2, 2))])
+    Er = np.vstack([np.zeros((nx, 2)), -(dt if discrete else 1.0) * Ci @ Nx])
+    Acl = Aa - Ba @ Kfull
+    Kr = np.vstack([Ba @ Kx @ Nx + Er, Kx @ Nx])
+    cl = _closed_loop(lmall, Acl, Kr, Kfull, dt=lmall.dt, extra_states=("z1", "z2"))
+    Cid = lmd.C[:2] if integral == "joints" else lmd.C[2:4]
+    Aad = _integrator_blocks(lmd.A, Cid, dt, True)
+    Bad = np.vstack([lmd.B, np.zeros((2, 2))])
+    if integral == "joints":
+        def err(x, _r=th_ref):
+            return x[:2] - _r
+    else:
+        tip_target = arm.tip_position(x_ref[:nq])
+
+        def err(x, _arm=arm, _p=tip_target, _nq=nq):
+            return _arm.tip_position(x[:_nq]) - _p
+    ctrl = IntegralStateFeedback(Kx, Ki, x_ref, period=dt, error=err)
+    return Design(name=f"{name}+int-{integral}", controller=ctrl, gain=Kfull, closed_loop=cl,
+                  poles=np.linalg.eigvals(Acl), sampled_poles=np.linalg.eigvals(Aad - Bad @ Kfull), theta=th,
+                  x_ref=x_ref, rate=rate, lqr=lqr, info=info, arm=arm,
+                  loop=LoopModel(A=Aad, B=Bad, C=Kfull, dt=dt))

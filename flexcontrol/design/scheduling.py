@@ -1,0 +1,103 @@
+"""Gain scheduling: LQR designs on a grid of elbow angles, gains interpolated in the elbow angle.
+
+Examples
+--------
+>>> from flexcontrol import Arm
+>>> from flexcontrol.design.scheduling import design_scheduled
+>>> design_scheduled(Arm.from_preset(), [0.0, 0.5], theta_ref=(0.5, 0.5)).stable
+True
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from flexcontrol.design.base import DEFAULT_RATE, ScheduledDesign, _x_ref
+from flexcontrol.design.lqr import design_lqr
+from flexcontrol.errors import InputError
+from flexcontrol.linear.system import check_arm, check_configuration
+from flexcontrol.model.arm import Arm
+
+__all__ = ["ScheduledFeedback", "design_scheduled"]
+
+
+class ScheduledFeedback:
+    """``u = -K(theta2) (x - x_ref)`` with K interpolated linearly in the measured elbow angle.
+
+    Outside the grid the end gains are used.
+    """
+
+    def __init__(self, theta2_grid, gains, x_ref):
+        self.grid = np.array(theta2_grid, dtype=float)
+        self.gains = np.array(gains, dtype=float)
+        self.x_ref = np.array(x_ref, dtype=float)
+
+    def gain_at(self, theta2: float) -> np.ndarray:
+        """The interpolated gain at elbow angle ``theta2`` (rad)."""
+        g = self.grid
+        if len(g) == 1 or theta2 <= g[0]:
+            return self.gains[0]
+        if theta2 >= g[-1]:
+            return self.gains[-1]
+        k = int(np.searchsorted(g, theta2) - 1)
+        s = (theta2 - g[k]) / (g[k + 1] - g[k])
+        return (1.0 - s) * self.gains[k] + s * self.gains[k + 1]
+
+    def reset(self) -> None:
+        """Stateless: nothing to reset."""
+
+    def __call__(self, t: float, y: np.ndarray) -> np.ndarray:
+        x = np.asarray(y, dtype=float)
+        return -self.gain_at(float(x[1])) @ (x - self.x_ref)
+
+
+def design_scheduled(arm: Arm, theta2_grid, *, theta_ref=(0.0, 0.0), Q=None, R=None,
+                     discrete: bool = True, rate: float = DEFAULT_RATE) -> ScheduledDesign:
+    """Gain-scheduled LQR: designs on a grid of elbow angles, gains interpolated in theta2.
+
+    The dynamics do not depend on the shoulder angle, so one grid in theta2 covers the
+    workspace. Each local design regulates to the same set-point ``theta_ref``.
+
+    Parameters
+    ----------
+    arm : Arm
+        The arm.
+    theta2_grid : array_like
+        Increasing elbow angles, rad, inside the joint range.
+    theta_ref : (float, float)
+        Joint set-point, rad.
+    Q, R, discrete, rate
+        As for :func:`design_lqr`.
+
+    Returns
+    -------
+    ScheduledDesign
+
+    Examples
+    --------
+    >>> from flexcontrol import Arm
+    >>> s = design_scheduled(Arm.from_preset(), [0.0, 0.5], theta_ref=(0.5, 0.5))
+    >>> s.gains.shape, s.stable
+    ((2, 2, 12), True)
+    """
+    check_arm(arm)
+    th_ref = check_configuration(arm, theta_ref, field_name="theta_ref")
+    try:
+        grid = np.atleast_1d(np.asarray(theta2_grid, dtype=float))
+    except (TypeError, ValueError):
+        raise InputError("theta2_grid", theta2_grid, "must be elbow angles in rad") from None
+    if grid.ndim != 1 or grid.size == 0 or not np.all(np.isfinite(grid)):
+        raise InputError("theta2_grid", theta2_grid, "must be a non-empty 1-D sequence of finite angles (rad)")
+    if np.any(np.diff(grid) <= 0):
+        raise InputError("theta2_grid", grid.tolist(), "must be strictly increasing")
+    lo, hi = arm.parameters.limits.theta2
+    for k, g in enumerate(grid):
+        if not lo <= g <= hi:
+            raise InputError(f"theta2_grid[{k}]", float(g), f"must lie in the joint range [{lo:.4g}, {hi:.4g}] rad")
+    designs = tuple(design_lqr(arm, theta_ref=th_ref, theta=(th_ref[0], g), Q=Q, R=R, discrete=discrete,
+                               rate=rate) for g in grid)
+    gains = np.array([d.gain for d in designs])
+    x_ref = _x_ref(arm, th_ref)
+    ctrl = ScheduledFeedback(grid, gains, x_ref)
+    return ScheduledDesign(theta2_grid=grid, gains=gains, designs=designs, controller=ctrl, x_ref=x_ref,
+                           rate=float(rate))
