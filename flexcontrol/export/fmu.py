@@ -1,0 +1,281 @@
+"""The arm as an FMI 2.0 FMU (model exchange and co-simulation), compiled for this host.
+
+:func:`build_fmu` generates the C code of the arm's CasADi functions (the ODE, the outputs and
+the inertia matrix), appends the simulator's own integrator driver
+(:func:`flexcontrol.sim.driver.driver_source`: DOP853 with SciPy's tableau and step control, and
+RK4) and the FMI 2.0 interface (``fmi2_arm.c``), compiles the translation unit with the system C
+compiler into ``binaries/<platform>/<id>.so`` and zips it with ``modelDescription.xml`` and the
+sources. Running the FMU needs no Python.
+
+The co-simulation interface integrates each communication step with the torque held, exactly as
+:func:`flexcontrol.simulate` integrates each output interval (DOP853 with ``rtol``/``atol``, the
+step size carried across steps; or RK4 with ``rk4_substeps`` steps). A state outside the model's
+validity region (non-finite, tip deflection above ``max_deflection`` times the link length, B(q)
+not positive definite) ends the step with ``fmi2Error`` and a log message starting
+``model-invalid:``.
+
+Examples
+--------
+>>> import tempfile, pathlib
+>>> from flexcontrol import Arm
+>>> from flexcontrol.export.fmu import build_fmu
+>>> out = pathlib.Path(tempfile.mkdtemp()) / "arm.fmu"
+>>> res = build_fmu(Arm.from_preset(), out)          # doctest: +SKIP
+>>> res.success, res.model_identifier                # doctest: +SKIP
+(True, 'flexarm')
+"""
+
+from __future__ import annotations
+
+import hashlib
+import platform
+import re
+import subprocess
+import tempfile
+import time
+import uuid
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from flexcontrol.errors import FlexcontrolError, InputError
+from flexcontrol.model.arm import DEFAULT_MAX_DEFLECTION
+from flexcontrol.sim.driver import driver_source
+from flexcontrol.sim.native import compiler_available
+
+__all__ = ["build_fmu", "FMUBuild", "FMUBuildError", "HEADERS"]
+
+_HERE = Path(__file__).parent
+#: The FMI 2.0 standard headers shipped with the package (2-clause BSD, Modelica Association).
+HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+
+
+class FMUBuildError(FlexcontrolError, RuntimeError):
+    """The FMU could not be built (no C compiler, unsupported platform, compiler error)."""
+
+
+@dataclass(frozen=True)
+class FMUBuild:
+    """Result of :func:`build_fmu`.
+
+    Attributes
+    ----------
+    path : Path
+        The ``.fmu`` file written.
+    model_identifier, guid : str
+        FMI model identifier (name of the shared library) and GUID.
+    platform : str
+        FMI platform folder of the binary (``linux64``, ``darwin64``).
+    size_bytes : int
+        Size of the FMU file, bytes.
+    build_seconds : float
+        Wall time of code generation, compilation and packaging, s.
+    inputs, outputs, states : tuple of str
+        Variable names of the model description.
+    success, status, message
+        Always True / "success" for a returned build (failures raise :class:`FMUBuildError`).
+    """
+
+    path: Path
+    model_identifier: str
+    guid: str
+    platform: str
+    size_bytes: int
+    build_seconds: float
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+    states: tuple[str, ...]
+    success: bool = True
+    status: str = "success"
+    message: str = "FMU built"
+
+
+def _platform() -> tuple[str, str]:
+    system, machine = platform.system(), platform.machine().lower()
+    if system == "Linux" and machine in ("x86_64", "amd64"):
+        return "linux64", ".so"
+    if system == "Darwin":
+        return "darwin64", ".dylib"
+    raise FMUBuildError(f"platform {system}/{machine} has no FMI 2.0 binary folder this builder supports "
+                        "(linux64, darwin64); compile sources/ in the FMU with the host's tools")
+
+
+def _functions(arm):
+    """CasADi functions fc_ode(x, u), fc_out(x), fc_mass(q) of the arm (SX)."""
+    import casadi as ca
+
+    from flexcontrol.linear.system import root_curvature_matrix
+
+    nq = arm.nq
+    n1 = arm.modes[0].n
+    x = ca.SX.sym("x", 2 * nq)
+    u = ca.SX.sym("u", 2)
+    q = x[:nq]
+    ode = ca.Function("fc_ode", [x, u], [ca.densify(arm.casadi_function("ode")(x, u))], ["x", "u"], ["xdot"])
+    tip = arm.casadi_function("tip_position")(q)
+    kappa = ca.mtimes(ca.DM(root_curvature_matrix(arm)), q)
+    w1 = ca.dot(ca.DM(np.asarray(arm.modes[0].phi_e)), q[2:2 + n1])
+    w2 = ca.dot(ca.DM(np.asarray(arm.modes[1].phi_e)), q[2 + n1:])
+    y = ca.vertcat(q[0], q[1], tip, kappa, w1, w2)
+    out = ca.Function("fc_out", [x], [ca.densify(y)], ["x"], ["y"])
+    qs = ca.SX.sym("q", nq)
+    mass = ca.Function("fc_mass", [qs], [ca.densify(arm.casadi_function("mass_matrix")(qs))], ["q"], ["B"])
+    return ode, out, mass
+
+
+def _carr(name: str, values) -> str:
+    vals = ", ".join(repr(float(v)) for v in np.ravel(values))
+    return f"static const double {name}[] = {{{vals}}};"
+
+
+def _thread_local(driver: str) -> str:
+    """The driver's static scratch arrays made thread-local (instances may run in parallel threads)."""
+    out = driver
+    for decl in ("static const casadi_real* fc_arg", "static casadi_real* fc_res", "static casadi_int fc_iw",
+                 "static casadi_real fc_w"):
+        if decl not in out:
+            raise FMUBuildError(f"the integrator driver no longer declares '{decl}'; update flexcontrol.export.fmu")
+        out = out.replace(decl, "static _Thread_local " + decl[len("static "):], 1)
+    return out
+
+
+def generate_source(arm, *, x0, max_deflection: float) -> tuple[str, int]:
+    """The FMU's C translation unit (without its GUID line) and the number of outputs."""
+    import casadi as ca
+
+    from flexcontrol.export.fmu_description import OUTPUTS
+
+    ode, out, mass = _functions(arm)
+    nx = 2 * arm.nq
+    with tempfile.TemporaryDirectory() as tmp:
+        cg = ca.CodeGenerator("fc_model.c", {"with_header": False})
+        for f in (ode, out, mass):
+            cg.add(f)
+        cg.generate(tmp + "/")
+        model = Path(tmp, "fc_model.c").read_text()
+    driver = _thread_local(driver_source("fc_ode", nx, 2, ode.sz_arg(), ode.sz_res(), ode.sz_iw(), ode.sz_w()))
+    phie = np.concatenate([arm.modes[0].phi_e, arm.modes[1].phi_e])
+    consts = [
+        f"#define FC_NY {len(OUTPUTS)}",
+        f"#define FC_N1 {arm.modes[0].n}",
+        f"#define FC_NPHI {len(phie)}",
+        f"#define FC_MAX_DEFL {float(max_deflection)!r}",
+        _carr("FC_PHIE", phie), _carr("FC_LEN", arm.lengths), _carr("FC_X0", x0),
+    ]
+    for tag, f in (("OUT", out), ("MASS", mass)):
+        consts += [f"#define FC_{tag}_SZ_ARG {f.sz_arg()}", f"#define FC_{tag}_SZ_RES {f.sz_res()}",
+                   f"#define FC_{tag}_SZ_IW {f.sz_iw()}", f"#define FC_{tag}_SZ_W {f.sz_w()}"]
+    head = (f"/* FMI 2.0 FMU of the flexible arm '{arm.parameters.name}' ({arm.nq} coordinates), "
+            "generated by flexcontrol. */\n#include \"fmi2Functions.h\"\n")
+    wrapper = (_HERE / "fmi2_arm.c").read_text()
+    src = "\n".join([head, model, driver, "/* ---- constants ---- */", *consts, wrapper])
+    return src, len(OUTPUTS)
+
+
+def _compile(src_file: Path, lib: Path, include: Path) -> None:
+    cc = compiler_available()
+    if cc is None:
+        raise FMUBuildError("no C compiler (set CC, or unset FLEXCONTROL_NO_COMPILE): the FMU needs a binary")
+    cmd = [cc, "-O2", "-std=c99", "-shared", "-fPIC", "-fvisibility=hidden", f"-I{include}", "-o", str(lib),
+           str(src_file), "-lm"]
+    if platform.system() == "Darwin":
+        cmd.insert(1, "-dynamiclib")
+    try:
+        subprocess.run(cmd, check=True, capture_output=True, text=True, timeout=600)
+    except subprocess.CalledProcessError as err:
+        first = (err.stderr or "").strip().splitlines()[:1]
+        raise FMUBuildError(f"C compilation of the FMU failed: {first[0] if first else err}") from None
+    except (OSError, subprocess.SubprocessError) as err:
+        raise FMUBuildError(f"C compilation of the FMU failed: {err}") from None
+
+
+def _arm_state(arm, q0, qd0) -> np.ndarray:
+    nq = arm.nq
+    x0 = np.zeros(2 * nq)
+    for name, v, sl in (("q0", q0, slice(0, nq)), ("qd0", qd0, slice(nq, 2 * nq))):
+        if v is None:
+            continue
+        a = np.asarray(v, dtype=float).ravel()
+        if a.shape != (nq,) or not np.all(np.isfinite(a)):
+            raise InputError(name, np.asarray(v).tolist(), f"must be {nq} finite numbers")
+        x0[sl] = a
+    return x0
+
+
+def build_fmu(arm, path, *, model_identifier: str = "flexarm", q0=None, qd0=None,
+              max_deflection: float = DEFAULT_MAX_DEFLECTION) -> FMUBuild:
+    """Build an FMI 2.0 FMU (model exchange and co-simulation) of ``arm`` for this host.
+
+    Parameters
+    ----------
+    arm : Arm
+        The arm (any parameters, mode count and model kind with the usual CasADi functions).
+    path : str or Path
+        The ``.fmu`` file to write (its folder must exist).
+    model_identifier : str
+        FMI model identifier: a C identifier, the name of the shared library.
+    q0, qd0 : array_like, shape (nq,), optional
+        Start values of the coordinates (rad, m) and rates (rad/s, m/s); default at rest, zero.
+    max_deflection : float
+        Default of the ``max_deflection`` parameter (tip deflection over link length).
+
+    Returns
+    -------
+    FMUBuild
+        Path, identifier, GUID, size (bytes), build time (s) and variable names.
+
+    Raises
+    ------
+    FMUBuildError
+        No C compiler, unsupported platform, or the compilation failed.
+    """
+    from flexcontrol import __version__
+    from flexcontrol.export.fmu_description import arm_variables, model_description
+    from flexcontrol.model.arm import Arm
+
+    started = time.perf_counter()
+    if not isinstance(arm, Arm):
+        raise InputError("arm", type(arm).__name__, "must be an Arm")
+    if not isinstance(model_identifier, str) or not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]{0,63}", model_identifier):
+        raise InputError("model_identifier", model_identifier, "must be a C identifier")
+    if not (isinstance(max_deflection, (int, float)) and 0 < max_deflection < np.inf):
+        raise InputError("max_deflection", max_deflection, "must be a finite number > 0")
+    path = Path(path)
+    if not path.parent.is_dir():
+        raise InputError("path", str(path), "must be in an existing folder")
+    plat, ext = _platform()
+    x0 = _arm_state(arm, q0, qd0)
+    body, _ = generate_source(arm, x0=x0, max_deflection=max_deflection)
+    guid = "{" + str(uuid.UUID(hashlib.sha256(body.encode()).hexdigest()[:32])) + "}"
+    src = body.replace('#include "fmi2Functions.h"\n', f'#include "fmi2Functions.h"\n#define FC_GUID "{guid}"\n', 1)
+    variables = arm_variables(arm.state_names, x0, rtol=1e-8, atol=1e-10, max_deflection=max_deflection)
+    kind = getattr(arm, "model", "explicit")
+    desc = (f"planar two-link flexible arm '{arm.parameters.name}', {kind} model, modes {arm.parameters.n_modes}; "
+            "inputs joint torques (N m)")
+    with tempfile.TemporaryDirectory() as tmp:
+        t = Path(tmp)
+        c_name = f"{model_identifier}.c"
+        (t / c_name).write_text(src)
+        for h in HEADERS:
+            (t / h).write_text((_HERE / h).read_text())
+        lib = t / f"{model_identifier}{ext}"
+        _compile(t / c_name, lib, t)
+        xml = model_description(variables, model_name=f"flexarm_{arm.parameters.name}", model_identifier=model_identifier,
+                                guid=guid, description=desc, version=__version__, sources=(c_name,))
+        staged = path.with_name(path.name + ".tmp")
+        with zipfile.ZipFile(staged, "w", zipfile.ZIP_DEFLATED) as z:
+            z.writestr("modelDescription.xml", xml)
+            z.write(lib, f"binaries/{plat}/{lib.name}")
+            z.write(t / c_name, f"sources/{c_name}")
+            for h in HEADERS:
+                z.write(t / h, f"sources/{h}")
+        staged.replace(path)
+    return FMUBuild(
+        path=path, model_identifier=model_identifier, guid=guid, platform=plat, size_bytes=path.stat().st_size,
+        build_seconds=time.perf_counter() - started,
+        inputs=tuple(v.name for v in variables if v.causality == "input"),
+        outputs=tuple(v.name for v in variables if v.causality == "output"),
+        states=tuple(v.name for v in variables if v.causality == "local" and v.derivative is None),
+    )
