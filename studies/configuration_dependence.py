@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from flexcontrol.viz.plotting import pyplot
 from flexcontrol.studies.framework import StudyResult, save_figure_pair, save_npz, save_table_csv
 
 NAME = "configuration-dependence"
@@ -63,7 +64,7 @@ def eigen_check(arm, grid) -> tuple[np.ndarray, np.ndarray, float]:
     """
     import scipy.linalg
 
-    from flexcontrol.linear.system import modal_analysis
+    from flexcontrol.linear import modal_analysis
 
     a = _undamped(arm)
     got = modal_analysis(a, grid, joints="clamped").frequencies_hz
@@ -81,7 +82,7 @@ def eigen_check(arm, grid) -> tuple[np.ndarray, np.ndarray, float]:
 
 def zero_sweep(arm, grid) -> list:
     """Tip zeros (:func:`flexcontrol.linear.system.tip_zeros`) at ``(0, theta2)`` for every grid point."""
-    from flexcontrol.linear.system import tip_zeros
+    from flexcontrol.linear import tip_zeros
 
     return [tip_zeros(arm, (0.0, float(th2))) for th2 in grid]
 
@@ -91,17 +92,9 @@ def is_singular(theta2: float) -> bool:
     return abs(math.sin(theta2)) < SINGULAR_TOL
 
 
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    return plt
-
 
 def frequency_figure(pinned, clamped, pd):
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(1, 3, figsize=(11, 3.8), layout="constrained")
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for j in range(pinned.frequencies_hz.shape[1]):
@@ -124,7 +117,7 @@ def frequency_figure(pinned, clamped, pd):
 
 
 def zeros_figure(grid, zeros):
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(1, 2, figsize=(9, 3.8), layout="constrained")
     for th2, z in zip(grid, zeros):
         r = np.asarray(z.rhp, dtype=complex)
@@ -154,7 +147,8 @@ def _row(grid, th2):
 
 def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
     """Run the sweep (see the module docstring) and write its files to ``out_dir``."""
-    from flexcontrol.linear.system import modal_analysis, plot_pole_zero, tip_zeros
+    from flexcontrol.linear import modal_analysis, tip_zeros
+    from flexcontrol.viz.linear_plots import plot_pole_zero
 
     out_dir = Path(out_dir)
     steps = 5

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from flexcontrol.viz.plotting import pyplot
 from flexcontrol.studies.framework import StudyResult, save_figure_pair, save_npz, save_table_csv
 from flexcontrol.studies.setup import (  # noqa: F401  (the shared setup of the studies)
     START, TARGET, TORQUE_LIMIT, SIM_RATE, MPC_RATE, LMPC_HORIZON, NMPC_HORIZON, DURATION, WINDOW, FINAL_FRACTION, PD_GAINS, PLACE_FLEXIBLE, SCHEDULE_GRID, SEED, CONTROLLERS, HeldController, manoeuvre, build_controllers, slug)
@@ -52,8 +53,8 @@ def _call_time(controller, sensor, tr, n: int = 200) -> float:
 
 def run_controller(arm, name: str, spec: dict, man) -> dict:
     """Simulate one controller through the manoeuvre; trajectory, metrics and checks."""
-    from flexcontrol.design.metrics import manoeuvre_metrics
-    from flexcontrol.sim.simulator import simulate
+    from flexcontrol.design import manoeuvre_metrics
+    from flexcontrol import simulate
 
     q0 = np.zeros(arm.nq)
     q0[:2] = man.start
@@ -77,14 +78,6 @@ def run_controller(arm, name: str, spec: dict, man) -> dict:
             "success": bool(tr.success), "status": tr.status, "message": tr.message}
 
 
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    return plt
-
 
 def _target_tip(arm):
     q = np.zeros(arm.nq)
@@ -95,7 +88,7 @@ def _target_tip(arm):
 def tip_path_figure(arm, runs):
     from flexcontrol.viz.plotting import color_for
 
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(9, 5), layout="constrained")
     q = np.zeros(arm.nq)
     q[:2] = START
@@ -114,7 +107,7 @@ def tip_path_figure(arm, runs):
 def tip_error_figure(arm, runs):
     from flexcontrol.viz.plotting import color_for
 
-    plt = _plt()
+    plt = pyplot()
     p1 = _target_tip(arm)
     fig, ax = plt.subplots(1, 2, figsize=(10, 3.8), layout="constrained")
     for r in runs:
@@ -134,7 +127,7 @@ def tip_error_figure(arm, runs):
 def deflection_figure(arm, runs):
     from flexcontrol.viz.plotting import color_for
 
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(2, 1, figsize=(9, 5.2), layout="constrained", sharex=True)
     for r in runs:
         tr = r["trajectory"]
@@ -152,7 +145,7 @@ def deflection_figure(arm, runs):
 def torque_figure(runs):
     from flexcontrol.viz.plotting import color_for
 
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(2, 1, figsize=(9, 5.2), layout="constrained", sharex=True)
     for r in runs:
         tr = r["trajectory"]

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from flexcontrol.studies.setup import undamped
+from flexcontrol.viz.plotting import pyplot
 from flexcontrol.studies.framework import StudyResult, run_cases, save_figure_pair, save_npz, save_table_csv
 
 NAME = "model-validation"
@@ -64,7 +65,7 @@ def at_printed_precision(value: float, printed: str) -> str:
 
 def is_benchmark(p) -> bool:
     """True if ``p`` has the benchmark arm's link and tip-load values (mode count aside)."""
-    from flexcontrol.model.parameters import ArmParameters
+    from flexcontrol import ArmParameters
 
     ref = ArmParameters.from_preset("deluca-siciliano-1991")
     vals = lambda a: [a.link1.length, a.link1.density, a.link1.flexural_rigidity, a.link2.length,
@@ -153,7 +154,7 @@ def errata_table(arm) -> dict:
 
 def energy_checks(arm, duration: float):
     """Free motion (u = 0, D = 0) energy drift and power balance under bang-bang torques."""
-    from flexcontrol.sim.simulator import simulate
+    from flexcontrol import simulate
 
     a = undamped(arm)
     nq = a.nq
@@ -180,8 +181,8 @@ def convergence_case(case: dict) -> dict:
     """
     import scipy.linalg
 
-    from flexcontrol.model.arm import Arm
-    from flexcontrol.model.parameters import ArmParameters
+    from flexcontrol import Arm
+    from flexcontrol import ArmParameters
 
     n = int(case["modes"])
     p = ArmParameters.from_dict(case["parameters"])
@@ -213,19 +214,11 @@ def convergence_table(results: list[dict], n_show: int = 4) -> dict:
             "columns": cols, "rows": rows}
 
 
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    return plt
-
 
 def mode_shape_figure(arm):
     from flexcontrol.model.modes import clamped_mass_modes
 
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.6), layout="constrained")
     p = arm.parameters
     for i, (ax, link) in enumerate(zip(axes, p.links), start=1):
@@ -245,7 +238,7 @@ def mode_shape_figure(arm):
 
 
 def energy_figure(free, forced, work):
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.6), layout="constrained")
     e0 = free.energy[0]
     axes[0].plot(free.t, (free.energy - e0) / e0)
@@ -260,7 +253,7 @@ def energy_figure(free, forced, work):
 
 
 def convergence_figure(results: list[dict]):
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.6), layout="constrained", sharey=True)
     ns = [r["modes"] for r in results]
     for ax, key, title in ((axes[0], "locked_hz", "joints locked"), (axes[1], "free_hz", "joints free")):

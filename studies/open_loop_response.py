@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from flexcontrol.viz.plotting import pyplot
 from flexcontrol.studies.framework import StudyResult, save_figure_pair, save_npz
 
 NAME = "open-loop-response"
@@ -26,7 +27,7 @@ RTOL, ATOL = 1e-10, 1e-12
 
 def manoeuvre(arm, duration: float):
     """Simulate the manoeuvre; returns the trajectory and the profile text."""
-    from flexcontrol.sim.simulator import simulate
+    from flexcontrol import simulate
 
     spec = f"pulse:{TORQUE[0]:g},{TORQUE[1]:g},{HALF:g}"
     tr = simulate(arm, np.zeros(arm.nq), duration=duration, torque=spec, rtol=RTOL, atol=ATOL)
@@ -56,17 +57,9 @@ def response_metrics(arm, tr) -> dict:
     return m
 
 
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    return plt
-
 
 def response_figure(arm, tr, work):
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(2, 2, figsize=(9, 6.2), layout="constrained", sharex=True)
     ax[0, 0].plot(tr.t, tr.q[:, 0], label=r"$\theta_1$")
     ax[0, 0].plot(tr.t, tr.q[:, 1], label=r"$\theta_2$")
@@ -89,7 +82,7 @@ def response_figure(arm, tr, work):
 
 
 def tip_path_figure(arm, tr):
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(9, 4.2), layout="constrained")
     idx = np.linspace(0, np.searchsorted(tr.t, 2 * HALF), 6).astype(int)
     pts = arm.link_points(tr.q[idx])

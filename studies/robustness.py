@@ -55,6 +55,7 @@ from pathlib import Path
 
 import numpy as np
 
+from flexcontrol.viz.plotting import pyplot
 from flexcontrol.studies.framework import StudyResult, run_cases, save_figure_pair, save_table_csv
 from flexcontrol.studies import setup as cc
 
@@ -171,7 +172,7 @@ def embed_state_feedback(controller, S):
     reference has no deflection, so ``x_ref_p`` holds the joint angles); it runs in the
     simulator's compiled loop.
     """
-    from flexcontrol.sim.feedback import LinearStateFeedback
+    from flexcontrol import LinearStateFeedback
 
     xr = np.linalg.lstsq(S, controller.x_ref, rcond=None)[0]
     if not np.allclose(S @ xr, controller.x_ref, rtol=0.0, atol=1e-12):
@@ -184,7 +185,7 @@ def plant_parameters(params, *, payload_kg=None, ei_scale: float = 1.0, extra_mo
 
     Examples
     --------
-    >>> from flexcontrol.model.parameters import ArmParameters
+    >>> from flexcontrol import ArmParameters
     >>> p = plant_parameters(ArmParameters.from_preset(), payload_kg=0.5, ei_scale=0.8, extra_modes=1)
     >>> p.payload.mass, p.n_modes
     (0.5, (3, 3))
@@ -247,8 +248,8 @@ def make_cases(arm, quick: bool) -> list[dict]:
 
 @functools.lru_cache(maxsize=None)
 def _nominal(params_json: str):
-    from flexcontrol.model.arm import Arm
-    from flexcontrol.model.parameters import ArmParameters
+    from flexcontrol import Arm
+    from flexcontrol import ArmParameters
 
     return Arm(ArmParameters.from_dict(json.loads(params_json)))
 
@@ -264,7 +265,7 @@ def linear_spectral_radius(nominal, plant, name: str, spec: dict) -> float | Non
 
     None for the MPC controllers (no linear law).
     """
-    from flexcontrol.linear.system import linearize_matrices
+    from flexcontrol.linear import linearize_matrices
 
     ctrl = spec["controller"]
     if name in ("linear MPC", "NMPC-RTI"):
@@ -308,11 +309,11 @@ def evaluate_case(case: dict) -> dict:
 
     An unstable run is a result (``outcome``), not an error.
     """
-    from flexcontrol.design.laws import DEFAULT_NOISE, measurement_model
+    from flexcontrol.design import DEFAULT_NOISE, measurement_model
     from flexcontrol.errors import FlexcontrolError
-    from flexcontrol.design.metrics import Manoeuvre, manoeuvre_metrics
-    from flexcontrol.model.arm import Arm
-    from flexcontrol.sim.simulator import simulate
+    from flexcontrol.design import Manoeuvre, manoeuvre_metrics
+    from flexcontrol import Arm
+    from flexcontrol import simulate
 
     name, plant_case = case["controller"], case["plant"]
     i = 0 if case["quick"] else 1
@@ -371,14 +372,6 @@ def evaluate_case(case: dict) -> dict:
 
 
 # ---------------------------------------------------------------------------------- output
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    return plt
-
 
 def _num(v) -> float:
     return math.nan if v is None else float(v)
@@ -395,7 +388,7 @@ def robustness_figure(arm, families: dict[str, list[dict]]):
     """
     from flexcontrol.viz.plotting import color_for
 
-    plt = _plt()
+    plt = pyplot()
     fams = [f for f in FAMILIES if families.get(f)]
     fig, axs = plt.subplots(len(fams), 4, figsize=(15, 2.6 * len(fams) + 0.6), squeeze=False)
     fig.subplots_adjust(left=0.07, right=0.86, top=0.94, bottom=0.05, hspace=0.55, wspace=0.3)

@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from flexcontrol.viz.plotting import pyplot
 from flexcontrol.studies.framework import StudyResult, save_figure_pair, save_npz, save_table_csv
 from flexcontrol.studies.setup import MPC_RATE, PD_GAINS, PLACE_FLEXIBLE, SEED, SIM_RATE, TORQUE_LIMIT, HeldController
 
@@ -70,7 +71,7 @@ CONTROLLERS = ("joint PD", "pole placement", "DLQR", "scheduled LQR", "LQG", "co
 
 def tip_path():
     """The desired tip path (a :class:`flexcontrol.planning.paths.TipPath`)."""
-    from flexcontrol.planning.paths import line
+    from flexcontrol.planning import line
 
     return line(START_TIP, END_TIP, MOVE)
 
@@ -127,7 +128,7 @@ class LQGTracker:
 def delayed(plan, t_pre: float, duration: float):
     """``plan`` on the common time grid: rest at its start for ``t_pre`` s, then the plan, then rest
     at its end, ``duration`` s in all (sampled at the plan's period)."""
-    from flexcontrol.planning.inversion import FeedforwardPlan
+    from flexcontrol.planning import FeedforwardPlan
 
     dt = plan.dt
     n = int(math.ceil(duration / dt - 1e-9)) + 1
@@ -146,7 +147,7 @@ def delayed(plan, t_pre: float, duration: float):
 
 def build_plans(arm, quick: bool) -> dict:
     """The inversion, computed-torque and joint-path plans on the common time grid, and the DLQR gain."""
-    from flexcontrol.planning.inversion import computed_torque_plan, feedback_gain, joint_pd_plan, plan_inversion
+    from flexcontrol.planning import computed_torque_plan, feedback_gain, joint_pd_plan, plan_inversion
 
     path = tip_path()
     dt = 1.0 / SIM_RATE
@@ -179,7 +180,7 @@ def mpc_reference(plan, rate: float, duration: float):
 
 def build_controller(arm, name: str, P: dict, quick: bool) -> dict:
     """``dict(controller, sensor, rate, plan, q0, info[, mpc])`` of one controller."""
-    from flexcontrol.design.laws import design_lqg, design_pd, design_place, design_scheduled
+    from flexcontrol.design import design_lqg, design_pd, design_place, design_scheduled
 
     i = 0 if quick else 1
     plans, K = P["plans"], P["gain"]
@@ -215,9 +216,9 @@ def build_controller(arm, name: str, P: dict, quick: bool) -> dict:
         return {"controller": p.tracker(K), "sensor": None, "rate": SIM_RATE, "plan": p, "q0": p.q0,
                 "info": f"nonlinear stable inversion (t_pre = {p.t_pre:.3g} s) + DLQR at mid-path"}
     if name in ("linear MPC", "NMPC-RTI"):
-        from flexcontrol.mpc.problem import MPCConstraints, MPCProblem
-        from flexcontrol.mpc.linear import LinearMPC
-        from flexcontrol.mpc.nonlinear import NonlinearMPC
+        from flexcontrol.mpc import MPCConstraints, MPCProblem
+        from flexcontrol.mpc import LinearMPC
+        from flexcontrol.mpc import NonlinearMPC
 
         p = plans["inversion"]
         X, U = mpc_reference(p, MPC_RATE, P["duration"])
@@ -249,8 +250,8 @@ def _call_time(controller, sensor, tr, n: int = 200) -> float:
 
 def tip_metrics(arm, tr, plan, desired) -> dict:
     """Tip errors against ``desired`` (the common desired tip plan), settling, torques and energy."""
-    from flexcontrol.design.metrics import Manoeuvre, manoeuvre_metrics
-    from flexcontrol.planning.inversion import tracking_errors
+    from flexcontrol.design import Manoeuvre, manoeuvre_metrics
+    from flexcontrol.planning import tracking_errors
 
     e = tracking_errors(desired, tr)
     err = tip_error(tr, desired)
@@ -285,7 +286,7 @@ _NAN_METRICS = dict.fromkeys(("tip_rms_move_m", "tip_max_move_m", "residual_vibr
 
 def run_controller(arm, name: str, P: dict, quick: bool) -> dict:
     """Build and simulate one controller; a failure is returned as data (status and message)."""
-    from flexcontrol.sim.simulator import simulate
+    from flexcontrol import simulate
 
     r = {"name": name, "trajectory": None, "metrics": dict(_NAN_METRICS), "per_sample_s": math.nan,
          "fallbacks": 0, "rate_hz": math.nan, "info": "", "wall_s": math.nan}
@@ -312,14 +313,6 @@ def run_controller(arm, name: str, P: dict, quick: bool) -> dict:
 
 
 # ---------------------------------------------------------------------- figures
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    return plt
-
 
 def _done(runs):
     return [r for r in runs if r["trajectory"] is not None]
@@ -333,7 +326,7 @@ def _move_lines(ax, desired):
 def tip_path_figure(runs, desired):
     from flexcontrol.viz.plotting import color_for
 
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(1, 2, figsize=(11, 4.6), layout="constrained")
     a, b = np.asarray(START_TIP), np.asarray(END_TIP)
     along = (b - a) / np.linalg.norm(b - a)
@@ -360,7 +353,7 @@ def tip_path_figure(runs, desired):
 def tip_error_figure(runs, desired):
     from flexcontrol.viz.plotting import color_for
 
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(1, 2, figsize=(11, 4.0), layout="constrained")
     for r in _done(runs):
         tr = r["trajectory"]
@@ -383,7 +376,7 @@ def tip_error_figure(runs, desired):
 def deflection_figure(arm, runs, desired):
     from flexcontrol.viz.plotting import color_for
 
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(2, 1, figsize=(9, 5.2), layout="constrained", sharex=True)
     for r in _done(runs):
         tr = r["trajectory"]
@@ -402,7 +395,7 @@ def deflection_figure(arm, runs, desired):
 def torque_figure(runs, desired):
     from flexcontrol.viz.plotting import color_for
 
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(2, 1, figsize=(9, 5.2), layout="constrained", sharex=True)
     for r in _done(runs):
         tr = r["trajectory"]

@@ -49,7 +49,7 @@ def test_simulate_writes_npz_and_plot(tmp_path, capsys):
 BAD = [
     (["simulate", "--duration", "-1", "--out", "X.npz"], "duration must be a finite number > 0"),
     (["simulate", "--duration", "1", "--torque", "pulse:a,b,c", "--out", "X.npz"], "torque"),
-    (["simulate", "--duration", "1", "--q0", "1 2", "--out", "X.npz"], "--q0 must be 6"),
+    (["simulate", "--duration", "1", "--q0", "1 2 3", "--out", "X.npz"], "--q0 must be 2 or 6"),
     (["simulate", "--duration", "1", "--out", "X.txt"], "--out must end in .npz or .csv"),
     (["simulate", "--duration", "1", "--method", "euler", "--out", "X.npz"], "method is not an integrator"),
     (["simulate", "--duration", "abc", "--out", "X.npz"], "duration"),

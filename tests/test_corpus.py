@@ -35,7 +35,7 @@ CLI = [
     (["simulate", "--duration", "1", "--torque", "pulse:1,1,-1", "--out", "OUT.npz"], "pulse duration T must be > 0"),
     (["simulate", "--duration", "1", "--torque", "csv:missing.csv", "--out", "OUT.npz"], "cannot be read"),
     (["simulate", "--duration", "1", "--qd0", "1 2 3", "--out", "OUT.npz"], "--qd0 must be 6 finite numbers"),
-    (["simulate", "--duration", "1", "--q0", "0 0 0 0 0 inf", "--out", "OUT.npz"], "--q0 must be 6 finite numbers"),
+    (["simulate", "--duration", "1", "--q0", "0 0 0 0 0 inf", "--out", "OUT.npz"], "--q0 must be 2 or 6 finite numbers"),
     (["simulate", "--duration", "1", "--out", "OUT.npz", "--plot", "OUT.gif"], "--plot must end in .png, .pdf or .svg"),
     (["simulate", "--preset", "x", "--params", "CORPUS/malformed.toml", "--duration", "1", "--out", "OUT.npz"], "exclusive"),
     (["linearize", "--theta", "0", "9"], "theta"),

@@ -3,7 +3,7 @@
 ``study list`` names the registered studies; ``study run NAME`` and ``study all`` write
 ``RESULTS/NAME/`` (default ``./results``); ``report`` typesets the stored results as a PDF::
 
-    flexcontrol study all && flexcontrol report -o report.pdf
+    flexcontrol study all && flexcontrol report      # writes reports/report.pdf
 
 Progress bars go to stderr (not with ``--quiet``); bad input ends with one ``error:`` line and
 exit status 2; a study whose checks fail ends with status 1.
@@ -92,10 +92,14 @@ def list_cmd(json_: bool = typer.Option(False, "--json", help="Print JSON.")):
 
 
 @study_app.command("run")
-def run_cmd(name: str = typer.Argument(..., help="Study name (see 'flexcontrol study list')."),
+def run_cmd(name: str = typer.Argument(..., help="Study name (see 'flexcontrol study list') or a study script PATH.py."),
             quick: bool = QuickOpt, out: Path = OutOpt, preset: Optional[str] = PresetOpt,
             params: Optional[Path] = ParamsOpt, executor: str = ExecutorOpt, scheduler: Optional[str] = SchedulerOpt):
-    """Run one study and write DIR/NAME/ (results.json, data, figures)."""
+    """Run one study (a registered name or your own script PATH.py) and write DIR/NAME/."""
+    if name.endswith(".py"):
+        from flexcontrol.studies.framework import load_study_file
+
+        name = load_study_file(name).name
     _known(name)
     _run([name], preset, params, out, quick, executor, scheduler)
 
@@ -112,7 +116,7 @@ def all_cmd(quick: bool = QuickOpt, out: Path = OutOpt, preset: Optional[str] = 
 def report_cmd(study: Optional[List[str]] = typer.Option(None, "--study", help="Studies to include: --study A B ... or repeated (default: all in DIR)."),
                more: Optional[List[str]] = typer.Argument(None, metavar="[NAME...]", help="More study names after --study.", show_default=False),
                results: Path = typer.Option(DEFAULT_RESULTS, "--results", help="Results directory (as given to 'study run --out')."),
-               out: Path = typer.Option(..., "--out", "-o", help="PDF file to write."),
+               out: Path = typer.Option(Path("reports") / "report.pdf", "--out", "-o", help="PDF file to write (default reports/report.pdf)."),
                title: Optional[str] = typer.Option(None, "--title", help="Report title (plain text).")):
     """Typeset the stored study results as a PDF report."""
     from flexcontrol.report.build import build_report, find_results
@@ -131,6 +135,11 @@ def report_cmd(study: Optional[List[str]] = typer.Option(None, "--study", help="
             fail(f"no results of study {name!r} in {str(results)!r} (run 'flexcontrol study run {name} --out {results}')")
     if not study and not found:
         fail(f"no study results in {str(results)!r} (run 'flexcontrol study all --out {results}' first)")
+    if not out.parent.is_dir():
+        if out.parent == Path("reports"):
+            out.parent.mkdir()
+        else:
+            fail(f"-o folder {str(out.parent)!r} does not exist")
     build_report(study, results, out, title=title)
     info(f"wrote {out}")
 

@@ -28,15 +28,19 @@ from flexcontrol.errors import FlexcontrolError, InputError
 from flexcontrol.io import atomic_write_bytes
 from flexcontrol.studies.framework import RESULTS_FILE, STUDIES, load_results
 
-__all__ = ["build_report", "find_results", "ReportError", "TEMPLATE"]
+__all__ = ["build_report", "find_results", "ReportError", "template"]
 
 
 class ReportError(FlexcontrolError, RuntimeError):
     """The report could not be typeset."""
 
 
-#: The Typst document; every variable text comes from ``data.json``.
-TEMPLATE = r"""
+def template() -> str:
+    """The Typst document (``reports/report.typ``, installed as ``flexcontrol.report.templates``)."""
+    from importlib.resources import files
+
+    return files("flexcontrol.report.templates").joinpath("report.typ").read_text("utf-8")
+
 #let data = json("data.json")
 #set document(title: data.title)
 #set page(paper: "a4", margin: (x: 2cm, y: 2.2cm),
@@ -288,7 +292,7 @@ def build_report(study_names: Sequence[str] | None, results_dir: str | Path, out
             "footer": f"flexcontrol {__version__}  |  {params.name}  |  parameters SHA-256 {params.digest()[:16]}...",
         }
         (build / "data.json").write_text(json.dumps(data, ensure_ascii=False), "utf-8")
-        (build / "report.typ").write_text(TEMPLATE, "utf-8")
+        (build / "report.typ").write_text(template(), "utf-8")
         try:
             pdf = typst.compile(str(build / "report.typ"), root=str(build), ignore_system_fonts=True)
         except Exception as err:  # typst.TypstError and friends

@@ -220,8 +220,46 @@ class _Registry(Mapping):
 STUDIES: Mapping[str, Study] = _Registry()
 
 
+def load_study_file(path: str | Path) -> Study:
+    """Load a user's study script (a ``.py`` file defining ``NAME``, ``TITLE`` and ``run``) and register it.
+
+    The script runs through the same framework as the built-in studies (resumable sweeps,
+    executors, atomic results, reports); copy one of the top-level ``studies/*.py`` to start.
+
+    Raises
+    ------
+    InputError
+        If the file is missing, is not Python, fails to import, or lacks ``NAME``/``run``.
+    """
+    import importlib.util
+    import sys
+
+    path = Path(path)
+    if path.suffix != ".py" or not path.is_file():
+        raise InputError("study", str(path), "must be an existing .py file")
+    modname = "flexcontrol_user_study_" + "".join(c if c.isalnum() else "_" for c in path.resolve().stem)
+    spec = importlib.util.spec_from_file_location(modname, path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[modname] = mod
+    try:
+        spec.loader.exec_module(mod)
+    except Exception as err:  # the user's code: any error is reported as bad input, in one line
+        del sys.modules[modname]
+        first = (str(err).strip().splitlines() or [type(err).__name__])[0]
+        raise InputError("study", str(path), f"failed to import ({type(err).__name__}: {first})") from None
+    name = getattr(mod, "NAME", None)
+    if not isinstance(name, str) or not name or not callable(getattr(mod, "run", None)):
+        raise InputError("study", str(path), "must define NAME (a string) and run(arm, out_dir, *, quick, progress)")
+    doc = (mod.__doc__ or "").strip().splitlines()
+    study = Study(name=name, title=getattr(mod, "TITLE", name), description=doc[0] if doc else "", module=modname)
+    STUDIES._get()[name] = study
+    return study
+
+
 def get_study(name: str) -> Study:
-    """The study called ``name``; the error lists the known ones."""
+    """The study called ``name`` (or the study script at path ``name``); the error lists the known ones."""
+    if str(name).endswith(".py"):
+        return load_study_file(name)
     if name not in STUDIES:
         raise InputError("study", name, f"is not a known study (known: {', '.join(STUDIES)})")
     return STUDIES[name]
@@ -255,6 +293,7 @@ def run_study(name: str, arm, out_dir: str | Path, *, quick: bool = False,
     from flexcontrol import __version__
 
     study = get_study(name)
+    name = study.name
     sdir = Path(out_dir) / name
     sdir.mkdir(parents=True, exist_ok=True)
     check_executor(executor, scheduler)

@@ -73,7 +73,7 @@ class HeldController:
 
 
 def manoeuvre(quick: bool):
-    from flexcontrol.design.metrics import Manoeuvre
+    from flexcontrol.design import Manoeuvre
 
     i = 0 if quick else 1
     return Manoeuvre(start=START, target=TARGET, duration=DURATION[i], kind="joint", window=WINDOW[i])
@@ -81,10 +81,10 @@ def manoeuvre(quick: bool):
 
 def build_controllers(arm, quick: bool, names=CONTROLLERS) -> dict:
     """``name -> dict(controller, sensor, rate, stable, info)`` for the requested controllers."""
-    from flexcontrol.design.laws import design_lqg, design_lqr, design_pd, design_place, design_scheduled
-    from flexcontrol.mpc.problem import MPCConstraints, MPCProblem
-    from flexcontrol.mpc.linear import LinearMPC
-    from flexcontrol.mpc.nonlinear import NonlinearMPC
+    from flexcontrol.design import design_lqg, design_lqr, design_pd, design_place, design_scheduled
+    from flexcontrol.mpc import MPCConstraints, MPCProblem
+    from flexcontrol.mpc import LinearMPC
+    from flexcontrol.mpc import NonlinearMPC
 
     i = 0 if quick else 1
     out = {}
@@ -133,7 +133,7 @@ def undamped(arm):
     """The same arm with all modal damping set to zero."""
     import dataclasses
 
-    from flexcontrol.model.arm import Arm
+    from flexcontrol import Arm
 
     p = arm.parameters
     return Arm(dataclasses.replace(

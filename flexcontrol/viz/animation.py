@@ -123,7 +123,7 @@ def animate(arm, trajectory, path, *, fps: float = 30.0, speed: float = 1.0, tra
         ``fps``/``speed``.
     """
     from flexcontrol.model.arm import Arm
-    from flexcontrol.viz.plotting import _plt
+    from flexcontrol.viz.plotting import pyplot
 
     if not isinstance(arm, Arm):
         raise InputError("arm", type(arm).__name__, "must be an Arm")
@@ -145,7 +145,7 @@ def animate(arm, trajectory, path, *, fps: float = 30.0, speed: float = 1.0, tra
     elbows = pts[:, 0, -1, :]
     reach = float(sum(arm.lengths))
 
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 5.4), dpi=100)
     pad = 0.1 * reach
     ax.set(xlim=(-reach - pad, reach + pad), ylim=(-reach - pad, reach + pad), aspect="equal",

@@ -10,20 +10,54 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_trajectory", "save_figure", "color_for", "PALETTE"]
+__all__ = ["plot_trajectory", "save_figure", "color_for", "pyplot", "PALETTE", "COLORS"]
 
-PALETTE = ["#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#7f7f7f"]
-_NAMES: dict[str, str] = {}
+PALETTE = ["#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#7f7f7f",
+           "#bcbd22", "#393b79", "#637939"]
+
+#: Fixed colours of the toolbox's controllers and plans (lower-case names), the same in every figure.
+COLORS = {
+    "joint pd": PALETTE[0], "pd": PALETTE[0],
+    "pole placement": PALETTE[1], "place": PALETTE[1],
+    "lqr": PALETTE[2], "dlqr": PALETTE[2],
+    "lqg": PALETTE[3],
+    "scheduled lqr": PALETTE[4],
+    "linear mpc": PALETTE[5], "lmpc": PALETTE[5],
+    "nmpc-rti": PALETTE[6], "nmpc": PALETTE[6],
+    "input shaping": PALETTE[7],
+    "two-time-scale": PALETTE[8],
+    "reflected tip": PALETTE[9],
+    "inversion": PALETTE[10],
+    "computed torque": PALETTE[11],
+}
 
 
 def color_for(name: str) -> str:
-    """A colour fixed per controller name across all figures of a run."""
-    if name not in _NAMES:
-        _NAMES[name] = PALETTE[len(_NAMES) % len(PALETTE)]
-    return _NAMES[name]
+    """The colour of controller ``name``: fixed by name, independent of the order of drawing.
+
+    Known names (:data:`COLORS`, case-insensitive, also as a prefix such as "DLQR + inversion")
+    have their own colour; other names get a palette entry chosen by a stable hash of the name.
+
+    Examples
+    --------
+    >>> color_for("DLQR") == color_for("dlqr") == COLORS["dlqr"]
+    True
+    >>> color_for("my controller") == color_for("my controller")
+    True
+    """
+    import zlib
+
+    key = name.strip().lower()
+    if key in COLORS:
+        return COLORS[key]
+    for known in sorted(COLORS, key=len, reverse=True):
+        if key.startswith(known):
+            return COLORS[known]
+    return PALETTE[zlib.crc32(key.encode()) % len(PALETTE)]
 
 
-def _plt():
+def pyplot():
+    """``matplotlib.pyplot`` on the non-interactive Agg backend (imported on first use)."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -34,7 +68,7 @@ def _plt():
 
 def plot_trajectory(arm, tr, *, title: str | None = None):
     """Joint angles, tip deflections, torques and the tip path of one trajectory."""
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(2, 2, figsize=(9, 6.5), layout="constrained")
     ax[0, 0].plot(tr.t, tr.q[:, 0], label=r"$\theta_1$")
     ax[0, 0].plot(tr.t, tr.q[:, 1], label=r"$\theta_2$")
@@ -63,5 +97,8 @@ def save_figure(fig, path: str | Path) -> Path:
     p = Path(path)
     with atomic_path(p) as tmp:
         fig.savefig(tmp, format=p.suffix.lstrip("."), dpi=150)
-    _plt().close(fig)
+    pyplot().close(fig)
     return p
+
+
+_plt = pyplot  # transitional alias for modules not yet moved to pyplot()

@@ -1,0 +1,122 @@
+"""Helpers every command module shares: one-line errors, messages, strict JSON, arm loading,
+number parsing and human-readable tables (4 significant figures, units in the headers)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+_STATE = {"quiet": False}
+
+
+def fail(message: str) -> None:
+    """Print a one-line error and exit with status 2."""
+    typer.echo(f"error: {message}", err=True)
+    raise typer.Exit(2)
+
+
+def info(message: str) -> None:
+    """A message on stderr, unless --quiet."""
+    if not _STATE["quiet"]:
+        typer.echo(message, err=True)
+
+
+def quiet() -> bool:
+    return _STATE["quiet"]
+
+
+def _plain(obj):
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if hasattr(obj, "tolist"):
+        return _plain(obj.tolist())
+    if hasattr(obj, "item"):
+        return _plain(obj.item())
+    return obj
+
+
+def to_json(obj, **kwargs) -> str:
+    """Strict JSON for ``--json`` output: numpy values as numbers, non-finite numbers as null."""
+    return json.dumps(_plain(obj), allow_nan=False, **kwargs)
+
+
+def load_arm(preset: Optional[str], params: Optional[Path]):
+    """The arm selected by --preset / --params (default: the benchmark arm)."""
+    from flexcontrol.model.arm import Arm
+
+    if preset is not None and params is not None:
+        fail("--preset and --params are exclusive (give one)")
+    if params is not None:
+        return Arm.from_file(params)
+    return Arm.from_preset(preset or "deluca-siciliano-1991")
+
+
+
+
+def floats(text: str, n, field: str) -> list[float]:
+    """Parse ``text`` ('a b c' or 'a,b,c') as ``n`` finite numbers (``n`` an int or a tuple of allowed counts)."""
+    counts = (n,) if isinstance(n, int) else tuple(n)
+    want = " or ".join(str(k) for k in counts)
+    if not text or not text.strip():
+        fail(f"{field} must be {want} numbers (got {text!r})")
+    try:
+        vals = [float(v) for v in text.replace(",", " ").split()]
+    except ValueError:
+        fail(f"{field} must be {want} numbers (got {text!r})")
+    if len(vals) not in counts or not all(math.isfinite(v) for v in vals):
+        fail(f"{field} must be {want} finite numbers (got {text!r})")
+    return vals
+
+
+def pair(values, field: str, *, positive: bool = False) -> tuple[float, float]:
+    """Two finite numbers from a two-valued option (``positive``: both > 0)."""
+    vals = tuple(float(v) for v in values)
+    if len(vals) != 2 or not all(math.isfinite(v) for v in vals):
+        fail(f"{field} must be two finite numbers (got {list(vals)})")
+    if positive and min(vals) <= 0:
+        fail(f"{field} must be two numbers > 0 (got {list(vals)})")
+    return vals
+
+
+def fmt(v, digits: int = 4) -> str:
+    """A number to ``digits`` significant figures; lists element-wise; None/inf/nan spelt out."""
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, (list, tuple)):
+        return " ".join(fmt(x, digits) for x in v)
+    if isinstance(v, (int, float)):
+        if isinstance(v, float) and math.isnan(v):
+            return "n/a"
+        if isinstance(v, float) and math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        if isinstance(v, int):
+            return str(v)
+        return f"{v:.{digits}g}"
+    if hasattr(v, "tolist"):
+        return fmt(v.tolist(), digits)
+    return str(v)
+
+
+def print_rows(rows, *, title: str | None = None) -> None:
+    """Print ``(label, value, unit)`` rows as an aligned two-column table on stdout."""
+    rows = [(str(k), fmt(v), u or "") for k, v, u in rows]
+    if title:
+        typer.echo(title)
+    w = max((len(k) for k, _, _ in rows), default=0)
+    for k, v, u in rows:
+        typer.echo(f"  {k:<{w}}  {v}{(' ' + u) if u else ''}")
+
+
+PresetOpt = typer.Option(None, "--preset", help="Built-in arm (default deluca-siciliano-1991).")
+ParamsOpt = typer.Option(None, "--params", help="TOML parameter file (see 'flexcontrol params').")
+JsonOpt = typer.Option(False, "--json", help="Print the result as strict JSON.")

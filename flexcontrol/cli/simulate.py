@@ -1,0 +1,224 @@
+"""``flexcontrol simulate``: one command for every simulation of the nonlinear arm.
+
+* open loop under a torque PROFILE (``--torque``);
+* closed loop under any controller of :mod:`flexcontrol.controllers` (``--controller NAME
+  --target A B``), designed on the arm of ``--params``/``--preset`` and run on ``--plant``
+  (default ``exact:3``: the untruncated model with three modes per link, a plant that is not the
+  design model);
+* a plan from ``flexcontrol plan`` as feedforward plus feedback (``--plan FILE``).
+
+One set of options; an option that does not apply to the chosen mode or controller is an error
+(exit 2), never ignored. ``--torque-limit`` saturates every controller.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Optional, Tuple
+
+import numpy as np
+import typer
+
+from flexcontrol.cli.common import JsonOpt, ParamsOpt, PresetOpt, fail, floats, info, load_arm, pair, print_rows, to_json
+
+__all__ = ["register", "DEFAULT_PLANT"]
+
+#: The plant every controller is evaluated on unless ``--plant`` says otherwise.
+DEFAULT_PLANT = "exact:3"
+
+
+def register(app: typer.Typer) -> None:
+    app.command("simulate")(simulate_cmd)
+
+
+def _check_paths(out: Optional[Path], plot: Optional[Path]) -> None:
+    """Check output paths before any computation: suffix and an existing, writable folder."""
+    for opt, path, suffixes in (("--out", out, (".npz", ".csv")), ("--plot", plot, (".png", ".pdf", ".svg"))):
+        if path is None:
+            continue
+        if path.suffix not in suffixes:
+            fail(f"{opt} must end in {', '.join(suffixes[:-1])} or {suffixes[-1]} (got {str(path)!r})")
+        folder = path.parent if str(path.parent) else Path(".")
+        if not folder.is_dir():
+            fail(f"{opt} folder {str(folder)!r} does not exist")
+        if path.is_dir():
+            fail(f"{opt} {str(path)!r} is a folder")
+
+
+def _refuse(mode: str, **given) -> None:
+    """Fail on the first option in ``given`` that was set (not None / not False)."""
+    for opt, val in given.items():
+        if val is not None and val is not False:
+            fail(f"--{opt.replace('_', '-')} does not apply to {mode} (got {val!r})")
+
+
+def _plant(arm, spec: Optional[str], default: Optional[str]):
+    spec = spec if spec is not None else default
+    if spec is None:
+        return arm
+    from flexcontrol.model import plant_from_spec
+
+    return plant_from_spec(arm, spec)
+
+
+def _start_state(plant, q0: Optional[str]) -> np.ndarray:
+    q = np.zeros(plant.nq)
+    if q0:
+        vals = floats(q0, (2, plant.nq), "--q0")
+        q[:len(vals)] = vals
+    return q
+
+
+def simulate_cmd(
+    preset: Optional[str] = PresetOpt,
+    params: Optional[Path] = ParamsOpt,
+    plant_spec: Optional[str] = typer.Option(
+        None, "--plant", help="Simulated plant: explicit|exact[:MODES] or a TOML file (default: the arm itself "
+                              f"open loop, {DEFAULT_PLANT} closed loop)."),
+    q0: Optional[str] = typer.Option(None, "--q0", help="Initial coordinates 'th1 th2 [d11 d12 d21 d22]' (rad, m)."),
+    qd0: Optional[str] = typer.Option(None, "--qd0", help="Initial rates (rad/s, m/s); open loop."),
+    torque: Optional[str] = typer.Option(None, "--torque", help="Open-loop torque PROFILE, e.g. 'pulse:0.2,0,0.5'."),
+    duration: Optional[float] = typer.Option(None, "--duration", help="Simulated time, s (with --plan: default plan + 0.5 s)."),
+    dt: Optional[float] = typer.Option(None, "--dt", help="Output step, s, open loop (default 1e-3)."),
+    method: str = typer.Option("dop853", "--method", help="Integrator: dop853, rk4 or bdf."),
+    rtol: float = typer.Option(1e-8, "--rtol", help="Relative tolerance of the integrator."),
+    controller: Optional[str] = typer.Option(
+        None, "--controller", help="pd, place, lqr, dlqr, lqg, lmpc, nmpc or nmpc-rti; with --plan: lqr or pd."),
+    target: Optional[Tuple[float, float]] = typer.Option(None, "--target", help="Joint set-point theta1 theta2, rad."),
+    torque_limit: Optional[Tuple[float, float]] = typer.Option(None, "--torque-limit", help="Saturation |u1| |u2|, N m."),
+    rate: Optional[float] = typer.Option(None, "--rate", help="Controller rate, Hz (default: 1 kHz designs, 100 Hz MPC)."),
+    horizon: Optional[int] = typer.Option(None, "--horizon", help="MPC horizon, samples (MPC only)."),
+    plan: Optional[Path] = typer.Option(None, "--plan", help="Plan file from 'flexcontrol plan' (feedforward + feedback)."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Trajectory file (.npz or .csv)."),
+    plot: Optional[Path] = typer.Option(None, "--plot", help="Plot of the run (.png, .pdf or .svg)."),
+    json_: bool = JsonOpt,
+):
+    """Simulate the nonlinear arm: open loop (--torque), closed loop (--controller, --target) or a plan (--plan).
+
+    PROFILE terms (N m, s), joined with '+': zero | const:U1,U2 | step:U1,U2,T0 |
+    pulse:U1,U2,T[,T0] (bang-bang +U for T then -U for T) | csv:FILE (rows t,u1,u2, held).
+    """
+    _check_paths(out, plot)
+    if duration is not None and (not math.isfinite(duration) or duration <= 0):
+        fail(f"--duration must be a finite number > 0 in s (got {duration})")
+    lim = None if torque_limit is None else pair(torque_limit, "--torque-limit", positive=True)
+    arm = load_arm(preset, params)
+    if plan is not None:
+        _refuse("--plan", target=target, horizon=horizon, rate=rate, torque=torque, qd0=qd0, dt=dt, q0=q0)
+        plant = _plant(arm, plant_spec, DEFAULT_PLANT)
+        tr, summary = _run_plan(arm, plant, plan, controller or "lqr", duration, lim)
+    elif controller is not None:
+        _refuse(f"--controller {controller}", torque=torque, qd0=qd0, dt=dt)
+        if duration is None or target is None:
+            fail("--duration and --target are required with --controller")
+        plant = _plant(arm, plant_spec, DEFAULT_PLANT)
+        tr, summary = _run_controller(arm, plant, controller, pair(target, "--target"), _start_state(plant, q0),
+                                      duration=duration, rate=rate, horizon=horizon, limit=lim, method=method, rtol=rtol)
+    else:
+        _refuse("open loop (no --controller)", target=target, horizon=horizon, rate=rate)
+        if duration is None:
+            fail("--duration is required")
+        plant = _plant(arm, plant_spec, None)
+        tr, summary = _run_open_loop(plant, q0, qd0, torque, duration=duration, dt=dt, method=method, rtol=rtol,
+                                     limit=lim)
+    _finish(plant, tr, summary, out=out, plot=plot, json_=json_)
+
+
+def _run_open_loop(plant, q0, qd0, torque, *, duration, dt, method, rtol, limit):
+    from flexcontrol.sim.profiles import TorqueProfile
+    from flexcontrol.sim.simulator import simulate
+
+    q = _start_state(plant, q0)
+    qd = floats(qd0, plant.nq, "--qd0") if qd0 else None
+    if torque is not None and not torque.strip():
+        fail(f"--torque must be a torque profile such as 'zero' or 'const:0.1,0' (got {torque!r})")
+    prof = TorqueProfile.parse(torque) if torque else None
+    tr = simulate(plant, q, qd, duration=duration, torque=prof, dt=dt, method=method, rtol=rtol,
+                  torque_limit=limit if limit is not None else None)
+    return tr, {"mode": "open loop", "plant": _describe(plant)}
+
+
+def _run_controller(arm, plant, name, target, q_start, *, duration, rate, horizon, limit, method, rtol):
+    from flexcontrol.controllers import build
+    from flexcontrol.design.metrics import Manoeuvre, manoeuvre_metrics
+    from flexcontrol.sim.simulator import simulate
+
+    if horizon is not None and horizon < 1:
+        fail(f"--horizon must be a number of samples >= 1 (got {horizon})")
+    ctrl = build(name, arm, target=target, rate=rate, horizon=horizon, torque_limit=limit)
+    info(f"{name} on {_describe(plant)} (designed on {_describe(arm)}), {ctrl.rate:g} Hz, {duration:g} s ...")
+    tr = simulate(plant, q_start, duration=duration, controller=ctrl, method=method, rtol=rtol)
+    man = Manoeuvre(start=tuple(q_start[:2]), target=target, duration=duration, window=min(1.0, duration / 2))
+    summary = {"mode": "closed loop", "controller": name, "plant": _describe(plant), "design_model": _describe(arm),
+               "rate_hz": ctrl.rate, "torque_limit": None if limit is None else list(limit), **ctrl.info,
+               "metrics": manoeuvre_metrics(plant, tr, man)}
+    stats = ctrl.statistics()
+    if stats is not None:
+        summary["solver"] = stats
+    return tr, summary
+
+
+def _run_plan(arm, plant, path: Path, feedback: str, duration, limit):
+    from flexcontrol import planning
+
+    if feedback not in ("lqr", "pd"):
+        fail(f"--controller with --plan must be 'lqr' or 'pd' (got {feedback!r})")
+    fp = planning.FeedforwardPlan.load(path)
+    if fp.x_ref.shape[1] != 2 * arm.nq:
+        fail(f"--plan {str(path)!r} has {fp.x_ref.shape[1]} states; the design model has {2 * arm.nq}")
+    settle = 0.5 if duration is None else duration - fp.duration
+    if settle < 0:
+        fail(f"--duration must cover the plan ({fp.duration:.4g} s) (got {duration})")
+    tr, err = planning.track_plan(arm, fp, planning.feedback_gain(arm, fp, feedback), settle=settle)
+    return tr, {"mode": "plan", "plan": str(path), "feedback": feedback, "plant": _describe(arm),
+                "design_model": _describe(arm), "tracking": err}
+
+
+def _describe(arm) -> str:
+    kind = getattr(arm, "model", "explicit")
+    return f"{kind}, {'+'.join(str(m.n) for m in arm.modes)} modes"
+
+
+_UNITS = (("_rad_s", "rad/s"), ("_rad", "rad"), ("_m_s", "m/s"), ("_mm", "mm"), ("_m", "m"), ("_nm", "N m"),
+          ("_n_m", "N m"), ("_j", "J"), ("_pct", "%"), ("_hz", "Hz"), ("_s", "s"))
+
+
+def _label(key: str) -> tuple[str, str]:
+    for suffix, unit in _UNITS:
+        if key.endswith(suffix):
+            return key[: -len(suffix)].replace("_", " "), unit
+    return key.replace("_", " "), ""
+
+
+def _finish(plant, tr, summary: dict, *, out, plot, json_) -> None:
+    if plot is not None:  # the plot first: a failed plot leaves no --out file
+        from flexcontrol.viz.plotting import plot_trajectory, save_figure
+
+        save_figure(plot_trajectory(plant, tr), plot)
+    if out is not None:
+        tr.save(out)
+    summary = {"success": tr.success, "status": tr.status, "message": tr.message, "samples": len(tr),
+               "final_time_s": float(tr.t[-1]) if len(tr) else 0.0, "out": None if out is None else str(out),
+               **summary}
+    if json_:
+        typer.echo(to_json(summary))
+    else:
+        info(f"{tr.status}: {tr.message}" + (f"; wrote {out}" if out is not None else ""))
+        _print_summary(summary)
+    if not tr.success:
+        raise typer.Exit(1)
+
+
+def _print_summary(s: dict) -> None:
+    head = [("status", s["status"], "")]
+    for key in ("mode", "controller", "feedback", "plan", "plant", "design_model", "rate_hz", "horizon",
+                "torque_limit", "final_time_s", "out"):
+        if s.get(key) is not None:
+            name, unit = _label(key)
+            head.append((name, s[key], "N m" if key == "torque_limit" else unit))
+    print_rows(head)
+    for group in ("metrics", "tracking", "solver"):
+        if s.get(group):
+            print_rows([(*_label(k)[:1], v, _label(k)[1]) for k, v in s[group].items()
+                        if not isinstance(v, (dict, str))], title=group)

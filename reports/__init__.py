@@ -1,0 +1,1 @@
+"""The report template (``report.typ``); ``flexcontrol report`` writes its PDFs here by default."""
