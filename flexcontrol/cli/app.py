@@ -54,12 +54,18 @@ def _register_extensions() -> None:
         m.register(app)
 
 
+def _terminate(signum, frame):
+    """SIGTERM: unwind like Ctrl-C (workers ended, no partial file), exit status 143."""
+    raise SystemExit(128 + signum)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the CLI, mapping errors to one line and exit status 2."""
     from flexcontrol.errors import FlexcontrolError
 
     _register_extensions()
     signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, _terminate)
     try:
         rc = app(args=argv, standalone_mode=False)
     except typer.Exit as e:

@@ -403,15 +403,43 @@ def _serial(fn, pending, scheduler, on_done):
         on_done(i, fn(case))
 
 
+def _watch_parent(ppid: int, period: float = 0.5) -> None:
+    """Worker initializer: end this worker as soon as its parent is gone (killed or crashed)."""
+    import os
+    import threading
+
+    def watch():
+        while True:
+            if os.getppid() != ppid:
+                os._exit(1)
+            time.sleep(period)
+
+    threading.Thread(target=watch, name="flexcontrol-parent-watchdog", daemon=True).start()
+
+
+def _kill_workers(pool) -> None:
+    for proc in list(getattr(pool, "_processes", {}).values()):
+        if proc.is_alive():
+            proc.kill()
+
+
 def _local(fn, pending, scheduler, on_done):
+    import os
+
     ctx = multiprocessing.get_context("spawn")
-    with cf.ProcessPoolExecutor(max_workers=min(2, len(pending)), mp_context=ctx) as pool:
+    with cf.ProcessPoolExecutor(max_workers=min(2, len(pending)), mp_context=ctx, initializer=_watch_parent,
+                                initargs=(os.getpid(),)) as pool:
         futs = {pool.submit(fn, case): i for i, case in pending}
         recorded = set()
         try:
             for f in cf.as_completed(futs):
                 on_done(futs[f], f.result())
                 recorded.add(f)
+        except SystemExit:  # SIGTERM: end every worker now, keep what is on disk
+            for f in futs:
+                f.cancel()
+            _kill_workers(pool)
+            raise
         except BaseException:
             for f in futs:
                 f.cancel()

@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from flexcontrol.checks import positive
 from flexcontrol.errors import InputError
 from flexcontrol.io import atomic_path
 
@@ -38,12 +39,6 @@ FORMATS = {".gif": "GIF (Pillow)", ".mp4": "MP4 (FFmpeg)"}
 MAX_FRAMES = 20_000
 
 
-def _positive(name, v):
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-        raise InputError(name, v, "must be a finite number > 0")
-    return float(v)
-
-
 def frame_times(t: np.ndarray, *, fps: float = 30.0, speed: float = 1.0) -> np.ndarray:
     """Times of the frames (s of motion): ``fps`` frames per video second, ``speed`` x real time.
 
@@ -54,8 +49,8 @@ def frame_times(t: np.ndarray, *, fps: float = 30.0, speed: float = 1.0) -> np.n
     >>> frame_times(np.linspace(0.0, 1.0, 1001), fps=4).tolist()
     [0.0, 0.25, 0.5, 0.75, 1.0]
     """
-    fps = _positive("fps", fps)
-    speed = _positive("speed", speed)
+    fps = positive("fps", fps)
+    speed = positive("speed", speed)
     t = np.asarray(t, dtype=float)
     if t.ndim != 1 or len(t) == 0:
         raise InputError("trajectory.t", t.shape, "must be a non-empty time series")
@@ -128,8 +123,8 @@ def animate(arm, trajectory, path, *, fps: float = 30.0, speed: float = 1.0, tra
     if not isinstance(arm, Arm):
         raise InputError("arm", type(arm).__name__, "must be an Arm")
     path = Path(path)
-    fps = _positive("fps", fps)
-    speed = _positive("speed", speed)
+    fps = positive("fps", fps)
+    speed = positive("speed", speed)
     writer, fmt = _writer(path, fps)
     t = np.asarray(getattr(trajectory, "t", None), dtype=float)
     q = np.asarray(getattr(trajectory, "q", None), dtype=float)
@@ -142,16 +137,29 @@ def animate(arm, trajectory, path, *, fps: float = 30.0, speed: float = 1.0, tra
     qf = _interp(t, q, times)
     pts = arm.link_points(qf)  # (F, 2, P, 2)
     tips = pts[:, 1, -1, :]
-    elbows = pts[:, 0, -1, :]
     reach = float(sum(arm.lengths))
 
     plt = pyplot()
+    fig, artists = _scene(plt, reach, title if title is not None else arm.parameters.name)
+    try:
+        with atomic_path(path, suffix=f".tmp{path.suffix.lower()}") as tmp:
+            with writer.saving(fig, str(tmp), dpi=100):
+                for k in range(len(times)):
+                    _draw_frame(artists, pts[k], tips[: k + 1] if trace else None, times[k])
+                    writer.grab_frame()
+    finally:
+        plt.close(fig)
+    return path
+
+
+def _scene(plt, reach: float, title: str):
+    """The figure and the artists of one frame: links, hubs, payload, tip trace and clock."""
     fig, ax = plt.subplots(figsize=(6.4, 5.4), dpi=100)
     pad = 0.1 * reach
     ax.set(xlim=(-reach - pad, reach + pad), ylim=(-reach - pad, reach + pad), aspect="equal",
            xlabel="x (m)", ylabel="y (m)")
     ax.grid(True, alpha=0.3)
-    ax.set_title(title if title is not None else arm.parameters.name, fontsize=10)
+    ax.set_title(title, fontsize=10)
     (trace_line,) = ax.plot([], [], color="#d62728", lw=1.0, alpha=0.8, label="tip path")
     (link1,) = ax.plot([], [], color="#1f77b4", lw=3.0, solid_capstyle="round", label="link 1")
     (link2,) = ax.plot([], [], color="#2ca02c", lw=3.0, solid_capstyle="round", label="link 2")
@@ -160,18 +168,16 @@ def animate(arm, trajectory, path, *, fps: float = 30.0, speed: float = 1.0, tra
     (payload,) = ax.plot([], [], "o", color="#ff7f0e", ms=9, mec="k", label="payload")
     clock = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", fontsize=9, family="monospace")
     ax.legend(loc="lower right", fontsize=7)
-    try:
-        with atomic_path(path, suffix=f".tmp{path.suffix.lower()}") as tmp:
-            with writer.saving(fig, str(tmp), dpi=100):
-                for k in range(len(times)):
-                    link1.set_data(pts[k, 0, :, 0], pts[k, 0, :, 1])
-                    link2.set_data(pts[k, 1, :, 0], pts[k, 1, :, 1])
-                    hub2.set_data(elbows[k, :1], elbows[k, 1:])
-                    payload.set_data(tips[k, :1], tips[k, 1:])
-                    if trace:
-                        trace_line.set_data(tips[: k + 1, 0], tips[: k + 1, 1])
-                    clock.set_text(f"t = {times[k]:7.3f} s")
-                    writer.grab_frame()
-    finally:
-        plt.close(fig)
-    return path
+    return fig, {"trace": trace_line, "link1": link1, "link2": link2, "hub2": hub2, "payload": payload,
+                 "clock": clock}
+
+
+def _draw_frame(a: dict, pts: np.ndarray, trace, t: float) -> None:
+    """Update the artists ``a`` to the link points ``pts`` (2, P, 2), m, at time ``t`` (s)."""
+    a["link1"].set_data(pts[0, :, 0], pts[0, :, 1])
+    a["link2"].set_data(pts[1, :, 0], pts[1, :, 1])
+    a["hub2"].set_data(pts[0, -1:, 0], pts[0, -1:, 1])
+    a["payload"].set_data(pts[1, -1:, 0], pts[1, -1:, 1])
+    if trace is not None:
+        a["trace"].set_data(trace[:, 0], trace[:, 1])
+    a["clock"].set_text(f"t = {t:7.3f} s")
