@@ -16,29 +16,52 @@ except PackageNotFoundError:  # pragma: no cover - running from a source tree
     __version__ = "0.0.0"
 
 _LAZY = {
-    "Arm": "flexcontrol.model.arm",
-    "ArmParameters": "flexcontrol.model.parameters",
-    "simulate": "flexcontrol.sim.simulator",
-    "Trajectory": "flexcontrol.sim.trajectory",
+    # parameters -> modes -> model
+    "Arm": "flexcontrol.model",
+    "ArmParameters": "flexcontrol.model",
+    "plant_from_spec": "flexcontrol.model",
+    "state_map": "flexcontrol.model",
+    # simulation
+    "simulate": "flexcontrol.sim",
+    "Trajectory": "flexcontrol.sim",
+    "TorqueProfile": "flexcontrol.sim",
+    "LinearStateFeedback": "flexcontrol.sim",
+    # linear analysis and designs
+    "linearize": "flexcontrol.linear",
+    "modal_analysis": "flexcontrol.linear",
+    "tip_zeros": "flexcontrol.linear",
+    "Design": "flexcontrol.design",
+    "design_pd": "flexcontrol.design",
+    "design_place": "flexcontrol.design",
+    "design_lqr": "flexcontrol.design",
+    "design_lqe": "flexcontrol.design",
+    "design_lqg": "flexcontrol.design",
+    "design_scheduled": "flexcontrol.design",
+    "loop_margins": "flexcontrol.design",
+    "Manoeuvre": "flexcontrol.design",
+    "evaluate": "flexcontrol.design",
+    "manoeuvre_metrics": "flexcontrol.design",
+    # planning
+    "line": "flexcontrol.planning",
+    "arc": "flexcontrol.planning",
+    "FeedforwardPlan": "flexcontrol.planning",
+    "plan_inversion": "flexcontrol.planning",
+    # MPC
+    "MPCProblem": "flexcontrol.mpc",
+    "MPCConstraints": "flexcontrol.mpc",
+    "MPCWeights": "flexcontrol.mpc",
+    "LinearMPC": "flexcontrol.mpc",
+    "NonlinearMPC": "flexcontrol.mpc",
+    # the controller registry
+    "build_controller": "flexcontrol.controllers",
+    "CONTROLLERS": "flexcontrol.controllers",
+    # errors
     "ParameterError": "flexcontrol.errors",
     "InputError": "flexcontrol.errors",
     "ModeSolveError": "flexcontrol.errors",
     "ModelValidityError": "flexcontrol.errors",
     "FlexcontrolError": "flexcontrol.errors",
     "FlexcontrolWarning": "flexcontrol.errors",
-    "LinearStateFeedback": "flexcontrol.sim.feedback",
-    "linearize": "flexcontrol.linear.system",
-    "modal_analysis": "flexcontrol.linear.system",
-    "tip_zeros": "flexcontrol.linear.system",
-    "design_pd": "flexcontrol.design.laws",
-    "design_place": "flexcontrol.design.laws",
-    "design_lqr": "flexcontrol.design.laws",
-    "design_lqe": "flexcontrol.design.laws",
-    "design_lqg": "flexcontrol.design.laws",
-    "design_scheduled": "flexcontrol.design.laws",
-    "evaluate": "flexcontrol.design.metrics",
-    "LinearMPC": "flexcontrol.mpc.linear",
-    "NonlinearMPC": "flexcontrol.mpc.nonlinear",
 }
 
 __all__ = sorted(_LAZY) + ["__version__"]
@@ -46,7 +69,8 @@ __all__ = sorted(_LAZY) + ["__version__"]
 
 def __getattr__(name: str):
     if name in _LAZY:
-        return getattr(import_module(_LAZY[name]), name)
+        attr = "build" if name == "build_controller" else name
+        return getattr(import_module(_LAZY[name]), attr)
     raise AttributeError(f"module 'flexcontrol' has no attribute {name!r}")
 
 

@@ -104,7 +104,7 @@ def test_ctrl_c_exits_130_without_output(tmp_path):
 
 
 @pytest.mark.parametrize("args", [
-    ["--controller", "dlqr", "--target", "0.2", "0.5", "--q0", "0 0.3 0 0 0 0", "--duration", "1.5"],
+    ["--controller", "dlqr", "--target", "0.2", "0.5", "--q0", "0 0.3", "--duration", "1.5"],
     ["--controller", "pd", "--target", "0.1", "0.1", "--duration", "1"],
     ["--controller", "lmpc", "--target", "0.2", "0.2", "--duration", "0.5", "--horizon", "10", "--torque-limit", "1", "0.5"],
 ])
@@ -128,6 +128,40 @@ def test_plan_then_simulate_plan(tmp_path):
     assert r.returncode == 0, r.stderr
     data = json.loads(r.stdout)
     # inversion + LQR on the benchmark move: sub-millimetre tip tracking (target <= 1 mm residual)
-    assert data["tip_rms_move_m"] < 1e-3 and data["residual_vibration_m"] < 1e-3
+    err = data["tracking"]
+    assert err["tip_rms_move_m"] < 1e-3 and err["residual_vibration_m"] < 1e-3
     r = run(["simulate", "--plan", str(plan), "--controller", "lqg"], cwd=tmp_path)
     assert r.returncode == 2 and "must be 'lqr' or 'pd'" in r.stderr
+
+
+@pytest.mark.parametrize("args,message", [
+    (["--controller", "lqr", "--target", "0.5", "0.5", "--duration", "0.2", "--horizon", "10"],
+     "horizon does not apply to controller 'lqr'"),
+    (["--controller", "pd", "--target", "0.5", "0.5", "--duration", "0.2", "--torque", "const:1,0"],
+     "--torque does not apply to --controller pd"),
+    (["--duration", "0.2", "--rate", "100"], "--rate does not apply to open loop"),
+    (["--duration", "0.2", "--target", "1", "1"], "--target does not apply to open loop"),
+    (["--controller", "lqr", "--target", "0.5", "0.5", "--duration", "0.2", "--plant", ""], "plant"),
+])
+def test_options_that_do_not_apply_are_refused(tmp_path, args, message):
+    r = run(["simulate"] + args + ["--out", str(tmp_path / "x.npz")], cwd=tmp_path)
+    assert r.returncode == 2 and message in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_torque_limit_saturates_a_linear_design(tmp_path):
+    out = tmp_path / "s.npz"
+    r = run(["simulate", "--controller", "lqr", "--target", "0.5", "0.5", "--duration", "1", "--torque-limit", "0.3",
+             "0.15", "--out", str(out)], cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    with np.load(out, allow_pickle=False) as z:
+        peak = np.abs(z["u"]).max(axis=0)
+    # saturation is exact: the recorded torque is the applied, clipped one (no tolerance needed beyond round-off)
+    assert peak[0] <= 0.3 + 1e-12 and peak[1] <= 0.15 + 1e-12
+    assert peak[0] > 0.29  # the limit is reached on this step, so the test would see a missing clip
+
+
+def test_open_loop_plot_without_out(tmp_path):
+    r = run(["simulate", "--duration", "0.2", "--torque", "const:0.1,0", "--plot", str(tmp_path / "p.png")], cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "p.png").stat().st_size > 1000

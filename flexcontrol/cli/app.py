@@ -35,16 +35,21 @@ def _version(value: bool):
 @app.callback()
 def _main(quiet_: bool = typer.Option(False, "--quiet", "-q", help="Only print results and errors."),
           version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
-                                       help="Print the version and exit.")):
+                                       help="Print the version and exit."),
+          debug: bool = typer.Option(False, "--debug", help="On an error, print the full traceback.")):
     _STATE["quiet"] = quiet_
+
+
+#: The command modules, in the order of ``flexcontrol --help`` (each defines ``register(app)``).
+COMMAND_MODULES = ("flexcontrol.cli.model", "flexcontrol.cli.simulate", "flexcontrol.cli.linear", "flexcontrol.cli.plan",
+                   "flexcontrol.cli.study", "flexcontrol.cli.animate", "flexcontrol.cli.export")
 
 
 def _register_extensions() -> None:
     """Add the command groups of the design, planning and study modules."""
     import importlib
 
-    for mod in ("flexcontrol.cli.model", "flexcontrol.cli.simulate", "flexcontrol.cli.linear", "flexcontrol.cli.plan", "flexcontrol.cli.animate", "flexcontrol.cli.study",
-                "flexcontrol.cli.export"):
+    for mod in COMMAND_MODULES:
         try:
             m = importlib.import_module(mod)
         except ModuleNotFoundError as err:
@@ -59,41 +64,79 @@ def _terminate(signum, frame):
     raise SystemExit(128 + signum)
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point: run the CLI, mapping errors to one line and exit status 2."""
-    from flexcontrol.errors import FlexcontrolError
+#: Longest error or warning line printed (characters); longer values are shortened.
+MAX_MESSAGE = 300
 
+
+def one_line(text: str, limit: int = MAX_MESSAGE) -> str:
+    """``text`` on one line of at most ``limit`` characters (the middle elided).
+
+    Examples
+    --------
+    >>> one_line("a\\nb   c")
+    'a b c'
+    >>> len(one_line("x" * 1000))
+    300
+    """
+    s = " ".join(str(text).split())
+    return s if len(s) <= limit else s[: limit // 2 - 3] + " ... " + s[-(limit - limit // 2 - 2):]
+
+
+def _warning_line(message, category, filename, lineno, file=None, line=None) -> str:
+    return f"warning: {one_line(message)}\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: run the CLI, mapping errors to one line and exit status 2 (``--debug``: the traceback)."""
+    import warnings
+
+    args = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in args
+    args = [a for a in args if a != "--debug"]
     _register_extensions()
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, _terminate)
+    warnings.formatwarning = _warning_line
     try:
-        rc = app(args=argv, standalone_mode=False)
-    except typer.Exit as e:
-        if e.exit_code == 130:  # the command line layer turned Ctrl-C into an abort
-            typer.echo("interrupted", err=True)
-        return e.exit_code
-    except typer.Abort:
-        typer.echo("interrupted", err=True)
-        return 130
+        rc = app(args=args, standalone_mode=False)
+    except Exception as err:
+        if debug:
+            raise
+        return _error_status(err)
     except KeyboardInterrupt:
+        if debug:
+            raise
         typer.echo("interrupted", err=True)
         return 130
-    except FlexcontrolError as err:
-        typer.echo(f"error: {err}", err=True)
-        return 2
-    except (ValueError, TypeError) as err:
-        typer.echo(f"error: {str(err).splitlines()[0] if str(err) else type(err).__name__}", err=True)
-        return 2
-    except OSError as err:
-        typer.echo(f"error: {err}", err=True)
-        return 2
-    except typer.TyperException as err:  # usage errors: unknown command, bad option value
-        msg = err.format_message() if hasattr(err, "format_message") else str(err)
-        typer.echo(f"error: {' '.join(msg.split())}", err=True)
-        return 2
     if rc == 130:  # Ctrl-C, turned into an abort status by the command-line layer
         typer.echo("interrupted", err=True)
     return rc if isinstance(rc, int) else 0
+
+
+def _error_status(err: Exception) -> int:
+    """Print ``err`` as one line and return the exit status."""
+    from flexcontrol.errors import FlexcontrolError
+
+    if isinstance(err, typer.Exit):
+        if err.exit_code == 130:
+            typer.echo("interrupted", err=True)
+        return err.exit_code
+    if isinstance(err, typer.Abort):
+        typer.echo("interrupted", err=True)
+        return 130
+    if isinstance(err, typer.TyperException):  # usage errors: unknown command, bad option value
+        msg = err.format_message() if hasattr(err, "format_message") else str(err)
+        typer.echo(f"error: {one_line(msg)}", err=True)
+        return 2
+    if isinstance(err, (FlexcontrolError, ValueError, TypeError, OSError, MemoryError)):
+        text = str(err).strip() or type(err).__name__
+        if isinstance(err, MemoryError):
+            text = "not enough memory for this request (reduce the duration, rate or horizon)"
+        typer.echo(f"error: {one_line(text)}", err=True)
+        return 2
+    typer.echo(f"error: internal error ({type(err).__name__}: {one_line(err, 200)}); rerun with --debug for the "
+               "traceback", err=True)
+    return 1
 
 
 if __name__ == "__main__":  # pragma: no cover
