@@ -134,7 +134,8 @@ def test_forward_dynamics_residual_and_symbolic(arm, rng):
     # unrolled Cholesky (CasADi) vs LAPACK: round-off amplified by cond(B) ~ 1e4
     np.testing.assert_allclose(sym, qdd, rtol=1e-9, atol=1e-9 * np.max(np.abs(qdd)))
     single = arm.forward_dynamics(q[0], qd[0], u[0])
-    np.testing.assert_allclose(single, qdd[0], rtol=1e-13, atol=1e-13)
+    # single states go through the compiled unrolled Cholesky: same round-off bound as above
+    np.testing.assert_allclose(single, qdd[0], rtol=1e-9, atol=1e-9 * np.max(np.abs(qdd[0])))
 
 
 def test_rigid_arm_limit(arm):

@@ -93,7 +93,7 @@ def test_divergence_is_a_status_not_nan(arm):
     K = np.zeros((2, 12))
     K[0, 0] = K[1, 1] = 1e4  # absurd gain
     tr = simulate(arm, np.zeros(6), duration=2.0, controller=LinearStateFeedback(K, x_ref=np.r_[0.5, np.zeros(11)]))
-    assert not tr.success and tr.status in ("deflection-limit", "non-finite", "step-size")
+    assert not tr.success and tr.status in ("model-invalid", "diverged", "step-size")
     assert tr.t[-1] < 2.0 and "at t =" in tr.message
     for a in (tr.q, tr.qd, tr.u, tr.tip, tr.energy):
         assert np.all(np.isfinite(a))
@@ -103,7 +103,7 @@ def test_divergence_is_a_status_not_nan(arm):
 
 def test_initial_state_outside_validity(arm):
     tr = simulate(arm, np.r_[0, 0, 1.0, 0, 0, 0], duration=0.1)
-    assert tr.status == "deflection-limit" and len(tr) == 1
+    assert tr.status == "model-invalid" and len(tr) == 1 and "declared range" in tr.message
 
 
 @pytest.mark.parametrize("kwargs,field", [

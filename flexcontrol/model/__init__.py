@@ -1,4 +1,4 @@
-"""Parameters -> assumed modes -> the explicit model of the arm (first layer of the data flow)."""
+"""Parameters -> assumed modes -> the explicit and exact models of the arm (first layer of the data flow)."""
 
 from flexcontrol._lazy import lazy_exports
 
@@ -11,5 +11,9 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "LinkModes": ".modes",
     "clamped_mass_modes": ".modes",
     "Arm": ".arm",
+    "MODELS": ".arm",
+    "state_map": ".plant",
+    "plant_from_spec": ".plant",
+    "with_modes": ".plant",
     "LagrangianModel": ".derivation",
 })

@@ -1,11 +1,18 @@
-"""The arm model: parameters -> modes -> explicit dynamics (numpy and CasADi).
+"""The arm model: parameters -> modes -> dynamics (numpy and CasADi).
 
     B(q) qdd + h(q, qd) + K q + D qd = Q u
 
-with ``q = (theta1, theta2, delta11, delta12, delta21, delta22)`` (rad, rad, m, m, m, m) for the
-explicit two-mode model; with other mode counts the coordinates are
-``(theta1, theta2, delta_11..delta_1n1, delta_21..delta_2n2)`` and the dynamics come from the
-Lagrangian derivation (:mod:`flexcontrol.model.derivation`). Torques ``u`` in N m.
+with ``q = (theta1, theta2, delta11, delta12, delta21, delta22)`` (rad, rad, m, m, m, m) for two
+modes per link; with other mode counts the coordinates are
+``(theta1, theta2, delta_11..delta_1n1, delta_21..delta_2n2)``. Torques ``u`` in N m.
+
+Two models of the same assumed-modes kinematics:
+
+* ``model="explicit"`` (default): De Luca & Siciliano's explicit model, B truncated to first
+  order in the deflections (closed-form coefficients for two modes per link, the Lagrangian
+  derivation of :mod:`flexcontrol.model.derivation` for other counts);
+* ``model="exact"``: nothing truncated (:mod:`flexcontrol.model.exact`); B stays positive
+  definite at any deflection.
 
 Examples
 --------
@@ -34,7 +41,10 @@ from flexcontrol.errors import InputError, ModelValidityError
 from flexcontrol.model.modes import LinkModes, clamped_mass_modes
 from flexcontrol.model.parameters import ArmParameters
 
-__all__ = ["Arm", "DEFAULT_MAX_DEFLECTION"]
+__all__ = ["Arm", "DEFAULT_MAX_DEFLECTION", "MODELS"]
+
+#: Model kinds: the truncated explicit model and the exact model of the same kinematics.
+MODELS = ("explicit", "exact")
 
 #: Default validity limit of the small-deflection model: each link's tip deflection may not
 #: exceed this fraction of its length.
@@ -52,13 +62,17 @@ class Arm:
     ----------
     parameters : ArmParameters
         Physical parameters (SI).
+    model : {"explicit", "exact"}
+        Which model of the kinematics (see the module docstring).
     """
 
-
-    def __init__(self, parameters: ArmParameters):
+    def __init__(self, parameters: ArmParameters, model: str = "explicit"):
         if not isinstance(parameters, ArmParameters):
             raise InputError("parameters", parameters, "must be an ArmParameters")
+        if model not in MODELS:
+            raise InputError("model", model, f"is not a model kind (known: {', '.join(MODELS)})")
         self._parameters = parameters
+        self._model = model
         modes = []
         for i, link in enumerate(parameters.links, start=1):
             m, j = parameters.tip_loads(i)
@@ -68,14 +82,14 @@ class Arm:
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def from_preset(cls, name: str = "deluca-siciliano-1991") -> "Arm":
+    def from_preset(cls, name: str = "deluca-siciliano-1991", *, model: str = "explicit") -> "Arm":
         """The arm of a built-in preset (default: the De Luca & Siciliano benchmark)."""
-        return cls(ArmParameters.from_preset(name))
+        return cls(ArmParameters.from_preset(name), model=model)
 
     @classmethod
-    def from_file(cls, path: str | Path) -> "Arm":
+    def from_file(cls, path: str | Path, *, model: str = "explicit") -> "Arm":
         """The arm described by a TOML parameter file."""
-        return cls(ArmParameters.from_file(path))
+        return cls(ArmParameters.from_file(path), model=model)
 
     # ------------------------------------------------------------------ data
     @property
@@ -88,9 +102,34 @@ class Arm:
         return self._modes
 
     @property
+    def model(self) -> str:
+        """``"explicit"`` or ``"exact"``."""
+        return self._model
+
+    @property
     def explicit(self) -> bool:
         """True when the closed-form explicit model (two modes per link) is used."""
-        return self._parameters.n_modes == (2, 2)
+        return self._model == "explicit" and self._parameters.n_modes == (2, 2)
+
+    def rest_state(self, theta=(0.0, 0.0)) -> np.ndarray:
+        """The state at rest at joint angles ``theta`` (rad): undeformed links, zero rates.
+
+        Returns
+        -------
+        ndarray, shape (2 nq,)
+            ``x = (theta1, theta2, 0, ..., 0)``.
+
+        Examples
+        --------
+        >>> Arm.from_preset().rest_state([0.5, -0.5])[:3].tolist()
+        [0.5, -0.5, 0.0]
+        """
+        th = np.asarray(theta, dtype=float)
+        if th.shape != (2,) or not np.all(np.isfinite(th)):
+            raise InputError("theta", theta, "must be two finite joint angles in rad")
+        x = np.zeros(2 * self.nq)
+        x[:2] = th
+        return x
 
     @property
     def coefficients(self) -> dict[str, float]:
@@ -162,22 +201,41 @@ class Arm:
             raise InputError(name, q.shape, f"must have shape ({self.nq},) or (N, {self.nq})")
         return q
 
-    def _eval_general(self, name, *args):
-        f = self.casadi_function(name)
-        arrs = [np.atleast_2d(a) for a in args]
-        n = arrs[0].shape[0]
-        out = np.asarray(f.map(n)(*[a.T for a in arrs]))
-        if name == "mass_matrix":
-            res = out.reshape(self.nq, n, self.nq).transpose(1, 0, 2)
-        else:
-            res = out.T
-        return res[0] if args[0].ndim == 1 else res
-
     @cached_property
     def _derived(self):
         from flexcontrol.model.derivation import LagrangianModel
 
         return LagrangianModel(self._parameters, self._modes)
+
+    @cached_property
+    def _exact(self) -> dict:
+        from flexcontrol.model.exact import exact_functions
+
+        return exact_functions(self._parameters, self._modes)
+
+    @cached_property
+    def _native(self):
+        """The compiled model library (:class:`~flexcontrol.model.compiled.CompiledModel`) or None."""
+        from flexcontrol.model.compiled import compiled_model
+
+        return compiled_model((repr(self._parameters), self._model), lambda: {
+            "fd": self.casadi_function("forward_dynamics"), "ode": self.casadi_function("ode"),
+            "mass": self.casadi_function("mass_matrix"), "bias": self.casadi_function("bias_forces")},
+            f"fc_model_{self._model}")
+
+    def _eval(self, key: str, name: str, *args):
+        """Evaluate a model function on (batches of) states: compiled if built, else CasADi."""
+        single = args[0].ndim == 1
+        arrs = [np.atleast_2d(a) for a in args]
+        nat = self.__dict__.get("_native")
+        if nat is not None:
+            res = nat.batch(key, *arrs)
+        else:
+            res = np.asarray(self.casadi_function(name).map(arrs[0].shape[0])(*[a.T for a in arrs]))
+            res = res.reshape(self.nq, -1, self.nq).transpose(1, 0, 2) if key == "mass" else res.T
+        if key == "mass":
+            res = res.reshape(-1, self.nq, self.nq)
+        return res[0] if single else res
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """Inertia matrix B(q).
@@ -194,7 +252,7 @@ class Arm:
         """
         q = self._check_q(q)
         if not self.explicit:
-            return self._eval_general("mass_matrix", q)
+            return self._eval("mass", "mass_matrix", q)
         ent = equations.inertia_entries(self._coefficients, q, equations.NUMPY)
         B = np.empty(q.shape[:-1] + (6, 6))
         for (i, j), v in ent.items():
@@ -207,11 +265,14 @@ class Arm:
         q = self._check_q(q)
         qd = self._check_q(qd, "qd")
         if not self.explicit:
-            return self._eval_general("bias_forces", q, qd)
+            return self._eval("bias", "bias_forces", q, qd)
         return np.stack(np.broadcast_arrays(*equations.bias_entries(self._coefficients, q, qd, equations.NUMPY)), axis=-1)
 
     def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Accelerations qdd = B^-1 (Q u - h - K q - D qd) by a Cholesky solve.
+
+        A single state is evaluated by the compiled model (a few microseconds); batches by
+        numpy (explicit model) or the compiled model (others).
 
         Parameters
         ----------
@@ -235,6 +296,22 @@ class Arm:
         u = np.asarray(u, dtype=float)
         if u.shape[-1:] != (2,):
             raise InputError("u", u.shape, "must have shape (2,) or (N, 2)")
+        nat = self._native
+        if nat is not None and q.ndim == 1 and qd.ndim == 1 and u.ndim == 1:
+            out = nat.fd_single(q, qd, u)
+        elif nat is not None and not self.explicit:
+            out = nat.batch("fd", np.atleast_2d(q), np.atleast_2d(qd), np.atleast_2d(u))
+            out = out[0] if q.ndim == 1 else out
+        else:
+            return self._numpy_forward_dynamics(q, qd, u)
+        if not math.isfinite(out.sum()):
+            if np.all(np.isfinite(q)) and np.all(np.isfinite(qd)) and np.all(np.isfinite(u)):
+                raise ModelValidityError(
+                    "q gives an inertia matrix that is not positive definite (deflections too large "
+                    f"for the {self._model} model)")
+        return out
+
+    def _numpy_forward_dynamics(self, q, qd, u):
         B = self.mass_matrix(q)
         rhs = u @ self.input_matrix.T - self.bias_forces(q, qd) - q @ self.stiffness_matrix - qd @ self.damping_matrix
         try:
@@ -242,7 +319,7 @@ class Arm:
         except np.linalg.LinAlgError:
             raise ModelValidityError(
                 "q gives an inertia matrix that is not positive definite (deflections too large "
-                "for the small-deflection model)") from None
+                f"for the {self._model} model)") from None
         y = np.linalg.solve(L, rhs[..., None])
         return np.linalg.solve(np.swapaxes(L, -1, -2), y)[..., 0]
 
@@ -263,7 +340,8 @@ class Arm:
     def tip_position(self, q: np.ndarray) -> np.ndarray:
         """Tip position (x, y), m, including deflections: shape (2,) or (N, 2)."""
         q = self._check_q(q)
-        return np.stack(np.broadcast_arrays(*kinematics.tip_position(self._modes, self.lengths, q, np)), axis=-1)
+        return np.stack(np.broadcast_arrays(*kinematics.tip_position(self._modes, self.lengths, q, np,
+                                                                    exact=self._model == "exact")), axis=-1)
 
     def tip_jacobian(self, q: np.ndarray) -> np.ndarray:
         """Jacobian d tip / d q, shape (2, nq) or (N, 2, nq) (m/rad, m/m)."""
@@ -277,13 +355,11 @@ class Arm:
     def link_points(self, q: np.ndarray, n_points: int = 41) -> np.ndarray:
         """Points along the deformed links for drawing, m: shape (2, n_points, 2) or (N, ...)."""
         q = self._check_q(q)
-        return kinematics.link_points(self._modes, self.lengths, q, n_points)
+        return kinematics.link_points(self._modes, self.lengths, q, n_points, exact=self._model == "exact")
 
     def tip_deflections(self, q: np.ndarray) -> np.ndarray:
         """Tip deflections w_i(l_i) = sum_j phi_ij,e delta_ij of both links, m."""
-        q = self._check_q(q)
-        n1 = self._modes[0].n
-        return np.stack([q[..., 2:2 + n1] @ self._modes[0].phi_e, q[..., 2 + n1:] @ self._modes[1].phi_e], axis=-1)
+        return kinematics.tip_deflections(self._modes, self._check_q(q))
 
     def check_state(self, q: np.ndarray, *, max_deflection: float = DEFAULT_MAX_DEFLECTION) -> None:
         """Raise :class:`ModelValidityError` if ``q`` is outside the model's validity region.
@@ -316,6 +392,11 @@ class Arm:
         if self.explicit:
             Bent = equations.inertia_entries(self._coefficients, q, ns)
             hl = equations.bias_entries(self._coefficients, q, qd, ns)
+        elif self._model == "exact":
+            Bm = self._exact["B"](q)
+            hv = self._exact["h"](q, qd)
+            Bent = {(i, j): Bm[i, j] for i in range(nq) for j in range(i, nq)}
+            hl = [hv[i] for i in range(nq)]
         else:
             # compact exact form of the derivation's truncated B, h from its Christoffel symbols
             Bm = self._derived.compact_inertia(q)
@@ -345,7 +426,8 @@ class Arm:
         u = ca.SX.sym("u", 2)
         x = ca.vertcat(q, qd)
         B, h, qdd = self.symbolic(q, qd, u)
-        tip = ca.vertcat(*kinematics.tip_position(self._modes, self.lengths, q, equations.CASADI))
+        tip = ca.vertcat(*kinematics.tip_position(self._modes, self.lengths, q, equations.CASADI,
+                                                  exact=self._model == "exact"))
         joint2 = ca.vertcat(*kinematics.joint2_position(self._modes, self.lengths, q, equations.CASADI))
         K = ca.DM(self.stiffness_matrix)
         energy = 0.5 * ca.dot(qd, B @ qd) + 0.5 * ca.dot(q, K @ q)
@@ -375,4 +457,4 @@ class Arm:
 
     def __repr__(self) -> str:
         f = ", ".join(f"{x:.3g}" for m in self._modes for x in m.frequency_hz)
-        return f"Arm({self._parameters.name!r}, modes={self._parameters.n_modes}, f=[{f}] Hz)"
+        return f"Arm({self._parameters.name!r}, model={self._model!r}, modes={self._parameters.n_modes}, f=[{f}] Hz)"

@@ -1,15 +1,17 @@
 """Kinematics of the deformed arm, written once for numpy (batched) and CasADi.
 
-Consistent with the model (Book's formulation): link 1's frame is turned by ``theta1``; link 2's
-frame by ``theta1``, then by link 1's tip slope in small-angle form ``E(alpha1) = [[1, -alpha1],
-[alpha1, 1]]``, then by ``theta2``. Positions are in metres in the base frame.
+Consistent with the model: link 1's frame is turned by ``theta1``; link 2's frame by ``theta1``,
+then by link 1's tip slope ``alpha1 = w1'(l1)``, then by ``theta2``. The explicit model (Book's
+formulation) turns by the small-angle matrix ``E(alpha1) = [[1, -alpha1], [alpha1, 1]]``, the
+exact model (``exact=True``) by the rotation ``R(alpha1)``. Positions are in metres in the base
+frame.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["joint2_position", "tip_position", "link_points"]
+__all__ = ["joint2_position", "tip_position", "link_points", "tip_deflections"]
 
 
 def _split(q, n1, n2):
@@ -34,28 +36,38 @@ def joint2_position(modes, lengths, q, ns):
     return (c1 * l1 - s1 * w1e, s1 * l1 + c1 * w1e)
 
 
-def _link2_point(modes, lengths, q, ns, x2, w2):
+def tip_deflections(modes, q):
+    """Tip deflections ``w_i(l_i) = phi_i,e . delta_i`` of both links, m (numpy, last axis)."""
+    n1 = modes[0].n
+    q = np.asarray(q, dtype=float)
+    return np.stack([q[..., 2:2 + n1] @ modes[0].phi_e, q[..., 2 + n1:] @ modes[1].phi_e], axis=-1)
+
+
+def _link2_point(modes, lengths, q, ns, x2, w2, exact=False):
     th1, th2, d1, _ = _split(q, modes[0].n, modes[1].n)
     a1 = _dot(modes[0].dphi_e, d1)
     jx, jy = joint2_position(modes, lengths, q, ns)
-    c2, s2 = ns.cos(th2), ns.sin(th2)
-    # R(theta2) [x2, w2]
-    u = c2 * x2 - s2 * w2
-    v = s2 * x2 + c2 * w2
-    # E(alpha1)
-    u, v = u - a1 * v, a1 * u + v
+    if exact:  # R(alpha1 + theta2) [x2, w2]
+        c2, s2 = ns.cos(th2 + a1), ns.sin(th2 + a1)
+        u = c2 * x2 - s2 * w2
+        v = s2 * x2 + c2 * w2
+    else:  # E(alpha1) R(theta2) [x2, w2]
+        c2, s2 = ns.cos(th2), ns.sin(th2)
+        u = c2 * x2 - s2 * w2
+        v = s2 * x2 + c2 * w2
+        u, v = u - a1 * v, a1 * u + v
     c1, s1 = ns.cos(th1), ns.sin(th1)
     return (jx + c1 * u - s1 * v, jy + s1 * u + c1 * v)
 
 
-def tip_position(modes, lengths, q, ns):
+def tip_position(modes, lengths, q, ns, *, exact=False):
     """Tip position (x, y), m, including both links' deflections."""
     _, _, _, d2 = _split(q, modes[0].n, modes[1].n)
     w2e = _dot(modes[1].phi_e, d2)
-    return _link2_point(modes, lengths, q, ns, lengths[1], w2e)
+    return _link2_point(modes, lengths, q, ns, lengths[1], w2e, exact)
 
 
-def link_points(modes, lengths, q: np.ndarray, n_points: int = 41):
+def link_points(modes, lengths, q: np.ndarray, n_points: int = 41, *, exact: bool = False):
     """Points along both deformed links for drawing.
 
     Parameters
@@ -81,7 +93,7 @@ def link_points(modes, lengths, q: np.ndarray, n_points: int = 41):
     c1, s1 = np.cos(th1), np.sin(th1)
     p1 = np.stack([c1 * x1 - s1 * w1, s1 * x1 + c1 * w1], axis=-1)
     qe = qq[:, None, :]
-    p2x, p2y = _link2_point(modes, lengths, qe, np, x2[None, :], w2)
+    p2x, p2y = _link2_point(modes, lengths, qe, np, x2[None, :], w2, exact)
     p2 = np.stack([p2x, p2y], axis=-1)
     out = np.stack([p1, p2], axis=1)
     return out[0] if single else out

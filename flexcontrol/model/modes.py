@@ -86,6 +86,21 @@ def _det(b: float, mu: float, j: float) -> float:
     return float(np.linalg.det(frequency_matrix(b, mu, j)))
 
 
+def _det_grid(b: np.ndarray, mu: float, j: float) -> np.ndarray:
+    """``det A(b)`` on an array of ``b`` (the rows of :func:`frequency_matrix`, vectorised)."""
+    c, s, e = np.cos(b), np.sin(b), np.exp(-b)
+    one, zero = np.ones_like(b), np.zeros_like(b)
+    k0 = np.stack([c, s, e, one], -1)
+    k1 = np.stack([-s, c, -e, one], -1)
+    k2 = np.stack([-c, -s, e, one], -1)
+    k3 = np.stack([s, -c, -e, one], -1)
+    jb3 = (j * b**3)[:, None]
+    mub = (mu * b)[:, None]
+    A = np.stack([np.stack([one, zero, one, e], -1), np.stack([zero, one, -one, e], -1),
+                  (k2 - jb3 * k1) / (1.0 + jb3), (k3 + mub * k0) / (1.0 + mub)], axis=1)
+    return np.linalg.det(A)
+
+
 def frequency_roots(mu: float, j: float, n: int) -> list[float]:
     """The first ``n`` roots ``beta_k l`` of the clamped-mass frequency equation.
 
@@ -104,7 +119,7 @@ def frequency_roots(mu: float, j: float, n: int) -> list[float]:
         raise ValueError(f"n must be >= 1 (got {n})")
     upper = (n + 2) * math.pi + 2.0
     grid = np.concatenate([np.geomspace(1e-6, 0.5, 240), np.arange(0.51, upper, 0.01)])
-    values = np.array([_det(b, mu, j) for b in grid])
+    values = _det_grid(grid, mu, j)
     roots: list[float] = []
     for i in range(len(grid) - 1):
         d0, d1 = values[i], values[i + 1]

@@ -1,253 +1,263 @@
-"""Compiled simulation engine: model ODE + integrator driver in one C library.
+"""Simulation engine: the compiled driver (``driver.c``) on the arm's compiled model.
 
-:func:`engine_for` returns an :class:`Engine` for an arm, built once per arm (and cached on disk
-across runs, see :mod:`flexcontrol.sim.native`). Without a C compiler a pure-Python engine with the
-same interface and the same integrators (SciPy's DOP853, a Python RK4) is used instead.
+:func:`engine_for` returns an :class:`Engine` for an arm, built once per arm. The driver is
+one C file shipped with the package, compiled once per machine through
+:mod:`flexcontrol.model.native` (the one compile-and-load path); it reaches the model's
+``ode`` and ``mass`` functions through their addresses in the arm's compiled library. Without
+a C compiler a Python engine with the same interface (SciPy's DOP853, a Python RK4, numpy
+checks) is used instead.
+
+An engine starts a *run* (:meth:`Engine.start`) over an output grid; a run integrates one
+interval at a time (:meth:`interval`, for controllers evaluated in Python between intervals)
+or all of them (:meth:`run_all`, open loop or built-in linear feedback), and keeps the
+states ``X``, the applied torques ``U`` and the failure information.
 """
 
 from __future__ import annotations
 
 import ctypes
-import hashlib
-import os
-import shutil
-import subprocess
-import tempfile
-import warnings
 import weakref
-from pathlib import Path
+from importlib import resources
 
 import numpy as np
 
-from flexcontrol.sim.driver import STATUS_MESSAGES, driver_source
-from flexcontrol.sim.native import cache_dir, compiler_available
+from flexcontrol.model.native import load_library
 
-__all__ = ["Engine", "engine_for", "STATUS_MESSAGES"]
+__all__ = ["Engine", "engine_for", "STATUS", "MAX_STATES"]
+
+#: Driver status codes -> (trajectory status, description).
+STATUS = {
+    0: ("success", "integration finished"),
+    1: ("diverged", "state became non-finite"),
+    2: ("model-invalid", "tip deflection left the declared range"),
+    3: ("max-steps", "maximum number of steps reached"),
+    4: ("step-size", "step size fell below the minimum"),
+    5: ("model-error", "model evaluation failed"),
+    6: ("model-invalid", "B(q) is no longer positive definite"),
+    7: ("controller-error", "torque became non-finite"),
+}
+#: Largest state dimension of the compiled driver (``FC_MAXX`` in driver.c).
+MAX_STATES = 64
+
+_D = ctypes.c_double
+_VP = ctypes.c_void_p
 
 
 class _Opts(ctypes.Structure):
-    pass
+    _fields_ = [("rtol", _D), ("atol", _D), ("h0", _D), ("hmax", _D), ("hmin", _D),
+                ("max_steps", ctypes.c_long), ("nx", ctypes.c_int), ("nq", ctypes.c_int),
+                ("n1", ctypes.c_int), ("method", ctypes.c_int), ("substeps", ctypes.c_int),
+                ("defl_lim", _D * 2), ("phie", _D * MAX_STATES), ("ode", _VP), ("mass", _VP)]
 
 
-def _opts_type(nq: int):
-    class Opts(ctypes.Structure):
-        _fields_ = [
-            ("rtol", ctypes.c_double), ("atol", ctypes.c_double), ("h0", ctypes.c_double),
-            ("hmax", ctypes.c_double), ("hmin", ctypes.c_double), ("max_steps", ctypes.c_long),
-            ("method", ctypes.c_int), ("substeps", ctypes.c_int), ("n1", ctypes.c_int),
-            ("defl_lim", ctypes.c_double * 2), ("phie", ctypes.c_double * nq),
-        ]
-
-    return Opts
+class _Run(ctypes.Structure):
+    _fields_ = [("o", _VP), ("n_out", ctypes.c_int), ("tgrid", _VP), ("X", _VP), ("U", _VP),
+                ("uff", _VP), ("gain", _VP), ("xref", _VP), ("umax", _VP), ("h", _D),
+                ("stats", ctypes.c_long * 3), ("t_last", _D), ("xfail", _D * MAX_STATES),
+                ("n_done", ctypes.c_int), ("partial", ctypes.c_int)]
 
 
-_P = ctypes.POINTER(ctypes.c_double)
+_DRIVER = []
 
 
-def _ptr(a):
-    return None if a is None else a.ctypes.data_as(_P)
+def _driver():
+    """The compiled driver library (None without a compiler)."""
+    if not _DRIVER:
+        src = resources.files("flexcontrol.sim").joinpath("driver.c").read_text()
+        lib = load_library("fc_driver", src)
+        if lib is not None:
+            for name in ("fc_interval", "fc_simulate", "fc_begin"):
+                getattr(lib, name).restype = ctypes.c_int
+            lib.fc_interval.argtypes = [_VP, ctypes.c_int]
+            lib.fc_simulate.argtypes = lib.fc_begin.argtypes = [_VP]
+        _DRIVER.append(lib)
+    return _DRIVER[0]
+
+
+def _addr(a):
+    return None if a is None else a.ctypes.data
 
 
 class Engine:
     """Integrates an arm's ODE over an output grid with held torques (optionally with feedback).
 
-    Use :meth:`run`; :attr:`compiled` tells whether the C library is in use.
+    Use :meth:`start`; :attr:`compiled` tells whether the C driver is in use.
     """
 
     def __init__(self, arm):
-        import casadi as ca
-
+        self.arm = arm
         self.nq = arm.nq
         self.nx = 2 * arm.nq
         self.n1 = arm.modes[0].n
         self.phie = np.concatenate([arm.modes[0].phi_e, arm.modes[1].phi_e])
         self.lengths = np.array(arm.lengths)
-        ode = arm.casadi_function("ode")
-        x = ca.SX.sym("x", self.nx)
-        u = ca.SX.sym("u", 2)
-        self._ode = ca.Function("fc_ode", [x, u], [ca.densify(ode(x, u))], ["x", "u"], ["xdot"])
-        self._lib = None
-        self.compiled = False
-        if compiler_available():
-            try:
-                self._lib = self._build()
-                self.compiled = True
-            except (OSError, subprocess.SubprocessError) as err:
-                warnings.warn(f"compiling the simulator failed ({err}); using the Python engine",
-                              RuntimeWarning, stacklevel=2)
-
-    # ------------------------------------------------------------------ build
-    def _build(self):
-        import casadi as ca
-
-        f = self._ode
-        with tempfile.TemporaryDirectory() as tmp:
-            cg = ca.CodeGenerator("fc_model.c", {"with_header": False})
-            cg.add(f)
-            cg.generate(tmp + os.sep)
-            src = Path(tmp, "fc_model.c").read_text()
-            src += driver_source("fc_ode", self.nx, 2, f.sz_arg(), f.sz_res(), f.sz_iw(), f.sz_w())
-            cc = compiler_available()
-            key = hashlib.sha256((src + str(cc)).encode()).hexdigest()[:24]
-            out = cache_dir()
-            lib = out / f"fc_engine_{key}.so"
-            if not lib.exists():
-                out.mkdir(parents=True, exist_ok=True)
-                c_file = Path(tmp, "engine.c")
-                c_file.write_text(src)
-                tmp_lib = Path(tmp, "engine.so")
-                subprocess.run([cc, "-O3", "-shared", "-fPIC", "-o", str(tmp_lib), str(c_file), "-lm"],
-                               check=True, capture_output=True, timeout=600)
-                fd, staged = tempfile.mkstemp(dir=out, suffix=".so.tmp")
-                os.close(fd)
-                shutil.copyfile(tmp_lib, staged)
-                os.replace(staged, lib)
-        dll = ctypes.CDLL(str(lib))
-        fn = dll.fc_simulate
-        fn.restype = ctypes.c_int
-        self._Opts = _opts_type(self.nq)
-        fn.argtypes = [ctypes.c_int, _P, _P, _P, _P, _P, _P, ctypes.POINTER(self._Opts), _P, _P,
-                       ctypes.POINTER(ctypes.c_long), _P, ctypes.POINTER(ctypes.c_int)]
-        dll.fc_ode_batch.restype = ctypes.c_int
-        dll.fc_ode_batch.argtypes = [ctypes.c_int, _P, _P, _P]
-        return dll
+        driver = _driver() if self.nx <= MAX_STATES else None
+        self._native = arm._native if driver is not None else None
+        self._driver = driver if self._native is not None else None
+        self.compiled = self._driver is not None
 
     def forward_dynamics(self, q, qd, u) -> np.ndarray:
-        """Compiled accelerations qdd(q, qd, u) for one state or a batch along the leading axis.
+        """Accelerations of the arm (same as ``arm.forward_dynamics``)."""
+        return self.arm.forward_dynamics(q, qd, u)
 
-        Same equations as :meth:`flexcontrol.model.arm.Arm.forward_dynamics` (explicit model,
-        unrolled Cholesky solve), evaluated in C; non-finite results mean B(q) was not positive
-        definite. Falls back to CasADi's virtual machine without a compiler.
+    def start(self, tgrid, x0, uff=None, *, gain=None, xref=None, umax=None, method="dop853",
+              rtol=1e-8, atol=1e-10, substeps=1, max_deflection=0.25, max_steps=10_000_000):
+        """A run over ``tgrid`` (s) from ``x0``; see the module docstring.
+
+        ``uff`` (n - 1, 2) N m is added to the torque of each interval, ``gain`` (2, nx) and
+        ``xref`` (n - 1, nx) give the feedback ``- gain (x(t_k) - xref_k)``, ``umax`` (2,) N m
+        saturates. ``method``: "dop853" (``rtol``, ``atol``) or "rk4" (``substeps`` per interval).
         """
-        q = np.asarray(q, dtype=float)
-        single = q.ndim == 1
-        qq = np.atleast_2d(q)
-        n = qq.shape[0]
-        x = np.empty((n, self.nx))
-        x[:, : self.nq] = qq
-        x[:, self.nq:] = np.atleast_2d(np.asarray(qd, dtype=float))
-        uu = np.ascontiguousarray(np.broadcast_to(np.asarray(u, dtype=float), (n, 2)))
-        if self._lib is None:
-            out = np.asarray(self._ode.map(n)(x.T, uu.T)).T
-        else:
-            out = np.empty((n, self.nx))
-            if self._lib.fc_ode_batch(n, _ptr(x), _ptr(uu), _ptr(out)):
-                raise RuntimeError("model evaluation failed")
-        acc = out[:, self.nq:]
-        return acc[0] if single else acc
+        opts = dict(method=method, rtol=rtol, atol=atol, substeps=substeps,
+                    lim=max_deflection * self.lengths, max_steps=max_steps)
+        cls = _CRun if self.compiled else _PyRun
+        return cls(self, np.ascontiguousarray(tgrid, dtype=float), x0, uff, gain, xref, umax, opts)
 
-    # ------------------------------------------------------------------ run
-    def run(self, tgrid, x0, uff=None, *, gain=None, xref=None, umax=None, method="dop853",
-            rtol=1e-8, atol=1e-10, substeps=1, max_deflection=0.25, max_steps=10_000_000,
-            h0=None, hmax=np.inf):
-        """Integrate over ``tgrid`` (s).
 
-        Parameters
-        ----------
-        tgrid : ndarray, shape (n,)
-            Increasing output times, s.
-        x0 : ndarray, shape (nx,)
-            Initial state (q, qd).
-        uff : ndarray, shape (n - 1, 2), optional
-            Held feedforward torque on each interval, N m.
-        gain : ndarray, shape (2, nx), optional
-            State-feedback gain: u = uff - gain (x - xref), N m per state unit.
-        xref : ndarray, shape (n - 1, nx), optional
-            Reference state per interval for the feedback.
-        umax : ndarray, shape (2,), optional
-            Saturation limits, N m.
-        method : {"dop853", "rk4"}
-            Adaptive DOP853 (``rtol``, ``atol``) or fixed-step RK4 (``substeps`` per interval).
+class _RunBase:
+    def __init__(self, eng, tgrid, x0, uff, gain, xref, umax):
+        n, nx = len(tgrid), eng.nx
+        self.eng, self.tgrid, self.n = eng, tgrid, n
+        self.X = np.zeros((n, nx))
+        self.X[0] = x0
+        self.U = np.zeros((max(n - 1, 0), 2))
+        self.uff = None if uff is None else np.ascontiguousarray(uff, dtype=float).reshape(n - 1, 2)
+        self.gain = None if gain is None else np.ascontiguousarray(gain, dtype=float).reshape(2, nx)
+        self.xref = None if xref is None else np.ascontiguousarray(np.broadcast_to(xref, (n - 1, nx)), dtype=float)
+        self.umax = None if umax is None else np.ascontiguousarray(umax, dtype=float).reshape(2)
 
-        Returns
-        -------
-        dict
-            ``x`` (n_done, nx), ``u`` (n_done - 1, 2), ``status``, ``t_fail``, ``nsteps``, ``nfev``,
-            ``nrejected``.
-        """
-        tgrid = np.ascontiguousarray(tgrid, dtype=float)
-        n = len(tgrid)
-        x0 = np.ascontiguousarray(x0, dtype=float)
-        uff = None if uff is None else np.ascontiguousarray(uff, dtype=float).reshape(n - 1, 2)
-        gain = None if gain is None else np.ascontiguousarray(gain, dtype=float).reshape(2, self.nx)
-        xref = None if xref is None else np.ascontiguousarray(np.broadcast_to(xref, (n - 1, self.nx)), dtype=float)
-        umax = None if umax is None else np.ascontiguousarray(umax, dtype=float).reshape(2)
-        if h0 is None:
-            h0 = min(1e-3, float(np.min(np.diff(tgrid)))) if n > 1 else 1e-3
-        lim = max_deflection * self.lengths
-        if self._lib is None:
-            return self._run_python(tgrid, x0, uff, gain, xref, umax, method, rtol, atol, substeps, lim, max_steps)
-        X = np.zeros((n, self.nx))
-        U = np.zeros((max(n - 1, 0), 2))
-        stats = (ctypes.c_long * 3)()
-        tfail = ctypes.c_double(0.0)
-        ndone = ctypes.c_int(0)
-        o = self._Opts()
-        o.rtol, o.atol, o.h0 = rtol, atol, h0
-        o.hmax = float(hmax) if np.isfinite(hmax) else 1e300
-        o.hmin = 1e-14
-        o.max_steps = int(max_steps)
-        o.method = {"dop853": 0, "rk4": 1}[method]
-        o.substeps = int(substeps)
-        o.n1 = self.n1
-        o.defl_lim[0], o.defl_lim[1] = float(lim[0]), float(lim[1])
-        for i, v in enumerate(self.phie):
+    def interval_function(self):
+        return self.interval
+
+    def run_all(self) -> int:
+        st = self.begin()
+        if st:
+            return st
+        for k in range(self.n - 1):
+            st = self.interval(k)
+            if st:
+                return st
+        return 0
+
+
+class _CRun(_RunBase):
+    def __init__(self, eng, tgrid, x0, uff, gain, xref, umax, opts):
+        super().__init__(eng, tgrid, x0, uff, gain, xref, umax)
+        o = self._o = _Opts()
+        o.rtol, o.atol = opts["rtol"], opts["atol"]
+        o.h0 = min(1e-3, float(np.min(np.diff(tgrid)))) if self.n > 1 else 1e-3
+        o.hmax, o.hmin, o.max_steps = 1e300, 1e-14, int(opts["max_steps"])
+        o.nx, o.nq, o.n1 = eng.nx, eng.nq, eng.n1
+        o.method, o.substeps = {"dop853": 0, "rk4": 1}[opts["method"]], int(opts["substeps"])
+        o.defl_lim[0], o.defl_lim[1] = (float(v) for v in opts["lim"])
+        for i, v in enumerate(eng.phie):
             o.phie[i] = float(v)
-        st = self._lib.fc_simulate(n, _ptr(tgrid), _ptr(x0), _ptr(uff), _ptr(gain), _ptr(xref), _ptr(umax),
-                                   ctypes.byref(o), _ptr(X), _ptr(U), stats, ctypes.byref(tfail), ctypes.byref(ndone))
-        k = ndone.value
-        return dict(x=X[:k], u=U[: max(k - 1, 0)] if st == 0 else U[:k], status=int(st), t_fail=float(tfail.value),
-                    nsteps=int(stats[0]), nfev=int(stats[1]), nrejected=int(stats[2]))
+        o.ode, o.mass = eng._native.address["ode"], eng._native.address["mass"]
+        r = self._r = _Run()
+        r.o, r.n_out, r.tgrid, r.X, r.U = ctypes.addressof(o), self.n, _addr(tgrid), _addr(self.X), _addr(self.U)
+        r.uff, r.gain, r.xref, r.umax = _addr(self.uff), _addr(self.gain), _addr(self.xref), _addr(self.umax)
+        r.h, r.n_done, r.t_last = o.h0, 1, float(tgrid[0])
+        self._ptr = ctypes.addressof(r)
+        self._interval = eng._driver.fc_interval
+        self.kind = "compiled"
 
-    # ------------------------------------------------------------------ fallback
-    def _run_python(self, tgrid, x0, uff, gain, xref, umax, method, rtol, atol, substeps, lim, max_steps):
+    def begin(self) -> int:
+        return self.eng._driver.fc_begin(self._ptr)
+
+    def interval(self, k: int) -> int:
+        return self._interval(self._ptr, k)
+
+    def interval_function(self):
+        """``step(k) -> status``: :meth:`interval` with its C arguments bound (no method lookup)."""
+        import functools
+
+        return functools.partial(self._interval, self._ptr)
+
+    def run_all(self) -> int:
+        return self.eng._driver.fc_simulate(self._ptr)
+
+    def outcome(self) -> dict:
+        r = self._r
+        return dict(n_done=r.n_done, partial=bool(r.partial), t_last=r.t_last,
+                    xfail=np.array(r.xfail[: self.eng.nx]), nsteps=r.stats[0], nfev=r.stats[1],
+                    nrejected=r.stats[2])
+
+
+class _PyRun(_RunBase):
+    """The same run in Python (no C compiler): SciPy's DOP853 or RK4 per interval."""
+
+    def __init__(self, eng, tgrid, x0, uff, gain, xref, umax, opts):
+        super().__init__(eng, tgrid, x0, uff, gain, xref, umax)
+        self.opts = opts
+        self.kind = "python"
+        self.n_done, self.t_last, self.xfail = 1, float(tgrid[0]), np.array(x0, dtype=float)
+        self.stats = [0, 0, 0]
+        arm = eng.arm
+        f = arm.casadi_function("ode")
+        self._f = lambda xv, uv: np.asarray(f(xv, uv)).ravel()
+        self._mass = arm.mass_matrix
+
+    def _check(self, x) -> int:
+        e = self.eng
+        if not np.all(np.isfinite(x)):
+            return 1
+        w = np.abs([e.phie[:e.n1] @ x[2:2 + e.n1], e.phie[e.n1:] @ x[2 + e.n1:e.nq]])
+        if np.any(w > self.opts["lim"]):
+            return 2
+        try:
+            np.linalg.cholesky(self._mass(x[:e.nq]))
+        except np.linalg.LinAlgError:
+            return 6
+        return 0
+
+    def _torque(self, k, x):
+        u = self.U[k] + (0.0 if self.uff is None else self.uff[k])
+        if self.gain is not None:
+            u = u - self.gain @ (x - (0.0 if self.xref is None else self.xref[k]))
+        if not np.all(np.isfinite(u)):
+            return None
+        return u if self.umax is None else np.clip(u, -self.umax, self.umax)
+
+    def interval(self, k: int) -> int:
         from scipy.integrate import solve_ivp
 
-        f = self._ode
-        n = len(tgrid)
-        X = [x0.copy()]
-        U = []
-        x = x0.copy()
-        nfev = nsteps = 0
+        from flexcontrol.sim.discretize import rk4
 
-        def check(xv):
-            if not np.all(np.isfinite(xv)):
-                return 1
-            w1 = self.phie[: self.n1] @ xv[2:2 + self.n1]
-            w2 = self.phie[self.n1:] @ xv[2 + self.n1:self.nq]
-            return 2 if (abs(w1) > lim[0] or abs(w2) > lim[1]) else 0
-
-        st = check(x)
+        x = self.X[k]
+        u = self._torque(k, x)
+        if u is None:
+            return 7
+        self.U[k] = u
+        t0, t1 = self.tgrid[k], self.tgrid[k + 1]
+        if self.opts["method"] == "rk4":
+            xn = rk4(self._f, x, u, t1 - t0, self.opts["substeps"])
+            self.stats[0] += self.opts["substeps"]
+        else:
+            sol = solve_ivp(lambda t, y: self._f(y, u), (t0, t1), x, method="DOP853",
+                            rtol=self.opts["rtol"], atol=self.opts["atol"])
+            self.stats[0] += len(sol.t) - 1
+            self.stats[1] += sol.nfev
+            if not sol.success:
+                self.t_last = float(t0)
+                return 4
+            xn = sol.y[:, -1]
+        st = self._check(xn)
         if st:
-            return dict(x=np.array(X), u=np.zeros((0, 2)), status=st, t_fail=float(tgrid[0]), nsteps=0, nfev=0, nrejected=0)
-        for k in range(n - 1):
-            u = np.zeros(2) if uff is None else uff[k].copy()
-            if gain is not None:
-                u = u - gain @ (x - (0.0 if xref is None else xref[k]))
-            if umax is not None:
-                u = np.clip(u, -umax, umax)
-            U.append(u)
-            t0, t1 = tgrid[k], tgrid[k + 1]
-            if method == "rk4":
-                from flexcontrol.sim.discretize import rk4
+            self.xfail, self.t_last = np.array(xn), float(t0)
+            return st
+        self.X[k + 1] = xn
+        self.n_done = k + 2
+        return 0
 
-                x = rk4(lambda xv, uv: np.asarray(f(xv, uv)).ravel(), x, u, t1 - t0, substeps)
-                nfev += 4 * substeps
-                nsteps += substeps
-            else:
-                sol = solve_ivp(lambda t, y: np.asarray(f(y, u)).ravel(), (t0, t1), x, method="DOP853",
-                                rtol=rtol, atol=atol)
-                nfev += sol.nfev
-                nsteps += len(sol.t) - 1
-                if not sol.success:
-                    return dict(x=np.array(X), u=np.array(U), status=4, t_fail=float(t0), nsteps=nsteps, nfev=nfev, nrejected=0)
-                x = sol.y[:, -1]
-            st = check(x)
-            if st:
-                return dict(x=np.array(X), u=np.array(U), status=st, t_fail=float(t1), nsteps=nsteps, nfev=nfev, nrejected=0)
-            X.append(x.copy())
-        return dict(x=np.array(X), u=np.array(U).reshape(-1, 2), status=0, t_fail=float(tgrid[-1]),
-                    nsteps=nsteps, nfev=nfev, nrejected=0)
+    def begin(self) -> int:
+        st = self._check(self.X[0])
+        if st:
+            self.xfail = self.X[0].copy()
+        return st
+
+    def outcome(self) -> dict:
+        return dict(n_done=self.n_done, partial=False, t_last=self.t_last, xfail=self.xfail,
+                    nsteps=self.stats[0], nfev=self.stats[1], nrejected=self.stats[2])
 
 
 _ENGINES: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()

@@ -1,16 +1,29 @@
 """The nonlinear simulator.
 
-:func:`simulate` integrates the arm from an initial state under an open-loop torque profile,
-a sampled-data controller (zero-order hold at ``rate``), or both (feedforward + feedback), with
-torque saturation. Integration is compiled (see :mod:`flexcontrol.sim.engine`):
+:func:`simulate` integrates a plant (an :class:`~flexcontrol.model.arm.Arm`, explicit or exact)
+from an initial state under an open-loop torque profile, a sampled-data controller (zero-order
+hold at ``rate``), or both (feedforward + feedback), with torque saturation. Integration is
+compiled (see :mod:`flexcontrol.sim.engine`):
 
 * ``"dop853"`` (default): adaptive Dormand-Prince 8(5,3), tolerances ``rtol``/``atol``;
 * ``"rk4"``: fixed-step classical Runge-Kutta with ``substeps`` steps per sample;
 * ``"bdf"``: stiff-capable variable-order BDF (SUNDIALS CVODES through CasADi), for models with
   many or heavily damped modes.
 
-A run that diverges, or whose deflections leave the model's validity region, stops there and
-returns the trajectory up to that time with ``success=False`` and a status; no NaN is returned.
+Controllers follow the sampled-controller protocol: a callable ``u = controller(t, y)``, a
+:class:`~flexcontrol.sim.feedback.LinearStateFeedback` (run in C), or an object with attributes
+``controller``, ``rate`` (Hz), ``sensor``, ``arm`` (its design model) and optionally
+``feedforward`` (``t -> u``) and ``torque_limit``. When the design model differs from the plant,
+the plant state is mapped onto the design model's coordinates
+(:func:`flexcontrol.model.plant.state_map`) before the sensor and the controller see it.
+
+Every accepted step checks the model's validity (finite state, tip deflections within
+``max_deflection`` x length, B(q) positive definite). A run that stops returns the trajectory up
+to the stop (its last row is the last valid state, with the torque applied then) with
+``success=False`` and a status: ``"diverged"`` (non-finite), ``"model-invalid"`` (the model
+broke down: B(q) not positive definite or a deflection out of range; the message names time,
+deflection and smallest eigenvalue of B), ``"step-size"``, ``"max-steps"``, ``"model-error"``,
+``"controller-error"``; no NaN is returned.
 
 Examples
 --------
@@ -24,16 +37,19 @@ Examples
 
 from __future__ import annotations
 
-import math
 import time
+import warnings
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 
-from flexcontrol.sim.feedback import LinearStateFeedback
-from flexcontrol.sim.engine import STATUS_MESSAGES, engine_for
-from flexcontrol.errors import InputError
+from flexcontrol.checks import finite_vector, integer, positive
+from flexcontrol.errors import FlexcontrolWarning, InputError
 from flexcontrol.model.arm import DEFAULT_MAX_DEFLECTION, Arm
+from flexcontrol.model.plant import state_map
+from flexcontrol.sim.engine import STATUS, engine_for
+from flexcontrol.sim.feedback import LinearStateFeedback
 from flexcontrol.sim.profiles import TorqueProfile
 from flexcontrol.sim.trajectory import Trajectory
 
@@ -42,13 +58,17 @@ __all__ = ["simulate", "METHODS"]
 #: Integrators by name.
 METHODS = ("dop853", "rk4", "bdf")
 
-_STATUS = {0: "success", 1: "non-finite", 2: "deflection-limit", 3: "max-steps", 4: "step-size", 5: "model-error"}
 
+@dataclass(frozen=True)
+class _Loop:
+    """The resolved sampled-data loop (controller protocol with overrides applied)."""
 
-def _positive(name, v):
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-        raise InputError(name, v, "must be a finite number > 0")
-    return float(v)
+    controller: Callable | None
+    rate: float | None
+    sensor: Callable | None
+    feedforward: Callable | None
+    umax: np.ndarray | None
+    S: np.ndarray | None  # plant state -> design state, None if the same coordinates
 
 
 def _torque_fn(torque) -> tuple[Callable | None, tuple[float, ...]]:
@@ -64,6 +84,75 @@ def _torque_fn(torque) -> tuple[Callable | None, tuple[float, ...]]:
     if arr.shape != (2,) or not np.all(np.isfinite(arr)):
         raise InputError("torque", torque, "must be a profile, a callable u(t) or two finite torques")
     return (lambda t, _a=arr: np.broadcast_to(_a, np.shape(t) + (2,)).copy()), ()
+
+
+def _sample(fn, times: np.ndarray, name: str) -> np.ndarray:
+    """``fn`` on the sample times, (n, 2) N m: vectorised if it accepts an array, else per sample."""
+    try:
+        out = np.asarray(fn(times), dtype=float).reshape(len(times), 2)
+    except (TypeError, ValueError, IndexError):
+        out = np.array([np.asarray(fn(float(t)), dtype=float).reshape(2) for t in times])
+    if not np.all(np.isfinite(out)):
+        raise InputError(name, "u(t)", "returned non-finite torques")
+    return out
+
+
+def _limit(torque_limit, arm: Arm):
+    if torque_limit is None:
+        return None if arm.parameters.limits.torque is None else np.array(arm.parameters.limits.torque)
+    if torque_limit is False:
+        return None
+    umax = np.broadcast_to(np.asarray(torque_limit, dtype=float), (2,)).copy()
+    if not np.all(np.isfinite(umax)) or np.any(umax <= 0):
+        raise InputError("torque_limit", torque_limit, "must be positive torques in N m")
+    return umax
+
+
+def _resolve_loop(plant: Arm, controller, rate, sensor, torque_limit) -> _Loop:
+    """Apply the sampled-controller protocol: attributes of ``controller``, overridden by the
+    explicit keyword arguments of :func:`simulate`."""
+    feedforward, S = None, None
+    if controller is not None and not callable(controller) and hasattr(controller, "controller"):
+        obj = controller
+        controller = obj.controller
+        rate = getattr(obj, "rate", None) if rate is None else rate
+        sensor = getattr(obj, "sensor", None) if sensor is None else sensor
+        feedforward = getattr(obj, "feedforward", None)
+        if torque_limit is None and getattr(obj, "torque_limit", None) is not None:
+            torque_limit = obj.torque_limit
+        design = getattr(obj, "arm", None)
+        if isinstance(design, Arm) and design is not plant:
+            S = state_map(design, plant)
+            if S.shape[0] == S.shape[1] and np.allclose(S, np.eye(S.shape[0]), rtol=0, atol=1e-12):
+                S = None
+    if controller is not None and not callable(controller):
+        raise InputError("controller", controller, "must be callable as u = controller(t, y) or carry one")
+    if sensor is not None and not callable(sensor):
+        raise InputError("sensor", sensor, "must be callable as y = sensor(t, x)")
+    if feedforward is not None and not callable(feedforward):
+        raise InputError("controller.feedforward", feedforward, "must be callable as u = feedforward(t)")
+    return _Loop(controller, rate, sensor, feedforward, _limit(torque_limit, plant), S)
+
+
+def _grid(plant: Arm, duration: float, dt, loop: _Loop, breaks) -> tuple[np.ndarray, float | None]:
+    if loop.controller is None:
+        if loop.rate is not None:
+            raise InputError("rate", loop.rate, "needs a controller")
+        step = 1e-3 if dt is None else positive("dt", dt)
+        grid = np.linspace(0.0, duration, max(1, int(round(duration / step))) + 1)
+        extra = [b for b in breaks if 0.0 < b < duration]
+        return (np.unique(np.concatenate([grid, extra])) if extra else grid), None
+    if dt is not None:
+        raise InputError("dt", dt, "is set by the controller rate (give rate instead)")
+    rate = 1000.0 if loop.rate is None else positive("rate", loop.rate)
+    n = int(round(duration * rate))
+    if n < 1 or abs(n - duration * rate) > 1e-6 * max(1.0, duration * rate):
+        raise InputError("duration", duration, f"must be a whole number of controller samples (rate {rate:g} Hz)")
+    f_max = plant.highest_frequency_hz
+    if rate < 2.0 * f_max:
+        warnings.warn(f"rate = {rate:g} Hz cannot resolve the highest modelled mode ({f_max:.4g} Hz; "
+                      f"Nyquist rate {2 * f_max:.4g} Hz)", FlexcontrolWarning, stacklevel=3)
+    return np.arange(n + 1) / rate, rate
 
 
 def simulate(
@@ -86,42 +175,43 @@ def simulate(
     max_steps: int = 10_000_000,
     progress: Callable[[float], None] | None = None,
 ) -> Trajectory:
-    """Simulate the nonlinear arm.
+    """Simulate the nonlinear arm (the plant).
 
     Parameters
     ----------
     arm : Arm
-        The arm model.
+        The plant (explicit or exact model, any number of modes).
     q0 : array_like, shape (nq,)
         Initial coordinates (rad, m).
     qd0 : array_like, shape (nq,), optional
         Initial rates (rad/s, m/s); default zero.
     duration : float
-        Simulated time, s (> 0).
+        Simulated time, s (> 0; with a controller a whole number of samples).
     torque : str, TorqueProfile, callable or array_like, optional
         Open-loop torque (N m): a profile (see :mod:`flexcontrol.sim.profiles`), a function ``u(t)``
         (sampled on the grid and held), or two constant torques. Added to the controller's output.
-    controller : callable, optional
-        ``u = controller(t, y)``, sampled at ``rate`` and held. A :class:`LinearStateFeedback`
-        without a sensor runs in compiled code.
+    controller : callable, LinearStateFeedback or protocol object, optional
+        See the module docstring; sampled at ``rate`` and held.
     rate : float, optional
-        Controller sample rate, Hz (default 1000 with a controller).
+        Controller sample rate, Hz (default: the controller object's, else 1000).
     dt : float, optional
         Output step without a controller, s (default 1e-3). Profile breakpoints are added to
         the grid so that torque jumps are integrated exactly.
     sensor : callable, optional
-        ``y = sensor(t, x)``: what the controller sees (default: the full state x = (q, qd)).
+        ``y = sensor(t, x)``: what the controller sees (default: the full state x = (q, qd), in
+        the design model's coordinates).
     torque_limit : array_like or False, optional
-        Saturation |u_i| <= limit_i, N m. Default: the arm's ``limits.torque`` (if any); False
-        disables saturation.
+        Saturation |u_i| <= limit_i, N m, of the total torque (feedforward + feedback, every
+        kind of controller). Default: the controller object's, else the arm's
+        ``limits.torque`` (if any); False disables saturation.
     method : {"dop853", "rk4", "bdf"}
         Integrator (see module docstring).
     rtol, atol : float
         Tolerances of the adaptive integrators.
     substeps : int
-        RK4 steps per output interval.
+        RK4 steps per output interval (1 to 10000).
     max_deflection : float
-        Validity limit: tip deflection of each link over its length.
+        Declared range of the model: tip deflection of each link over its length.
     max_steps : int
         Step budget of the adaptive integrators.
     progress : callable, optional
@@ -134,220 +224,134 @@ def simulate(
     """
     if not isinstance(arm, Arm):
         raise InputError("arm", type(arm).__name__, "must be an Arm")
-    nq = arm.nq
-    q0 = np.asarray(q0, dtype=float).ravel()
-    if q0.shape != (nq,) or not np.all(np.isfinite(q0)):
-        raise InputError("q0", q0.tolist(), f"must be {nq} finite numbers")
-    qd0 = np.zeros(nq) if qd0 is None else np.asarray(qd0, dtype=float).ravel()
-    if qd0.shape != (nq,) or not np.all(np.isfinite(qd0)):
-        raise InputError("qd0", qd0.tolist(), f"must be {nq} finite numbers")
-    duration = _positive("duration", duration)
+    x0 = np.concatenate([finite_vector("q0", q0, arm.nq),
+                         np.zeros(arm.nq) if qd0 is None else finite_vector("qd0", qd0, arm.nq)])
+    duration = positive("duration", duration)
     if method not in METHODS:
         raise InputError("method", method, f"is not an integrator (known: {', '.join(METHODS)})")
-    rtol = _positive("rtol", rtol)
-    atol = _positive("atol", atol)
-    max_deflection = _positive("max_deflection", max_deflection)
-    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
-        raise InputError("substeps", substeps, "must be an integer >= 1")
-    if torque_limit is None:
-        umax = None if arm.parameters.limits.torque is None else np.array(arm.parameters.limits.torque)
-    elif torque_limit is False:
-        umax = None
-    else:
-        umax = np.broadcast_to(np.asarray(torque_limit, dtype=float), (2,)).copy()
-        if not np.all(np.isfinite(umax)) or np.any(umax <= 0):
-            raise InputError("torque_limit", torque_limit, "must be positive torques in N m")
+    opts = dict(method=method, rtol=positive("rtol", rtol), atol=positive("atol", atol),
+                substeps=integer("substeps", substeps, low=1, high=10_000),
+                max_deflection=positive("max_deflection", max_deflection),
+                max_steps=integer("max_steps", max_steps, low=1))
+    loop = _resolve_loop(arm, controller, rate, sensor, torque_limit)
     tfun, breaks = _torque_fn(torque)
-    x0 = np.concatenate([q0, qd0])
-
-    if controller is None:
-        if rate is not None:
-            raise InputError("rate", rate, "needs a controller")
-        step = 1e-3 if dt is None else _positive("dt", dt)
-        n = max(1, int(round(duration / step)))
-        grid = np.linspace(0.0, duration, n + 1)
-        extra = [b for b in breaks if 0.0 < b < duration]
-        if extra:
-            grid = np.unique(np.concatenate([grid, extra]))
-    else:
-        if not callable(controller):
-            raise InputError("controller", controller, "must be callable as u = controller(t, y)")
-        if dt is not None:
-            raise InputError("dt", dt, "is set by the controller rate (give rate instead)")
-        rate = 1000.0 if rate is None else _positive("rate", rate)
-        f_max = arm.highest_frequency_hz
-        if rate < 2.0 * f_max:
-            import warnings
-
-            from flexcontrol.errors import FlexcontrolWarning
-
-            warnings.warn(f"rate = {rate:g} Hz cannot resolve the highest modelled mode ({f_max:.4g} Hz; "
-                          f"Nyquist rate {2 * f_max:.4g} Hz)", FlexcontrolWarning, stacklevel=2)
-        n = max(1, int(round(duration * rate)))
-        grid = np.arange(n + 1) / rate
-    if sensor is not None and not callable(sensor):
-        raise InputError("sensor", sensor, "must be callable as y = sensor(t, x)")
-    uff = None if tfun is None else np.asarray(tfun(grid[:-1]), dtype=float).reshape(len(grid) - 1, 2)
-    if uff is not None and not np.all(np.isfinite(uff)):
-        raise InputError("torque", "u(t)", "returned non-finite torques")
-
-    engine = engine_for(arm)
-    opts = dict(rtol=rtol, atol=atol, substeps=substeps, max_deflection=max_deflection, max_steps=max_steps)
+    grid, rate = _grid(arm, duration, dt, loop, breaks)
+    uff = None if tfun is None else _sample(tfun, grid[:-1], "torque")
+    if loop.feedforward is not None:
+        uff = _sample(loop.feedforward, grid[:-1], "controller.feedforward") + (0.0 if uff is None else uff)
+    if hasattr(loop.controller, "reset"):
+        loop.controller.reset()
     started = time.perf_counter()
-    if hasattr(controller, "reset"):
-        controller.reset()
-    if method == "bdf":
-        with _SigintFlag() as flag:
-            res = _run_loop(_bdf_step(arm, opts, flag), grid, x0, uff, controller, sensor, umax, progress, "bdf")
-    elif controller is None or (isinstance(controller, LinearStateFeedback) and sensor is None):
-        gain = xref = None
-        if controller is not None:
-            if controller.gain.shape != (2, 2 * nq):
-                raise InputError("controller.gain", controller.gain.shape, f"must have shape (2, {2 * nq})")
-            gain, xref = controller.gain, controller.x_ref
-            uff = controller.u_ff[None, :] + (0.0 if uff is None else uff)
-            uff = np.broadcast_to(uff, (len(grid) - 1, 2))
-        res = engine.run(grid, x0, uff, gain=gain, xref=xref, umax=umax, method=method, **opts)
-        res["kind"] = "compiled" if engine.compiled else "python"
-    else:
-        res = _run_loop(_engine_step(engine, method, opts), grid, x0, uff, controller, sensor, umax, progress, "loop")
-    wall = time.perf_counter() - started
-    return _trajectory(arm, grid, res, wall, method, rate, umax)
+    run, direct = _start(arm, grid, x0, uff, loop, opts)
+    status = run.run_all() if direct else _sample_loop(run, grid, loop, progress)
+    if not direct and run.kind != "bdf":
+        run.kind = "loop"
+    return _trajectory(arm, grid, run, status, time.perf_counter() - started, opts, rate, loop.umax)
 
 
-def _run_loop(step, grid, x0, uff, controller, sensor, umax, progress, kind):
-    """Sample loop: evaluate the controller (if any) at each sample, hold the torque, and
-    integrate one interval with ``step(x, u, t0, t1) -> dict(status, x, t_fail, nsteps, ...)``."""
-    n = len(grid)
-    X = np.empty((n, len(x0)))
-    U = np.empty((n - 1, 2))
-    X[0] = x0
-    x = x0
-    nsteps = nfev = nrej = 0
-    status, t_fail, k_done = 0, float(grid[-1]), n
-    every = max(1, (n - 1) // 200)
-    for k in range(n - 1):
-        t = float(grid[k])
-        u = np.zeros(2) if uff is None else uff[k].copy()
-        if controller is not None:
-            y = x if sensor is None else sensor(t, x.copy())
-            uc = np.asarray(controller(t, y), dtype=float).reshape(-1)
-            if uc.shape != (2,):
-                raise InputError("controller", uc.shape, "must return two torques")
-            u = u + uc
-        if not np.all(np.isfinite(u)):
-            status, t_fail, k_done = -1, t, k + 1
-            break
-        if umax is not None:
-            u = np.clip(u, -umax, umax)
-        U[k] = u
-        r = step(x, u, t, float(grid[k + 1]))
-        nsteps += r["nsteps"]
-        nfev += r["nfev"]
-        nrej += r["nrejected"]
-        if r["status"]:
-            status, t_fail, k_done = r["status"], r["t_fail"], k + 1
-            break
-        x = r["x"][-1]
-        X[k + 1] = x
+def _start(arm, grid, x0, uff, loop, opts):
+    """The engine run, and whether it runs without Python between samples (open loop, or a
+    linear state feedback computed in C)."""
+    if opts["method"] == "bdf":
+        from flexcontrol.sim.bdf import BdfRun
+
+        return BdfRun(arm, grid, x0, uff, loop.umax, opts), False
+    c = loop.controller
+    direct = c is None or (isinstance(c, LinearStateFeedback) and loop.sensor is None)
+    gain = None
+    if c is not None and direct:
+        S = np.eye(2 * arm.nq) if loop.S is None else loop.S
+        if c.gain.shape != (2, S.shape[0]):
+            raise InputError("controller.gain", c.gain.shape, f"must have shape (2, {S.shape[0]})")
+        # u = u_ff - K (S x - x_ref) = (u_ff + K x_ref) - (K S) x
+        gain = c.gain @ S
+        ff = c.u_ff + c.gain @ c.x_ref
+        uff = np.broadcast_to(ff[None, :] + (0.0 if uff is None else uff), (len(grid) - 1, 2))
+    run = engine_for(arm).start(grid, x0, uff, gain=gain, umax=loop.umax, method=opts["method"],
+                                rtol=opts["rtol"], atol=opts["atol"], substeps=opts["substeps"],
+                                max_deflection=opts["max_deflection"], max_steps=opts["max_steps"])
+    return run, direct
+
+
+def _sample_loop(run, grid, loop: _Loop, progress) -> int:
+    """Evaluate the controller at each sample (in the design model's coordinates), then let the
+    engine add feedforward, saturate, record the applied torque and integrate the interval."""
+    st = run.begin()
+    if st:
+        return st
+    X, U, ctl, sensor, S = run.X, run.U, loop.controller, loop.sensor, loop.S
+    n = len(grid) - 1
+    every = max(1, n // 200)
+    times = grid.tolist()
+    step = run.interval_function()
+    ndarray = np.ndarray
+    for k in range(n):
+        if ctl is not None:
+            y = X[k].copy() if S is None else S @ X[k]
+            if sensor is not None:
+                y = sensor(times[k], y)
+            uc = ctl(times[k], y)
+            if type(uc) is not ndarray or uc.shape != (2,):
+                uc = _two_torques(uc)
+            U[k] = uc
+        st = step(k)
+        if st:
+            return st
         if progress is not None and k % every == 0:
-            progress((k + 1) / (n - 1))
+            progress((k + 1) / n)
     if progress is not None:
         progress(1.0)
-    return dict(x=X[:k_done], u=U[:k_done] if status else U, status=status, t_fail=t_fail,
-                nsteps=nsteps, nfev=nfev, nrejected=nrej, kind=kind)
+    return 0
 
 
-def _engine_step(engine, method, opts):
-    def step(x, u, t0, t1):
-        return engine.run(np.array([t0, t1]), x, u[None, :], method=method, **opts)
-
-    return step
-
-
-class _SigintFlag:
-    """Record SIGINT while native solvers run (CasADi turns it into a solver failure), and
-    re-raise it as KeyboardInterrupt once control is back in Python."""
-
-    def __enter__(self):
-        import signal
-        import threading
-
-        self.hit = False
-        self._old = None
-        if threading.current_thread() is threading.main_thread():
-            self._old = signal.getsignal(signal.SIGINT)
-            signal.signal(signal.SIGINT, self._handler)
-        return self
-
-    def _handler(self, signum, frame):
-        self.hit = True
-
-    def check(self):
-        if self.hit:
-            raise KeyboardInterrupt
-
-    def __exit__(self, *exc):
-        import signal
-
-        if self._old is not None:
-            signal.signal(signal.SIGINT, self._old)
-        if self.hit and exc[0] is None:
-            raise KeyboardInterrupt
-        return False
+def _two_torques(uc) -> np.ndarray:
+    try:
+        arr = np.asarray(uc, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError("controller", type(uc).__name__, "must return two torques") from None
+    if arr.shape != (2,):
+        raise InputError("controller", arr.shape, "must return two torques")
+    return arr
 
 
-def _bdf_step(arm, opts, flag):
-    """One interval of SUNDIALS CVODES (BDF) through CasADi, with the simulator's checks."""
-    import casadi as ca
-
-    f = arm.casadi_function("ode")
-    nx = 2 * arm.nq
-    xs = ca.SX.sym("x", nx)
-    ps = ca.SX.sym("p", 3)  # u1, u2, interval length
-    dae = {"x": xs, "p": ps, "ode": ps[2] * f(xs, ps[:2])}
-    F = ca.integrator("fc_bdf", "cvodes", dae, 0.0, 1.0,
-                      {"abstol": opts["atol"], "reltol": opts["rtol"], "linear_multistep_method": "bdf",
-                       "max_num_steps": 100000, "disable_internal_warnings": True})
-    phie = np.concatenate([arm.modes[0].phi_e, arm.modes[1].phi_e])
-    n1 = arm.modes[0].n
+def _message(arm: Arm, status: int, out: dict, opts: dict) -> tuple[str, str]:
+    name, what = STATUS[status]
+    t = out["t_last"]
+    if name != "model-invalid":
+        return name, f"{what} at t = {t:.6g} s"
+    xf = out["xfail"]
+    q = xf[:arm.nq]
+    w = np.abs(arm.tip_deflections(q))
+    try:
+        lam = float(np.linalg.eigvalsh(arm.mass_matrix(q))[0])
+    except (np.linalg.LinAlgError, ValueError):
+        lam = float("nan")
     lim = opts["max_deflection"] * np.array(arm.lengths)
-
-    def step(x, u, t0, t1):
-        try:
-            xn = np.asarray(F(x0=x, p=np.r_[u, t1 - t0])["xf"]).ravel()
-        except RuntimeError:
-            xn = np.full(nx, np.nan)
-        flag.check()
-        st = 0
-        if not F.stats().get("success", True) or not np.all(np.isfinite(xn)):
-            st = 1
-        elif np.any(np.abs([phie[:n1] @ xn[2:2 + n1], phie[n1:] @ xn[2 + n1:arm.nq]]) > lim):
-            st = 2
-        return dict(status=st, x=xn[None, :], t_fail=t1, nsteps=0, nfev=0, nrejected=0)
-
-    return step
+    return name, (f"{what} at t = {t:.6g} s: tip deflections {w[0] * 1e3:.4g} mm (link 1), "
+                  f"{w[1] * 1e3:.4g} mm (link 2) against a declared range of {lim[0] * 1e3:.4g} / "
+                  f"{lim[1] * 1e3:.4g} mm; smallest eigenvalue of B {lam:.3g} ({arm.model} model)")
 
 
-def _trajectory(arm, grid, res, wall, method, rate, umax) -> Trajectory:
-    nq = arm.nq
-    X = res["x"]
-    k = len(X)
-    t = grid[:k]
-    U = np.asarray(res["u"], dtype=float).reshape(-1, 2)[: max(k - 1, 0)]
-    U = np.vstack([U, U[-1:] if len(U) else np.zeros((1, 2))])[:k]
-    q, qd = X[:, :nq], X[:, nq:]
-    status = res["status"]
+def _trajectory(arm, grid, run, status, wall, opts, rate, umax) -> Trajectory:
+    out = run.outcome()
+    k = out["n_done"]
+    X = run.X[:k]
+    t = grid[:k].copy()
+    if out["partial"]:
+        t[-1] = out["t_last"]
+    # u[j] acts from t[j]; the row of the last state holds the torque applied then
+    nU = len(run.U)
+    U = np.vstack([run.U[:min(k, nU)], run.U[nU - 1:nU] if k > nU else np.zeros((0, 2))])[:k]
+    if status == 7:  # no torque was applied at the last state: hold the previous one
+        U[-1] = U[-2] if k >= 2 else 0.0
     if status == 0:
         name, msg = "success", f"reached t = {t[-1]:.6g} s"
-    elif status == -1:
-        name, msg = "controller-error", f"controller returned a non-finite torque at t = {res['t_fail']:.6g} s"
     else:
-        name = _STATUS[status]
-        msg = f"{STATUS_MESSAGES[status]} at t = {res['t_fail']:.6g} s"
-    info = dict(method=method, engine=res.get("kind", ""), nsteps=res["nsteps"], nfev=res["nfev"],
-                nrejected=res["nrejected"], wall_time_s=wall, rate_hz=rate,
+        name, msg = _message(arm, status, out, opts)
+    q, qd = X[:, :arm.nq], X[:, arm.nq:]
+    info = dict(method=opts["method"], engine=run.kind, nsteps=int(out["nsteps"]), nfev=int(out["nfev"]),
+                nrejected=int(out["nrejected"]), wall_time_s=wall, rate_hz=rate, model=arm.model,
                 torque_limit=None if umax is None else [float(v) for v in umax],
-                t_fail=None if status == 0 else float(res["t_fail"]))
+                t_fail=None if status == 0 else float(out["t_last"]))
     return Trajectory(t=t, q=q, qd=qd, u=U, tip=arm.tip_position(q), energy=arm.energy(q, qd),
                       success=status == 0, status=name, message=msg, info=info, names=arm.state_names)

@@ -1,0 +1,141 @@
+"""The arm's model functions compiled to C and called through ctypes.
+
+One library per model (built once, cached on disk by :mod:`flexcontrol.model.native`) exports,
+for each CasADi function ``NAME`` of the model (``fd``, ``ode``, ``mass``, ``bias``), a plain
+entry point ``int fc_NAME(const double*..., double* out)`` (work arrays on the stack, so it is
+re-entrant) and a batched ``int fc_NAME_batch(int n, ...)`` over row-major arrays. A
+single-state call costs about a microsecond plus the numpy argument handling, against about a
+hundred for CasADi's generic call path. The simulator's compiled driver calls ``fc_ode`` and
+``fc_mass`` through their addresses.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import threading
+from collections import OrderedDict
+
+import numpy as np
+
+from flexcontrol.model.native import casadi_source, load_library
+
+__all__ = ["CompiledModel", "compiled_model", "MAX_MODELS"]
+
+_P = ctypes.c_void_p
+#: Compiled models kept per process (least recently used beyond this are dropped).
+MAX_MODELS = 64
+_MODELS: "OrderedDict[object, CompiledModel | None]" = OrderedDict()
+
+
+def _wrapper(f, cname: str) -> str:
+    """C entry points ``fc_<cname>`` and ``fc_<cname>_batch`` for CasADi function ``f``."""
+    n_in = f.n_in()
+    ins = ", ".join(f"const double* a{i}" for i in range(n_in))
+    set_in = " ".join(f"arg[{i}] = a{i};" for i in range(n_in))
+    body = (f"  const casadi_real* arg[{max(f.sz_arg(), 1)}]; casadi_real* res[{max(f.sz_res(), 1)}];\n"
+            f"  casadi_int iw[{f.sz_iw() + 1}]; casadi_real w[{f.sz_w() + 1}];\n")
+    single = (f"int fc_{cname}({ins}, double* r0) {{\n{body}  {set_in} res[0] = r0;\n"
+              f"  return {f.name()}(arg, res, iw, w, 0);\n}}\n")
+    strides = [f.nnz_in(i) for i in range(n_in)]
+    set_b = " ".join(f"arg[{i}] = a{i} + (long)k * {s};" for i, s in enumerate(strides))
+    batch = (f"int fc_{cname}_batch(int n, {ins}, double* r0) {{\n{body}  int k;\n"
+             f"  for (k = 0; k < n; ++k) {{\n    {set_b} res[0] = r0 + (long)k * {f.nnz_out(0)};\n"
+             f"    if ({f.name()}(arg, res, iw, w, 0)) return 1;\n  }}\n  return 0;\n}}\n")
+    return single + batch
+
+
+class CompiledModel:
+    """ctypes access to a model's compiled ``fd``, ``ode``, ``mass`` and ``bias`` functions.
+
+    Parameters
+    ----------
+    name : str
+        Library name prefix (the cache key adds the source hash).
+    functions : dict
+        ``{"fd": f(q, qd, u) -> qdd, "ode": f(x, u) -> xdot, "mass": f(q) -> B,
+        "bias": f(q, qd) -> h}`` (CasADi SX functions with dense outputs).
+
+    Raises
+    ------
+    OSError
+        If no library can be built (no compiler, or compilation failed).
+    """
+
+    def __init__(self, name: str, functions: dict):
+        import casadi as ca
+
+        fns = {}
+        for key, f in functions.items():
+            sym = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
+            fns[key] = ca.Function(f"fcm_{key}", sym, [ca.densify(f(*sym))])
+        src = casadi_source(*fns.values()) + "\n".join(_wrapper(f, k) for k, f in fns.items())
+        lib = load_library(name, src)
+        if lib is None:
+            raise OSError("no compiled model library")
+        self.lib = lib
+        self.sizes = {k: ([f.nnz_in(i) for i in range(f.n_in())], f.nnz_out(0)) for k, f in fns.items()}
+        for key, f in fns.items():
+            for suffix, extra in (("", []), ("_batch", [ctypes.c_int])):
+                fn = getattr(lib, f"fc_{key}{suffix}")
+                fn.restype = ctypes.c_int
+                fn.argtypes = extra + [_P] * (f.n_in() + 1)
+        self.address = {k: ctypes.cast(getattr(lib, f"fc_{k}"), ctypes.c_void_p).value for k in fns}
+        self._fd = lib.fc_fd
+        self._nq = self.sizes["fd"][1]
+        self._local = threading.local()
+
+    def _buffers(self):
+        """Per-thread argument buffers and their addresses (ctypes releases the GIL while C runs)."""
+        nq = self._nq
+        buf = np.zeros(2 * nq + 2 + nq)
+        base = buf.ctypes.data
+        views = (buf[:nq], buf[nq:2 * nq], buf[2 * nq:2 * nq + 2], buf[2 * nq + 2:])
+        ptrs = (base, base + 8 * nq, base + 16 * nq, base + 8 * (2 * nq + 2))
+        self._local.b = (views, ptrs)
+        return self._local.b
+
+    def fd_single(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """qdd for one state; non-finite if B(q) is not positive definite.
+
+        The arguments are copied into preallocated buffers whose addresses are known, which
+        avoids numpy's per-call pointer conversion (about 1 us per array).
+        """
+        try:
+            (bq, bqd, bu, out), ptrs = self._local.b
+        except AttributeError:
+            (bq, bqd, bu, out), ptrs = self._buffers()
+        bq[:] = q
+        bqd[:] = qd
+        bu[:] = u
+        self._fd(*ptrs)
+        return out.copy()
+
+    def batch(self, key: str, *arrays: np.ndarray) -> np.ndarray:
+        """Evaluate function ``key`` on row-major batches (leading axis = state)."""
+        sizes, n_out = self.sizes[key]
+        n = arrays[0].shape[0]
+        args = [np.ascontiguousarray(np.broadcast_to(a, (n, s)), dtype=float) for a, s in zip(arrays, sizes)]
+        out = np.empty((n, n_out))
+        if getattr(self.lib, f"fc_{key}_batch")(n, *[a.ctypes.data for a in args], out.ctypes.data):
+            raise RuntimeError(f"compiled model function {key} failed")
+        return out
+
+
+def compiled_model(key, functions, name: str):
+    """The :class:`CompiledModel` of ``key`` (e.g. parameters and model kind), built from
+    ``functions()`` on first use; None without a compiler. Bounded by :data:`MAX_MODELS`."""
+    from flexcontrol.model.native import compiler_available
+
+    if compiler_available() is None:
+        return None
+    if key in _MODELS:
+        _MODELS.move_to_end(key)
+        return _MODELS[key]
+    try:
+        model = CompiledModel(name, functions())
+    except OSError:
+        model = None
+    _MODELS[key] = model
+    while len(_MODELS) > MAX_MODELS:
+        _MODELS.popitem(last=False)
+    return model

@@ -1,0 +1,153 @@
+"""The exact model: the assumed-modes kinematics with nothing truncated.
+
+Kinematics (planar, SI units, angles in rad):
+
+* link 1 point ``p1(x) = R(theta1) [x, w1(x)]``, ``w1(x) = sum_j phi_1j(x) delta_1j``;
+* joint 2 (hub 2: mass ``mh2``) at ``p1(l1)``; link 2's frame is turned by ``theta1``, then by
+  the *exact* rotation ``R(alpha1)`` of link 1's tip slope ``alpha1 = w1'(l1)``, then by
+  ``theta2``: its angle is ``phi2 = theta1 + alpha1 + theta2``;
+* link 2 point ``p2(x) = p1(l1) + R(phi2) [x, w2(x)]``; payload (``mp``) at ``p2(l2)``;
+* hub 1 turns with ``theta1``, hub 2 with the root of link 2 (``phi2``), the payload with the
+  tip of link 2 (``phi2 + alpha2``, ``alpha2 = w2'(l2)``).
+
+For a body whose frame turns at ``phi'`` and whose origin moves at ``v_o`` (components
+``(a, b) = R(phi)^T v_o`` in the body frame), the kinetic energy of its mass distribution
+``rho(x)`` over points ``[x, w(x)]`` is, with no approximation,
+
+    2 T = m |v_o|^2 + phi'^2 (I_xx + delta^T M delta) + delta'^T M delta' + 2 phi' w^T delta'
+          + 2 [ -a phi' v^T delta + b (phi' S_x + v^T delta') ],
+
+where ``m = int rho``, ``S_x = int rho x``, ``I_xx = int rho x^2``, ``v = int rho phi``,
+``w = int rho x phi`` and ``M = int rho phi phi^T`` are position-independent mode integrals
+(Gauss-Legendre quadrature of the clamped-mass shapes; the payload adds its point-mass terms
+to link 2's integrals). Hence ``T = 1/2 qd^T B(q) qd`` with ``B`` a smooth function of
+``theta2 + alpha1`` (through ``cos``, ``sin``) and quadratic in the deflections; ``B`` is the
+Hessian of ``T`` in the rates and ``h = (dB/dt) qd - dT/dq`` follows from its Christoffel
+symbols. The explicit model is the first-order truncation of this ``B`` with ``R(alpha1)``
+replaced by ``I + alpha1 [[0, -1], [1, 0]]``; the two agree to first order in the deflections.
+
+Examples
+--------
+>>> import numpy as np
+>>> from flexcontrol import Arm
+>>> arm = Arm.from_preset(model="exact")
+>>> B = arm.mass_matrix(np.array([0.0, 1.5, 0.6, 0.0, 0.0, 0.0]))
+>>> bool(np.all(np.linalg.eigvalsh(B) > 0))
+True
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from flexcontrol.model.modes import LinkModes, quadrature
+from flexcontrol.model.parameters import ArmParameters
+
+__all__ = ["mode_integrals", "kinetic_energy", "exact_functions"]
+
+
+def mode_integrals(link, modes: LinkModes, tip_mass: float = 0.0) -> dict:
+    """Position-independent mass integrals of one link, with an optional point mass at its tip.
+
+    Parameters
+    ----------
+    link : Link
+        The link's parameters (its mass, first and second moments about the joint).
+    modes : LinkModes
+        Its assumed modes.
+    tip_mass : float
+        Point mass at ``x = l`` added to the integrals, kg.
+
+    Returns
+    -------
+    dict
+        ``m`` (kg), ``sx`` (kg m), ``ixx`` (kg m^2), ``v`` (kg, per mode), ``w`` (kg m, per
+        mode), ``M`` (kg, n x n).
+    """
+    xs, ws = quadrature(modes.length)
+    p = modes.shape(xs)
+    M = modes.density * (p * ws) @ p.T + tip_mass * np.outer(modes.phi_e, modes.phi_e)
+    lgt = modes.length
+    return dict(m=link.mass + tip_mass, sx=link.mass * link.com + tip_mass * lgt,
+                ixx=link.joint_inertia + tip_mass * lgt**2,
+                v=np.asarray(modes.v) + tip_mass * modes.phi_e,
+                w=np.asarray(modes.w) + tip_mass * lgt * modes.phi_e, M=M)
+
+
+def _dot(c, xs):
+    out = 0.0
+    for a, x in zip(np.ravel(c), xs):
+        out = out + float(a) * x
+    return out
+
+
+def _quad(M, a, b):
+    out = 0.0
+    n = len(a)
+    for i in range(n):
+        for j in range(n):
+            if M[i, j] != 0.0:
+                out = out + float(M[i, j]) * a[i] * b[j]
+    return out
+
+
+def _body(I, va, vb, vo2, phid, d, dd):
+    """Twice the kinetic energy of one body (see the module docstring)."""
+    vd = _dot(I["v"], d)
+    return (I["m"] * vo2 + phid**2 * (I["ixx"] + _quad(I["M"], d, d)) + _quad(I["M"], dd, dd)
+            + 2 * phid * _dot(I["w"], dd) + 2 * (-va * phid * vd + vb * (phid * I["sx"] + _dot(I["v"], dd))))
+
+
+def kinetic_energy(parameters: ArmParameters, modes: tuple[LinkModes, LinkModes], q, qd, ns):
+    """The exact kinetic energy ``T(q, qd)``, J, as an expression in namespace ``ns``.
+
+    ``q``, ``qd`` are indexable by coordinate (CasADi vectors or sequences of floats/arrays);
+    ``ns`` provides ``sin`` and ``cos`` (:data:`flexcontrol.model.equations.NUMPY` or ``CASADI``).
+    """
+    p = parameters
+    m1, m2 = modes
+    n1, n2 = m1.n, m2.n
+    d1 = [q[2 + k] for k in range(n1)]
+    d2 = [q[2 + n1 + k] for k in range(n2)]
+    d1d = [qd[2 + k] for k in range(n1)]
+    d2d = [qd[2 + n1 + k] for k in range(n2)]
+    th1d, th2d = qd[0], qd[1]
+    I1 = mode_integrals(p.link1, m1)
+    I2 = mode_integrals(p.link2, m2, p.payload.mass)
+    two_t = p.hub1.inertia * th1d**2 + _body(I1, 0.0, 0.0, 0.0, th1d, d1, d1d)
+    w1e, w1ed = _dot(m1.phi_e, d1), _dot(m1.phi_e, d1d)
+    alpha1, alpha1d = _dot(m1.dphi_e, d1), _dot(m1.dphi_e, d1d)
+    px, py = -th1d * w1e, th1d * p.link1.length + w1ed  # joint-2 velocity in link 1's frame
+    gam = alpha1 + q[1]
+    cg, sg = ns.cos(gam), ns.sin(gam)
+    va, vb = cg * px + sg * py, -sg * px + cg * py  # ... in link 2's frame
+    vo2 = px**2 + py**2
+    phi2d = th1d + alpha1d + th2d
+    two_t = two_t + p.hub2.mass * vo2 + p.hub2.inertia * phi2d**2
+    two_t = two_t + _body(I2, va, vb, vo2, phi2d, d2, d2d)
+    two_t = two_t + p.payload.inertia * (phi2d + _dot(m2.dphi_e, d2d)) ** 2
+    return 0.5 * two_t
+
+
+def exact_functions(parameters: ArmParameters, modes: tuple[LinkModes, LinkModes]) -> dict:
+    """CasADi functions ``B(q)``, ``h(q, qd)`` and ``T(q, qd)`` of the exact model.
+
+    ``B`` is the Hessian of the kinetic energy in the rates (exact: T is quadratic in them);
+    ``h = (dB/dt) qd - dT/dq`` (the Christoffel form), so ``Bdot - 2 C`` is skew and energy is
+    conserved without damping and torque.
+    """
+    import casadi as ca
+
+    from flexcontrol.model.equations import CASADI
+
+    nq = 2 + modes[0].n + modes[1].n
+    q = ca.SX.sym("q", nq)
+    qd = ca.SX.sym("qd", nq)
+    T = kinetic_energy(parameters, modes, q, qd, CASADI)
+    B = ca.hessian(T, qd)[0]
+    h = ca.jtimes(B @ qd, q, qd) - ca.gradient(0.5 * ca.dot(qd, B @ qd), q)
+    return {
+        "B": ca.Function("B", [q], [B], ["q"], ["B"]),
+        "h": ca.Function("h", [q, qd], [h], ["q", "qd"], ["h"]),
+        "T": ca.Function("T", [q, qd], [T], ["q", "qd"], ["T"]),
+    }
