@@ -166,6 +166,13 @@ class _Response:
         z = np.exp(1j * np.asarray(w, dtype=float) * self.dt)
         return np.sum(self.r[None, :] / (z[:, None] - self.lam[None, :]), axis=1)
 
+    def at_z(self, z: float) -> complex:
+        """``L(z)`` at a real point (inf at a pole)."""
+        d = z - self.lam
+        if np.min(np.abs(d)) < 1e-12:
+            return complex(math.inf)
+        return complex(np.sum(self.r / d))
+
 
 def frequency_grid(loop: LoopModel, *, points: int = 4000) -> np.ndarray:
     """Frequencies (rad/s) up to Nyquist, log-spaced, refined around every lightly damped pole."""
@@ -196,7 +203,10 @@ def _roots(f, w, vals):
 # ---------------------------------------------------------------------- per-channel margins
 def _gain_margins(loop: LoopModel, i: int, resp: _Response, w) -> tuple[float, float]:
     L = resp(w)
-    cands = [-1.0 / L.real[-1]] if L.real[-1] < 0 else []    # just below Nyquist (L is real there)
+    cands = []
+    for z_end in (resp.at_z(-1.0), resp.at_z(1.0)):      # L is real at Nyquist and at DC
+        if np.isfinite(z_end) and z_end.real < 0:
+            cands.append(-1.0 / z_end.real)
     for wc in _roots(lambda x: float(resp([x])[0].imag), w, L.imag):
         v = resp([wc])[0]
         if v.real < 0:
@@ -217,7 +227,7 @@ def _gain_margins(loop: LoopModel, i: int, resp: _Response, w) -> tuple[float, f
         if not stable(k * (1 - 1e-6)):
             lower = k
             break
-    return lower, upper
+    return float(lower), float(upper)
 
 
 def _phase_margin(resp: _Response, w) -> tuple[float, float, float]:
