@@ -11,10 +11,15 @@
 #show figure.where(kind: table): set figure.caption(position: top)
 #set table(stroke: 0.4pt + luma(150), inset: 4pt)
 
-#let tbl(t) = figure(kind: table, caption: t.title,
-  text(size: 8.5pt, table(columns: t.columns.len(), align: left,
-    table.header(..t.columns.map(c => strong(c))), ..t.rows.flatten())))
+// tables: no hyphenation in cells, smaller type for wide tables, an optional note underneath
+#let tbl(t) = [#figure(kind: table, caption: t.title,
+  text(size: if t.columns.len() > 7 { 7.5pt } else { 8.5pt }, hyphenate: false,
+    table(columns: t.columns.len(), align: (x, y) => if x == 0 { left } else { right },
+      table.header(..t.columns.map(c => strong(c))), ..t.rows.flatten())))#label(t.label)
+  #if t.at("note", default: none) != none { text(8pt, fill: luma(60), t.note) }]
+#let fig(f) = [#figure(image(f.path, width: f.width * 100%), caption: f.caption)#label(f.label)]
 #let paragraphs(s) = for p in s.split("\n\n") { par(p); parbreak() }
+#let finding(f) = [#f.text (#f.refs.map(r => ref(label(r))).join(", ")).]
 
 // ---------------------------------------------------------------- title page
 #align(center + horizon)[
@@ -32,6 +37,11 @@
 #pagebreak()
 #outline(depth: 2)
 #pagebreak()
+
+// ---------------------------------------------------------------- executive summary
+= Executive summary
+#paragraphs(data.executive_intro)
+#for f in data.headlines [ - #finding(f) ]
 
 // ---------------------------------------------------------------- the arm
 = The arm and its model
@@ -56,9 +66,20 @@ $Q = mat(I_2; 0)$ mapping the joint torques $u$ (N m) to the joints.
   #text(9pt, fill: luma(70), s.status_line)
 
   #paragraphs(s.summary)
-  #tbl(s.metrics)
   #for t in s.tables { tbl(t) }
-  #for f in s.figures { figure(image(f.path, width: 100%), caption: f.caption) }
+  #for f in s.figures { fig(f) }
+]
+
+// ---------------------------------------------------------------- conclusions
+#pagebreak(weak: true)
+= Conclusions
+Every statement below is computed from the results of this run and cites the table or figure
+that supports it.
+#for s in data.studies [
+  #if s.findings.len() > 0 [
+    == #s.title
+    #for f in s.findings [ - #finding(f) ]
+  ]
 ]
 
 // ---------------------------------------------------------------- reproducibility

@@ -59,18 +59,9 @@ def _cell(v) -> str:
     return str(v)
 
 
-def _table(title: str, columns, rows) -> dict:
+def _table(title: str, columns, rows, label: str = "tab:report:other") -> dict:
     return {"title": str(title), "columns": [str(c) for c in columns],
-            "rows": [[_cell(c) for c in r] for r in rows]}
-
-
-def _metric_name(key: str) -> str:
-    units = {"_mm": " (mm)", "_rad_s": " (rad/s)", "_rad": " (rad)", "_J": " (J)", "_s": " (s)", "_hz": " (Hz)",
-             "_rel": " (relative)"}
-    for suf, unit in units.items():
-        if key.endswith(suf):
-            return key[: -len(suf)].replace("_", " ") + unit
-    return key.replace("_", " ")
+            "rows": [[_cell(c) for c in r] for r in rows], "label": label}
 
 
 def find_results(results_dir: str | Path) -> list[str]:
@@ -100,7 +91,7 @@ def _parameter_table(p) -> dict:
              ["Jp", "payload inertia", p.payload.inertia, "kg m^2"]]
     if p.limits.torque is not None:
         rows.append(["u_max", "torque limits", ", ".join(f"{u:g}" for u in p.limits.torque), "N m"])
-    return _table("Arm parameters (SI)", ["symbol", "meaning", "value", "unit"], rows)
+    return _table("Arm parameters (SI)", ["symbol", "meaning", "value", "unit"], rows, "tab:report:parameters")
 
 
 def _modal_table(arm) -> dict:
@@ -110,7 +101,7 @@ def _modal_table(arm) -> dict:
             rows.append([i, j + 1, f"{m.frequency_hz[j]:.4f}", f"{m.omega[j]:.4f}", f"{m.phi_e[j]:.4f}",
                          f"{m.dphi_e[j]:.4f}", f"{m.v[j]:.5f}", f"{m.w[j]:.5f}"])
     return _table("Clamped-mass modes", ["link", "mode", "f (Hz)", "omega (rad/s)", "phi_e (-)", "phi'_e (1/m)",
-                                         "v (kg)", "w (kg m)"], rows)
+                                         "v (kg)", "w (kg m)"], rows, "tab:report:modes")
 
 
 def _errata_table() -> dict:
@@ -118,37 +109,68 @@ def _errata_table() -> dict:
 
     return _table("Corrections to the published coefficient list (checked against an independent derivation)",
                   ["coefficient", "as published", "corrected"],
-                  [[n, c.published, c.corrected] for n, c in CORRECTIONS.items()])
+                  [[n, c.published, c.corrected] for n, c in CORRECTIONS.items()], "tab:report:errata")
 
 
-def _study_section(name: str, res: dict, results_dir: Path, build: Path) -> dict:
+def _label(study: str, kind: str, ident: str) -> str:
+    return f"{kind}:{''.join(c if c.isalnum() else '-' for c in study)}:{''.join(c if c.isalnum() else '-' for c in ident)}"
+
+
+def _figure_entry(name: str, res: dict, src: Path, build: Path, results_dir: Path) -> dict:
+    try:
+        src.resolve().relative_to(results_dir.resolve())
+    except ValueError:
+        raise InputError("results", str(src), "names a figure outside the results folder") from None
+    if not src.is_file():
+        raise InputError("results", str(src), "is listed as a figure but is missing")
+    dst = Path("figures") / name / src.name
+    (build / dst).parent.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(src, build / dst)
+    caption = res.get("captions", {}).get(src.stem) or f"{src.stem.replace('_', ' ')} ({res.get('title', name)})."
+    return {"path": dst.as_posix(), "caption": str(caption), "label": _label(name, "fig", src.stem), "width": 1.0}
+
+
+def _study_section(name: str, res: dict, results_dir: Path, build: Path, timing: dict | None) -> dict:
     sdir = results_dir / name
-    figures = []
-    for rel in res.get("figures", []):
-        src = sdir / rel
-        if src.suffix.lower() not in (".png", ".svg", ".jpg", ".jpeg"):
-            continue
-        if not src.is_file():
-            raise InputError("results", str(src), "is listed as a figure but is missing")
-        dst = Path("figures") / name / src.name
-        (build / dst).parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(src, build / dst)
-        figures.append({"path": dst.as_posix(), "caption": f"{res.get('title', name)}: {src.stem.replace('_', ' ')}"})
-    metrics = res.get("metrics", {})
+    figures = [_figure_entry(name, res, sdir / rel, build, results_dir) for rel in res.get("figures", [])
+               if Path(rel).suffix.lower() in (".png", ".svg", ".jpg", ".jpeg")]
     arm = res.get("arm", {})
+    wall = "" if not timing or "wall_time_s" not in timing else f"; ran in {float(timing['wall_time_s']):.3g} s"
     status = (f"status: {res.get('status', '?')} ({res.get('message', '')}); "
-              f"{'quick' if res.get('quick') else 'full'} run; arm {arm.get('name', '?')} "
+              f"{'quick' if res.get('quick') else 'full'} run{wall}; arm {arm.get('name', '?')} "
               f"(parameters SHA-256 {str(arm.get('digest', '?'))[:12]}...)")
     if res.get("seeds"):
         status += "; seeds " + ", ".join(f"{k} = {v}" for k, v in sorted(res["seeds"].items()))
-    return {
-        "name": str(name), "title": str(res.get("title", name)), "summary": str(res.get("summary", "")),
-        "status_line": status,
-        "metrics": _table(f"Metrics of {res.get('title', name)}", ["metric", "value"],
-                          [[_metric_name(k), v] for k, v in sorted(metrics.items())]),
-        "tables": [_table(t["title"], t["columns"], t["rows"]) for t in res.get("tables", [])],
-        "figures": figures,
-    }
+    tables = []
+    for k, t in enumerate(res.get("tables", [])):
+        entry = _table(t["title"], t["columns"], t["rows"])
+        entry["label"] = _label(name, "tab", str(t.get("id", f"table-{k + 1}")))
+        if t.get("note"):
+            entry["note"] = str(t["note"])
+        tables.append(entry)
+    ids = {str(t.get("id", f"table-{k + 1}")): "tab" for k, t in enumerate(res.get("tables", []))}
+    findings = [{"text": str(f["text"]), "headline": bool(f.get("headline")),
+                 "refs": [_label(name, ids.get(r, "fig"), r) for r in f.get("refs", [])]}
+                for f in res.get("findings", [])]
+    return {"name": str(name), "title": str(res.get("title", name)), "summary": str(res.get("summary", "")),
+            "status_line": status, "tables": tables, "figures": figures, "findings": findings}
+
+
+def _timing(results_dir: Path, name: str) -> dict | None:
+    from flexcontrol.studies.framework import TIMING_FILE
+
+    try:
+        return json.loads((results_dir / name / TIMING_FILE).read_text("utf-8"))
+    except (OSError, ValueError):
+        return None
+
+
+def _executive_intro(names, results: dict) -> str:
+    runs = sorted({"quick" if results[n].get("quick") else "full" for n in names})
+    return (f"This report collects {len(names)} studies of the arm ({' and '.join(runs)} runs). Controllers are "
+            "designed on the explicit model and evaluated on a plant that is not their design model, as each study "
+            "states. The main findings follow, each with the table or figure that supports it; the Conclusions "
+            "section lists all of them.")
 
 
 def _reproducibility(names, results: dict, params, today: str) -> list:
@@ -220,6 +242,7 @@ def build_report(study_names: Sequence[str] | None, results_dir: str | Path, out
     repro = _reproducibility(names, results, params, today)
     with tempfile.TemporaryDirectory(prefix="flexcontrol-report-") as tmp:
         build = Path(tmp)
+        sections = [_study_section(n, results[n], results_dir, build, _timing(results_dir, n)) for n in names]
         data = {
             "title": str(title) if title else f"flexcontrol report: {params.name}",
             "subtitle": "Planar two-link flexible arm: studies and model checks",
@@ -229,8 +252,10 @@ def build_report(study_names: Sequence[str] | None, results_dir: str | Path, out
             "parameters": _parameter_table(params),
             "modal": _modal_table(arm),
             "errata": _errata_table(),
-            "studies": [_study_section(n, results[n], results_dir, build) for n in names],
-            "reproducibility": _table("Software and data", ["item", "value"], repro),
+            "studies": sections,
+            "executive_intro": _executive_intro(names, results),
+            "headlines": [f for s in sections for f in s["findings"] if f["headline"]],
+            "reproducibility": _table("Software and data", ["item", "value"], repro, "tab:report:software"),
             "footer": f"flexcontrol {__version__}  |  {params.name}  |  parameters SHA-256 {params.digest()[:16]}...",
         }
         (build / "data.json").write_text(json.dumps(data, ensure_ascii=False), "utf-8")

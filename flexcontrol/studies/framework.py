@@ -124,6 +124,15 @@ class StudyResult:
         Random seeds used (recorded for reproduction).
     data : tuple of str
         Data files (CSV, NPZ) relative to the study directory.
+    captions : dict
+        Figure stem -> caption (a sentence saying what the figure shows).
+    findings : tuple of dict
+        The study's conclusions: ``{"text": str, "refs": [id, ...], "headline": bool}``; every
+        ``ref`` is a table ``id`` or a figure stem of this study, so each claim cites the table or
+        figure that backs it; headline findings open the report's executive summary.
+
+    Tables are ``{"title", "columns", "rows"}`` with an optional short ``"id"`` (default
+    ``table-K``) and ``"note"`` (a sentence under the table).
     """
 
     name: str
@@ -137,22 +146,41 @@ class StudyResult:
     message: str = ""
     seeds: dict = field(default_factory=dict)
     data: tuple[str, ...] = ()
+    captions: dict = field(default_factory=dict)
+    findings: tuple[dict, ...] = ()
 
     def __post_init__(self):
-        for t in self.tables:
-            if set(t) != {"title", "columns", "rows"}:
-                raise InputError("tables", sorted(t), "entries must have keys title, columns, rows")
+        tables = []
+        for k, t in enumerate(self.tables):
+            if not {"title", "columns", "rows"} <= set(t) or not set(t) <= {"title", "columns", "rows", "id", "note"}:
+                raise InputError("tables", sorted(t), "entries must have keys title, columns, rows (and optionally id, note)")
             if any(len(r) != len(t["columns"]) for r in t["rows"]):
                 raise InputError(f"tables[{t['title']!r}]", len(t["columns"]), "rows must match the columns")
+            tables.append({"id": f"table-{k + 1}", **t})
+        ids = [t["id"] for t in tables]
+        if len(set(ids)) != len(ids):
+            raise InputError("tables", ids, "ids must be unique")
+        stems = {Path(f).stem for f in self.figures}
+        findings = []
+        for f in self.findings:
+            refs = [str(r) for r in f.get("refs", ())]
+            missing = [r for r in refs if r not in ids and r not in stems]
+            if not f.get("text") or not refs or missing:
+                raise InputError("findings", f.get("text", "")[:60], f"must have text and cite existing tables or "
+                                 f"figures (unknown: {missing})" if missing else "must have text and refs")
+            findings.append({"text": str(f["text"]), "refs": refs, "headline": bool(f.get("headline", False))})
         object.__setattr__(self, "figures", tuple(str(f) for f in self.figures))
         object.__setattr__(self, "data", tuple(str(f) for f in self.data))
-        object.__setattr__(self, "tables", tuple(self.tables))
+        object.__setattr__(self, "tables", tuple(tables))
+        object.__setattr__(self, "findings", tuple(findings))
+        object.__setattr__(self, "captions", {str(k): str(v) for k, v in self.captions.items()})
 
     def to_dict(self) -> dict:
         return {"name": self.name, "title": self.title, "summary": self.summary,
                 "figures": list(self.figures), "tables": [dict(t) for t in self.tables],
                 "metrics": dict(self.metrics), "success": self.success, "status": self.status,
-                "message": self.message, "seeds": dict(self.seeds), "data": list(self.data)}
+                "message": self.message, "seeds": dict(self.seeds), "data": list(self.data),
+                "captions": dict(self.captions), "findings": [dict(f) for f in self.findings]}
 
 
 @dataclass(frozen=True)
