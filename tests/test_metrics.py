@@ -9,7 +9,7 @@ import pytest
 
 from flexcontrol import Arm, InputError, simulate
 from flexcontrol.design import design_lqr, design_pd
-from flexcontrol.design.metrics import METRIC_KEYS, Manoeuvre, evaluate, manoeuvre_metrics
+from flexcontrol.design.metrics import METRIC_KEYS, Manoeuvre, evaluate, manoeuvre_metrics, verdict
 
 
 @pytest.fixture(scope="module")
@@ -58,3 +58,39 @@ def test_evaluate_rejects_out_of_range(arm):
     with pytest.raises(InputError) as err:
         evaluate(arm, design_pd(arm), Manoeuvre(target=(0.0, 4.0)))
     assert err.value.field == "manoeuvre.target[1]"
+
+
+class _Fake:
+    """A hand-made trajectory: joints at the target, tip = target + offset + a sinusoid."""
+
+    def __init__(self, arm, target, offset, amp, f_hz=2.0, T=4.0, n=4001):
+        self.t = np.linspace(0.0, T, n)
+        nq = arm.nq
+        self.q = np.zeros((n, nq))
+        self.q[:, :2] = target
+        self.qd = np.zeros((n, nq))
+        self.u = np.zeros((n, 2))
+        p = arm.tip_position(np.r_[target, np.zeros(nq - 2)])
+        self.tip = np.tile(p, (n, 1))
+        self.tip[:, 0] += offset + amp * np.sin(2 * np.pi * f_hz * self.t)
+        self.info = {}
+
+
+def test_residual_vibration_separates_offset_from_oscillation(arm):
+    man = Manoeuvre(start=(0.0, 0.0), target=(0.2, 0.5), duration=4.0, window=1.0)
+    m = manoeuvre_metrics(arm, _Fake(arm, man.target, offset=5e-3, amp=2e-3), man)
+    # RMS of a sinusoid over whole periods is amp / sqrt(2); 1e-3 covers the one extra sample at the window's end
+    assert math.isclose(m["residual_vibration_m"], 2e-3 / math.sqrt(2), rel_tol=1e-3)
+    assert math.isclose(m["steady_offset_m"], 5e-3, rel_tol=1e-3)   # the mean of whole periods is the offset
+    assert m["tip_settling_time_s"] == math.inf                     # 5 mm off never enters the 1 mm band
+    ok, why = verdict(m, "success", man)
+    assert not ok and why.startswith("tip not settled")
+
+
+def test_verdict_reasons(arm):
+    man = Manoeuvre(start=(0.0, 0.0), target=(0.2, 0.5), duration=4.0)
+    m = manoeuvre_metrics(arm, _Fake(arm, man.target, offset=0.0, amp=0.0), man)
+    assert m["tip_settling_time_s"] == 0.0 and verdict(m, "success", man) == (True, "pass")
+    assert verdict(m, "model-invalid", man) == (False, "run did not succeed on the plant (model invalid)")
+    ok, why = verdict(dict(m, tip_overshoot_pct=135.0), "success", man)
+    assert not ok and "overshoot 135" in why
