@@ -150,7 +150,7 @@ def test_model_exchange_cvode_matches_simulate(fmu):
     t, first = np.unique(res["time"], return_index=True)  # events at the torque jumps are recorded twice
     assert np.allclose(t, tr.t, rtol=0, atol=1e-12)
     # two different adaptive integrators (CVODE at rtol 1e-11, DOP853 at rtol 1e-8, atol 1e-10):
-    # each is accurate to ~1e-10 rad over 2 s on this undamped arm (measured 1.3e-11 rad)
+    # each is accurate to a few 1e-9 rad over 2 s on this undamped arm (measured 2.3e-9 rad)
     err = max(np.max(np.abs(res["theta1"][first] - tr.q[:, 0])), np.max(np.abs(res["theta2"][first] - tr.q[:, 1])))
     assert err < SAME_SCHEME
 

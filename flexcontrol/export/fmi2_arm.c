@@ -1,10 +1,10 @@
 /* ---- FMI 2.0 interface of the flexible arm (model exchange and co-simulation) ----
  *
  * Appended by flexcontrol.export.fmu to the generated model code (CasADi functions fc_ode,
- * fc_out, fc_mass) and the simulator's integrator driver (fc_f, fc_check, fc_rk4, fc_dop853),
- * after the FC_* constants below have been defined:
- *   FC_GUID, FC_NY, FC_N1, FC_NPHI, FC_PHIE[], FC_LEN[2], FC_X0[FC_NX],
- *   FC_OUT_SZ_ARG/RES/IW/W, FC_MASS_SZ_ARG/RES/IW/W.
+ * fc_out, fc_mass) and the simulator's integrator driver (flexcontrol/sim/driver.c: fc_opts,
+ * fc_run, fc_begin, fc_interval), after these constants have been defined:
+ *   FC_GUID, FC_NQ, FC_NX, FC_NY, FC_N1, FC_NPHI, FC_MAX_DEFL, FC_PHIE[], FC_LEN[2], FC_X0[FC_NX],
+ *   FC_<F>_SZ_ARG/RES/IW/W for F in ODE, OUT, MASS.
  *
  * Value references (Real): states x = (q, qd) 0..NX-1, their derivatives NX..2NX-1, inputs
  * tau1, tau2 at 2NX, 2NX+1, outputs from 2NX+2 (FC_NY of them), then the parameters rtol, atol,
@@ -14,6 +14,7 @@
 #include <stdlib.h>
 #include <stdarg.h>
 
+#define FC_NU 2
 #define FC_VR_DER FC_NX
 #define FC_VR_U (2 * FC_NX)
 #define FC_VR_Y (2 * FC_NX + FC_NU)
@@ -54,24 +55,16 @@ static fmi2Status fc_fail(fc_inst* c, const char* cat, const char* msg) {
   return fmi2Error;
 }
 
-/* ---- model helpers ---- */
-static void fc_outputs(const double* x, double* y) {
-  const casadi_real* arg[FC_OUT_SZ_ARG + 1];
-  casadi_real* res[FC_OUT_SZ_RES + 1];
-  casadi_int iw[FC_OUT_SZ_IW + 1];
-  casadi_real w[FC_OUT_SZ_W + 1];
-  arg[0] = x; res[0] = y;
-  fc_out(arg, res, iw, w, 0);
-}
+/* ---- model functions: CasADi calls with work arrays on the stack (re-entrant) ---- */
+#define FC_CALL(fn, F, in0, in1, out0) do { \
+    const casadi_real* arg_[FC_##F##_SZ_ARG + 1]; casadi_real* res_[FC_##F##_SZ_RES + 1]; \
+    casadi_int iw_[FC_##F##_SZ_IW + 1]; casadi_real w_[FC_##F##_SZ_W + 1]; \
+    arg_[0] = (in0); arg_[1] = (in1); res_[0] = (out0); \
+    return fn(arg_, res_, iw_, w_, 0); } while (0)
 
-static void fc_inertia(const double* q, double* B) {
-  const casadi_real* arg[FC_MASS_SZ_ARG + 1];
-  casadi_real* res[FC_MASS_SZ_RES + 1];
-  casadi_int iw[FC_MASS_SZ_IW + 1];
-  casadi_real w[FC_MASS_SZ_W + 1];
-  arg[0] = q; res[0] = B;
-  fc_mass(arg, res, iw, w, 0);
-}
+static int fc_ode_fn(const double* x, const double* u, double* xdot) { FC_CALL(fc_ode, ODE, x, u, xdot); }
+static int fc_mass_fn(const double* q, double* B) { FC_CALL(fc_mass, MASS, q, 0, B); }
+static int fc_out_fn(const double* x, double* y) { FC_CALL(fc_out, OUT, x, 0, y); }
 
 /* smallest eigenvalue of the symmetric n x n matrix A (destroyed), cyclic Jacobi */
 static double fc_min_eig(double* A, int n) {
@@ -115,32 +108,67 @@ static void fc_set_opts(const fc_inst* c, fc_opts* o) {
   memset(o, 0, sizeof(*o));
   o->rtol = c->d.rtol; o->atol = c->d.atol;
   o->h0 = 1e-3; o->hmax = 1e300; o->hmin = 1e-14; o->max_steps = 10000000L;
+  o->nx = FC_NX; o->nq = FC_NQ; o->n1 = FC_N1;
   o->method = c->d.integrator == 2 ? 1 : 0;
-  o->substeps = c->d.substeps; o->n1 = FC_N1;
+  o->substeps = c->d.substeps;
   o->defl_lim[0] = c->d.max_defl * FC_LEN[0]; o->defl_lim[1] = c->d.max_defl * FC_LEN[1];
   for (i = 0; i < FC_NPHI; ++i) o->phie[i] = FC_PHIE[i];
+  o->ode = fc_ode_fn; o->mass = fc_mass_fn;
+}
+
+/* The driver's validity check of one state (finite, deflections, B(q) positive definite). */
+static int fc_state_status(const fc_inst* c, const double* x) {
+  fc_opts o;
+  fc_run r;
+  double tg[1], X[FC_NX], U[2] = {0.0, 0.0};
+  fc_set_opts(c, &o);
+  memset(&r, 0, sizeof(r));
+  tg[0] = c->d.time;
+  memcpy(X, x, sizeof(X));
+  r.o = &o; r.n_out = 1; r.tgrid = tg; r.X = X; r.U = U;
+  return fc_begin(&r);
+}
+
+/* smallest eigenvalues of B(q) and of its diagonally scaled form S B S (S = diag(B)^-1/2), which
+ * the driver tests against FC_PD_TOL */
+static void fc_min_eigs(const double* x, double* lmin, double* lscaled) {
+  double B[FC_NQ * FC_NQ], sc[FC_NQ];
+  int i, j;
+  *lmin = NAN; *lscaled = NAN;
+  if (fc_mass_fn(x, B)) return;
+  for (i = 0; i < FC_NQ; ++i) sc[i] = B[i * FC_NQ + i] > 0.0 ? 1.0 / sqrt(B[i * FC_NQ + i]) : NAN;
+  {
+    double A[FC_NQ * FC_NQ];
+    memcpy(A, B, sizeof(A));
+    *lmin = fc_min_eig(A, FC_NQ);
+  }
+  for (i = 0; i < FC_NQ; ++i) for (j = 0; j < FC_NQ; ++j) B[i * FC_NQ + j] *= sc[i] * sc[j];
+  *lscaled = fc_min_eig(B, FC_NQ);
 }
 
 /* Report why the state x at time t is not (or no longer) integrable; st is the driver status. */
 static fmi2Status fc_breakdown(fc_inst* c, int st, const double* x, double t) {
-  char msg[400];
-  double B[FC_NQ * FC_NQ], w[2], lmin, lim[2];
+  char msg[520], eig[120];
+  double w[2], lmin = NAN, lsc = NAN, lim[2];
   int i, finite = 1;
   for (i = 0; i < FC_NX; ++i) if (!isfinite(x[i])) finite = 0;
   fc_deflections(x, w);
   lim[0] = c->d.max_defl * FC_LEN[0]; lim[1] = c->d.max_defl * FC_LEN[1];
-  if (finite) { fc_inertia(x, B); lmin = fc_min_eig(B, FC_NQ); } else lmin = NAN;
-  if (st == 2) {
+  if (finite) fc_min_eigs(x, &lmin, &lsc);
+  snprintf(eig, sizeof(eig), "smallest eigenvalue of B(q) %.4g (diagonally scaled %.4g, limit %g)", lmin, lsc, FC_PD_TOL);
+  if (st == FC_DEFLECTION) {
     int k = fabs(w[0]) / lim[0] >= fabs(w[1]) / lim[1] ? 0 : 1;
     snprintf(msg, sizeof(msg), "model-invalid: at t = %.9g s the tip deflection of link %d is %.6g m, above "
-             "max_deflection x its length (%.6g m); smallest eigenvalue of B(q) %.6g", t, k + 1, w[k], lim[k], lmin);
-  } else if (st == 1 || st == 5 || !finite || !(lmin > 0.0)) {
-    snprintf(msg, sizeof(msg), "model-invalid: at t = %.9g s the state is %s (B(q) not positive definite: "
-             "smallest eigenvalue %.6g; tip deflections %.6g m, %.6g m)", t, finite ? "not integrable" : "non-finite",
-             lmin, w[0], w[1]);
+             "max_deflection x its length (%.6g m); %s", t, k + 1, w[k], lim[k], eig);
+  } else if (st == FC_NOT_PD || st == FC_NONFINITE) {
+    snprintf(msg, sizeof(msg), "model-invalid: at t = %.9g s %s; %s; tip deflections %.6g m, %.6g m", t,
+             st == FC_NONFINITE ? "the state became non-finite" : "B(q) is not positive definite", eig, w[0], w[1]);
   } else {
-    snprintf(msg, sizeof(msg), "%s: integration failed at t = %.9g s (smallest eigenvalue of B(q) %.6g; "
-             "tip deflections %.6g m, %.6g m)", st == 3 ? "max-steps" : "step-size", t, lmin, w[0], w[1]);
+    const char* what = st == FC_MAXSTEPS ? "max-steps: the step budget ran out"
+                     : st == FC_STEPSIZE ? "step-size: the step size fell below its minimum"
+                     : st == FC_BAD_TORQUE ? "input-invalid: a torque input is not finite"
+                     : "model-error: the model evaluation failed";
+    snprintf(msg, sizeof(msg), "%s at t = %.9g s; %s; tip deflections %.6g m, %.6g m", what, t, eig, w[0], w[1]);
   }
   return fc_fail(c, "logStatusError", msg);
 }
@@ -201,19 +229,13 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component comp) {
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
   fc_inst* c = (fc_inst*)comp;
-  fc_opts o;
   int st;
-  double dx[FC_NX];
   if (c->d.integrator != 1 && c->d.integrator != 2)
     return fc_fail(c, "logStatusError", "integrator must be 1 (DOP853) or 2 (RK4)");
   if (c->d.substeps < 1) return fc_fail(c, "logStatusError", "rk4_substeps must be >= 1");
   if (!(c->d.rtol > 0.0) || !(c->d.atol > 0.0) || !(c->d.max_defl > 0.0))
     return fc_fail(c, "logStatusError", "rtol, atol and max_deflection must be > 0");
-  fc_set_opts(c, &o);
-  st = fc_check(c->d.x, &o);
-  if (!st && fc_f(c->d.x, c->d.u, dx)) st = 5;
-  for (int i = 0; !st && i < FC_NX; ++i) if (!isfinite(dx[i])) st = 1;
-  if (st) return fc_breakdown(c, st, c->d.x, c->d.time);
+  if ((st = fc_state_status(c, c->d.x))) return fc_breakdown(c, st, c->d.x, c->d.time);
   c->d.phase = FC_RUN;
   return fmi2OK;
 }
@@ -238,11 +260,11 @@ fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
     fmi2ValueReference r = vr[k];
     if (r < FC_VR_DER) v[k] = c->d.x[r];
     else if (r < FC_VR_U) {
-      if (!have_dx) { if (fc_f(c->d.x, c->d.u, dx)) return fc_breakdown(c, 5, c->d.x, c->d.time); have_dx = 1; }
+      if (!have_dx) { if (fc_ode_fn(c->d.x, c->d.u, dx)) return fc_breakdown(c, FC_MODEL_ERROR, c->d.x, c->d.time); have_dx = 1; }
       v[k] = dx[r - FC_VR_DER];
     } else if (r < FC_VR_Y) v[k] = c->d.u[r - FC_VR_U];
     else if (r < FC_VR_P) {
-      if (!have_y) { fc_outputs(c->d.x, y); have_y = 1; }
+      if (!have_y) { fc_out_fn(c->d.x, y); have_y = 1; }
       v[k] = y[r - FC_VR_Y];
     } else if (r == FC_VR_P) v[k] = c->d.rtol;
     else if (r == FC_VR_P + 1) v[k] = c->d.atol;
@@ -349,12 +371,10 @@ fmi2Status fmi2EnterContinuousTimeMode(fmi2Component comp) { (void)comp; return 
 fmi2Status fmi2CompletedIntegratorStep(fmi2Component comp, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
                                        fmi2Boolean* enterEventMode, fmi2Boolean* terminateSimulation) {
   fc_inst* c = (fc_inst*)comp;
-  fc_opts o;
   int st;
   (void)noSetFMUStatePriorToCurrentPoint;
   *enterEventMode = fmi2False; *terminateSimulation = fmi2False;
-  fc_set_opts(c, &o);
-  if ((st = fc_check(c->d.x, &o))) { *terminateSimulation = fmi2True; return fc_breakdown(c, st, c->d.x, c->d.time); }
+  if ((st = fc_state_status(c, c->d.x))) { *terminateSimulation = fmi2True; return fc_breakdown(c, st, c->d.x, c->d.time); }
   return fmi2OK;
 }
 
@@ -371,8 +391,12 @@ fmi2Status fmi2GetDerivatives(fmi2Component comp, fmi2Real dx[], size_t nx) {
   fc_inst* c = (fc_inst*)comp;
   size_t i;
   if (nx != FC_NX) return fc_fail(c, "logStatusError", "wrong number of state derivatives");
-  if (fc_f(c->d.x, c->d.u, dx)) return fc_breakdown(c, 5, c->d.x, c->d.time);
-  for (i = 0; i < nx; ++i) if (!isfinite(dx[i])) return fc_breakdown(c, 1, c->d.x, c->d.time);
+  if (fc_ode_fn(c->d.x, c->d.u, dx)) return fc_breakdown(c, FC_MODEL_ERROR, c->d.x, c->d.time);
+  for (i = 0; i < nx; ++i)
+    if (!isfinite(dx[i])) {
+      int st = fc_state_status(c, c->d.x);
+      return fc_breakdown(c, st ? st : FC_NONFINITE, c->d.x, c->d.time);
+    }
   return fmi2OK;
 }
 
@@ -408,31 +432,28 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component comp, const fmi2ValueRefer
 fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real H, fmi2Boolean noSetPrior) {
   fc_inst* c = (fc_inst*)comp;
   fc_opts o;
-  double x[FC_NX], tfail = t;
-  long nsteps = 0, nfev = 0, nrej = 0;
-  int st = 0, i;
+  fc_run r;
+  double tg[2], X[2 * FC_NX], U[2];
+  int st;
   (void)noSetPrior;
   if (c->d.phase != FC_RUN) return fc_fail(c, "logStatusError", "fmi2DoStep called outside step mode");
   if (!(H > 0.0)) return fc_fail(c, "logStatusError", "communicationStepSize must be > 0");
   fc_set_opts(c, &o);
-  memcpy(x, c->d.x, sizeof(x));
-  if (o.method == 1) {
-    double hh = H / o.substeps;
-    for (i = 0; i < o.substeps; ++i) {
-      if ((st = fc_rk4(x, c->d.u, hh, &nfev))) { tfail = t + i * hh; break; }
-      if ((st = fc_check(x, &o))) { tfail = t + (i + 1) * hh; break; }
-    }
-  } else {
-    if (!c->d.h_set) { c->d.h = H < 1e-3 ? H : 1e-3; c->d.h_set = 1; }
-    st = fc_dop853(x, c->d.u, t, t + H, &c->d.h, &o, &nsteps, &nfev, &nrej, &tfail);
-  }
+  memset(&r, 0, sizeof(r));
+  tg[0] = t; tg[1] = t + H;
+  memcpy(X, c->d.x, sizeof(c->d.x));
+  U[0] = c->d.u[0]; U[1] = c->d.u[1];
+  r.o = &o; r.n_out = 2; r.tgrid = tg; r.X = X; r.U = U;
+  /* first step size as the simulator's: min(1 ms, the output interval); then carried across steps */
+  r.h = c->d.h_set ? c->d.h : (H < o.h0 ? H : o.h0);
+  st = fc_interval(&r, 0);
+  c->d.h = r.h; c->d.h_set = 1;
   if (st) {
-    int finite = 1;
-    for (i = 0; i < FC_NX; ++i) if (!isfinite(x[i])) finite = 0;
+    if (r.partial) { memcpy(c->d.x, X + FC_NX, sizeof(c->d.x)); c->d.time = r.t_last; c->d.t_last_ok = r.t_last; }
     c->d.terminated = 1;
-    return fc_breakdown(c, st, finite ? x : c->d.x, tfail);
+    return fc_breakdown(c, st, r.xfail, r.t_last);
   }
-  memcpy(c->d.x, x, sizeof(x));
+  memcpy(c->d.x, X + FC_NX, sizeof(c->d.x));
   c->d.time = t + H; c->d.t_last_ok = c->d.time;
   return fmi2OK;
 }

@@ -2,7 +2,7 @@
 
 :func:`build_fmu` generates the C code of the arm's CasADi functions (the ODE, the outputs and
 the inertia matrix), appends the simulator's own integrator driver
-(:func:`flexcontrol.sim.driver.driver_source`: DOP853 with SciPy's tableau and step control, and
+(``flexcontrol/sim/driver.c``: DOP853 with SciPy's tableau and step control, and
 RK4) and the FMI 2.0 interface (``fmi2_arm.c``), compiles the translation unit with the system C
 compiler into ``binaries/<platform>/<id>.so`` and zips it with ``modelDescription.xml`` and the
 sources. Running the FMU needs no Python.
@@ -16,13 +16,13 @@ not positive definite) ends the step with ``fmi2Error`` and a log message starti
 
 Examples
 --------
->>> import tempfile, pathlib
+>>> import pathlib, tempfile
 >>> from flexcontrol import Arm
 >>> from flexcontrol.export.fmu import build_fmu
->>> out = pathlib.Path(tempfile.mkdtemp()) / "arm.fmu"
->>> res = build_fmu(Arm.from_preset(), out)          # doctest: +SKIP
->>> res.success, res.model_identifier                # doctest: +SKIP
-(True, 'flexarm')
+>>> with tempfile.TemporaryDirectory() as tmp:
+...     res = build_fmu(Arm.from_preset(), pathlib.Path(tmp) / "arm.fmu")
+>>> res.success, res.inputs, res.outputs[:4]
+(True, ('tau1', 'tau2'), ('theta1', 'theta2', 'tip_x', 'tip_y'))
 """
 
 from __future__ import annotations
@@ -30,10 +30,9 @@ from __future__ import annotations
 import hashlib
 import platform
 import re
-import subprocess
-import tempfile
 import time
 import uuid
+import warnings
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,10 +41,8 @@ import numpy as np
 
 from flexcontrol.errors import FlexcontrolError, InputError
 from flexcontrol.model.arm import DEFAULT_MAX_DEFLECTION
-from flexcontrol.sim.driver import driver_source
-from flexcontrol.sim.native import compiler_available
 
-__all__ = ["build_fmu", "FMUBuild", "FMUBuildError", "HEADERS"]
+__all__ = ["build_fmu", "generate_source", "FMUBuild", "FMUBuildError", "HEADERS"]
 
 _HERE = Path(__file__).parent
 #: The FMI 2.0 standard headers shipped with the package (2-clause BSD, Modelica Association).
@@ -130,65 +127,63 @@ def _carr(name: str, values) -> str:
     return f"static const double {name}[] = {{{vals}}};"
 
 
-def _thread_local(driver: str) -> str:
-    """The driver's static scratch arrays made thread-local (instances may run in parallel threads)."""
-    out = driver
-    for decl in ("static const casadi_real* fc_arg", "static casadi_real* fc_res", "static casadi_int fc_iw",
-                 "static casadi_real fc_w"):
-        if decl not in out:
-            raise FMUBuildError(f"the integrator driver no longer declares '{decl}'; update flexcontrol.export.fmu")
-        out = out.replace(decl, "static _Thread_local " + decl[len("static "):], 1)
-    return out
+def _headers() -> str:
+    """The three FMI 2.0 headers as one block (their mutual includes removed)."""
+    parts = []
+    for h in ("fmi2TypesPlatform.h", "fmi2FunctionTypes.h", "fmi2Functions.h"):
+        text = (_HERE / h).read_text()
+        parts.append(re.sub(r'^#include "fmi2[A-Za-z]+\.h"\s*$', "", text, flags=re.M))
+    return "\n".join(parts)
 
 
-def generate_source(arm, *, x0, max_deflection: float) -> tuple[str, int]:
-    """The FMU's C translation unit (without its GUID line) and the number of outputs."""
-    import casadi as ca
+def generate_source(arm, *, x0, max_deflection: float) -> str:
+    """The FMU's self-contained C translation unit, without its GUID definition.
+
+    Order: system headers, the FMI 2.0 headers, then (hidden from the library's exported
+    symbols, so that several FMUs can share a process) the generated model functions, the
+    simulator's driver ``flexcontrol/sim/driver.c``, the constants and ``fmi2_arm.c``.
+    """
+    from importlib import resources
 
     from flexcontrol.export.fmu_description import OUTPUTS
+    from flexcontrol.model.native import casadi_source
 
     ode, out, mass = _functions(arm)
-    nx = 2 * arm.nq
-    with tempfile.TemporaryDirectory() as tmp:
-        cg = ca.CodeGenerator("fc_model.c", {"with_header": False})
-        for f in (ode, out, mass):
-            cg.add(f)
-        cg.generate(tmp + "/")
-        model = Path(tmp, "fc_model.c").read_text()
-    driver = _thread_local(driver_source("fc_ode", nx, 2, ode.sz_arg(), ode.sz_res(), ode.sz_iw(), ode.sz_w()))
+    driver = resources.files("flexcontrol.sim").joinpath("driver.c").read_text()
     phie = np.concatenate([arm.modes[0].phi_e, arm.modes[1].phi_e])
     consts = [
-        f"#define FC_NY {len(OUTPUTS)}",
-        f"#define FC_N1 {arm.modes[0].n}",
-        f"#define FC_NPHI {len(phie)}",
+        f"#define FC_NQ {arm.nq}", f"#define FC_NX {2 * arm.nq}", f"#define FC_NY {len(OUTPUTS)}",
+        f"#define FC_N1 {arm.modes[0].n}", f"#define FC_NPHI {len(phie)}",
         f"#define FC_MAX_DEFL {float(max_deflection)!r}",
         _carr("FC_PHIE", phie), _carr("FC_LEN", arm.lengths), _carr("FC_X0", x0),
     ]
-    for tag, f in (("OUT", out), ("MASS", mass)):
-        consts += [f"#define FC_{tag}_SZ_ARG {f.sz_arg()}", f"#define FC_{tag}_SZ_RES {f.sz_res()}",
+    for tag, f in (("ODE", ode), ("OUT", out), ("MASS", mass)):
+        consts += [f"#define FC_{tag}_SZ_ARG {max(f.sz_arg(), 2)}", f"#define FC_{tag}_SZ_RES {f.sz_res()}",
                    f"#define FC_{tag}_SZ_IW {f.sz_iw()}", f"#define FC_{tag}_SZ_W {f.sz_w()}"]
-    head = (f"/* FMI 2.0 FMU of the flexible arm '{arm.parameters.name}' ({arm.nq} coordinates), "
-            "generated by flexcontrol. */\n#include \"fmi2Functions.h\"\n")
+    head = (f"/* FMI 2.0 FMU of the flexible arm '{arm.parameters.name}' ({arm.nq} coordinates), generated by "
+            "flexcontrol: self-contained, compile with  cc -O2 -shared -fPIC -o <id>.so <id>.c -lm  */\n"
+            "#include <math.h>\n#include <stdarg.h>\n#include <stddef.h>\n#include <stdio.h>\n"
+            "#include <stdlib.h>\n#include <string.h>\n")
+    hidden = "#if defined(__GNUC__)\n#pragma GCC visibility push(hidden)\n#endif\n"
     wrapper = (_HERE / "fmi2_arm.c").read_text()
-    src = "\n".join([head, model, driver, "/* ---- constants ---- */", *consts, wrapper])
-    return src, len(OUTPUTS)
+    return "\n".join([head, _headers(), "/* @GUID@ */", hidden, casadi_source(ode, out, mass),
+                      "/* ---- integrator driver (flexcontrol/sim/driver.c) ---- */", driver,
+                      "/* ---- constants ---- */", *consts, wrapper])
 
 
-def _compile(src_file: Path, lib: Path, include: Path) -> None:
-    cc = compiler_available()
-    if cc is None:
+def _compile(name: str, src: str) -> Path:
+    """The shared library of ``src``, through the package's compile-and-load path (cached)."""
+    from flexcontrol.model.native import build_library, compiler_available
+
+    if compiler_available() is None:
         raise FMUBuildError("no C compiler (set CC, or unset FLEXCONTROL_NO_COMPILE): the FMU needs a binary")
-    cmd = [cc, "-O2", "-std=c99", "-shared", "-fPIC", "-fvisibility=hidden", f"-I{include}", "-o", str(lib),
-           str(src_file), "-lm"]
-    if platform.system() == "Darwin":
-        cmd.insert(1, "-dynamiclib")
-    try:
-        subprocess.run(cmd, check=True, capture_output=True, text=True, timeout=600)
-    except subprocess.CalledProcessError as err:
-        first = (err.stderr or "").strip().splitlines()[:1]
-        raise FMUBuildError(f"C compilation of the FMU failed: {first[0] if first else err}") from None
-    except (OSError, subprocess.SubprocessError) as err:
-        raise FMUBuildError(f"C compilation of the FMU failed: {err}") from None
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        lib = build_library(name, src)
+    if lib is None:
+        why = str(caught[-1].message) if caught else "no library"
+        raise FMUBuildError(f"C compilation of the FMU failed: {why}")
+    return lib
 
 
 def _arm_state(arm, q0, qd0) -> np.ndarray:
@@ -247,31 +242,26 @@ def build_fmu(arm, path, *, model_identifier: str = "flexarm", q0=None, qd0=None
         raise InputError("path", str(path), "must be in an existing folder")
     plat, ext = _platform()
     x0 = _arm_state(arm, q0, qd0)
-    body, _ = generate_source(arm, x0=x0, max_deflection=max_deflection)
+    body = generate_source(arm, x0=x0, max_deflection=max_deflection)
     guid = "{" + str(uuid.UUID(hashlib.sha256(body.encode()).hexdigest()[:32])) + "}"
-    src = body.replace('#include "fmi2Functions.h"\n', f'#include "fmi2Functions.h"\n#define FC_GUID "{guid}"\n', 1)
+    src = body.replace("/* @GUID@ */", f'#define FC_GUID "{guid}"', 1)
+    lib = _compile(f"fc_fmu_{model_identifier}", src)
     variables = arm_variables(arm.state_names, x0, rtol=1e-8, atol=1e-10, max_deflection=max_deflection)
     kind = getattr(arm, "model", "explicit")
     desc = (f"planar two-link flexible arm '{arm.parameters.name}', {kind} model, modes {arm.parameters.n_modes}; "
             "inputs joint torques (N m)")
-    with tempfile.TemporaryDirectory() as tmp:
-        t = Path(tmp)
-        c_name = f"{model_identifier}.c"
-        (t / c_name).write_text(src)
-        for h in HEADERS:
-            (t / h).write_text((_HERE / h).read_text())
-        lib = t / f"{model_identifier}{ext}"
-        _compile(t / c_name, lib, t)
-        xml = model_description(variables, model_name=f"flexarm_{arm.parameters.name}", model_identifier=model_identifier,
-                                guid=guid, description=desc, version=__version__, sources=(c_name,))
-        staged = path.with_name(path.name + ".tmp")
+    c_name = f"{model_identifier}.c"
+    xml = model_description(variables, model_name=f"flexarm_{arm.parameters.name}", model_identifier=model_identifier,
+                            guid=guid, description=desc, version=__version__, sources=(c_name,))
+    staged = path.with_name(path.name + ".tmp")
+    try:
         with zipfile.ZipFile(staged, "w", zipfile.ZIP_DEFLATED) as z:
             z.writestr("modelDescription.xml", xml)
-            z.write(lib, f"binaries/{plat}/{lib.name}")
-            z.write(t / c_name, f"sources/{c_name}")
-            for h in HEADERS:
-                z.write(t / h, f"sources/{h}")
+            z.write(lib, f"binaries/{plat}/{model_identifier}{ext}")
+            z.writestr(f"sources/{c_name}", src)
         staged.replace(path)
+    finally:
+        staged.unlink(missing_ok=True)
     return FMUBuild(
         path=path, model_identifier=model_identifier, guid=guid, platform=plat, size_bytes=path.stat().st_size,
         build_seconds=time.perf_counter() - started,

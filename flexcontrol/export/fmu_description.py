@@ -11,6 +11,14 @@ Variables, in the order of their value references (see ``fmi2_arm.c``):
   neutral axis) and ``w1, w2`` (tip deflections, m);
 * parameters ``rtol, atol, max_deflection`` (Real) and ``integrator`` (1 DOP853, 2 RK4),
   ``rk4_substeps`` (Integer), used by the co-simulation interface.
+
+Examples
+--------
+>>> from flexcontrol.export.fmu_description import arm_variables
+>>> vs = arm_variables(["theta1", "theta2", "delta11", "delta21"], [0.0] * 8, rtol=1e-8, atol=1e-10,
+...                    max_deflection=0.25)
+>>> [v.name for v in vs if v.causality == "input"], [v.name for v in vs if v.derivative == 1]
+(['tau1', 'tau2'], ['der(q.theta1)'])
 """
 
 from __future__ import annotations
