@@ -7,7 +7,7 @@
 #set text(size: 10pt)
 #set par(justify: true)
 #set heading(numbering: "1.1")
-#show figure: set block(breakable: true)
+#show figure.where(kind: table): set block(breakable: true)
 #show figure.where(kind: table): set figure.caption(position: top)
 #set table(stroke: 0.4pt + luma(150), inset: 4pt)
 

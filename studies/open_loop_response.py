@@ -60,7 +60,7 @@ def response_metrics(arm, tr) -> dict:
 
 def response_figure(arm, tr, work):
     plt = pyplot()
-    fig, ax = plt.subplots(2, 2, figsize=(9, 6.2), layout="constrained", sharex=True)
+    fig, ax = plt.subplots(2, 2, figsize=(6.7, 4.8), layout="constrained", sharex=True)
     ax[0, 0].plot(tr.t, tr.q[:, 0], label=r"$\theta_1$")
     ax[0, 0].plot(tr.t, tr.q[:, 1], label=r"$\theta_2$")
     ax[0, 0].set(ylabel="joint angle (rad)")
@@ -82,22 +82,27 @@ def response_figure(arm, tr, work):
 
 
 def tip_path_figure(arm, tr):
+    """Left: the arm at six instants of the torque profile; right: the tip path, zoomed (mm)."""
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(9, 4.2), layout="constrained")
+    fig, (ax, az) = plt.subplots(1, 2, figsize=(6.7, 3.0), layout="constrained", width_ratios=(1.3, 1.0))
     idx = np.linspace(0, np.searchsorted(tr.t, 2 * HALF), 6).astype(int)
     pts = arm.link_points(tr.q[idx])
     for k, i in enumerate(idx):
         shade = str(0.75 - 0.6 * k / (len(idx) - 1))
         for link in range(2):
             ax.plot(pts[k, link, :, 0], pts[k, link, :, 1], color=shade, lw=1.5,
-                    label=f"arm at t = {tr.t[i]:.2f} s" if link == 0 else None)
+                    label=f"t = {tr.t[i]:.2f} s" if link == 0 else None)
     ax.plot(tr.tip[:, 0], tr.tip[:, 1], color="#d62728", lw=1.0, label="tip path")
-    ax.plot(tr.tip[-1:, 0], tr.tip[-1:, 1], "s", color="#d62728", label="tip at the end")
-    ys = np.concatenate([pts[..., 1].ravel(), tr.tip[:, 1]])
-    ax.set(xlabel="x (m)", ylabel="y (m)", aspect="equal", title="tip path and arm during the manoeuvre",
-           xlim=(-0.05, 1.1), ylim=(min(ys.min(), 0.0) - 0.1, max(ys.max(), 0.0) + 0.1))
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    reach = float(sum(arm.lengths))
+    ax.set(xlabel="x (m)", ylabel="y (m)", aspect="equal", xlim=(-0.05 * reach, 1.05 * reach),
+           ylim=(-0.3 * reach, 0.3 * reach), title="arm during the torque profile")
+    ax.legend(fontsize=6.5, loc="lower left", ncol=2)
+    ref = tr.tip[-1]
+    az.plot(1e3 * (tr.tip[:, 0] - ref[0]), 1e3 * (tr.tip[:, 1] - ref[1]), color="#d62728", lw=0.8)
+    az.plot([0.0], [0.0], "s", color="#d62728", label="tip at the end")
+    az.set(xlabel="x - x(end) (mm)", ylabel="y - y(end) (mm)", title="tip path, zoomed")
+    az.locator_params(nbins=5)
+    az.legend(fontsize=7, loc="best")
     return fig
 
 
@@ -116,9 +121,25 @@ def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
     figures = [*save_figure_pair(response_figure(arm, tr, work), out_dir, "response"),
                *save_figure_pair(tip_path_figure(arm, tr), out_dir, "tip_path")]
     progress(3, 3, "done")
-    table = {"title": "Manoeuvre", "columns": ["quantity", "value"], "rows": [
+    table = {"id": "manoeuvre", "title": "The open-loop manoeuvre and its outcome", "columns": ["quantity", "value"], "rows": [
         ["torque profile", spec], ["duration (s)", duration], ["integrator", f"dop853, rtol {RTOL:g}"],
-        ["outcome", f"{tr.status}: {tr.message}"]]}
+        ["outcome", f"{tr.status}: {tr.message}"],
+        ["peak tip deflection, link 1 / link 2 (mm)", f"{m['peak_tip_deflection_link1_mm']:.3g} / {m['peak_tip_deflection_link2_mm']:.3g}"],
+        *([["residual vibration after the move, link 1 / link 2 (mm)",
+            f"{m['residual_vibration_link1_mm']:.3g} / {m['residual_vibration_link2_mm']:.3g}"],
+           ["residual energy (mJ)", f"{1e3 * m['residual_energy_J']:.3g}"]] if "residual_vibration_link2_mm" in m else [])]}
+    captions = {
+        "response": f"Open-loop bang-bang response ({spec}, N m and s): joint angles, tip deflections of both links, "
+                    "torques, and energy against the work of the torques (dotted line: end of the torque profile).",
+        "tip_path": "Left: the arm at six instants of the torque profile (light to dark) and the tip path; right: the tip "
+                    "path relative to the final tip position, in mm.",
+    }
+    findings = []
+    if "residual_vibration_link2_mm" in m:
+        findings.append({"text": f"Without feedback the bang-bang move leaves the tip of link 2 vibrating with "
+                                 f"{m['residual_vibration_link2_mm']:.3g} mm amplitude after the torque ends, "
+                                 f"against a peak of {m['peak_tip_deflection_link2_mm']:.3g} mm during the move",
+                         "refs": ["manoeuvre", "response"]})
     summary = "\n\n".join([
         f"Bang-bang torques of {TORQUE[0]:g} N m (joint 1) and {TORQUE[1]:g} N m (joint 2), {HALF:g} s each way, "
         f"turn the arm to theta = ({m['final_theta1_rad']:.3f}, {m['final_theta2_rad']:.3f}) rad. "
@@ -130,7 +151,8 @@ def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
          "closed-loop designs." if "residual_vibration_link2_mm" in m else ""),
     ]).strip()
     return StudyResult(name=NAME, title=TITLE, summary=summary, figures=figures, tables=[table], metrics=m,
-                       success=tr.success, status=tr.status, message=tr.message, data=data)
+                       success=tr.success, status=tr.status, message=tr.message, data=data, captions=captions,
+                       findings=findings)
 
 
 if __name__ == "__main__":

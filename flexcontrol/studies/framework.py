@@ -368,8 +368,11 @@ def save_figure_pair(fig, out_dir: str | Path, stem: str) -> tuple[str, str]:
     """
     import matplotlib.pyplot as plt
 
+    from flexcontrol.viz.plotting import fit_to_page
+
     out = Path(out_dir)
     names = (f"{stem}.png", f"{stem}.pdf")
+    fit_to_page(fig)
     try:
         for nm, meta in zip(names, ({"Software": None}, {"CreationDate": None, "Producer": None, "Creator": None})):
             with atomic_path(out / nm) as tmp:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_trajectory", "save_figure", "color_for", "pyplot", "PALETTE", "COLORS"]
+__all__ = ["plot_trajectory", "save_figure", "color_for", "pyplot", "fit_to_page", "PALETTE", "COLORS", "STYLE"]
 
 PALETTE = ["#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#7f7f7f",
            "#bcbd22", "#393b79", "#637939"]
@@ -56,14 +56,32 @@ def color_for(name: str) -> str:
     return PALETTE[zlib.crc32(key.encode()) % len(PALETTE)]
 
 
+#: Text width of an A4 page with 2 cm margins, inches: figures are laid out at most this wide, so
+#: that their type keeps its size in a report.
+PAGE_WIDTH_IN = 6.7
+
+#: The house style: no type under 7 pt at the page width, tight bounding boxes (nothing clipped).
+STYLE = {"font.size": 8.0, "axes.titlesize": 8.5, "axes.labelsize": 8.0, "legend.fontsize": 7.0,
+         "xtick.labelsize": 7.5, "ytick.labelsize": 7.5, "figure.titlesize": 9.0, "savefig.bbox": "tight",
+         "savefig.pad_inches": 0.03, "axes.grid": True, "grid.alpha": 0.3}
+
+
 def pyplot():
-    """``matplotlib.pyplot`` on the non-interactive Agg backend (imported on first use)."""
+    """``matplotlib.pyplot`` on the non-interactive Agg backend in the house style (imported on first use)."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
+    plt.rcParams.update(STYLE)
     return plt
+
+
+def fit_to_page(fig) -> None:
+    """Shrink ``fig`` to :data:`PAGE_WIDTH_IN` (same aspect) when it is wider: type keeps its point size."""
+    w, h = fig.get_size_inches()
+    if w > PAGE_WIDTH_IN:
+        fig.set_size_inches(PAGE_WIDTH_IN, h * PAGE_WIDTH_IN / w)
 
 
 def plot_trajectory(arm, tr, *, title: str | None = None):
@@ -95,6 +113,7 @@ def save_figure(fig, path: str | Path) -> Path:
     from flexcontrol.io import atomic_path
 
     p = Path(path)
+    fit_to_page(fig)
     with atomic_path(p) as tmp:
         fig.savefig(tmp, format=p.suffix.lstrip("."), dpi=150)
     pyplot().close(fig)
