@@ -342,7 +342,7 @@ def _trajectory(arm, grid, run, status, wall, opts, rate, umax) -> Trajectory:
     # u[j] acts from t[j]; the row of the last state holds the torque applied then
     nU = len(run.U)
     U = np.vstack([run.U[:min(k, nU)], run.U[nU - 1:nU] if k > nU else np.zeros((0, 2))])[:k]
-    if status == 7:  # no torque was applied at the last state: hold the previous one
+    if status == 7 or out["partial"]:  # the last state is inside the last interval: its torque
         U[-1] = U[-2] if k >= 2 else 0.0
     if status == 0:
         name, msg = "success", f"reached t = {t[-1]:.6g} s"

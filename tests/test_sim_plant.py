@@ -1,0 +1,109 @@
+"""Plant != design model: protocol objects, the state map, plant specs, validity statuses."""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from flexcontrol import Arm, simulate
+from flexcontrol.errors import InputError
+from flexcontrol.model.plant import plant_from_spec, state_map
+from flexcontrol.sim.feedback import LinearStateFeedback
+
+PULSE = "pulse:0.4,0,0.3"
+
+
+@pytest.fixture(scope="module")
+def exact():
+    return Arm.from_preset(model="exact")
+
+
+@pytest.fixture(scope="module")
+def exact3(arm):
+    return plant_from_spec(arm, "exact:3")
+
+
+def _pd_gain(nx):
+    K = np.zeros((2, nx))
+    K[0, 0], K[1, 1], K[0, nx // 2], K[1, nx // 2 + 1] = 2.0, 1.0, 0.3, 0.15
+    return K
+
+
+def test_pulse_breaks_the_explicit_model_not_the_exact_one(arm, exact):
+    q0 = np.array([0, 1.5, 0, 0, 0, 0.0])
+    ex = simulate(arm, q0, duration=3.0, torque=PULSE)
+    tr = simulate(exact, q0, duration=3.0, torque=PULSE)
+    assert ex.status == "model-invalid" and not ex.success
+    assert "t = 0.62" in ex.message and "mm (link 1)" in ex.message and "smallest eigenvalue" in ex.message
+    # the last row is the last valid state, inside the failing interval
+    assert 0.622 < ex.t[-1] < 0.623 and np.all(np.isfinite(ex.q))
+    assert tr.status == "success" and tr.t[-1] == 3.0
+
+
+def test_plant_specs():
+    arm = Arm.from_preset()
+    for spec, kind, n in (("exact", "exact", 2), ("explicit:3", "explicit", 3), ("exact:1", "exact", 1)):
+        p = plant_from_spec(arm, spec)
+        assert p.model == kind and p.parameters.n_modes == (n, n)
+    for bad in ("exakt", "exact:0", "exact:x", "", "exact:99"):
+        with pytest.raises(InputError, match="plant"):
+            plant_from_spec(arm, bad)
+
+
+def test_state_map(arm, exact, exact3):
+    assert np.allclose(state_map(arm, exact), np.eye(12), atol=1e-12)
+    S = state_map(arm, exact3)
+    # same tip loads: the design modes are the plant's first two, orthogonal to the third
+    keep = [0, 1, 2, 3, 5, 6, 8, 9, 10, 11, 13, 14]
+    np.testing.assert_allclose(S, np.eye(16)[keep], atol=1e-9)
+
+
+def test_protocol_object_runs_design_controller_on_another_plant(arm, exact3):
+    K = _pd_gain(12)
+    lsf = LinearStateFeedback(K, x_ref=np.r_[0.4, -0.3, np.zeros(10)])
+    design = SimpleNamespace(controller=lsf, rate=500.0, sensor=None, arm=arm, torque_limit=(0.3, 0.2))
+    a = simulate(exact3, np.zeros(8), duration=1.0, controller=design)
+    py = SimpleNamespace(controller=lambda t, y: lsf(t, y), rate=500.0, sensor=None, arm=arm,
+                         torque_limit=(0.3, 0.2))
+    b = simulate(exact3, np.zeros(8), duration=1.0, controller=py)
+    assert a.info["engine"] == "compiled" and b.info["engine"] == "loop" and a.success and b.success
+    # the same sampled loop computed in C and in Python: integration tolerance (rtol 1e-8)
+    np.testing.assert_allclose(a.q, b.q, atol=1e-7)
+    # the protocol's torque limit saturates the compiled feedback too
+    assert np.max(np.abs(a.u[:, 0])) == 0.3 and np.max(np.abs(a.u[:, 1])) == 0.2
+    # an explicit keyword overrides the object's attribute
+    c = simulate(exact3, np.zeros(8), duration=1.0, controller=design, torque_limit=False)
+    assert np.max(np.abs(c.u[:, 0])) > 0.3
+
+
+def test_feedforward_attribute_is_added(arm):
+    obj = SimpleNamespace(controller=lambda t, y: np.zeros(2), rate=1000.0, sensor=None, arm=arm,
+                          feedforward=lambda t: np.broadcast_to([0.1, 0.0], np.shape(t) + (2,)))
+    tr = simulate(arm, np.zeros(6), duration=0.1, controller=obj)
+    assert np.all(tr.u[:, 0] == 0.1) and np.all(tr.u[:, 1] == 0.0)
+
+
+def test_failed_run_records_the_applied_torques(arm):
+    sent = []
+    K = 1e4 * np.eye(2, 12)
+
+    def ctl(t, y):
+        u = -K @ (y - np.r_[0.5, np.zeros(11)])
+        sent.append(u)
+        return u
+
+    tr = simulate(arm, np.zeros(6), duration=2.0, controller=ctl, torque_limit=False)
+    assert not tr.success and tr.status in ("model-invalid", "diverged", "step-size")
+    # row k holds the torque applied from t[k]: the controller's outputs, the last one included;
+    # the final row is the last valid state inside the failing interval, under the same torque
+    assert len(sent) == len(tr) - 1 and tr.t[-1] < len(sent) * 1e-3
+    np.testing.assert_array_equal(tr.u, np.array(sent + sent[-1:]))
+
+
+def test_duration_must_fit_the_rate_and_substeps_are_bounded(arm):
+    with pytest.raises(InputError, match="duration"):
+        simulate(arm, np.zeros(6), duration=0.1005, controller=lambda t, y: np.zeros(2), rate=1000.0)
+    with pytest.raises(InputError, match="substeps"):
+        simulate(arm, np.zeros(6), duration=0.1, method="rk4", substeps=10**6)
+    with pytest.raises(InputError, match="controller"):
+        simulate(arm, np.zeros(6), duration=0.01, controller=lambda t, y: np.zeros(3))
