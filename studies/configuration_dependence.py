@@ -145,102 +145,136 @@ def _row(grid, th2):
     return int(np.argmin(np.abs(grid - th2)))
 
 
-def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
-    """Run the sweep (see the module docstring) and write its files to ``out_dir``."""
-    from flexcontrol.linear import modal_analysis, tip_zeros
-    from flexcontrol.viz.linear_plots import plot_pole_zero
+def analyse(arm, grid) -> dict:
+    """Modal analyses (pinned, clamped, PD joints), the eigenvalue check and the tip zeros over ``grid``."""
+    from flexcontrol.linear import modal_analysis
 
-    out_dir = Path(out_dir)
-    steps = 5
-    grid = elbow_grid(quick)
-    progress(0, steps, "modal analysis")
     pinned = modal_analysis(arm, grid, joints="pinned")
     clamped = modal_analysis(arm, grid, joints="clamped")
     pd = modal_analysis(arm, grid, joints=("pd", KP, KD))
-
-    progress(1, steps, "eigenvalue check")
     got, ref, eig_err = eigen_check(arm, grid)
-
-    progress(2, steps, "tip zeros")
     zeros = zero_sweep(arm, grid)
-    n_rhp = np.array([z.rhp.size for z in zeros])
-    regular = np.array([not is_singular(g) for g in grid])
     rhp_real = [np.sort(np.real(z.rhp)) for z in zeros]
-    min_rhp = np.array([r[0] if r.size else np.nan for r in rhp_real])
-    zmap = tip_zeros(arm, THETA_MAP)
+    return {"grid": grid, "pinned": pinned, "clamped": clamped, "pd": pd, "ref": ref, "eig_err": eig_err,
+            "zeros": zeros, "n_rhp": np.array([z.rhp.size for z in zeros]), "rhp_real": rhp_real,
+            "regular": np.array([not is_singular(g) for g in grid]),
+            "min_rhp": np.array([r[0] if r.size else np.nan for r in rhp_real])}
 
-    progress(3, steps, "figures")
-    figures = [*save_figure_pair(frequency_figure(pinned, clamped, pd), out_dir, "frequencies"),
-               *save_figure_pair(zeros_figure(grid, zeros), out_dir, "rhp_zeros"),
-               *save_figure_pair(plot_pole_zero(zmap, title=f"poles and zeros, joint torques to tip position, "
-                                                          f"theta = ({THETA_MAP[0]:g}, {THETA_MAP[1]:g}) rad"),
-                                 out_dir, "pole_zero")]
 
-    progress(4, steps, "tables")
+def tables(a: dict) -> tuple[dict, dict, list]:
+    grid, pinned, clamped, pd = a["grid"], a["pinned"], a["clamped"], a["pd"]
     rows = []
     for th2 in TABLE_THETA2:
         i = _row(grid, th2)
         rows.append([f"{grid[i]:.4f}", _fmt(pinned.frequencies_hz[i]), _fmt(clamped.frequencies_hz[i]),
                      _fmt(pd.frequencies_hz[i]), _fmt(pd.damping[i]),
-                     _fmt(rhp_real[i]) if rhp_real[i].size else "none"])
-    table = {"title": "Natural frequencies (Hz), damping under the joint PD and RHP tip zeros (1/s) "
-                      "at selected elbow angles",
-             "columns": ["theta2 (rad)", "pinned f (Hz)", "clamped f (Hz)", "joint PD f (Hz)", "joint PD zeta (-)",
+                     _fmt(a["rhp_real"][i]) if a["rhp_real"][i].size else "none"])
+    table = {"id": "configurations",
+             "title": "Natural frequencies, damping under the joint PD and right-half-plane tip zeros at selected "
+                      "elbow angles",
+             "columns": ["theta2 (rad)", "pinned f (Hz)", "clamped f (Hz)", "joint PD f (Hz)", "joint PD zeta",
                          "RHP tip zeros (1/s)"],
              "rows": rows}
+    n_rhp, regular = a["n_rhp"], a["regular"]
     checks = [
-        ("clamped frequencies equal the deflection-block generalised eigenvalues", eig_err < EIG_TOL,
-         f"max rel. difference {eig_err:.2e} < {EIG_TOL:g} over {len(grid)} configurations"),
+        ("clamped frequencies equal the deflection-block generalised eigenvalues", a["eig_err"] < EIG_TOL,
+         f"max rel. difference {a['eig_err']:.2e} < {EIG_TOL:g} over {len(grid)} configurations"),
         ("RHP tip zeros at every regular sampled configuration", bool(np.all(n_rhp[regular] > 0)),
          f"{int(np.sum(n_rhp[regular] > 0))}/{int(np.sum(regular))} regular configurations "
          f"(min count {int(np.min(n_rhp[regular])) if regular.any() else 0})"),
     ]
-    check_table = {"title": "Checks", "columns": ["check", "passed", "detail"],
-                   "rows": [[c, "yes" if ok else "NO", d] for c, ok, d in checks]}
-    data = [save_table_csv(table, out_dir / "configurations.csv"),
-            save_npz(out_dir / "sweep.npz", theta2=grid, pinned_hz=pinned.frequencies_hz,
-                     clamped_hz=clamped.frequencies_hz, clamped_eig_hz=ref, pd_hz=pd.frequencies_hz,
-                     pd_damping=pd.damping, pinned_damping=pinned.damping, clamped_damping=clamped.damping,
-                     rhp_count=n_rhp, min_rhp_zero=min_rhp)]
-    progress(5, steps, "done")
+    check_table = {"id": "checks", "title": "Checks of the linearisation over the elbow angle",
+                   "columns": ["check", "passed", "detail"], "rows": [[c, "yes" if ok else "NO", d] for c, ok, d in checks]}
+    return table, check_table, checks
 
-    fp, fc = pinned.frequencies_hz, clamped.frequencies_hz
-    metrics = {
-        "configurations": int(len(grid)),
-        "clamped_vs_eigenproblem_max_rel": eig_err,
-        "regular_configurations_with_rhp_zeros": int(np.sum(n_rhp[regular] > 0)),
-        "regular_configurations": int(np.sum(regular)),
-        "min_rhp_zero_count_regular": int(np.min(n_rhp[regular])) if regular.any() else 0,
-        "smallest_rhp_zero_regular_1_s": float(np.nanmin(min_rhp[regular])) if regular.any() else math.nan,
-        "pinned_f1_min_hz": float(fp[:, 0].min()), "pinned_f1_max_hz": float(fp[:, 0].max()),
-        "clamped_f1_min_hz": float(fc[:, 0].min()), "clamped_f1_max_hz": float(fc[:, 0].max()),
-        "pd_min_damping": float(np.min(pd.damping)),
-    }
+
+def _metrics(a: dict) -> dict:
+    fp, fc, regular, n_rhp = a["pinned"].frequencies_hz, a["clamped"].frequencies_hz, a["regular"], a["n_rhp"]
+    m = {"configurations": int(len(a["grid"])), "clamped_vs_eigenproblem_max_rel": a["eig_err"],
+         "regular_configurations_with_rhp_zeros": int(np.sum(n_rhp[regular] > 0)),
+         "regular_configurations": int(np.sum(regular)),
+         "min_rhp_zero_count_regular": int(np.min(n_rhp[regular])) if regular.any() else 0,
+         "smallest_rhp_zero_regular_1_s": float(np.nanmin(a["min_rhp"][regular])) if regular.any() else math.nan,
+         "pinned_f1_min_hz": float(fp[:, 0].min()), "pinned_f1_max_hz": float(fp[:, 0].max()),
+         "clamped_f1_min_hz": float(fc[:, 0].min()), "clamped_f1_max_hz": float(fc[:, 0].max()),
+         "pd_min_damping": float(np.min(a["pd"].damping)),
+         "pd_first_mode_min_damping": float(np.min(a["pd"].damping[:, 0]))}
     for k in range(fp.shape[1]):
-        metrics[f"pinned_f{k + 1}_variation_rel"] = float((fp[:, k].max() - fp[:, k].min()) / fp[:, k].min())
-        metrics[f"clamped_f{k + 1}_variation_rel"] = float((fc[:, k].max() - fc[:, k].min()) / fc[:, k].min())
-    failed = [c for c, ok, _ in checks if not ok]
-    zm = np.sort(np.real(zmap.rhp))
+        m[f"pinned_f{k + 1}_variation_rel"] = float((fp[:, k].max() - fp[:, k].min()) / fp[:, k].min())
+        m[f"clamped_f{k + 1}_variation_rel"] = float((fc[:, k].max() - fc[:, k].min()) / fc[:, k].min())
+    return m
+
+
+def _text(a: dict, m: dict, zm) -> tuple[str, list]:
+    fc, fp = a["clamped"].frequencies_hz, a["pinned"].frequencies_hz
+    pdz = a["pd"].damping
     summary = "\n\n".join([
-        f"The arm was linearised about rest at {len(grid)} elbow angles in [0, pi] rad. With the joints "
+        f"The arm was linearised about rest at {len(a['grid'])} elbow angles in [0, pi] rad. With the joints "
         f"clamped the first flexible frequency ranges from {fc[:, 0].min():.4g} to {fc[:, 0].max():.4g} Hz; "
         f"with the joints pinned (free) from {fp[:, 0].min():.4g} to {fp[:, 0].max():.4g} Hz. The clamped "
         f"frequencies equal the square roots of the generalised eigenvalues of the deflection block "
-        f"(K_dd, B_dd(theta)) to {eig_err:.1e} (relative).",
-        f"Under the joint PD (kp = {KP:g} N m/rad, kd = {KD:g} N m s/rad on both joints) the rigid modes are "
-        f"damped but the smallest damping ratio over the sweep is only {np.min(pd.damping):.2g}: collocated "
-        "joint feedback barely damps the higher flexible modes.",
-        f"The torque-to-tip channel has {int(np.min(n_rhp[regular])) if regular.any() else 0} or more "
-        f"right-half-plane zeros at every regular configuration "
-        f"({int(np.sum(n_rhp[regular] > 0))} of {int(np.sum(regular))}); at theta = "
-        f"({THETA_MAP[0]:g}, {THETA_MAP[1]:g}) rad they lie at {_fmt(zm)} 1/s. The tip is a "
+        f"(K_dd, B_dd(theta)) to {a['eig_err']:.1e} (relative).",
+        f"Under the collocated joint PD (kp = {KP:g} N m/rad, kd = {KD:g} N m s/rad on both joints) the lowest "
+        f"closed-loop mode keeps a damping ratio of at least {pdz[:, 0].min():.2g} over the sweep, while the least "
+        f"damped mode has {pdz.min():.2g}: joint feedback damps the modes that move the joints, and barely the "
+        "higher modes whose shapes leave the joints almost still.",
+        f"The torque-to-tip channel has {m['min_rhp_zero_count_regular']} or more right-half-plane zeros at every "
+        f"regular configuration ({m['regular_configurations_with_rhp_zeros']} of {m['regular_configurations']}); "
+        f"at theta = ({THETA_MAP[0]:g}, {THETA_MAP[1]:g}) rad they lie at {_fmt(zm)} 1/s. The tip is a "
         "non-minimum-phase output: high-gain tip feedback is not possible, which is why the controllers "
         "act on the joints and damp the deflections through the state.",
     ])
+    f1 = m["clamped_f1_variation_rel"]
+    findings = [
+        {"text": f"The first clamped flexible frequency varies by {100 * f1:.3g} % over the elbow angle "
+                 f"({fc[:, 0].min():.4g} to {fc[:, 0].max():.4g} Hz), so a design at one configuration meets "
+                 "shifted modes elsewhere", "refs": ["configurations", "frequencies"]},
+        {"text": f"The torque-to-tip transfer has right-half-plane zeros at all {m['regular_configurations']} "
+                 f"regular configurations (smallest {m['smallest_rhp_zero_regular_1_s']:.3g} 1/s): tip feedback "
+                 "cannot be high-gain", "refs": ["rhp_zeros", "checks"], "headline": True},
+        {"text": f"Collocated joint PD damps the lowest closed-loop mode to zeta >= {pdz[:, 0].min():.2g} at every "
+                 f"configuration; its least damped mode has zeta {pdz.min():.2g}", "refs": ["configurations"]},
+    ]
+    return summary, findings
+
+
+def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
+    """Run the sweep (see the module docstring) and write its files to ``out_dir``."""
+    from flexcontrol.linear import tip_zeros
+    from flexcontrol.viz.linear_plots import plot_pole_zero
+
+    out_dir = Path(out_dir)
+    progress(0, 3, "modal analysis and zeros")
+    a = analyse(arm, elbow_grid(quick))
+    zmap = tip_zeros(arm, THETA_MAP)
+    progress(1, 3, "figures")
+    figures = [*save_figure_pair(frequency_figure(a["pinned"], a["clamped"], a["pd"]), out_dir, "frequencies"),
+               *save_figure_pair(zeros_figure(a["grid"], a["zeros"]), out_dir, "rhp_zeros"),
+               *save_figure_pair(plot_pole_zero(zmap, title=f"theta = ({THETA_MAP[0]:g}, {THETA_MAP[1]:g}) rad"),
+                                 out_dir, "pole_zero")]
+    captions = {
+        "frequencies": "Natural frequencies of the linearised arm over the elbow angle: joints pinned, clamped "
+                       f"and under the joint PD (kp = {KP:g} N m/rad, kd = {KD:g} N m s/rad).",
+        "rhp_zeros": "Right-half-plane zeros of the joint-torque-to-tip-position transfer over the elbow angle.",
+        "pole_zero": f"Poles and zeros of the torque-to-tip transfer at theta = ({THETA_MAP[0]:g}, {THETA_MAP[1]:g}) rad.",
+    }
+    progress(2, 3, "tables")
+    table, check_table, checks = tables(a)
+    g = a["grid"]
+    data = [save_table_csv(table, out_dir / "configurations.csv"),
+            save_npz(out_dir / "sweep.npz", theta2=g, pinned_hz=a["pinned"].frequencies_hz,
+                     clamped_hz=a["clamped"].frequencies_hz, clamped_eig_hz=a["ref"], pd_hz=a["pd"].frequencies_hz,
+                     pd_damping=a["pd"].damping, pinned_damping=a["pinned"].damping,
+                     clamped_damping=a["clamped"].damping, rhp_count=a["n_rhp"], min_rhp_zero=a["min_rhp"])]
+    progress(3, 3, "done")
+    metrics = _metrics(a)
+    summary, findings = _text(a, metrics, np.sort(np.real(zmap.rhp)))
+    failed = [c for c, ok, _ in checks if not ok]
     return StudyResult(
-        name=NAME, title=TITLE, summary=summary, figures=figures, tables=[check_table, table], metrics=metrics,
+        name=NAME, title=TITLE, summary=summary, figures=figures, tables=[table, check_table], metrics=metrics,
         success=not failed, status="success" if not failed else "check-failed",
-        message="all checks passed" if not failed else "failed: " + "; ".join(failed), data=data)
+        message="all checks passed" if not failed else "failed: " + "; ".join(failed), data=data,
+        captions=captions, findings=findings)
 
 
 if __name__ == "__main__":
