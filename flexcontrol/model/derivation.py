@@ -134,7 +134,6 @@ class LagrangianModel:
             B = B_lin
         else:
             B = B_full
-        B = ca.simplify(B) if False else B
         Bdot_qd = ca.jtimes(B @ qd, q, qd)
         h = Bdot_qd - 0.5 * ca.gradient(ca.dot(qd, B @ qd), q)
         return {
@@ -222,11 +221,7 @@ class LagrangianModel:
     def _eval(self, name, *args):
         f = self._functions[name]
         arrs = [np.atleast_2d(np.asarray(a, dtype=float)) for a in args]
-        single = np.asarray(args[0]).ndim == 1
-        n = arrs[0].shape[0]
-        fm = f.map(n)
-        out = np.asarray(fm(*[a.T for a in arrs]))
-        return out
+        return np.asarray(f.map(arrs[0].shape[0])(*[a.T for a in arrs]))
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """Truncated inertia matrix B(q); q shape (nq,) or (N, nq); returns (nq, nq) or (N, nq, nq)."""

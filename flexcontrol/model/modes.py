@@ -119,10 +119,12 @@ def frequency_roots(mu: float, j: float, n: int) -> list[float]:
         raise ValueError(f"n must be >= 1 (got {n})")
     upper = (n + 2) * math.pi + 2.0
     grid = np.concatenate([np.geomspace(1e-6, 0.5, 240), np.arange(0.51, upper, 0.01)])
-    values = _det_grid(grid, mu, j)
+    values = _det_grid(grid, mu, j)  # the scan, vectorised; each bracket is confirmed by _det
     roots: list[float] = []
     for i in range(len(grid) - 1):
-        d0, d1 = values[i], values[i + 1]
+        if values[i] * values[i + 1] > 0.0:
+            continue
+        d0, d1 = _det(grid[i], mu, j), _det(grid[i + 1], mu, j)
         if d0 == 0.0:
             roots.append(float(grid[i]))
         elif d0 * d1 < 0.0:

@@ -22,7 +22,6 @@ flexcontrol.errors.ParameterError: flexural_rigidity must be > 0 (got -1.0)
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import math
 import tomllib

@@ -176,17 +176,19 @@ static int fc_stage(const fc_opts* o, const double* y, const double* u, double* 
   return FC_OK;
 }
 
+/* one RK4 step; its stages are not classified (a fixed step cannot be retried): the state it
+ * reaches is checked by the caller */
 static int fc_rk4(fc_run* r, double* x, const double* u, double h) {
   const fc_opts* o = r->o;
   double k1[FC_MAXX], k2[FC_MAXX], k3[FC_MAXX], k4[FC_MAXX], y[FC_MAXX];
-  int i, n = o->nx, st;
-  if ((st = fc_stage(o, x, u, k1, r->xfail))) return st;
+  int i, n = o->nx;
+  if (o->ode(x, u, k1)) return FC_MODEL_ERROR;
   for (i = 0; i < n; ++i) y[i] = x[i] + 0.5 * h * k1[i];
-  if ((st = fc_stage(o, y, u, k2, r->xfail))) return st;
+  if (o->ode(y, u, k2)) return FC_MODEL_ERROR;
   for (i = 0; i < n; ++i) y[i] = x[i] + 0.5 * h * k2[i];
-  if ((st = fc_stage(o, y, u, k3, r->xfail))) return st;
+  if (o->ode(y, u, k3)) return FC_MODEL_ERROR;
   for (i = 0; i < n; ++i) y[i] = x[i] + h * k3[i];
-  if ((st = fc_stage(o, y, u, k4, r->xfail))) return st;
+  if (o->ode(y, u, k4)) return FC_MODEL_ERROR;
   for (i = 0; i < n; ++i) x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
   r->stats[1] += 4;
   return FC_OK;

@@ -3,25 +3,18 @@
 A controller is any callable ``u = controller(t, y)`` returning the two joint torques (N m) at
 time ``t`` (s) from the measurement ``y`` (the full state ``x = (q, qd)`` unless a sensor model is
 given to :func:`flexcontrol.simulate`). Controllers with memory are objects with ``__call__`` and
-``reset()``; the simulator calls ``reset()`` once before the first sample.
+``reset()``; the simulator calls ``reset()`` once before the first sample. Design objects, MPC
+objects and plans expose the sampled-controller protocol instead (see
+:mod:`flexcontrol.sim.simulator`).
 """
 
 from __future__ import annotations
-
-from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from flexcontrol.errors import InputError
 
-__all__ = ["Controller", "LinearStateFeedback"]
-
-
-@runtime_checkable
-class Controller(Protocol):
-    """Protocol of controllers: ``u = controller(t, y)`` with torques in N m."""
-
-    def __call__(self, t: float, y: np.ndarray) -> np.ndarray: ...
+__all__ = ["LinearStateFeedback"]
 
 
 class LinearStateFeedback:

@@ -155,6 +155,25 @@ def _grid(plant: Arm, duration: float, dt, loop: _Loop, breaks) -> tuple[np.ndar
     return np.arange(n + 1) / rate, rate
 
 
+def _open_loop(arm, duration, dt, loop, torque):
+    """The output grid, the sample rate and the sampled open-loop torque (profile + feedforward)."""
+    tfun, breaks = _torque_fn(torque)
+    grid, rate = _grid(arm, duration, dt, loop, breaks)
+    uff = None if tfun is None else _sample(tfun, grid[:-1], "torque")
+    if loop.feedforward is not None:
+        uff = _sample(loop.feedforward, grid[:-1], "controller.feedforward") + (0.0 if uff is None else uff)
+    return grid, rate, uff
+
+
+def _options(method, rtol, atol, substeps, max_deflection, max_steps) -> dict:
+    if method not in METHODS:
+        raise InputError("method", method, f"is not an integrator (known: {', '.join(METHODS)})")
+    return dict(method=method, rtol=positive("rtol", rtol), atol=positive("atol", atol),
+                substeps=integer("substeps", substeps, low=1, high=10_000),
+                max_deflection=positive("max_deflection", max_deflection),
+                max_steps=integer("max_steps", max_steps, low=1))
+
+
 def simulate(
     arm: Arm,
     q0,
@@ -181,10 +200,8 @@ def simulate(
     ----------
     arm : Arm
         The plant (explicit or exact model, any number of modes).
-    q0 : array_like, shape (nq,)
-        Initial coordinates (rad, m).
-    qd0 : array_like, shape (nq,), optional
-        Initial rates (rad/s, m/s); default zero.
+    q0, qd0 : array_like, shape (nq,)
+        Initial coordinates (rad, m) and rates (rad/s, m/s; default zero).
     duration : float
         Simulated time, s (> 0; with a controller a whole number of samples).
     torque : str, TorqueProfile, callable or array_like, optional
@@ -206,14 +223,12 @@ def simulate(
         ``limits.torque`` (if any); False disables saturation.
     method : {"dop853", "rk4", "bdf"}
         Integrator (see module docstring).
-    rtol, atol : float
-        Tolerances of the adaptive integrators.
+    rtol, atol, max_steps : float, float, int
+        Tolerances and step budget of the adaptive integrators.
     substeps : int
         RK4 steps per output interval (1 to 10000).
     max_deflection : float
         Declared range of the model: tip deflection of each link over its length.
-    max_steps : int
-        Step budget of the adaptive integrators.
     progress : callable, optional
         Called with the fraction done (0..1) from the sample loop.
 
@@ -227,21 +242,12 @@ def simulate(
     x0 = np.concatenate([finite_vector("q0", q0, arm.nq),
                          np.zeros(arm.nq) if qd0 is None else finite_vector("qd0", qd0, arm.nq)])
     duration = positive("duration", duration)
-    if method not in METHODS:
-        raise InputError("method", method, f"is not an integrator (known: {', '.join(METHODS)})")
-    opts = dict(method=method, rtol=positive("rtol", rtol), atol=positive("atol", atol),
-                substeps=integer("substeps", substeps, low=1, high=10_000),
-                max_deflection=positive("max_deflection", max_deflection),
-                max_steps=integer("max_steps", max_steps, low=1))
+    opts = _options(method, rtol, atol, substeps, max_deflection, max_steps)
     loop = _resolve_loop(arm, controller, rate, sensor, torque_limit)
-    tfun, breaks = _torque_fn(torque)
-    grid, rate = _grid(arm, duration, dt, loop, breaks)
-    uff = None if tfun is None else _sample(tfun, grid[:-1], "torque")
-    if loop.feedforward is not None:
-        uff = _sample(loop.feedforward, grid[:-1], "controller.feedforward") + (0.0 if uff is None else uff)
+    grid, rate, uff = _open_loop(arm, duration, dt, loop, torque)
+    started = time.perf_counter()
     if hasattr(loop.controller, "reset"):
         loop.controller.reset()
-    started = time.perf_counter()
     run, direct = _start(arm, grid, x0, uff, loop, opts)
     status = run.run_all() if direct else _sample_loop(run, grid, loop, progress)
     if not direct and run.kind != "bdf":

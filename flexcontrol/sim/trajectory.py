@@ -40,8 +40,10 @@ class Trajectory:
     success : bool
         True if the run reached its end time.
     status : str
-        ``"success"`` or the reason it stopped (``"non-finite"``, ``"deflection-limit"``,
-        ``"max-steps"``, ``"step-size"``, ``"model-error"``, ``"controller-error"``).
+        ``"success"`` or the reason it stopped: ``"diverged"`` (non-finite state),
+        ``"model-invalid"`` (B(q) not positive definite or a deflection out of the declared
+        range), ``"step-size"``, ``"max-steps"``, ``"model-error"``, ``"controller-error"``;
+        studies add ``"unstable"``, ``"interrupted"`` and ``"joint-limit"``.
     message : str
         One-line human-readable outcome, with the time of failure.
     info : dict
@@ -100,14 +102,12 @@ class Trajectory:
                     np.savez(fh, t=self.t, q=self.q, qd=self.qd, u=self.u, tip=self.tip, energy=self.energy,
                              meta=np.array(meta))
         elif p.suffix == ".csv":
-            nq = self.q.shape[1]
             cols = (["t"] + list(self.names) + [f"{n}_rate" for n in self.names] + ["u1", "u2", "tip_x", "tip_y", "energy"])
             data = np.column_stack([self.t, self.q, self.qd, self.u, self.tip, self.energy])
             buf = io.StringIO()
             buf.write(f"# {meta}\n")
             buf.write(",".join(cols) + "\n")
             np.savetxt(buf, data, delimiter=",", fmt="%.17g")
-            del nq
             atomic_write_text(p, buf.getvalue())
         else:
             raise InputError("path", str(p), "must end in .npz or .csv")
