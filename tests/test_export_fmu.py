@@ -236,3 +236,44 @@ def test_exact_model_fmu_matches_simulate(tmp_path):
     res = fmpy.simulate_fmu(str(res_b.path), stop_time=1.0, input=_signal([(0.0, 0.05, 0.0), (1.0, 0.05, 0.0)]),
                             output_interval=1e-3, output=["theta1", "theta2"])
     assert np.max(np.abs(res["theta1"] - tr.q[:, 0])) < SAME_SCHEME  # same scheme: round-off only
+
+
+def test_lost_positive_definiteness_is_model_invalid(fmu):
+    """With the deflection limit lifted, a hard push drives B(q) to singular: an FMI error, not NaNs."""
+    log = []
+    with pytest.raises(Exception, match="failed with status 3"):
+        fmpy.simulate_fmu(str(fmu.path), stop_time=1.0, input=_signal([(0.0, 2.0, 0.0), (1.0, 2.0, 0.0)]),
+                          output_interval=1e-3, output=["theta1"], start_values={"max_deflection": 100.0},
+                          logger=lambda env, name, status, cat, msg: log.append(msg.decode()))
+    assert any(m.startswith("model-invalid:") and "not positive definite" in m for m in log), log
+
+
+def test_fmu_state_restores_the_trajectory(fmu):
+    """fmi2GetFMUstate / fmi2SetFMUstate: rerunning from a saved state repeats the steps exactly."""
+    from fmpy.fmi2 import FMU2Slave
+
+    md = fmpy.read_model_description(str(fmu.path))
+    unzip = fmpy.extract(str(fmu.path))
+    s = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=fmu.model_identifier, instanceName="arm")
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    s.instantiate()
+    s.setupExperiment(tolerance=1e-8, startTime=0.0)
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    s.setReal([vr["tau1"], vr["tau2"]], [0.1, -0.05])
+    for k in range(100):
+        s.doStep(k * 1e-3, 1e-3)
+    saved = s.getFMUstate()
+
+    def run_on():
+        for k in range(100, 200):
+            s.doStep(k * 1e-3, 1e-3)
+        return s.getReal([vr["theta1"], vr["tip_x"], vr["w2"]])
+
+    first = run_on()
+    s.setFMUstate(saved)
+    assert run_on() == first  # bit for bit: the state holds the step size too
+    s.freeFMUstate(saved)
+    s.terminate()
+    s.freeInstance()
+    shutil.rmtree(unzip, ignore_errors=True)
