@@ -2,7 +2,8 @@
 
 Three evaluation paths are timed on the same random states:
 
-* numpy     ``arm.forward_dynamics(q, qd, u)`` with arrays of shape (N, 6), (N, 6), (N, 2);
+* arm       ``arm.forward_dynamics(q, qd, u)`` (the compiled model through ctypes) with arrays of
+            shape (N, 6), (N, 6), (N, 2); ``numpy`` is its no-compiler path (numpy + LAPACK);
 * casadi    ``arm.casadi_function("forward_dynamics")`` (CasADi's virtual machine), mapped over
             the batch with ``f.map(N)`` and called with transposed arrays (6, N), (6, N), (2, N);
 * compiled  the same function through ``flexcontrol.sim.native.compile_function`` (generated C,
@@ -11,6 +12,11 @@ Three evaluation paths are timed on the same random states:
 Printed: time per state for N = 1e3, 1e4, 1e5 (target <= 2 us/state), the per-call overhead of a
 single-state evaluation on each path, the one-off costs (``f.map(N)`` construction, C compilation
 with an empty and with a filled cache) and the agreement of the three paths.
+
+First, the targets of both models (explicit and exact) beside their baselines measured in the
+same run: single-state ``arm.forward_dynamics`` <= 10 us (baseline: the numpy/LAPACK path for
+the explicit model, CasADi's generic call for the exact one) and batched exact forward dynamics
+<= 3 us/state (baseline: CasADi's ``f.map(N)``).
 
 Usage::
 
@@ -37,6 +43,8 @@ from _util import (CpuMonitor, fmt_time, machine_info, print_footer,  # noqa: E4
                    print_header, print_table, section, time_call, wall, write_json)
 
 TARGET_PER_STATE = 2e-6  # s
+TARGET_SINGLE = 10e-6  # s per call, arm.forward_dynamics on one state (both models)
+TARGET_EXACT_BATCH = 3e-6  # s per state, batched exact model
 
 
 def random_states(arm, n: int, seed: int = 0):
@@ -89,6 +97,40 @@ def compile_costs() -> dict:
     return out
 
 
+def model_targets(repeat: int, min_time: float, n: int) -> dict:
+    """Single-state and batched forward dynamics of both models beside their baselines."""
+    from flexcontrol import Arm
+
+    section(f"Targets: single state <= {TARGET_SINGLE * 1e6:.0f} us (both models), batched exact "
+            f"<= {TARGET_EXACT_BATCH * 1e6:.0f} us/state; baselines in the same run")
+    rows, out = [], {}
+    for model in ("explicit", "exact"):
+        arm = Arm.from_preset(model=model)
+        f = arm.casadi_function("forward_dynamics")
+        q, qd, u = random_states(arm, n, seed=7)
+        q1, qd1, u1 = q[0].copy(), qd[0].copy(), u[0].copy()
+        arm.forward_dynamics(q1, qd1, u1)  # builds (or loads) the compiled model
+        if model == "explicit":
+            base_call, base = "numpy + LAPACK (seed path)", lambda: arm._numpy_forward_dynamics(q1, qd1, u1)
+        else:
+            base_call, base = "np.asarray(f(q, qd, u)) CasADi", lambda: np.asarray(f(q1, qd1, u1))
+        t_new = time_call(lambda: arm.forward_dynamics(q1, qd1, u1), repeat=repeat, min_time=min_time)["median"]
+        t_base = time_call(base, repeat=repeat, min_time=min_time)["median"]
+        rows.append([model, "single", base_call, fmt_time(t_base), fmt_time(t_new), f"{t_base / t_new:.1f}x",
+                     "yes" if t_new <= TARGET_SINGLE else "NO"])
+        fm = f.map(n)
+        b_new = time_call(lambda: arm.forward_dynamics(q, qd, u), repeat=repeat, min_time=min_time)["median"] / n
+        b_base = time_call(lambda: np.asarray(fm(q.T, qd.T, u.T)), repeat=repeat, min_time=min_time)["median"] / n
+        ok = "yes" if (model != "exact" or b_new <= TARGET_EXACT_BATCH) else "NO"
+        rows.append([model, f"batch N={n}", "f.map(N) CasADi", f"{b_base * 1e6:.3f} us", f"{b_new * 1e6:.3f} us",
+                     f"{b_base / b_new:.1f}x", ok])
+        out[model] = {"single_s": t_new, "single_baseline_s": t_base, "batch_per_state_s": b_new,
+                      "batch_baseline_per_state_s": b_base}
+    print_table(["model", "case", "baseline", "baseline time", "arm.forward_dynamics", "speed-up", "target"], rows,
+                right={3, 4, 5})
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="small sizes and few repeats (a few seconds)")
@@ -117,11 +159,12 @@ def main(argv=None) -> int:
           f"CasADi functions): {fmt_time(t_fn)};  compile_function in this process: {fmt_time(t_cc)} "
           f"({'C library' if compiled else 'no compiler: CasADi virtual machine'})")
     results: dict = {"machine": info, "mode": "quick" if args.quick else "full", "sizes": list(sizes)}
+    results["targets"] = model_targets(repeat, min_time, sizes[-1])
 
     # ------------------------------------------------------------------ agreement
     section("Agreement of the three paths (N = 1000 random valid states)")
     q, qd, u = random_states(arm, 1000)
-    a = arm.forward_dynamics(q, qd, u)
+    a = arm._numpy_forward_dynamics(q, qd, u)
     b = np.asarray(f.map(1000)(q.T, qd.T, u.T)).T
     c = np.asarray(fc.map(1000)(q.T, qd.T, u.T)).T
     scale = np.max(np.abs(a), axis=0)
@@ -134,7 +177,8 @@ def main(argv=None) -> int:
     section("Single-state evaluation: per-call overhead (one state per call)")
     q1, qd1, u1 = q[0].copy(), qd[0].copy(), u[0].copy()
     single = [
-        ("numpy", "arm.forward_dynamics(q, qd, u), q.shape == (6,)", lambda: arm.forward_dynamics(q1, qd1, u1)),
+        ("arm", "arm.forward_dynamics(q, qd, u), q.shape == (6,)", lambda: arm.forward_dynamics(q1, qd1, u1)),
+        ("numpy", "arm._numpy_forward_dynamics(q, qd, u)", lambda: arm._numpy_forward_dynamics(q1, qd1, u1)),
         ("casadi", "f(q, qd, u) -> DM", lambda: f(q1, qd1, u1)),
         ("casadi", "np.asarray(f(q, qd, u))", lambda: np.asarray(f(q1, qd1, u1))),
         ("compiled", "fc(q, qd, u) -> DM", lambda: fc(q1, qd1, u1)),
@@ -147,7 +191,7 @@ def main(argv=None) -> int:
         base = t["median"] if base is None else base
         rows.append([path, call, fmt_time(t["median"]), fmt_time(t["min"]), f"{base / t['median']:.1f}x"])
         res_single.append({"path": path, "call": call, **t})
-    print_table(["path", "call", "median/call", "best/call", "speed-up vs numpy"], rows, right={2, 3, 4})
+    print_table(["path", "call", "median/call", "best/call", "speed-up vs arm"], rows, right={2, 3, 4})
     results["single_state"] = res_single
 
     # ------------------------------------------------------------------ batches
@@ -160,7 +204,9 @@ def main(argv=None) -> int:
         qT, qdT, uT = q.T, qd.T, u.T
         dq, dqd, du = ca.DM(qT), ca.DM(qdT), ca.DM(uT)
         cases = []
-        cases.append(("numpy", "arm.forward_dynamics(q, qd, u)", None, lambda: arm.forward_dynamics(q, qd, u)))
+        cases.append(("arm", "arm.forward_dynamics(q, qd, u)", None, lambda: arm.forward_dynamics(q, qd, u)))
+        cases.append(("numpy", "arm._numpy_forward_dynamics(q, qd, u)", None,
+                      lambda: arm._numpy_forward_dynamics(q, qd, u)))
         fm, t_map = wall(lambda: f.map(n))
         cases.append(("casadi", "f.map(N)(q.T, qd.T, u.T)", t_map,
                       lambda fm=fm: np.asarray(fm(qT, qdT, uT))))
@@ -190,7 +236,7 @@ def main(argv=None) -> int:
                               "batch_s": t["median"], "map_construction_s": t_build, "meets_target": per <= TARGET_PER_STATE})
         rows.append([""] * 9)
     rows.pop()
-    print_table(["N", "path", "call", "us/state", "best", "per batch", "vs numpy", "map(N) build", "<=2us"], rows,
+    print_table(["N", "path", "call", "us/state", "best", "per batch", "vs arm", "map(N) build", "<=2us"], rows,
                 right={3, 4, 5, 6, 7})
     results["batched"] = res_batch
 

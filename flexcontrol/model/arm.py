@@ -271,8 +271,9 @@ class Arm:
     def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Accelerations qdd = B^-1 (Q u - h - K q - D qd) by a Cholesky solve.
 
-        A single state is evaluated by the compiled model (a few microseconds); batches by
-        numpy (explicit model) or the compiled model (others).
+        Evaluated by the compiled model (a few microseconds for one state, a fraction of a
+        microsecond per state in a batch); without a C compiler by numpy (explicit model, LAPACK
+        Cholesky) or CasADi's virtual machine.
 
         Parameters
         ----------
@@ -299,7 +300,7 @@ class Arm:
         nat = self._native
         if nat is not None and q.ndim == 1 and qd.ndim == 1 and u.ndim == 1:
             out = nat.fd_single(q, qd, u)
-        elif nat is not None and not self.explicit:
+        elif nat is not None:
             out = nat.batch("fd", np.atleast_2d(q), np.atleast_2d(qd), np.atleast_2d(u))
             out = out[0] if q.ndim == 1 else out
         else:

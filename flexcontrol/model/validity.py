@@ -1,0 +1,81 @@
+"""Where a model of the arm stays valid: positive definiteness of B along deflections.
+
+:func:`definite_range` finds, at a given elbow angle, the largest tip deflection of one link
+(deflecting one of its modes, the other coordinates at rest) for which the inertia matrix stays
+positive definite. For the explicit model (B truncated to first order) the range is finite;
+for the exact model it is not (B is a Gram matrix of the velocity field).
+
+Examples
+--------
+>>> from flexcontrol import Arm
+>>> lo, hi = definite_range(Arm.from_preset(), 1.5)
+>>> 0.05 < hi < 0.2 and lo < 0
+True
+>>> definite_range(Arm.from_preset(model="exact"), 1.5)
+(-inf, inf)
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from flexcontrol.checks import integer
+from flexcontrol.errors import InputError
+
+__all__ = ["definite_range", "smallest_eigenvalue"]
+
+
+def smallest_eigenvalue(arm, q) -> float:
+    """Smallest eigenvalue of B(q) (kg m^2 scale, mixed units), for one state."""
+    return float(np.linalg.eigvalsh(arm.mass_matrix(np.asarray(q, dtype=float)))[0])
+
+
+def definite_range(arm, theta2: float, *, link: int = 1, mode: int = 1, reach: float = 1.0,
+                   points: int = 200) -> tuple[float, float]:
+    """Tip deflections (m) of ``link`` between which B stays positive definite.
+
+    The deflection is that of mode ``mode`` of ``link`` alone at elbow angle ``theta2`` (rad),
+    other coordinates zero (B does not depend on theta1). The interval is scanned up to
+    ``reach`` times the link length each way and its ends refined by bisection to 1e-6 of the
+    length; an end not reached is infinite.
+
+    Returns
+    -------
+    tuple of float
+        ``(lower, upper)``, m: ``lower < 0 < upper``.
+    """
+    link = integer("link", link, low=1, high=2)
+    n1, n2 = arm.modes[0].n, arm.modes[1].n
+    mode = integer("mode", mode, low=1, high=(n1, n2)[link - 1])
+    if not math.isfinite(theta2):
+        raise InputError("theta2", theta2, "must be a finite angle in rad")
+    modes = arm.modes[link - 1]
+    idx = 2 + (mode - 1) + (n1 if link == 2 else 0)
+    per_m = float(modes.phi_e[mode - 1])  # tip deflection per unit modal coordinate
+    length = modes.length
+
+    def q_at(w):
+        q = np.zeros(arm.nq)
+        q[1] = theta2
+        q[idx] = w / per_m
+        return q
+
+    def ok(w):
+        return smallest_eigenvalue(arm, q_at(w)) > 0.0
+
+    ends = []
+    for sign in (-1.0, 1.0):
+        ws = sign * np.linspace(0.0, reach * length, points + 1)[1:]
+        lam = np.linalg.eigvalsh(arm.mass_matrix(np.array([q_at(w) for w in ws])))[:, 0]
+        bad = np.nonzero(lam <= 0.0)[0]
+        if not len(bad):
+            ends.append(sign * math.inf)
+            continue
+        a, b = (0.0 if bad[0] == 0 else ws[bad[0] - 1]), ws[bad[0]]
+        while abs(b - a) > 1e-6 * length:
+            m = 0.5 * (a + b)
+            a, b = (m, b) if ok(m) else (a, m)
+        ends.append(float(a))
+    return ends[0], ends[1]
