@@ -37,6 +37,10 @@ def fmu(tmp_path_factory):
     return build_fmu(Arm.from_preset(), tmp_path_factory.mktemp("fmu") / "arm.fmu")
 
 
+def arm_nq(md):
+    return len(md.derivatives) // 2
+
+
 def _signal(rows):
     return np.array(rows, dtype=[("time", float), ("tau1", float), ("tau2", float)])
 
@@ -63,6 +67,14 @@ def test_validates_and_describes_the_arm(fmu):
     assert byname["q.delta11"].unit == "m" and byname["qd.theta1"].unit == "rad/s"
     assert byname["der(qd.theta1)"].unit == "rad/s2"
     assert {u.name for u in md.unitDefinitions} >= {"rad", "m", "N.m", "rad/s", "m/s", "1/m"}
+    # no direct feedthrough (a loop closed around the FMU is no algebraic loop); der(q) = qd
+    for o in md.outputs:
+        assert all(d.causality != "input" for d in o.dependencies), o.variable.name
+    assert {d.name for d in md.outputs[0].dependencies} == {"q.theta1"}
+    assert [[d.name for d in u.dependencies] for u in md.derivatives[:arm_nq(md)]] == \
+        [[f"qd.{n}"] for n in names]
+    # the accelerations do not depend on theta1 (rotating the whole arm changes nothing)
+    assert all("q.theta1" not in {d.name for d in u.dependencies} for u in md.derivatives)
     with zipfile.ZipFile(fmu.path) as z:
         assert f"binaries/linux64/{fmu.model_identifier}.so" in z.namelist()
 

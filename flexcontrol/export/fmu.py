@@ -122,6 +122,28 @@ def _functions(arm):
     return ode, out, mass
 
 
+def _dependencies(arm, variables) -> dict[str, tuple[int, ...]]:
+    """Structural dependencies of the outputs and state derivatives on states and inputs.
+
+    From the sparsity of the CasADi Jacobians: no output depends on the torques (no direct
+    feedthrough, so closing a loop around the FMU makes no algebraic loop).
+    """
+    import casadi as ca
+
+    ode, out, _ = _functions(arm)
+    idx = {v.name: i + 1 for i, v in enumerate(variables)}
+    nx = 2 * arm.nq
+    x, u = ca.SX.sym("x", nx), ca.SX.sym("u", 2)
+    known = list(range(1, nx + 1)) + [idx["tau1"], idx["tau2"]]  # the states come first
+    deps: dict[str, tuple[int, ...]] = {}
+    for expr, names in ((ode(x, u), [v.name for v in variables if v.derivative is not None]),
+                        (out(x), [v.name for v in variables if v.causality == "output"])):
+        rows, cols = ca.jacobian(expr, ca.vertcat(x, u)).sparsity().get_triplet()
+        for r, name in enumerate(names):
+            deps[name] = tuple(sorted(known[c] for rr, c in zip(rows, cols) if rr == r))
+    return deps
+
+
 def _carr(name: str, values) -> str:
     vals = ", ".join(repr(float(v)) for v in np.ravel(values))
     return f"static const double {name}[] = {{{vals}}};"
@@ -252,7 +274,8 @@ def build_fmu(arm, path, *, model_identifier: str = "flexarm", q0=None, qd0=None
             "inputs joint torques (N m)")
     c_name = f"{model_identifier}.c"
     xml = model_description(variables, model_name=f"flexarm_{arm.parameters.name}", model_identifier=model_identifier,
-                            guid=guid, description=desc, version=__version__, sources=(c_name,))
+                            guid=guid, description=desc, version=__version__, sources=(c_name,),
+                            dependencies=_dependencies(arm, variables))
     staged = path.with_name(path.name + ".tmp")
     try:
         with zipfile.ZipFile(staged, "w", zipfile.ZIP_DEFLATED) as z:

@@ -141,9 +141,23 @@ def _unit_definitions(variables) -> str:
 
 
 def model_description(variables, *, model_name: str, model_identifier: str, guid: str, description: str,
-                      version: str, sources: tuple[str, ...], stop_time: float = 1.0, tolerance: float = 1e-8) -> str:
-    """The XML text of ``modelDescription.xml`` (FMI 2.0, model exchange and co-simulation)."""
+                      version: str, sources: tuple[str, ...], dependencies: dict | None = None,
+                      stop_time: float = 1.0, tolerance: float = 1e-8) -> str:
+    """The XML text of ``modelDescription.xml`` (FMI 2.0, model exchange and co-simulation).
+
+    ``dependencies`` maps an output's or a state derivative's name to the 1-based
+    ``ModelVariables`` indices of the states and inputs it depends on (its structural Jacobian);
+    unknowns not in it are declared to depend on everything.
+    """
     idx = {v.name: i + 1 for i, v in enumerate(variables)}
+    deps = dependencies or {}
+    name_of = {i: n for n, i in idx.items()}
+
+    def unknown(i):
+        d = deps.get(name_of[i])
+        return f'      <Unknown index="{i}"/>' if d is None else \
+            f'      <Unknown index="{i}" dependencies="{" ".join(str(k) for k in d)}"/>'
+
     outputs = [idx[v.name] for v in variables if v.causality == "output"]
     ders = [idx[v.name] for v in variables if v.derivative is not None]
     files = "".join(f'<File name="{s}"/>' for s in sources)
@@ -167,9 +181,9 @@ def model_description(variables, *, model_name: str, model_identifier: str, guid
         *[_scalar(v) for v in variables],
         '  </ModelVariables>',
         '  <ModelStructure>',
-        '    <Outputs>', *[f'      <Unknown index="{i}"/>' for i in outputs], '    </Outputs>',
-        '    <Derivatives>', *[f'      <Unknown index="{i}"/>' for i in ders], '    </Derivatives>',
-        '    <InitialUnknowns>', *[f'      <Unknown index="{i}"/>' for i in sorted(outputs + ders)],
+        '    <Outputs>', *[unknown(i) for i in outputs], '    </Outputs>',
+        '    <Derivatives>', *[unknown(i) for i in ders], '    </Derivatives>',
+        '    <InitialUnknowns>', *[unknown(i) for i in sorted(outputs + ders)],
         '    </InitialUnknowns>',
         '  </ModelStructure>',
         '</fmiModelDescription>',
