@@ -268,104 +268,126 @@ def convergence_figure(results: list[dict]):
     return fig
 
 
-def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
-    """Run the model validation (see the module docstring) and write its files to ``out_dir``."""
-    out_dir = Path(out_dir)
-    steps = 6
-    progress(0, steps, "modal table")
-    checks = []
-    tables = []
-    data = []
-    metrics: dict = {}
-
+def _tables_and_checks(arm, out_dir: Path, n_states: int, acc: dict) -> dict:
+    """Modal table, explicit model against the derivation, errata: tables, checks and metrics into ``acc``."""
     modal, matched, compared = modal_comparison(arm)
-    tables.append(modal)
-    metrics["modal_entries_compared"] = compared
-    metrics["modal_entries_matched"] = matched
+    modal["id"] = "modal"
+    acc["tables"].append(modal)
+    acc["metrics"].update(modal_entries_compared=compared, modal_entries_matched=matched)
     if compared:
-        checks.append(("modal table matches the published one to the printed digits", matched == compared,
-                       f"{matched}/{compared} entries"))
-    data.append(save_table_csv(modal, out_dir / "modal_table.csv"))
-
-    progress(1, steps, "explicit model vs derivation")
-    n_states = 200 if quick else 2000
+        acc["checks"].append(("modal table matches the published one to the printed digits", matched == compared,
+                              f"{matched}/{compared} entries"))
+    acc["data"].append(save_table_csv(modal, out_dir / "modal_table.csv"))
     cmp = derivation_comparison(arm, n_states)
-    metrics["derivation_states"] = n_states
-    metrics["B_max_rel_err"] = cmp["B_rel_err"]
-    metrics["h_max_rel_err"] = cmp["h_rel_err"]
+    acc["metrics"].update(derivation_states=n_states, B_max_rel_err=cmp["B_rel_err"], h_max_rel_err=cmp["h_rel_err"])
     if "h_rel_err_published" in cmp:
-        metrics["h_max_rel_err_published_coefficients"] = cmp["h_rel_err_published"]
-    checks.append(("B(q) of the model equals the derivation's", cmp["B_rel_err"] < MODEL_TOL,
-                   f"max rel. error {cmp['B_rel_err']:.2e} < {MODEL_TOL:g}"))
-    checks.append(("h(q, qd) of the model equals the derivation's", cmp["h_rel_err"] < MODEL_TOL,
-                   f"max rel. error {cmp['h_rel_err']:.2e} < {MODEL_TOL:g}"))
-
-    progress(2, steps, "errata")
+        acc["metrics"]["h_max_rel_err_published_coefficients"] = cmp["h_rel_err_published"]
+    acc["checks"].append(("B(q) of the model equals the derivation's", cmp["B_rel_err"] < MODEL_TOL,
+                          f"max rel. error {cmp['B_rel_err']:.2e} < {MODEL_TOL:g}"))
+    acc["checks"].append(("h(q, qd) of the model equals the derivation's", cmp["h_rel_err"] < MODEL_TOL,
+                          f"max rel. error {cmp['h_rel_err']:.2e} < {MODEL_TOL:g}"))
     errata = errata_table(arm)
-    tables.append(errata)
-    data.append(save_table_csv(errata, out_dir / "errata.csv"))
+    errata["id"] = "errata"
+    acc["tables"].append(errata)
+    acc["data"].append(save_table_csv(errata, out_dir / "errata.csv"))
+    return {"matched": matched, "compared": compared, "cmp": cmp}
 
-    progress(3, steps, "energy and power balance")
-    duration = 3.0 if quick else 10.0
+
+def _energy(arm, out_dir: Path, duration: float, acc: dict):
     free, forced, work, drift, resid = energy_checks(arm, duration)
-    metrics["energy_drift_rel"] = drift
-    metrics["power_balance_residual_rel"] = resid
-    metrics["energy_check_duration_s"] = duration
-    checks.append(("free undamped motion conserves energy", free.success and drift < ENERGY_TOL,
-                   f"max |E - E0|/E0 = {drift:.2e} < {ENERGY_TOL:g} over {duration:g} s"))
-    checks.append(("energy change equals the torques' work", forced.success and resid < POWER_TOL,
-                   f"max |dE - W|/max|W| = {resid:.2e} < {POWER_TOL:g}"))
-    data.append(save_npz(out_dir / "energy.npz", t=free.t, energy_free=free.energy, t_forced=forced.t,
-                         energy_forced=forced.energy, work=work, u=forced.u))
+    acc["metrics"].update(energy_drift_rel=drift, power_balance_residual_rel=resid, energy_check_duration_s=duration)
+    acc["checks"].append(("free undamped motion conserves energy", free.success and drift < ENERGY_TOL,
+                          f"max |E - E0|/E0 = {drift:.2e} < {ENERGY_TOL:g} over {duration:g} s"))
+    acc["checks"].append(("energy change equals the torques' work", forced.success and resid < POWER_TOL,
+                          f"max |dE - W|/max|W| = {resid:.2e} < {POWER_TOL:g}"))
+    acc["data"].append(save_npz(out_dir / "energy.npz", t=free.t, energy_free=free.energy, t_forced=forced.t,
+                                energy_forced=forced.energy, work=work, u=forced.u))
+    return free, forced, work, drift, resid
 
-    progress(4, steps, "mode convergence")
-    max_modes = 3 if quick else 4
+
+def _convergence(arm, out_dir: Path, max_modes: int, progress, acc: dict) -> list:
     cases = [{"parameters": arm.parameters.to_dict(), "modes": n} for n in range(1, max_modes + 1)]
     conv = run_cases(cases, convergence_case, out_dir=out_dir / "cases", progress=progress, label="mode convergence")
     ctab = convergence_table(conv)
-    tables.append(ctab)
-    data.append(save_table_csv(ctab, out_dir / "convergence.csv"))
+    ctab["id"] = "convergence"
+    acc["tables"].append(ctab)
+    acc["data"].append(save_table_csv(ctab, out_dir / "convergence.csv"))
     last, prev = conv[-1], conv[-2]
     for key in ("locked_hz", "free_hz"):
         k = min(2, len(prev[key]))
         change = max(abs(last[key][i] - prev[key][i]) / prev[key][i] for i in range(k))
-        metrics[f"{key[:-3]}_f1_f2_change_last_step_rel"] = change
-    metrics["link_frequency_spread_rel"] = max(
+        acc["metrics"][f"{key[:-3]}_f1_f2_change_last_step_rel"] = change
+    acc["metrics"]["link_frequency_spread_rel"] = max(
         abs(r[f"link{i}_hz"][0] - conv[0][f"link{i}_hz"][0]) / conv[0][f"link{i}_hz"][0] for r in conv for i in (1, 2))
+    return conv
 
-    progress(5, steps, "figures")
-    figures = []
-    figures += save_figure_pair(mode_shape_figure(arm), out_dir, "mode_shapes")
-    figures += save_figure_pair(energy_figure(free, forced, work), out_dir, "energy")
-    figures += save_figure_pair(convergence_figure(conv), out_dir, "convergence")
-    progress(6, steps, "done")
 
-    tables.insert(0, {"title": "Checks", "columns": ["check", "passed", "detail"],
-                      "rows": [[c, "yes" if ok else "NO", d] for c, ok, d in checks]})
-    failed = [c for c, ok, _ in checks if not ok]
-    f = ", ".join(f"{x:.3g}" for m in arm.modes for x in m.frequency_hz)
+def _text(arm, r: dict, m: dict, duration: float, max_modes: int) -> tuple[str, list]:
+    cmp, matched, compared = r["cmp"], r["matched"], r["compared"]
+    f = ", ".join(f"{x:.3g}" for md in arm.modes for x in md.frequency_hz)
     summary = "\n\n".join([
         f"The clamped-mass modes of the arm (link frequencies {f} Hz) "
         + (f"reproduce {matched} of the {compared} entries of the published modal table at the printed precision."
            if compared else "are tabulated; the arm is not the benchmark arm, so there is no published table to compare."),
-        f"On {n_states} random states the explicit model agrees with the independent Lagrangian derivation "
+        f"On {m['derivation_states']} random states the explicit model agrees with the independent Lagrangian derivation "
         f"to a maximum relative error of {cmp['B_rel_err']:.1e} (inertia matrix B) and {cmp['h_rel_err']:.1e} "
         "(bias forces h)"
         + (f"; the coefficient list exactly as printed, without the errata, misses h by up to "
            f"{cmp['h_rel_err_published']:.1e} (relative)." if "h_rel_err_published" in cmp else "."),
         f"A free undamped simulation over {duration:g} s (rtol {RTOL:g}) keeps the energy to a relative drift of "
-        f"{drift:.1e}; under bang-bang torques the energy change equals the torques' work to {resid:.1e}.",
+        f"{m['energy_drift_rel']:.1e}; under bang-bang torques the energy change equals the torques' work to "
+        f"{m['power_balance_residual_rel']:.1e}.",
         "The links' clamped-mass frequencies are exact eigenvalues of each link with its tip load and do not "
         "change with the number of modes; the coupled arm's frequencies (joints locked or free, at q = 0) "
-        f"converge as modes are added: the first two change by {metrics['locked_f1_f2_change_last_step_rel']:.1e} "
-        f"(locked) and {metrics['free_f1_f2_change_last_step_rel']:.1e} (free) from {max_modes - 1} to "
+        f"converge as modes are added: the first two change by {m['locked_f1_f2_change_last_step_rel']:.1e} "
+        f"(locked) and {m['free_f1_f2_change_last_step_rel']:.1e} (free) from {max_modes - 1} to "
         f"{max_modes} modes per link.",
     ])
+    findings = [{"text": f"The explicit model, with the corrected coefficients, equals the independent derivation to "
+                         f"{max(cmp['B_rel_err'], cmp['h_rel_err']):.1e} (relative) on {m['derivation_states']} random "
+                         "states" + (f"; the coefficients as printed miss h by up to {cmp['h_rel_err_published']:.2g}"
+                                     if "h_rel_err_published" in cmp else ""),
+                 "refs": ["checks", "errata"], "headline": True},
+                {"text": f"Energy is conserved to {m['energy_drift_rel']:.1e} in free motion and balances the torques' "
+                         f"work to {m['power_balance_residual_rel']:.1e}", "refs": ["checks", "energy"]}]
+    if compared:
+        findings.insert(0, {"text": f"The computed modal table reproduces {matched} of the {compared} published entries "
+                                    "to their printed digits", "refs": ["modal"]})
+    return summary, findings
+
+
+def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
+    """Run the model validation (see the module docstring) and write its files to ``out_dir``."""
+    out_dir = Path(out_dir)
+    acc = {"checks": [], "tables": [], "data": [], "metrics": {}}
+    progress(0, 4, "modal table, derivation, errata")
+    r = _tables_and_checks(arm, out_dir, 200 if quick else 2000, acc)
+    progress(1, 4, "energy and power balance")
+    duration = 3.0 if quick else 10.0
+    free, forced, work, _, _ = _energy(arm, out_dir, duration, acc)
+    progress(2, 4, "mode convergence")
+    max_modes = 3 if quick else 4
+    conv = _convergence(arm, out_dir, max_modes, progress, acc)
+    progress(3, 4, "figures")
+    figures = [*save_figure_pair(mode_shape_figure(arm), out_dir, "mode_shapes"),
+               *save_figure_pair(energy_figure(free, forced, work), out_dir, "energy"),
+               *save_figure_pair(convergence_figure(conv), out_dir, "convergence")]
+    progress(4, 4, "done")
+    checks = acc["checks"]
+    tables = [{"id": "checks", "title": "Checks of the model", "columns": ["check", "passed", "detail"],
+               "rows": [[c, "yes" if ok else "NO", d] for c, ok, d in checks]}] + acc["tables"]
+    failed = [c for c, ok, _ in checks if not ok]
+    summary, findings = _text(arm, r, acc["metrics"], duration, max_modes)
+    captions = {"mode_shapes": "Clamped-mass mode shapes of both links (normalised in the kinetic-energy inner product).",
+                "energy": "Energy of a free undamped motion (drift) and, under bang-bang torques, the energy change "
+                          "against the work of the torques.",
+                "convergence": "Natural frequencies of the coupled arm (joints locked and free, q = 0) against the "
+                               "number of assumed modes per link."}
     return StudyResult(
-        name=NAME, title=TITLE, summary=summary, figures=figures, tables=tables, metrics=metrics,
+        name=NAME, title=TITLE, summary=summary, figures=figures, tables=tables, metrics=acc["metrics"],
         success=not failed, status="success" if not failed else "check-failed",
         message="all checks passed" if not failed else "failed: " + "; ".join(failed),
-        seeds={"random_states": SEED}, data=data)
+        seeds={"random_states": SEED}, data=acc["data"], captions=captions, findings=findings)
 
 
 if __name__ == "__main__":
