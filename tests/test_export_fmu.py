@@ -227,6 +227,14 @@ def test_docs_example_runs_and_matches_simulate(fmu, tmp_path, monkeypatch):
     assert np.max(np.abs(np.column_stack([res["tip_x"], res["tip_y"]]) - tr.tip)) < SAME_SCHEME
 
 
+def test_cli_without_a_compiler_fails_in_one_line(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("FLEXCONTROL_NO_COMPILE", "1")
+    assert main(["export", "fmu", "--out", str(tmp_path / "a.fmu")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: no C compiler")
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_cli_builds_other_mode_counts_and_rejects_bad_options(tmp_path, capsys):
     out = tmp_path / "one.fmu"
     assert main(["export", "fmu", "--modes", "1", "--out", str(out)]) == 0
