@@ -33,6 +33,12 @@ loop: DOP853 at rtol 1e-12 with steps <= 0.25 ms; closed loop: RK4 with 128 step
 checked against independent solutions, on the 1 ms grid, so ratios can be read at comparable
 accuracy.
 
+Targets of the truth-plant work, each beside a baseline measured in the same run: a 10 s
+closed loop at 1 kHz with a *Python* controller callable <= 150 ms (baseline: the same loop
+driving the engine one sample at a time through its generic entry point, as the simulator did
+before it kept one run open across samples); the exact model as plant (open loop, built-in
+feedback, Python controller) beside the explicit one.
+
 Usage::
 
     python benchmarks/bench_simulate.py            # full run (about 2.5 minutes)
@@ -65,6 +71,7 @@ REF_RTOL, REF_ATOL = 1e-12, 1e-14
 RATE = 1000.0
 TARGET_OPEN = 0.050
 TARGET_CLOSED = 0.100
+TARGET_PY_LOOP = 0.150
 X_REF = np.r_[0.5, 0.3, np.zeros(10)]
 NICE = (10.0, 5.0, 4.0, 3.0, 2.5, 2.0, 1.5, 1.0, 0.5, 0.4, 0.3, 0.2, 0.1, 0.05, 0.02, 0.01)
 
@@ -89,6 +96,67 @@ def fc_closed(arm, ctrl, method, duration=DURATION, **kw):
     from flexcontrol import simulate
 
     return simulate(arm, np.zeros(arm.nq), duration=duration, controller=ctrl, rate=RATE, method=method, **kw)
+
+
+def py_controller(t, x):
+    """A joint PD written as a plain Python callable (the acceptance check's controller)."""
+    x = np.asarray(x)
+    return -np.diag([1.0, 0.5]) @ (x[:2] - [0.5, -0.5]) - np.diag([0.5, 0.25]) @ x[6:8]
+
+
+def seed_loop(arm, ctl, duration=DURATION):
+    """Baseline: the sample loop of the seed's simulator, one engine call per 1 ms sample (a new
+    run set up for each interval, its state and torque copied in and out)."""
+    from flexcontrol.sim.engine import engine_for
+
+    eng = engine_for(arm)
+    n = int(round(duration * RATE))
+    x = np.zeros(2 * arm.nq)
+    X = [x]
+    for k in range(n):
+        t0, t1 = k / RATE, (k + 1) / RATE
+        u = np.asarray(ctl(t0, x.copy()), dtype=float).reshape(-1)
+        run = eng.start(np.array([t0, t1]), x, u[None, :], rtol=RTOL, atol=ATOL)
+        if run.run_all():
+            break
+        x = run.X[-1].copy()
+        X.append(x)
+    return np.array(X)
+
+
+def plant_targets(repeat: int) -> dict:
+    """Python-controller loop vs the per-sample baseline; explicit vs exact plant."""
+    from flexcontrol import Arm, LinearStateFeedback, simulate
+
+    section(f"Python controller, 10 s at 1 kHz (target <= {fmt_time(TARGET_PY_LOOP)}); explicit vs exact plant")
+    rows, out = [], {}
+    ctrl = LinearStateFeedback(pd_gain(), x_ref=X_REF)
+    for model in ("explicit", "exact"):
+        arm = Arm.from_preset(model=model)
+        cases = {
+            "open loop dop853": lambda arm=arm: fc_open(arm),
+            "LinearStateFeedback (C)": lambda arm=arm: fc_closed(arm, ctrl, "dop853"),
+            "Python callable": lambda arm=arm: simulate(arm, np.zeros(6), duration=DURATION, controller=py_controller,
+                                                        rate=RATE, rtol=RTOL, atol=ATOL),
+        }
+        for name, fn in cases.items():
+            r = timed(fn, repeat)
+            target = TARGET_PY_LOOP if name == "Python callable" else None
+            rows.append([model, name, fmt_time(r["median"]), fmt_time(r["min"]), r["tr"].status,
+                         "-" if target is None else ("yes" if r["median"] <= target else "NO")])
+            out[f"{model}: {name}"] = {k: v for k, v in r.items() if k != "tr"}
+    arm = Arm.from_preset()
+    n_base = max(1, repeat // 3)
+    (X, t_base) = wall(lambda: seed_loop(arm, py_controller))
+    for _ in range(n_base - 1):
+        t_base = min(t_base, wall(lambda: seed_loop(arm, py_controller))[1])
+    ref = simulate(arm, np.zeros(6), duration=DURATION, controller=py_controller, rate=RATE, rtol=RTOL, atol=ATOL)
+    new = out["explicit: Python callable"]["median"]
+    rows.append(["explicit", "baseline: one engine call per sample", fmt_time(t_base), "-",
+                 f"max |dx| {np.max(np.abs(X - ref.x)):.1e}", f"{t_base / new:.1f}x slower"])
+    print_table(["plant", "run", "median", "best", "status / check", "target"], rows, right={2, 3})
+    out["baseline_per_sample_s"] = t_base
+    return out
 
 
 def timed(fn, repeat: int) -> dict:
@@ -388,6 +456,8 @@ def main(argv=None) -> int:
     results["flexcontrol"] = {k: {kk: vv for kk, vv in v.items() if kk != "tr"} | {
         "nsteps": v["tr"].info["nsteps"], "nfev": v["tr"].info["nfev"], "success": bool(v["tr"].success),
         "status": v["tr"].status} for k, v in fct.items()}
+
+    results["plant_targets"] = plant_targets(repeat)
 
     # ------------------------------------------------------------------ references
     section("Reference solutions and their checks (differences on the 1 ms grid)")
