@@ -257,7 +257,8 @@ def build_fmu(arm, path, *, model_identifier: str = "flexarm", q0=None, qd0=None
         raise InputError("arm", type(arm).__name__, "must be an Arm")
     if not isinstance(model_identifier, str) or not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]{0,63}", model_identifier):
         raise InputError("model_identifier", model_identifier, "must be a C identifier")
-    if not (isinstance(max_deflection, (int, float)) and 0 < max_deflection < np.inf):
+    if isinstance(max_deflection, bool) or not isinstance(max_deflection, (int, float)) \
+            or not 0 < max_deflection < np.inf:
         raise InputError("max_deflection", max_deflection, "must be a finite number > 0")
     path = Path(path)
     if not path.parent.is_dir():
