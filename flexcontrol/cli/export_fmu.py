@@ -52,7 +52,8 @@ def export_fmu_cmd(
     preset: Optional[str] = PresetOpt,
     params: Optional[Path] = ParamsOpt,
     model: str = typer.Option("explicit", "--model", help="Model kind: explicit (truncated B) or exact."),
-    modes: Optional[int] = typer.Option(None, "--modes", help="Assumed modes per link (default: the parameter file's)."),
+    modes: Optional[int] = typer.Option(None, "--modes",
+                                        help="Assumed modes per link (default: the parameter file's)."),
     identifier: str = typer.Option("flexarm", "--identifier", help="FMI model identifier (a C identifier)."),
 ):
     """Build an FMI 2.0 FMU (model exchange + co-simulation) of the arm, compiled for this host."""

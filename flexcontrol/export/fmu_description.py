@@ -91,8 +91,8 @@ def arm_variables(state_names, x0, *, rtol: float, atol: float, max_deflection: 
     for i in range(nx):
         base = out[i]
         unit = _RATE[units[i]] if i < nq else _ACC[units[i - nq]]
-        out.append(Variable(f"der({base.name})", nx + i, "Real", "local", "continuous", f"time derivative of {base.name}",
-                            unit, derivative=i + 1))
+        out.append(Variable(f"der({base.name})", nx + i, "Real", "local", "continuous",
+                            f"time derivative of {base.name}", unit, derivative=i + 1))
     for j in (1, 2):
         out.append(Variable(f"tau{j}", 2 * nx + j - 1, "Real", "input", "continuous", f"joint torque {j}", "N.m", 0.0))
     vr = 2 * nx + 2
@@ -100,12 +100,14 @@ def arm_variables(state_names, x0, *, rtol: float, atol: float, max_deflection: 
         out.append(Variable(n, vr + k, "Real", "output", "continuous", desc, unit, initial="calculated"))
     vr += len(OUTPUTS)
     out += [
-        Variable("rtol", vr, "Real", "parameter", "fixed", "relative tolerance of DOP853 (co-simulation)", "1", rtol, "exact"),
-        Variable("atol", vr + 1, "Real", "parameter", "fixed", "absolute tolerance of DOP853 (co-simulation)", "1", atol, "exact"),
+        Variable("rtol", vr, "Real", "parameter", "fixed", "relative tolerance of DOP853 (co-simulation)", "1",
+                 rtol, "exact"),
+        Variable("atol", vr + 1, "Real", "parameter", "fixed", "absolute tolerance of DOP853 (co-simulation)", "1",
+                 atol, "exact"),
         Variable("max_deflection", vr + 2, "Real", "parameter", "fixed",
                  "validity limit: tip deflection of each link over its length", "1", max_deflection, "exact"),
-        Variable("integrator", 0, "Integer", "parameter", "fixed", "co-simulation integrator: 1 DOP853 (adaptive), 2 RK4",
-                 start=1, initial="exact"),
+        Variable("integrator", 0, "Integer", "parameter", "fixed",
+                 "co-simulation integrator: 1 DOP853 (adaptive), 2 RK4", start=1, initial="exact"),
         Variable("rk4_substeps", 1, "Integer", "parameter", "fixed", "RK4 steps per communication step", start=4,
                  initial="exact"),
     ]
