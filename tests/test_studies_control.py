@@ -68,8 +68,11 @@ def test_configuration_dependence_quick(results, arm):
     # every regular configuration has RHP tip zeros
     regular = np.abs(np.sin(th2)) > cd.SINGULAR_TOL
     assert np.all(sweep["rhp_count"][regular] > 0)
-    titles = [t["title"] for t in doc["tables"]]
-    assert "Checks" in titles and any("selected elbow angles" in t for t in titles)
+    ids = [t["id"] for t in doc["tables"]]
+    assert "checks" in ids and "configurations" in ids
+    # every finding cites a table or figure of the study
+    stems = {f.rsplit(".", 1)[0] for f in doc["figures"]}
+    assert doc["findings"] and all(set(f["refs"]) <= set(ids) | stems for f in doc["findings"])
 
 
 def test_eigen_check_direct(arm):
