@@ -1,11 +1,11 @@
-"""Command-line commands for tip-trajectory planning: ``plan`` and ``simulate-plan``.
+"""Command-line command for tip-trajectory planning: ``plan``.
 
-Every number printed comes from :mod:`flexcontrol.planning.inversion`.
+Every number printed comes from :mod:`flexcontrol.planning`. A plan is replayed with feedback by
+``flexcontrol simulate --plan FILE``.
 """
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 from typing import Optional, Tuple
@@ -29,8 +29,10 @@ def _summary(plan) -> dict:
     return {"method": plan.method, "success": plan.success, "status": plan.status, "message": plan.message,
             "iterations": plan.iterations, "residual_m": plan.residual, "solve_time_s": plan.solve_time,
             "t_pre_s": plan.t_pre, "t_post_s": plan.t_post, "move_duration_s": plan.move_duration,
-            "duration_s": plan.duration, "samples": len(plan.t),
-            "max_torque_Nm": [float(v) for v in np.max(np.abs(plan.u_ff), axis=0)]}
+            "duration_s": plan.duration, "samples": len(plan.t), "model": plan.info.get("model"),
+            "tip_rms_m": plan.info.get("tip_rms_m"), "binding": plan.info.get("binding", []),
+            "max_torque_Nm": [float(v) for v in np.max(np.abs(plan.u_ff), axis=0)],
+            "high_frequency_fraction": plan.info.get("high_frequency_fraction")}
 
 
 def _plot_plan(plan, path: Path) -> None:
@@ -59,12 +61,29 @@ def _plot_plan(plan, path: Path) -> None:
     save_figure(fig, path)
 
 
-def register(app: typer.Typer) -> None:
-    """Add the ``plan`` and ``simulate-plan`` commands to ``app``."""
-    from flexcontrol.cli.app import fail, info, load_arm, to_json
+def _print_plan(plan, summary) -> None:
+    typer.echo(f"{plan.method}: {plan.status} ({plan.message})")
+    typer.echo(f"  iterations {plan.iterations}, largest tip error on the model {plan.residual:.3g} m, "
+               f"planning time {plan.solve_time:.3f} s")
+    typer.echo(f"  pre-actuation {plan.t_pre:.3f} s, move {plan.move_duration:.3f} s, "
+               f"post-actuation {plan.t_post:.3f} s; max |u| = {[round(v, 4) for v in summary['max_torque_Nm']]} N m")
 
-    preset_opt = typer.Option(None, "--preset", help="Built-in arm (default deluca-siciliano-1991).")
-    params_opt = typer.Option(None, "--params", help="TOML parameter file.")
+
+def _min_time_text(arm, path, settings) -> tuple[str, dict]:
+    from flexcontrol.planning.min_time import shortest_duration
+
+    r = shortest_duration(arm, path, low=0.5 * path.duration, high=path.duration, **settings)
+    if not r.success:
+        return f"  shortest feasible duration: none found ({r.message})", {"success": False, "message": r.message}
+    return (f"  shortest feasible duration {r.duration:.3f} s (infeasible at {r.infeasible_below:.3f} s; "
+            f"{len(r.trials)} plans by bisection on the move time)",
+            {"success": True, "duration_s": r.duration, "infeasible_below_s": r.infeasible_below,
+             "trials": [[d, s] for d, s in r.trials]})
+
+
+def register(app: typer.Typer) -> None:
+    """Add the ``plan`` command to ``app``."""
+    from flexcontrol.cli.common import fail, info, to_json
 
     @app.command("plan")
     def plan_cmd(
@@ -75,75 +94,71 @@ def register(app: typer.Typer) -> None:
                                    help="inversion, linear-inversion, rigid-computed-torque or joint-pd."),
         law: str = typer.Option("septic", "--law", help="Timing law: quintic, septic or nonic."),
         elbow: str = typer.Option("positive", "--elbow", help="Elbow solution: positive or negative."),
+        model: str = typer.Option("exact", "--model", help="Design model: exact or explicit."),
         dt: float = typer.Option(1e-3, "--dt", help="Plan sample period (controller period), s."),
+        max_iter: int = typer.Option(40, "--max-iter", help="Iteration limit of the inversion."),
+        tip_tol: float = typer.Option(1e-4, "--tip-tol", help="Largest accepted tip error on the model, m."),
+        defect_tol: float = typer.Option(1e-5, "--defect-tol", help="Largest accepted shooting mismatch."),
+        torque_limit: Optional[Tuple[float, float]] = typer.Option(
+            None, "--torque-limit", help="Torque limits u1 u2, N m (default: the arm's)."),
+        min_time: bool = typer.Option(False, "--min-time",
+                                      help="Also find the shortest feasible duration (bisection on the move time)."),
         out: Optional[Path] = typer.Option(None, "--out", help="Write the plan (.npz)."),
         plot: Optional[Path] = typer.Option(None, "--plot", help="Write a figure of the plan (.png/.pdf)."),
-        preset: Optional[str] = preset_opt,
-        params: Optional[Path] = params_opt,
+        preset: Optional[str] = typer.Option(None, "--preset", help="Built-in arm (default deluca-siciliano-1991)."),
+        params: Optional[Path] = typer.Option(None, "--params", help="TOML parameter file."),
         json_: bool = typer.Option(False, "--json", help="Print JSON."),
     ):
-        """Plan torques that move the tip along a straight line, by nonlinear stable inversion."""
+        """Plan torques that move the tip along a straight line, by nonlinear stable inversion.
+
+        A move that does not converge is diagnosed (the binding limit) together with the
+        shortest feasible duration; --min-time prints that duration for any move.
+        """
         from flexcontrol.planning.paths import line
-        from flexcontrol.planning.inversion import PLANNERS
+        from flexcontrol.planning.registry import PLANNERS
 
         if method not in PLANNERS:
             fail(f"--method {method!r} is not a planner (known: {', '.join(PLANNERS)})")
+        if model not in ("exact", "explicit"):
+            fail(f"--model {model!r} must be 'exact' or 'explicit'")
         if out is not None and out.suffix != ".npz":
             fail(f"--out {str(out)!r} must end in .npz")
-        arm = load_arm(preset, params)
+        arm = _design_arm(preset, params, model)
         path = line(_pair(start, "--from"), _pair(end, "--to"), duration, law=law)
-        plan = PLANNERS[method](arm, path, dt=dt, elbow=elbow)
+        settings = {}
+        if method == "inversion":
+            settings = dict(max_iter=max_iter, tip_tol=tip_tol, defect_tol=defect_tol,
+                            torque_limit=None if torque_limit is None else tuple(torque_limit))
+        plan = PLANNERS[method](arm, path, dt=dt, elbow=elbow, **settings)
+        summary = _summary(plan)
+        extra = None
+        if method == "inversion" and (min_time or not plan.success):
+            text, summary["shortest_duration"] = _min_time_text(arm, path, dict(settings, dt=dt, elbow=elbow))
+            extra = text
         if out is not None and plan.success:
             plan.save(out)
         if plot is not None and plan.success:
             _plot_plan(plan, plot)
-        summary = _summary(plan)
         if json_:
             typer.echo(to_json(summary))
         else:
-            typer.echo(f"{plan.method}: {plan.status} ({plan.message})")
-            typer.echo(f"  iterations {plan.iterations}, tip residual on the model {plan.residual:.3g} m, "
-                       f"planning time {plan.solve_time:.3f} s")
-            typer.echo(f"  pre-actuation {plan.t_pre:.3f} s, move {plan.move_duration:.3f} s, "
-                       f"post-actuation {plan.t_post:.3f} s; max |u| = {summary['max_torque_Nm']} N m")
+            _print_plan(plan, summary)
+            if extra:
+                typer.echo(extra)
         if out is not None and plan.success:
             info(f"wrote {out}")
         if not plan.success:
             raise typer.Exit(1)
 
-    @app.command("simulate-plan")
-    def simulate_plan_cmd(
-        plan_file: Path = typer.Option(..., "--plan", help="Plan file written by 'flexcontrol plan'."),
-        controller: str = typer.Option("lqr", "--controller", help="Feedback around the plan: lqr or pd."),
-        settle: float = typer.Option(0.5, "--settle", help="Simulated time after the plan, s."),
-        out: Optional[Path] = typer.Option(None, "--out", help="Write the trajectory (.npz)."),
-        preset: Optional[str] = preset_opt,
-        params: Optional[Path] = params_opt,
-        json_: bool = typer.Option(False, "--json", help="Print JSON."),
-    ):
-        """Track a plan on the nonlinear arm (feedforward + feedback) and report tip errors."""
-        from flexcontrol.planning.inversion import FeedforwardPlan, feedback_gain, track_plan
 
-        if controller not in ("lqr", "pd"):
-            fail(f"--controller {controller!r} must be 'lqr' or 'pd'")
-        if out is not None and out.suffix != ".npz":
-            fail(f"--out {str(out)!r} must end in .npz")
-        arm = load_arm(preset, params)
-        plan = FeedforwardPlan.load(plan_file)
-        if plan.x_ref.shape[1] != 2 * arm.nq:
-            fail(f"--plan {str(plan_file)!r} has {plan.x_ref.shape[1]} states; the arm has {2 * arm.nq}")
-        gain = feedback_gain(arm, plan, controller)
-        tr, err = track_plan(arm, plan, gain, settle=settle)
-        if out is not None:
-            tr.save(out)
-        summary = {"plan_method": plan.method, "controller": controller, "success": tr.success,
-                   "status": tr.status, **{f"{k}_m": v for k, v in err.items()}}
-        if json_:
-            typer.echo(to_json(summary))
-        else:
-            typer.echo(f"{plan.method} + {controller}: tip RMS during the move {err['tip_rms_move'] * 1e3:.4g} mm, "
-                       f"max {err['tip_max_move'] * 1e3:.4g} mm; residual vibration {err['residual_vibration'] * 1e3:.4g} mm")
-        if out is not None:
-            info(f"wrote {out}")
-        if not tr.success:
-            raise typer.Exit(1)
+def _design_arm(preset, params, model):
+    from flexcontrol.cli.common import fail, load_arm
+    from flexcontrol.model.arm import Arm
+
+    base = load_arm(preset, params)
+    if getattr(base, "model", "explicit") == model:
+        return base
+    try:
+        return Arm(base.parameters, model=model)
+    except TypeError:
+        fail(f"--model {model!r} is not available in this version")

@@ -1,4 +1,13 @@
-"""Tip paths and inversion-based feedforward plans (stable inversion, rigid baselines)."""
+"""Tip paths and inversion-based feedforward plans (stable inversion, rigid baselines, tracking).
+
+Modules: :mod:`~flexcontrol.planning.paths` (tip paths, rigid inverse kinematics),
+:mod:`~flexcontrol.planning.plan` (the plan object), :mod:`~flexcontrol.planning.linear_inversion`,
+:mod:`~flexcontrol.planning.inversion` (nonlinear stable inversion; the problem in
+:mod:`~flexcontrol.planning.problem`, steps in :mod:`~flexcontrol.planning.shooting`, the iteration in
+:mod:`~flexcontrol.planning.solver`), :mod:`~flexcontrol.planning.min_time` (continuation and the
+shortest feasible duration), :mod:`~flexcontrol.planning.baselines` (rigid computed torque, joint PD)
+and :mod:`~flexcontrol.planning.tracking` (time-varying LQR around a plan, replay on other plants).
+"""
 
 from flexcontrol._lazy import lazy_exports
 
@@ -7,11 +16,20 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "line": ".paths",
     "arc": ".paths",
     "sampled": ".paths",
-    "FeedforwardPlan": ".inversion",
+    "FeedforwardPlan": ".plan",
     "plan_inversion": ".inversion",
-    "plan_linear": ".inversion",
-    "computed_torque_plan": ".inversion",
-    "joint_pd_plan": ".inversion",
-    "feedback_gain": ".inversion",
-    "track_plan": ".inversion",
+    "InversionOptions": ".inversion",
+    "plan_linear": ".linear_inversion",
+    "zero_dynamics": ".linear_inversion",
+    "computed_torque_plan": ".baselines",
+    "joint_pd_plan": ".baselines",
+    "shortest_duration": ".min_time",
+    "MinTimeResult": ".min_time",
+    "PlanTracker": ".tracking",
+    "plan_lqr": ".tracking",
+    "feedback_gain": ".tracking",
+    "track_plan": ".tracking",
+    "tracking_errors": ".tracking",
+    "evaluate_plan": ".tracking",
+    "PLANNERS": ".registry",
 })

@@ -110,6 +110,16 @@ class TipPath:
         """Tip position (m) at times ``t``: array (N, 2)."""
         return self.evaluate(t)[0]
 
+    def retimed(self, duration: float) -> "TipPath":
+        """The same geometry and timing law traversed in ``duration`` s."""
+        T = _duration(duration)
+        if self.kind != "sampled":
+            return TipPath(self.kind, T, self.law, dict(self.data))
+        from scipy.interpolate import BSpline
+
+        spl = self.data["spline"]
+        return TipPath("sampled", T, self.law, {"spline": BSpline(spl.t * (T / self.duration), spl.c, spl.k)})
+
     @property
     def start(self) -> np.ndarray:
         return self.position([0.0])[0]

@@ -1,0 +1,74 @@
+"""Argument checks and small helpers shared by the planners."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from flexcontrol.errors import InputError
+from flexcontrol.planning.paths import TipPath, rigid_joint_path
+
+__all__ = ["check_path", "check_torque", "plan_times", "rest_state", "positive", "nonnegative", "integer_at_least"]
+
+
+def positive(name: str, val) -> float:
+    """``val`` as a float, or an :class:`InputError` unless it is a finite number > 0."""
+    if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val) or val <= 0:
+        raise InputError(name, val, "must be a finite number > 0")
+    return float(val)
+
+
+def nonnegative(name: str, val) -> float:
+    """``val`` as a float, or an :class:`InputError` unless it is a finite number >= 0."""
+    if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val) or val < 0:
+        raise InputError(name, val, "must be a finite number >= 0")
+    return float(val)
+
+
+def integer_at_least(name: str, val, low: int) -> int:
+    """``val`` unless it is not an integer >= ``low``."""
+    if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < low:
+        raise InputError(name, val, f"must be an integer >= {low}")
+    return int(val)
+
+
+def check_path(arm, path, elbow: str, dt) -> None:
+    """Refuse a path that is not a :class:`TipPath`, leaves the workspace or the joint ranges, or
+    comes near a singularity (checked on a 1 ms grid), and a bad sample period."""
+    if not isinstance(path, TipPath):
+        raise InputError("path", type(path).__name__, "must be a TipPath (see flexcontrol.planning.paths)")
+    positive("dt", dt)
+    tt = np.linspace(0.0, path.duration, max(201, int(path.duration / 1e-3) + 1))
+    th, _, _ = rigid_joint_path(arm.lengths, path, tt, elbow=elbow)
+    lim = arm.parameters.limits
+    for j, (lo, hi) in enumerate((lim.theta1, lim.theta2)):
+        bad = np.flatnonzero((th[:, j] < lo) | (th[:, j] > hi))
+        if len(bad):
+            i = int(bad[0])
+            raise InputError("path", f"t = {tt[i]:.4g} s",
+                             f"needs theta{j + 1} = {th[i, j]:.4g} rad outside the joint range [{lo:g}, {hi:g}]")
+
+
+def check_torque(limit, t, u, t_pre: float) -> None:
+    """Raise an :class:`InputError` naming the first sample where ``|u|`` exceeds ``limit``."""
+    if limit is None:
+        return
+    over = np.abs(u) > np.asarray(limit) * (1 + 1e-9)
+    if np.any(over):
+        k, j = np.argwhere(over)[0]
+        raise InputError("path", f"t = {t[k] - t_pre:.4g} s",
+                         f"needs torque {u[k, j]:.4g} N m on joint {j + 1}, above the limit {limit[j]:g} N m")
+
+
+def plan_times(t_pre: float, move: float, t_post: float, dt: float) -> np.ndarray:
+    """Sample times 0, dt, ... covering pre-actuation, move and post-actuation, s."""
+    n = int(math.ceil((t_pre + move + t_post) / dt - 1e-9))
+    return np.arange(n + 1) * dt
+
+
+def rest_state(arm, theta) -> np.ndarray:
+    """State at rest with joint angles ``theta`` and no deflection."""
+    x = np.zeros(2 * arm.nq)
+    x[:2] = theta
+    return x

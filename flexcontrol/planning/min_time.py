@@ -1,0 +1,136 @@
+"""Continuation in the move time and the shortest feasible duration of a move.
+
+A fast move is a harder inversion than a slow one (deflections and torques grow with the square
+of the speed). :func:`continuation` reaches it from a slower move of the same path: it solves
+the path at longer durations until one converges, then walks back to the requested one,
+starting each solve from the previous plan retimed. :func:`shortest_duration` bisects the move
+time between an infeasible and a feasible duration.
+
+Examples
+--------
+>>> from flexcontrol import Arm
+>>> from flexcontrol.planning.paths import line
+>>> r = shortest_duration(Arm.from_preset(), line((0.5, 0.5), (0.1, 0.6), 1.5), low=1.0, rel_tol=0.1,
+...                       torque_limit=(2.0, 2.0))
+>>> r.success, 1.0 <= r.duration <= 1.5
+(True, True)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass, field
+
+from flexcontrol.errors import InputError
+from flexcontrol.planning._checks import positive
+from flexcontrol.planning.paths import TipPath
+
+__all__ = ["continuation", "shortest_duration", "MinTimeResult"]
+
+
+def _plan(arm, path, o, initial=None):
+    from flexcontrol.planning.inversion import plan_inversion
+
+    return plan_inversion(arm, path, initial=initial, options=dataclasses.replace(o, continuation=False))
+
+
+def continuation(arm, path: TipPath, options, started: float | None = None, *, factor: float = 1.25,
+                 max_slower: int = 4):
+    """Plan ``path`` by continuation from slower moves; the plan, or None if no slower move
+    (up to ``factor ** max_slower`` times longer) converges either."""
+    started = time.perf_counter() if started is None else started
+    T = path.duration
+    durations, plan = [], None
+    for k in range(1, max_slower + 1):
+        durations.append(T * factor ** k)
+        plan = _plan(arm, path.retimed(durations[-1]), options)
+        if plan.success:
+            break
+    if plan is None or not plan.success:
+        return None
+    for Tk in [T * factor ** j for j in range(len(durations) - 1, 0, -1)] + [T]:
+        nxt = _plan(arm, path.retimed(Tk), options, initial=plan)
+        durations.append(Tk)
+        if not nxt.success:
+            return nxt if Tk == T else None
+        plan = nxt
+    info = dict(plan.info, continuation=[round(d, 6) for d in durations])
+    return dataclasses.replace(plan, solve_time=time.perf_counter() - started, info=info)
+
+
+@dataclass(frozen=True)
+class MinTimeResult:
+    """Outcome of :func:`shortest_duration`.
+
+    Attributes
+    ----------
+    success : bool
+        A feasible duration was found.
+    duration : float
+        Shortest move time found feasible, s (nan without success).
+    infeasible_below : float
+        Longest move time found infeasible, s (the true shortest lies between the two).
+    plan : FeedforwardPlan or None
+        The plan at ``duration``.
+    trials : list of (float, str)
+        Every duration tried and its status.
+    message : str
+    """
+
+    success: bool
+    duration: float
+    infeasible_below: float
+    plan: object
+    trials: list = field(default_factory=list)
+    message: str = ""
+
+
+def shortest_duration(arm, path: TipPath, *, low: float | None = None, high: float | None = None,
+                      rel_tol: float = 0.03, max_trials: int = 12, **settings) -> MinTimeResult:
+    """Shortest move time of ``path``'s geometry and timing law for which the inversion converges
+    within the limits, by bisection (each trial starts from the nearest feasible plan).
+
+    Parameters
+    ----------
+    arm : Arm
+    path : TipPath
+        The geometry; its duration is the first feasible candidate unless ``high`` is given.
+    low, high : float, optional
+        Bracket, s (default: ``path.duration / 2`` and ``path.duration``; ``high`` is increased
+        by factors of 1.5 until feasible).
+    rel_tol : float
+        Relative width of the final bracket.
+    max_trials : int
+        Largest number of plans computed.
+    settings
+        Options of :func:`~flexcontrol.planning.inversion.plan_inversion`.
+    """
+    from flexcontrol.planning.inversion import InversionOptions
+
+    o = dataclasses.replace(InversionOptions(), **settings)
+    hi = positive("high", high if high is not None else path.duration)
+    lo = positive("low", low if low is not None else 0.5 * hi)
+    if lo >= hi:
+        raise InputError("low", lo, f"must be below high ({hi:g} s)")
+    trials, best = [], None
+    while len(trials) < max_trials:
+        p = _plan(arm, path.retimed(hi), o, None)
+        trials.append((hi, p.status))
+        if p.success:
+            best = p
+            break
+        lo, hi = hi, hi * 1.5
+    if best is None:
+        return MinTimeResult(False, float("nan"), hi, None, trials,
+                             f"no feasible duration up to {hi:.4g} s in {len(trials)} trials")
+    while hi - lo > rel_tol * hi and len(trials) < max_trials:
+        mid = 0.5 * (lo + hi)
+        p = _plan(arm, path.retimed(mid), o, best)
+        trials.append((mid, p.status))
+        if p.success:
+            hi, best = mid, p
+        else:
+            lo = mid
+    return MinTimeResult(True, hi, lo, best, trials,
+                         f"shortest feasible duration {hi:.3f} s (infeasible at {lo:.3f} s; {len(trials)} plans)")

@@ -1,0 +1,175 @@
+"""The plan object shared by every planner: feedforward torques and the state they produce.
+
+Time in a plan runs from 0 at the start of pre-actuation; the tip starts moving at ``t_pre``.
+A plan saves to NPZ (arrays ``t``, ``u_ff``, ``x_ref``, ``tip_ref`` and a JSON ``meta`` string)
+and loads back with :meth:`FeedforwardPlan.load`.
+
+Examples
+--------
+>>> import numpy as np
+>>> t = np.arange(4) * 1e-3
+>>> p = FeedforwardPlan(t=t, u_ff=np.ones((4, 2)), x_ref=np.zeros((4, 4)), tip_ref=np.zeros((4, 2)),
+...                     t_pre=0.0, t_post=0.0, move_duration=3e-3, method="demo")
+>>> p.rate, p.feedforward(1.5e-3).tolist()
+(1000.0, [[1.0, 1.0]])
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from flexcontrol.errors import InputError
+from flexcontrol.io import atomic_path
+
+__all__ = ["FeedforwardPlan"]
+
+_ARRAYS = ("t", "u_ff", "x_ref", "tip_ref")
+
+
+@dataclass(frozen=True, eq=False)
+class FeedforwardPlan:
+    """A planned motion: feedforward torques and the state trajectory they produce.
+
+    Attributes
+    ----------
+    t : ndarray, shape (n,)
+        Plan time grid, s (0 = start of pre-actuation).
+    u_ff : ndarray, shape (n, 2)
+        Feedforward torques, N m, held from ``t[k]`` to ``t[k + 1]`` (last row repeats).
+    x_ref : ndarray, shape (n, 2 nq)
+        Reference state (rad, m, rad/s, m/s).
+    tip_ref : ndarray, shape (n, 2)
+        Desired tip position, m.
+    t_pre, t_post : float
+        Pre- and post-actuation intervals, s.
+    move_duration : float
+        Duration of the tip motion, s.
+    method : str
+        ``"inversion"``, ``"linear-inversion"``, ``"rigid-computed-torque"`` or ``"joint-pd"``.
+    success, status, message
+        Outcome (``status``: ``"converged"``, ``"not-converged"``, ...).
+    iterations : int
+        Solver iterations (0 for closed-form plans).
+    residual : float
+        Largest tip error of the plan on the model it was computed for, m.
+    solve_time : float
+        Wall time of planning, s.
+    info : dict
+        Further figures (zeros, boundary mismatch, settings).
+    """
+
+    t: np.ndarray
+    u_ff: np.ndarray
+    x_ref: np.ndarray
+    tip_ref: np.ndarray
+    t_pre: float
+    t_post: float
+    move_duration: float
+    method: str
+    success: bool = True
+    status: str = "converged"
+    message: str = ""
+    iterations: int = 0
+    residual: float = 0.0
+    solve_time: float = 0.0
+    info: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        for name in _ARRAYS:
+            a = np.array(getattr(self, name), dtype=float)
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+
+    @property
+    def duration(self) -> float:
+        """Total plan duration (pre + move + post), s."""
+        return float(self.t[-1] - self.t[0])
+
+    @property
+    def dt(self) -> float:
+        return float(self.t[1] - self.t[0])
+
+    @property
+    def q0(self) -> np.ndarray:
+        """Initial coordinates of the plan."""
+        return self.x_ref[0, : self.x_ref.shape[1] // 2].copy()
+
+    def reference(self, t) -> np.ndarray:
+        """Reference state at time(s) ``t`` (linear interpolation; held outside the plan)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        out = np.stack([np.interp(t, self.t, self.x_ref[:, i]) for i in range(self.x_ref.shape[1])], axis=-1)
+        return out
+
+    def feedforward(self, t) -> np.ndarray:
+        """Held feedforward torque at time(s) ``t``, N m (zero after the plan)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        k = np.clip(np.searchsorted(self.t, t + 1e-12, side="right") - 1, 0, len(self.t) - 1)
+        u = self.u_ff[k].copy()
+        u[t > self.t[-1] + 1e-12] = self.u_ff[-1] * 0.0 if self.method != "joint-pd" else 0.0
+        return u
+
+    @property
+    def rate(self) -> float:
+        """Sample rate of the plan (the rate of a controller applying it), Hz."""
+        return 1.0 / self.dt
+
+    @property
+    def peak_torque(self) -> np.ndarray:
+        """Largest ``|u_ff|`` of each joint, N m."""
+        return np.max(np.abs(self.u_ff), axis=0)
+
+    def high_frequency_fraction(self, cutoff: float = 10.0) -> float:
+        """RMS of the torque's content above ``cutoff`` Hz over the torque's RMS (the larger of the
+        two joints), from the discrete Fourier transform of the held torque over the plan."""
+        u = np.asarray(self.u_ff)
+        F = np.fft.rfft(u, axis=0)
+        f = np.fft.rfftfreq(len(u), self.dt)
+        w = np.where((f == 0) | (f == f[-1]), 1.0, 2.0)[:, None]  # one-sided power
+        total = np.sum(w * np.abs(F) ** 2, axis=0)
+        high = np.sum((w * np.abs(F) ** 2)[f > cutoff], axis=0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ratio = np.sqrt(np.where(total > 0, high / total, 0.0))
+        return float(np.max(ratio))
+
+    def tracker(self, arm, gain=None, **options):
+        """Feedforward plus feedback around the plan (:class:`~flexcontrol.planning.tracking.PlanTracker`).
+
+        ``gain`` is a (2, 2 nq) matrix, a (n, 2, 2 nq) gain sequence or None (a time-varying LQR
+        designed along the plan by :func:`~flexcontrol.planning.tracking.plan_lqr`, with ``options``).
+        """
+        from flexcontrol.planning.tracking import PlanTracker, plan_lqr
+
+        return PlanTracker(self, plan_lqr(arm, self, **options) if gain is None else gain, arm=arm)
+
+    # ------------------------------------------------------------------ files
+    def save(self, path: str | Path) -> Path:
+        """Write to NPZ (data only, atomic)."""
+        import json
+
+        p = Path(path)
+        if p.suffix != ".npz":
+            raise InputError("path", str(p), "must end in .npz")
+        meta = json.dumps({k: getattr(self, k) for k in ("t_pre", "t_post", "move_duration", "method", "success",
+                                                          "status", "message", "iterations", "residual",
+                                                          "solve_time")} | {"info": self.info},
+                          sort_keys=True, default=float)
+        with atomic_path(p) as tmp:
+            with open(tmp, "wb") as fh:
+                np.savez(fh, t=self.t, u_ff=self.u_ff, x_ref=self.x_ref, tip_ref=self.tip_ref, meta=np.array(meta))
+        return p
+
+    @classmethod
+    def load(cls, path: str | Path) -> "FeedforwardPlan":
+        """Read a plan written by :meth:`save`."""
+        import json
+
+        try:
+            with np.load(Path(path), allow_pickle=False) as z:
+                arrays = {k: z[k] for k in _ARRAYS}
+                meta = json.loads(str(z["meta"]))
+        except (OSError, ValueError, KeyError) as err:
+            raise InputError("plan", str(path), f"is not a plan file ({err})") from None
+        return cls(**arrays, **meta)

@@ -1,0 +1,221 @@
+"""The nonlinear stable inversion as a structured least-squares problem (multiple shooting).
+
+Unknowns ``w = (X_0, ..., X_M, C)``: the states at the ``M + 1`` shooting nodes (``segment`` s
+apart) and the coefficients ``C`` of a cubic-spline torque, held at its interval means on the
+controller grid ``dt``. Residual blocks, each a set of rows of one sparse Jacobian:
+
+=============  ===============================================================  ===============
+block          rows                                                             weight
+=============  ===============================================================  ===============
+tip            tip position minus the path, every sample (m)                    1
+start          the first node minus rest at the start configuration (the plan   ``w_con``
+               starts from rest, as the arm does; the pre-actuation interval
+               is long enough for the unstable zero-dynamics modes to have
+               decayed to the tail tolerance backwards in time)
+defects        end of each segment's RK4 rollout minus the next node             ``w_con``
+end            unstable zero-dynamics modes at the last node; the whole state   ``w_con``
+               at rest (weighted ``end_rest``)
+smoothing      third differences of the spline coefficients (a high-pass of    ``sqrt(smooth)``
+               the torque: no zero-dynamics ripple is left in it)
+torque limit   ``max(0, |u_k| - u_max)``, every held sample (N m)               ``w_lim``
+deflection     ``max(0, |w_i(q_k)| - w_max)``, each link's tip deflection,      ``w_lim``
+               every sample (m)
+=============  ===============================================================  ===============
+
+The limit rows are exact penalties of inequality constraints: they vanish inside the limits, and
+a solution of the least-squares problem that meets the tip tolerance with them at zero solves
+the constrained inversion. Their pattern is fixed, only their values change with the active set.
+
+Why this formulation (kept from the first planner): exact tip constraints at every sample give
+square systems that are numerically singular for this arm. ``C A B`` has one singular value
+1e-5 of the other, so over one sample the tip responds to one torque direction as an output of
+higher relative degree, the sampled inverse has zeros outside the unit circle and its
+solutions alternate in sign. A smooth torque with fewer coefficients than tip samples has no
+such spurious solution and the least-squares problem stays well conditioned.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+__all__ = ["ShootingProblem", "spline_basis"]
+
+
+def spline_basis(t_mid, t_end: float, spacing: float):
+    """Cubic B-spline design matrix (clamped, uniform knots about ``spacing`` s apart), sparse."""
+    from scipy.interpolate import BSpline
+
+    m = max(1, int(np.ceil(t_end / spacing)))
+    knots = np.concatenate([[0.0] * 3, np.linspace(0.0, t_end, m + 1), [t_end] * 3])
+    return BSpline.design_matrix(np.clip(t_mid, 0.0, t_end), knots, 3).tocsr()
+
+
+def _grid(r0, cols, nr):
+    """Row and column indices of dense blocks of ``nr`` rows starting at ``r0`` over ``cols``."""
+    rr = np.broadcast_to(r0[..., None, None] + np.arange(nr)[:, None], r0.shape + (nr, cols.shape[-1]))
+    cc = np.broadcast_to(cols[..., None, :], r0.shape + (nr, cols.shape[-1]))
+    return rr.ravel(), cc.ravel()
+
+
+@dataclass
+class Evaluation:
+    """Residual vector and the quantities the Jacobian and the reports need."""
+
+    r: np.ndarray
+    tip_error: float
+    defect: float
+    torque_excess: float
+    deflection_excess: float
+    X: np.ndarray
+    U: np.ndarray
+    stages: np.ndarray
+    Jt: np.ndarray
+    w: np.ndarray
+    defl: np.ndarray
+
+    @property
+    def cost(self) -> float:
+        return 0.5 * float(np.sum(self.r * self.r))
+
+
+class ShootingProblem:
+    """Residuals and exact sparse Jacobian of the inversion (see the module docstring).
+
+    Parameters
+    ----------
+    dm : DiscreteModel
+        Held-torque steps of the arm.
+    p : ndarray (n, 2)
+        Desired tip at the samples, m.
+    L : int
+        Samples per shooting segment (``n - 1`` is a multiple of it).
+    Bm : sparse (n - 1, nc)
+        Torque spline basis at the hold intervals.
+    xs, xe : ndarray (nx,)
+        Rest states at the start and the end.
+    start_rows, end_rows : ndarray
+        Boundary rows on ``X_0 - xs`` and ``X_M - xe``.
+    phi : ndarray (nq - 2, 2)
+        Tip deflection of each link as a linear function of the deflection coordinates.
+    torque_limit : (2,) or None
+        N m.
+    deflection_limit : (2,)
+        Largest tip deflection of each link, m.
+    w_con, smooth, w_lim : float
+        Weights (see the module docstring).
+    """
+
+    def __init__(self, dm, p, L, Bm, xs, xe, start_rows, end_rows, phi, torque_limit, deflection_limit,
+                 w_con, smooth, w_lim):
+        self.dm, self.p, self.L, self.Bm = dm, p, L, Bm.tocsr()
+        self.xs, self.xe, self.start_rows, self.end_rows, self.phi = xs, xe, start_rows, end_rows, phi
+        self.umax = None if torque_limit is None else np.asarray(torque_limit, dtype=float)
+        self.wmax = np.asarray(deflection_limit, dtype=float)
+        self.w_con, self.reg, self.w_lim = float(w_con), float(np.sqrt(smooth)), float(w_lim)
+        nq = self.nq = dm.nq
+        nx = self.nx = 2 * nq
+        self.n = n = len(p)
+        self.M = M = (n - 1) // L
+        self.nodes = np.arange(M + 1) * L
+        self.nc = nc = Bm.shape[1]
+        self.ncx = nx * (M + 1)
+        self.n_var = self.ncx + 2 * nc
+        D3 = sp.diags([-1.0, 3.0, -3.0, 1.0], [0, 1, 2, 3], shape=(max(nc - 3, 0), nc))
+        self.D3 = sp.kron(D3, sp.eye(2)).tocoo()
+        self._pattern()
+
+    # ------------------------------------------------------------------ structure
+    def _pattern(self):
+        nq, nx, n, M, L = self.nq, self.nx, self.n, self.M, self.L
+        Bd = self.Bm.toarray()
+        sup = [np.flatnonzero(np.any(Bd[s * L:(s + 1) * L] != 0, axis=0)) for s in range(M)]
+        P = max(len(a) for a in sup)
+        sup_idx = np.array([np.pad(a, (0, P - len(a)), mode="edge") for a in sup])
+        mask = np.array([np.arange(P) < len(a) for a in sup], dtype=float)
+        self.Bsup = np.stack([Bd[s * L:(s + 1) * L][:, sup_idx[s]] * mask[s] for s in range(M)])  # (M, L, P)
+        self.P, self.Wd = P, nx + 2 * P
+        seg_cols = np.hstack([np.arange(M)[:, None] * nx + np.arange(nx),
+                              self.ncx + (2 * sup_idx[:, :, None] + np.arange(2)).reshape(M, -1)])
+        r_tip = 2 * (self.nodes[:-1, None] + np.arange(L)[None, :] + 1)
+        ns, ne = self.start_rows.shape[0], self.end_rows.shape[0]
+        self.r_start = 2 * n
+        self.r_con = self.r_start + ns
+        self.r_end = self.r_con + M * nx
+        self.r_reg = self.r_end + ne
+        self.r_tq = self.r_reg + self.D3.shape[0]
+        self.r_df = self.r_tq + 2 * (n - 1)
+        self.n_rows = self.r_df + 2 * (n - 1)
+        seg_rep = np.repeat(seg_cols[:, None, :], L, axis=1)
+        Bc = self.Bm.tocoo()
+        blocks = [_grid(np.array(0), np.arange(nq), 2), _grid(r_tip, seg_rep, 2),
+                  _grid(np.array(self.r_start), np.arange(nx), ns),
+                  _grid(self.r_con + np.arange(M) * nx, seg_cols, nx),
+                  _grid(self.r_con + np.arange(M) * nx, np.arange(1, M + 1)[:, None] * nx + np.arange(nx), nx),
+                  _grid(np.array(self.r_end), M * nx + np.arange(nx), ne),
+                  (self.r_reg + self.D3.row, self.ncx + self.D3.col),
+                  (np.concatenate([self.r_tq + 2 * Bc.row, self.r_tq + 2 * Bc.row + 1]),
+                   np.concatenate([self.ncx + 2 * Bc.col, self.ncx + 2 * Bc.col + 1])),
+                  _grid(self.r_df - 2 + r_tip, seg_rep, 2)]
+        self.rows = np.concatenate([b[0] for b in blocks])
+        self.cols = np.concatenate([b[1] for b in blocks])
+        self._bc = Bc
+
+    # ------------------------------------------------------------------ evaluation
+    def split(self, w):
+        return w[:self.ncx].reshape(self.M + 1, self.nx), w[self.ncx:].reshape(self.nc, 2)
+
+    def evaluate(self, w) -> Evaluation:
+        """Residuals at ``w`` (non-finite entries if a rollout diverged)."""
+        nq, nx, M, L = self.nq, self.nx, self.M, self.L
+        Xn, C = self.split(w)
+        U = self.Bm @ C
+        with np.errstate(all="ignore"):
+            Xs, S = self.dm.rollout(Xn[:-1], U.reshape(M, L, 2))
+        X = np.vstack([Xn[:1], Xs[:, 1:].reshape(M * L, nx)])
+        finite = bool(np.all(np.isfinite(X)))
+        Xsafe = X if finite else np.nan_to_num(X, nan=0.0, posinf=0.0, neginf=0.0)
+        tip, Jt = self.dm.tip(Xsafe[:, :nq])
+        e_tip = tip - self.p
+        defect = Xs[:, -1] - Xn[1:]
+        defl = Xsafe[:, 2:nq] @ self.phi
+        d_ex = np.maximum(np.abs(defl[1:]) - self.wmax, 0.0)
+        u_ex = np.zeros_like(U) if self.umax is None else np.maximum(np.abs(U) - self.umax, 0.0)
+        wc = self.w_con
+        r = np.concatenate([e_tip.ravel(), wc * (self.start_rows @ (Xn[0] - self.xs)), wc * defect.ravel(),
+                            wc * (self.end_rows @ (Xn[-1] - self.xe)), self.reg * (self.D3 @ C.ravel()),
+                            self.w_lim * u_ex.ravel(), self.w_lim * d_ex.ravel()])
+        if not finite:
+            r = np.full_like(r, np.nan)
+        return Evaluation(r=r, tip_error=float(np.max(np.abs(e_tip))), defect=float(np.max(np.abs(defect))),
+                          torque_excess=float(np.max(u_ex)), deflection_excess=float(np.max(d_ex)),
+                          X=X, U=U, stages=S, Jt=Jt, w=w, defl=defl)
+
+    def jacobian(self, ev: Evaluation):
+        """Sparse Jacobian of the residuals at ``ev`` (exact sensitivities)."""
+        nq, nx, M, L, P = self.nq, self.nx, self.M, self.L, self.P
+        A, Bu = self.dm.jacobians(ev.stages.reshape(M * L, -1, nx), ev.U)
+        A, Bu = A.reshape(M, L, nx, nx), Bu.reshape(M, L, nx, 2)
+        S = np.zeros((M, nx, self.Wd))
+        S[:, :, :nx] = np.eye(nx)
+        v_tip = np.empty((M, L, 2, self.Wd))
+        v_df = np.empty((M, L, 2, self.Wd))
+        sgn = np.sign(ev.defl[1:]) * (np.abs(ev.defl[1:]) > self.wmax)
+        sgn = sgn.reshape(M, L, 2)
+        for j in range(L):
+            S = A[:, j] @ S
+            S[:, :, nx:] += (Bu[:, j][:, :, None, :] * self.Bsup[:, j][:, None, :, None]).reshape(M, nx, 2 * P)
+            v_tip[:, j] = ev.Jt[self.nodes[:-1] + j + 1] @ S[:, :nq]
+            v_df[:, j] = sgn[:, j, :, None] * (self.phi.T @ S[:, 2:nq])
+        if self.umax is None:
+            v_tq = np.zeros(2 * self._bc.nnz)
+        else:
+            act = np.sign(ev.U) * (np.abs(ev.U) > self.umax)
+            v_tq = self.w_lim * np.concatenate([act[self._bc.row, 0], act[self._bc.row, 1]]) * np.tile(self._bc.data, 2)
+        wc = self.w_con
+        vals = np.concatenate([ev.Jt[0].ravel(), v_tip.ravel(), (wc * self.start_rows).ravel(), (wc * S).ravel(),
+                               np.broadcast_to(-wc * np.eye(nx), (M, nx, nx)).ravel(), (wc * self.end_rows).ravel(),
+                               self.reg * self.D3.data, v_tq, self.w_lim * v_df.ravel()])
+        return sp.csr_matrix((vals, (self.rows, self.cols)), shape=(self.n_rows, self.n_var))

@@ -1,0 +1,281 @@
+"""Feedback around a plan, and plans evaluated on plants that are not their design model.
+
+:func:`plan_lqr` designs a time-varying discrete LQR along the plan: the exact step Jacobians
+``A_k, B_k`` of the design model along ``(x_ref[k], u_ff[k])`` (:mod:`flexcontrol.planning.shooting`)
+and a backward Riccati recursion from the infinite-horizon solution at the final rest state. The
+feedback acts on the error of the plan's full state (joint angles, deflections and rates), so on
+the design model, where the plan is exact, it stays at the size of the integration error and
+cannot worsen the open-loop tracking.
+
+:class:`PlanTracker` follows the sampled-controller protocol of :func:`flexcontrol.simulate`
+(attributes ``controller``, ``rate``, ``sensor``, ``arm``, ``feedforward``, ``torque_limit``), so
+``simulate(plant, plan.q0, controller=tracker, duration=...)`` replays the plan with feedback on any
+plant, the state mapped onto the design model's coordinates by the simulator.
+:func:`evaluate_plan` does that for a list of plants and returns the tip errors.
+
+Examples
+--------
+>>> import math
+>>> from flexcontrol import Arm
+>>> from flexcontrol.planning.paths import line
+>>> from flexcontrol.planning.inversion import plan_inversion
+>>> arm = Arm.from_preset()
+>>> c = math.cos(math.pi / 4)
+>>> plan = plan_inversion(arm, line((0.4 * c, 0.4 * c), (0.8 * c, 0.8 * c), 1.5))
+>>> tr, err = track_plan(arm, plan, plan_lqr(arm, plan))
+>>> tr.success, err["tip_rms_move"] < 1e-4
+(True, True)
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from flexcontrol.errors import InputError
+from flexcontrol.planning.plan import FeedforwardPlan
+
+__all__ = ["PlanTracker", "plan_lqr", "feedback_gain", "track_plan", "tracking_errors", "evaluate_plan"]
+
+
+def _weights(arm, Q, R, dt):
+    try:
+        from flexcontrol.design.lqr import DEFAULT_Q, DEFAULT_R
+    except ImportError:  # the design defaults: joint angles, deflections, joint rates, deflection rates
+        DEFAULT_Q, DEFAULT_R = (1000.0, 1000.0, 0.1, 0.1), (1.0, 10.0)
+
+    nq = arm.nq
+    q = DEFAULT_Q if Q is None else Q
+    if np.ndim(q) == 1 and len(q) == 4:
+        q = np.concatenate([[q[0]] * 2, [q[1]] * (nq - 2), [q[2]] * 2, [q[3]] * (nq - 2)])
+    Qm = np.diag(q) if np.ndim(q) == 1 else np.asarray(q, dtype=float)
+    Rm = np.diag(DEFAULT_R if R is None else R) if np.ndim(DEFAULT_R if R is None else R) == 1 else np.asarray(R)
+    if Qm.shape != (2 * nq, 2 * nq) or Rm.shape != (2, 2):
+        raise InputError("Q", np.shape(Q), f"must give ({2 * nq}, {2 * nq}) state and (2, 2) input weights")
+    return Qm * dt, Rm * dt
+
+
+def plan_lqr(arm, plan: FeedforwardPlan, *, Q=None, R=None, substeps: int | None = None) -> np.ndarray:
+    """Time-varying discrete LQR gains along ``plan`` on its design model ``arm``.
+
+    Parameters
+    ----------
+    arm : Arm
+        The plan's design model.
+    plan : FeedforwardPlan
+    Q, R : array_like, optional
+        State and input weights per second (default those of
+        :func:`flexcontrol.design.lqr.design_lqr`: 4 group values or full matrices), scaled by the
+        plan's period.
+    substeps : int, optional
+        RK4 steps per period of the linearisation (default the plan's own).
+
+    Returns
+    -------
+    ndarray, shape (n, 2, 2 nq)
+        Gain ``K_k`` on ``x - x_ref[k]`` at each plan sample (the last one holds after the plan).
+    """
+    from scipy.linalg import solve_discrete_are
+
+    from flexcontrol.planning.shooting import discrete_model
+
+    nx = 2 * arm.nq
+    if plan.x_ref.shape[1] != nx:
+        raise InputError("plan", plan.x_ref.shape[1], f"has a state size different from the arm's ({nx})")
+    ss = int(substeps or plan.info.get("substeps", 2))
+    dm = discrete_model(arm, plan.dt, ss)
+    X, U = np.asarray(plan.x_ref), np.asarray(plan.u_ff)
+    _, S = dm.rollout(X, U[:, None, :])
+    A, B = dm.jacobians(S[:, 0], U)
+    Qd, Rd = _weights(arm, Q, R, plan.dt)
+    P = solve_discrete_are(A[-1], B[-1], Qd, Rd)
+    K = np.empty((len(X), 2, nx))
+    K[-1] = np.linalg.solve(Rd + B[-1].T @ P @ B[-1], B[-1].T @ P @ A[-1])
+    for k in range(len(X) - 2, -1, -1):
+        Ak, Bk = A[k], B[k]
+        BP = Bk.T @ P
+        K[k] = np.linalg.solve(Rd + BP @ Bk, BP @ Ak)
+        P = Qd + Ak.T @ P @ (Ak - Bk @ K[k])
+        P = 0.5 * (P + P.T)
+    if not np.all(np.isfinite(K)):
+        raise InputError("plan", plan.method, "gives a non-finite LQR gain along it (the plan left the model's validity)")
+    return K
+
+
+class PlanTracker:
+    """Feedforward plus state feedback around a plan: ``u = u_ff(t) - K_k (x - x_ref[k])``.
+
+    Follows the sampled-controller protocol (see the module docstring).
+
+    Parameters
+    ----------
+    plan : FeedforwardPlan
+    gain : array_like, shape (2, 2 nq) or (n, 2, 2 nq)
+        A fixed gain or one per plan sample (e.g. :func:`plan_lqr`); the last is held after the plan.
+    arm : Arm, optional
+        The plan's design model (the simulator maps a different plant's state onto it).
+    torque_limit : (2,), optional
+        Saturation, N m.
+    """
+
+    sensor = None
+
+    def __init__(self, plan: FeedforwardPlan, gain, *, arm=None, torque_limit=None):
+        K = np.array(gain, dtype=float)
+        nx = plan.x_ref.shape[1]
+        n = len(plan.t)
+        if K.shape == (2, nx):
+            K = np.broadcast_to(K, (n, 2, nx))
+        if K.shape != (n, 2, nx) or not np.all(np.isfinite(K)):
+            raise InputError("gain", K.shape, f"must be a finite (2, {nx}) or ({n}, 2, {nx}) gain")
+        self.plan, self.gain, self.arm, self.torque_limit = plan, K, arm, torque_limit
+        self.rate = plan.rate
+        self._u = np.vstack([plan.u_ff[:-1], np.zeros((1, 2)) if plan.method != "joint-pd" else plan.u_ff[-1:]])
+
+    def _index(self, t: float) -> int:
+        return min(max(int(round(float(t) * self.rate)), 0), len(self.plan.t) - 1)
+
+    def controller(self, t: float, y) -> np.ndarray:
+        """The feedback part at sample time ``t`` for the design-model state ``y``, N m."""
+        k = self._index(t)
+        return -self.gain[k] @ (np.asarray(y, dtype=float) - self.plan.x_ref[k])
+
+    def feedforward(self, t):
+        """The plan's held torque at time(s) ``t``, N m (zero after the plan)."""
+        t = np.asarray(t, dtype=float)
+        k = np.clip(np.round(t * self.rate).astype(int), 0, len(self.plan.t) - 1)
+        u = self._u[k]
+        return u
+
+    def __call__(self, t: float, x) -> np.ndarray:
+        """Feedforward plus feedback (for use as a plain callable controller)."""
+        return self.feedforward(t) + self.controller(t, x)
+
+    def reset(self) -> None:
+        """Stateless."""
+
+
+def feedback_gain(arm, plan: FeedforwardPlan, controller: str = "lqr") -> np.ndarray:
+    """A tracking gain for ``plan``: ``"lqr"`` the time-varying LQR along it (:func:`plan_lqr`),
+    ``"lqr-fixed"`` the discrete LQR and ``"pd"`` the joint PD designed at the rigid configuration
+    in the middle of the move, at the plan's rate.
+
+    Returns
+    -------
+    ndarray, shape (n, 2, 2 nq) or (2, 2 nq)
+    """
+    from flexcontrol.design.laws import design_lqr, design_pd
+
+    if controller == "lqr":
+        return plan_lqr(arm, plan)
+    k = int(np.argmin(np.abs(plan.t - (plan.t_pre + 0.5 * plan.move_duration))))
+    theta = tuple(float(v) for v in plan.x_ref[k, :2])
+    if controller == "lqr-fixed":
+        return np.asarray(design_lqr(arm, theta_ref=theta, discrete=True, rate=plan.rate).gain)
+    if controller == "pd":
+        return np.asarray(design_pd(arm, theta_ref=theta, rate=plan.rate).gain)
+    raise InputError("controller", controller, "must be 'lqr', 'lqr-fixed' or 'pd'")
+
+
+def track_plan(arm, plan: FeedforwardPlan, gain, *, settle: float = 0.5, plant=None, **simulate_options):
+    """Simulate ``plan`` with feedback ``u = u_ff - K (x - x_ref)`` at the plan's rate, from the plan's
+    initial coordinates at rest, for the plan plus ``settle`` s.
+
+    Parameters
+    ----------
+    arm : Arm
+        The plan's design model.
+    plan : FeedforwardPlan
+    gain : array_like
+        See :class:`PlanTracker`.
+    settle : float
+        Simulated time after the plan, s.
+    plant : Arm, optional
+        The simulated arm (default ``arm``); its state is mapped onto ``arm``'s coordinates.
+    simulate_options
+        Passed to :func:`flexcontrol.simulate`.
+
+    Returns
+    -------
+    (Trajectory, dict)
+        The trajectory and :func:`tracking_errors`.
+    """
+    from flexcontrol.sim.simulator import simulate
+
+    if isinstance(settle, bool) or not isinstance(settle, (int, float)) or not math.isfinite(settle) or settle < 0:
+        raise InputError("settle", settle, "must be a time >= 0 in s")
+    plant = arm if plant is None else plant
+    q0 = np.zeros(plant.nq)
+    q0[:2] = plan.q0[:2]
+    if plant.nq == arm.nq:
+        q0 = plan.q0
+    n = int(round((plan.duration + settle) * plan.rate))
+    tr = simulate(plant, q0, duration=n / plan.rate, controller=PlanTracker(plan, gain, arm=arm), **simulate_options)
+    return tr, tracking_errors(plan, tr)
+
+
+def tracking_errors(plan: FeedforwardPlan, traj) -> dict:
+    """Tip errors of a simulated trajectory against the plan's desired path.
+
+    Returns
+    -------
+    dict
+        ``tip_rms_move`` (RMS tip error during the move, m), ``tip_max_move`` (m),
+        ``residual_vibration`` (largest tip error after the move, m), ``tip_max_before`` (largest
+        tip error before the move starts, m), ``final_tip_error`` (m, at the end of the run).
+    """
+    t = np.asarray(traj.t) - plan.t_pre
+    T = plan.move_duration
+    ref = np.stack([np.interp(t + plan.t_pre, plan.t, plan.tip_ref[:, i]) for i in range(2)], axis=1)
+    err = np.linalg.norm(np.asarray(traj.tip) - ref, axis=1)
+    move = (t >= 0) & (t <= T)
+    after, before = t > T, t < 0
+    if not np.any(move):
+        raise InputError("traj", len(t), "does not cover the move")
+    return {"tip_rms_move": float(np.sqrt(np.mean(err[move] ** 2))), "tip_max_move": float(np.max(err[move])),
+            "residual_vibration": float(np.max(err[after])) if np.any(after) else 0.0,
+            "tip_max_before": float(np.max(err[before])) if np.any(before) else 0.0,
+            "final_tip_error": float(np.linalg.norm(np.asarray(traj.tip)[-1] - plan.tip_ref[-1]))}
+
+
+def evaluate_plan(arm, plan: FeedforwardPlan, plants: dict, *, gain=None, settle: float = 0.5,
+                  baseline: FeedforwardPlan | None = None) -> dict:
+    """Replay ``plan`` (and optionally a ``baseline`` plan, e.g. rigid computed torque) with the same
+    feedback on each plant of ``plants`` (``{name: Arm}``).
+
+    Parameters
+    ----------
+    arm : Arm
+        The plan's design model (the feedback is designed on it).
+    plan : FeedforwardPlan
+    plants : dict
+        Plants by name: e.g. the exact model, payload +-0.1 kg, EI +-10 %.
+    gain : array_like, optional
+        A fixed (2, 2 nq) feedback gain for both plans; default the same design rule for each, a
+        time-varying LQR along it (:func:`plan_lqr`).
+    settle : float
+        Simulated time after the plan, s.
+    baseline : FeedforwardPlan, optional
+        Another plan of the same move (e.g. :func:`~flexcontrol.planning.baselines.computed_torque_plan`).
+
+    Returns
+    -------
+    dict
+        ``{name: {"plan": {..., "status"}, "baseline": {...}}}`` with :func:`tracking_errors`
+        and the trajectory status of every run (a failed run reports its status, not errors).
+    """
+    K = plan_lqr(arm, plan) if gain is None else gain
+    Kb = None
+    if baseline is not None:
+        Kb = plan_lqr(arm, baseline) if gain is None or np.ndim(gain) == 3 else gain
+    out = {}
+    for name, plant in plants.items():
+        row = {}
+        for key, p, g in (("plan", plan, K), ("baseline", baseline, Kb)):
+            if p is None:
+                continue
+            tr, err = track_plan(arm, p, g, settle=settle, plant=plant)
+            row[key] = {"status": tr.status, "success": tr.success, **(err if tr.success else {})}
+        out[name] = row
+    return out
