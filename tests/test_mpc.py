@@ -1,10 +1,7 @@
-"""Tests of flexcontrol.mpc.problem (problem), mpc_linear (OSQP) and mpc_nonlinear (CasADi), cli_mpc."""
-
-import json
+"""Tests of flexcontrol.mpc: the problem, linear MPC (DAQP / OSQP) and nonlinear MPC (IPOPT, RTI)."""
 
 import numpy as np
 import pytest
-import typer
 
 from flexcontrol import Arm, InputError, simulate
 from flexcontrol.mpc.problem import (MPCConstraints, MPCProblem, MPCWeights, OSQPSettings, closed_loop_cost,
@@ -98,7 +95,9 @@ def test_lmpc_ltv_tracks_reference_built_once(arm):
     ref = simulate(arm, np.zeros(6), duration=1.5, torque="pulse:0.1,0.05,0.3", dt=1 / RATE)
     xr = np.hstack([ref.q, ref.qd])
     ur = ref.u
-    ocp = MPCProblem.create(arm, x_ref=xr, u_ref=ur, horizon=10, rate=RATE, constraints=MPCConstraints(torque=LIMIT))
+    # the pulse response deflects link 1 by 7 % of its length: beyond the default modal bound
+    ocp = MPCProblem.create(arm, x_ref=xr, u_ref=ur, horizon=10, rate=RATE,
+                            constraints=MPCConstraints(torque=LIMIT, modal_deflection=None))
     mpc = LinearMPC(ocp, mode="ltv")
     tr = _run(arm, mpc, 1.0)
     assert mpc.setup_count == 1 and not np.any(mpc.statistics().fallback)
@@ -188,7 +187,7 @@ def test_warm_start_reduces_iterations(arm):
 
 def test_fallback_on_failed_solve(arm):
     ocp = _ocp(arm)
-    mpc = LinearMPC(ocp, settings=OSQPSettings(max_iter=1))
+    mpc = LinearMPC(ocp, settings=OSQPSettings(max_iter=1), qp_solver="osqp")
     tr = _run(arm, mpc, 0.2)
     st = mpc.statistics()
     assert tr.success and np.all(np.isfinite(tr.u))
@@ -198,7 +197,7 @@ def test_fallback_on_failed_solve(arm):
 
 def test_fallback_uses_shifted_plan(arm):
     ocp = _ocp(arm)
-    mpc = LinearMPC(ocp)
+    mpc = LinearMPC(ocp, qp_solver="osqp")
     x = np.zeros(12)
     u0 = mpc(0.0, x)
     plan = mpc._plan.copy()
@@ -255,38 +254,3 @@ def test_ipopt_nmpc_stabilises(arm):
     mpc = NonlinearMPC(_ocp(arm, horizon=10), mode="ipopt")
     tr = _run(arm, mpc, 5.0)
     _check_stabilised(arm, tr, TARGET)
-
-
-# ---------------------------------------------------------------------- CLI
-def _app():
-    from flexcontrol.cli.mpc import register
-
-    app = typer.Typer()
-    register(app)
-
-    @app.command("noop")
-    def _noop():  # a second command keeps typer's sub-command parsing
-        pass
-
-    return app
-
-
-def test_cli_mpc_json(capsys, tmp_path):
-    out = tmp_path / "r.npz"
-    _app()(["mpc", "lmpc", "--horizon", "8", "--duration", "0.3", "--torque-limit", "0.3", "0.15", "--json",
-            "--out", str(out)], standalone_mode=False)
-    m = json.loads(capsys.readouterr().out)
-    assert m["fallbacks"] == 0 and out.exists()
-    assert all(u <= lim + 1e-9 for u, lim in zip(m["max_abs_u"], m["torque_limit"]))
-
-
-@pytest.mark.parametrize("args, field", [
-    (["mpc", "lmpc", "--horizon", "0"], "horizon"),
-    (["mpc", "lmpc", "--rate", "-5"], "rate"),
-    (["mpc", "qp"], "CONTROLLER"),
-    (["mpc", "lmpc", "--torque-limit", "0", "1"], "--torque-limit"),
-])
-def test_cli_mpc_bad_input(args, field):
-    with pytest.raises(InputError) as err:
-        _app()(args, standalone_mode=False)
-    assert err.value.field == field

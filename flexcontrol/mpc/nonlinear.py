@@ -1,4 +1,4 @@
-"""Nonlinear MPC of the flexible arm: direct multiple shooting on the explicit model (CasADi).
+"""Nonlinear MPC of the flexible arm: direct multiple shooting on the design model (CasADi).
 
 The OCP of :class:`~flexcontrol.mpc.problem.MPCProblem` is discretised by multiple shooting: states
 ``X_0..X_N`` and torques ``U_0..U_(N-1)`` are variables, linked by ``X_(k+1) = F(X_k, U_k)`` with
@@ -7,10 +7,14 @@ The OCP of :class:`~flexcontrol.mpc.problem.MPCProblem` is discretised by multip
 * ``mode="ipopt"``: the NLP (built once, with the state, the previous torque and the reference
   window as parameters; bounds are call arguments) solved by IPOPT to convergence, warm-started
   from the shifted previous primal-dual solution. The reference solution.
-* ``mode="rti"``: the real-time iteration: per sample one Gauss-Newton SQP step from the shifted
-  previous plan. The shooting constraints are linearised with the exact CasADi Jacobians of
-  ``F`` (one mapped function, built once) and the QP, with the structure of
-  :mod:`flexcontrol.mpc.linear`, is solved by OSQP (set up once; values updated).
+* ``mode="rti"``: the real-time iteration (:mod:`flexcontrol.mpc.rti`): per sample one
+  Gauss-Newton SQP step from the shifted previous plan, prepared between samples (linearise,
+  condense, factorise) so that the feedback phase only solves the QP with the new state.
+
+IPOPT and CasADi print nothing: IPOPT runs at ``print_level`` 0 without its banner and timing
+table, and whatever C code prints during a solve goes to the ``flexcontrol.mpc`` logger. A
+Ctrl-C during a solve raises :class:`KeyboardInterrupt` at once (CasADi turns it into a
+"user requested stop" that would otherwise let the run go on).
 
 Examples
 --------
@@ -33,8 +37,10 @@ import time
 import numpy as np
 
 from flexcontrol.errors import InputError
+from flexcontrol.mpc.base import MPCBase, solver_output_to_log
+from flexcontrol.mpc.nlp import build_nlp
 from flexcontrol.mpc.problem import MPCProblem, OSQPSettings
-from flexcontrol.mpc.linear import _MPCBase, _StructuredQP, rk4_step_function
+from flexcontrol.mpc.rti import RealTimeIteration
 
 __all__ = ["NonlinearMPC", "NMPC_MODES"]
 
@@ -45,9 +51,10 @@ _IPOPT_DEFAULTS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes
                    "ipopt.max_iter": 200, "ipopt.warm_start_init_point": "yes",
                    "ipopt.warm_start_bound_push": 1e-8, "ipopt.warm_start_mult_bound_push": 1e-8,
                    "ipopt.mu_init": 1e-5}
+_INTERRUPTED = ("User_Requested_Stop", "SOLVER_RET_USER_INTERRUPT", "NonIpopt_Exception_Thrown")
 
 
-class NonlinearMPC(_MPCBase):
+class NonlinearMPC(MPCBase):
     """Nonlinear MPC by multiple shooting (IPOPT or real-time iteration on OSQP).
 
     Parameters
@@ -62,8 +69,13 @@ class NonlinearMPC(_MPCBase):
         Gauss-Newton SQP steps per sample in ``"rti"`` mode (1: the real-time iteration).
     settings : OSQPSettings, optional
         QP settings of ``"rti"``.
+    regularisation : float
+        ``"rti"``: diagonal regularisation of the Gauss-Newton Hessian, relative to its largest
+        diagonal entry.
     ipopt_options : dict, optional
         Extra CasADi/IPOPT options (``"ipopt.tol"``, ``"ipopt.max_iter"``, ...) for ``"ipopt"``.
+    qp_solver : {"daqp", "osqp"}
+        ``"rti"``: solver of the condensed QP (see :class:`~flexcontrol.mpc.linear.LinearMPC`).
 
     Notes
     -----
@@ -82,7 +94,8 @@ class NonlinearMPC(_MPCBase):
     """
 
     def __init__(self, problem: MPCProblem, *, mode: str = "ipopt", rk4_steps: int = 1, sqp_iterations: int = 1,
-                 settings: OSQPSettings | None = None, ipopt_options: dict | None = None):
+                 settings: OSQPSettings | None = None, regularisation: float = 1e-9,
+                 ipopt_options: dict | None = None, qp_solver: str = "daqp"):
         self._init_common(problem)
         if mode not in NMPC_MODES:
             raise InputError("mode", mode, f"must be one of {', '.join(NMPC_MODES)}")
@@ -94,120 +107,18 @@ class NonlinearMPC(_MPCBase):
             raise InputError("settings", type(settings).__name__, "must be an OSQPSettings")
         if ipopt_options is not None and not isinstance(ipopt_options, dict):
             raise InputError("ipopt_options", ipopt_options, "must be a dict of CasADi/IPOPT options")
+        if isinstance(regularisation, bool) or not isinstance(regularisation, (int, float)) or not regularisation >= 0:
+            raise InputError("regularisation", regularisation, "must be a number >= 0")
         self.mode, self.rk4_steps, self.sqp_iterations, self.settings = mode, rk4_steps, sqp_iterations, settings
-        p = problem
-        self._F = rk4_step_function(p.arm, p.dt, rk4_steps)
-        self._Fmap = self._F.map(p.horizon)
-        self._zref_all = p.cost_outputs(p.x_ref)
-        self._qp = None
-        self._solver = None
+        self._rti = self._nlp = None
         if mode == "rti":
-            cz_mask = np.ones((p.nx, p.nx), bool)
-            self._qp = _StructuredQP(p, cz_mask, settings=settings, varying=True)
-            if p.output == "tip":
-                self._tipjac = p.arm.casadi_function("tip_jacobian").map(p.horizon)
+            self._rti = RealTimeIteration(problem, rk4_steps=rk4_steps, settings=settings,
+                                          regularisation=float(regularisation), qp_solver=qp_solver)
+            self._qp = self._rti.qp
         else:
-            self._build_nlp(dict(_IPOPT_DEFAULTS, **(ipopt_options or {})))
+            self._nlp = build_nlp(problem, rk4_steps, dict(_IPOPT_DEFAULTS, **(ipopt_options or {})))
         self.reset()
 
-    # ------------------------------------------------------------------ NLP (built once)
-    def _build_nlp(self, options):
-        import casadi as ca
-
-        p = self.problem
-        arm, N, nx, nu, nq = p.arm, p.horizon, p.nx, 2, p.arm.nq
-        c = p.constraints
-        x_next = rk4_step_function(arm, p.dt, self.rk4_steps, jacobians=False)
-        X = ca.MX.sym("X", nx, N + 1)
-        U = ca.MX.sym("U", nu, N)
-        has_th = c.theta1 is not None or c.theta2 is not None
-        has_w = c.deflection is not None
-        soft_th = has_th and "theta" in c.soft
-        soft_w = has_w and "deflection" in c.soft
-        S_th = ca.MX.sym("s_th", 2, N) if soft_th else None
-        S_w = ca.MX.sym("s_w", 2, N) if soft_w else None
-        x0 = ca.MX.sym("x0", nx)
-        up = ca.MX.sym("u_prev", nu)
-        Xr = ca.MX.sym("Xr", nx, N + 1)
-        Ur = ca.MX.sym("Ur", nu, N)
-        W = ca.DM(p.cost_weight)
-        R = ca.DM(p.weights.torque * p.dt)
-        Sd = ca.DM(p.weights.torque_rate / p.dt)
-        Pt = ca.DM(p.terminal)
-        tip = arm.casadi_function("tip_position")
-
-        def z(xk):
-            y = xk[:2] if p.output == "joints" else tip(xk[:nq])
-            return ca.vertcat(y, xk[2:])
-
-        J = 0
-        Uprev = ca.horzcat(up, U[:, :-1])
-        for k in range(N):
-            e = z(X[:, k]) - z(Xr[:, k])
-            eu = U[:, k] - Ur[:, k]
-            du = U[:, k] - Uprev[:, k]
-            J += p.dt * ca.bilin(W, e, e) + ca.bilin(R, eu, eu) + ca.bilin(Sd, du, du)
-        eN = X[:, N] - Xr[:, N]
-        J += ca.bilin(Pt, eN, eN)
-        g = [X[:, 0] - x0, ca.vec(X[:, 1:] - x_next.map(N)(X[:, :-1], U))]
-        lbg = [np.zeros(nx * (N + 1))]
-        ubg = [np.zeros(nx * (N + 1))]
-        inf = math.inf
-        if c.torque_rate is not None:
-            g.append(ca.vec(U - Uprev))
-            dm = np.asarray(c.torque_rate) * p.dt
-            lbg.append(np.tile(-dm, N))
-            ubg.append(np.tile(dm, N))
-        self._rows_rate = c.torque_rate is not None
-        if has_th:
-            rng = [c.theta1 or (-inf, inf), c.theta2 or (-inf, inf)]
-            lo = np.array([rng[0][0], rng[1][0]])
-            hi = np.array([rng[0][1], rng[1][1]])
-            Th = X[:2, 1:]
-            if soft_th:
-                g += [ca.vec(Th + S_th), ca.vec(Th - S_th)]
-                lbg += [np.tile(lo, N), np.full(2 * N, -inf)]
-                ubg += [np.full(2 * N, inf), np.tile(hi, N)]
-                J += c.penalty * ca.sum1(ca.vec(S_th)) + c.penalty_quadratic * ca.sumsqr(S_th)
-            else:
-                g.append(ca.vec(Th))
-                lbg.append(np.tile(lo, N))
-                ubg.append(np.tile(hi, N))
-        if has_w:
-            Cw = ca.DM(p.deflection_matrix())
-            Wd = ca.mtimes(Cw, X[:, 1:])
-            wm = np.asarray(c.deflection)
-            if soft_w:
-                g += [ca.vec(Wd + S_w), ca.vec(Wd - S_w)]
-                lbg += [np.tile(-wm, N), np.full(2 * N, -inf)]
-                ubg += [np.full(2 * N, inf), np.tile(wm, N)]
-                J += c.penalty * ca.sum1(ca.vec(S_w)) + c.penalty_quadratic * ca.sumsqr(S_w)
-            else:
-                g.append(ca.vec(Wd))
-                lbg.append(np.tile(-wm, N))
-                ubg.append(np.tile(wm, N))
-        wvars = [ca.vec(X), ca.vec(U)] + ([ca.vec(S_th)] if soft_th else []) + ([ca.vec(S_w)] if soft_w else [])
-        w = ca.vertcat(*wvars)
-        par = ca.vertcat(x0, up, ca.vec(Xr), ca.vec(Ur))
-        nlp = {"x": w, "p": par, "f": J, "g": ca.vertcat(*g)}
-        self._solver = ca.nlpsol("fc_nmpc", "ipopt", nlp, options)
-        nw = w.shape[0]
-        lbx = np.full(nw, -inf)
-        ubx = np.full(nw, inf)
-        iu = nx * (N + 1)
-        if c.torque is not None:
-            um = np.asarray(c.torque)
-            lbx[iu:iu + nu * N] = np.tile(-um, N)
-            ubx[iu:iu + nu * N] = np.tile(um, N)
-        lbx[iu + nu * N:] = 0.0  # slacks
-        self._lbx, self._ubx = lbx, ubx
-        self._lbg, self._ubg = np.concatenate(lbg), np.concatenate(ubg)
-        self._iu = iu
-        self._nw = nw
-        self._lbg_fixed = self._lbg.copy()
-        self._ubg_fixed = self._ubg.copy()
-
-    # ------------------------------------------------------------------ controller
     def reset(self) -> None:
         """Forget the previous plan, the warm start and the statistics (solvers are kept)."""
         self.stats = []
@@ -215,26 +126,14 @@ class NonlinearMPC(_MPCBase):
         self._plan_X = None
         self._plan_k = 0
         self._u_prev = np.zeros(2)
-        self._w = None
-        self._lam_g = None
-        self._lam_x = None
-        self._prev_y = None
+        self._w = self._lam_g = self._lam_x = None
+        if self._rti is not None:
+            self._rti.reset()
 
     @property
     def setup_count(self) -> int:
         """Solver set-ups: 1 after the first sample (the QP in ``"rti"``; the NLP is built in ``__init__``)."""
-        return self._qp.setup_count if self._qp is not None else 1
-
-    def _guess(self, k, x):
-        p = self.problem
-        N = p.horizon
-        if self._plan_X is not None:
-            s = k - self._plan_k
-            Xg = self._plan_X[np.minimum(np.arange(s, s + N + 1), N)].copy()
-            Ug = self._plan[np.minimum(np.arange(s, s + N), N - 1)].copy()
-            return Xg, Ug
-        Xr, Ur = p.reference_window(k, N)
-        return np.repeat(x[None], N + 1, axis=0), Ur.copy() if np.any(Ur) else np.zeros((N, 2))
+        return self._rti.qp.setup_count if self._rti is not None else 1
 
     def __call__(self, t: float, x) -> np.ndarray:
         t0 = time.perf_counter()
@@ -242,46 +141,95 @@ class NonlinearMPC(_MPCBase):
         x = self._state(x)
         start_issue = self._start_violation(x) if not self.stats else None
         if self.mode == "rti":
-            ok, status, iters, solver_time, obj, X, U = self._rti(k, x)
-        else:
-            ok, status, iters, solver_time, obj, X, U = self._ipopt(k, x)
+            return self._step_rti(t, k, x, start_issue, t0)
+        ok, status, iters, solver_time, obj, X, U = self._ipopt(k, x)
         if ok:
             self._plan, self._plan_X, self._plan_k = U, X, k
-            u = self._clip(U[0].copy())
-            how = ""
-        else:
-            u, how = self._fallback(k, x)
-        if start_issue is not None:
-            status = f"infeasible-start: {start_issue}; {status}"
-        self._u_prev = u.copy()
-        self._record(t=float(t), solve_time=time.perf_counter() - t0, solver_time=solver_time, iterations=iters,
-                     status=status, objective=obj if ok else math.nan, fallback=not ok, fallback_kind=how, u=u.copy())
+        return self._finish_step(t=t, k=k, x=x, ok=ok, U=U, status=status, start_issue=start_issue, t0=t0,
+                                 t_feedback=None, solver_time=solver_time, iterations=iters, objective=obj,
+                                 clock=time.perf_counter)
+
+    # ------------------------------------------------------------------ RTI
+    def _step_rti(self, t, k, x, start_issue, t0):
+        rti = self._rti
+        if rti.Xg is None or rti.k_prepared != k:      # cold start or a skipped sample
+            if rti.Xg is None or self._plan is None:
+                rti.initial_guess(k, x)
+            else:
+                N = self.problem.horizon
+                idx = np.minimum(np.arange(k - self._plan_k, k - self._plan_k + N + 1), N)
+                rti.Xg, rti.Ug = self._plan_X[idx], self._plan[np.minimum(idx[:-1], N - 1)]
+            rti.prepare(k, self._u_prev)
+        iters, stime, ok, status, obj, X, U = 0, 0.0, False, "non-finite linearisation", math.nan, None, None
+        for i in range(self.sqp_iterations):
+            if rti.k_prepared != k:
+                break
+            ok, res, X, U = rti.feedback(x)
+            iters += int(res.info.iter)
+            stime += float(res.info.run_time)
+            status, obj = res.info.status, float(res.info.obj_val)
+            if not ok or i == self.sqp_iterations - 1:
+                break
+            rti.Xg, rti.Ug = X, U
+            rti.prepare(k, self._u_prev)
+        t_fb = time.perf_counter()
+        if ok:
+            self._plan, self._plan_X, self._plan_k = U, X, k
+        u = self._finish_step(t=t, k=k, x=x, ok=ok, U=U, status=status, start_issue=start_issue, t0=t0,
+                              t_feedback=t_fb, solver_time=stime, iterations=iters, objective=obj,
+                              clock=time.perf_counter)
+        self._prepare_next(k, ok, X, U)
+        self.stats[-1]["solve_time"] = time.perf_counter() - t0
         return u
 
+    def _prepare_next(self, k, ok, X, U):
+        """Preparation phase for sample k + 1 (after the torque of sample k is out)."""
+        rti = self._rti
+        if ok:
+            rti.shift(X, U)
+        elif self._plan is not None and k + 1 - self._plan_k < self.problem.horizon:
+            s = k + 1 - self._plan_k
+            N = self.problem.horizon
+            idx = np.minimum(np.arange(s - 1, s + N), N)
+            rti.shift(self._plan_X[idx], self._plan[np.minimum(idx[:-1], N - 1)])
+        else:
+            rti.k_prepared = None
+            rti.Xg = None
+            return
+        rti.prepare(k + 1, self._u_prev)
+
+    # ------------------------------------------------------------------ IPOPT
+    def _guess(self, k, x):
+        N = self.problem.horizon
+        if self._plan_X is not None:
+            s = k - self._plan_k
+            return (self._plan_X[np.minimum(np.arange(s, s + N + 1), N)].copy(),
+                    self._plan[np.minimum(np.arange(s, s + N), N - 1)].copy())
+        _, Ur = self.problem.reference_window(k, N)
+        return np.repeat(x[None], N + 1, axis=0), Ur.copy()
+
     def _ipopt(self, k, x):
-        p = self.problem
+        p, nlp = self.problem, self._nlp
         N, nx = p.horizon, p.nx
         Xr, Ur = p.reference_window(k, N)
         par = np.concatenate([x, self._u_prev, Xr.ravel(), Ur.ravel()])
-        if self._w is not None:
-            Xg, Ug = self._guess(k, x)
-            w0 = self._w.copy()
-            w0[:nx * (N + 1)] = Xg.ravel()
-            w0[self._iu:self._iu + 2 * N] = Ug.ravel()
-            args = dict(x0=w0, lam_g0=self._lam_g, lam_x0=self._lam_x)
-        else:
-            Xg, Ug = self._guess(k, x)
-            w0 = np.zeros(self._nw)
-            w0[:nx * (N + 1)] = Xg.ravel()
-            w0[self._iu:self._iu + 2 * N] = Ug.ravel()
-            args = dict(x0=w0)
+        Xg, Ug = self._guess(k, x)
+        w0 = self._w.copy() if self._w is not None else np.zeros(nlp.nw)
+        w0[:nx * (N + 1)] = Xg.ravel()
+        w0[nlp.iu:nlp.iu + 2 * N] = Ug.ravel()
+        args = dict(x0=w0) if self._w is None else dict(x0=w0, lam_g0=self._lam_g, lam_x0=self._lam_x)
         try:
-            sol = self._solver(p=par, lbx=self._lbx, ubx=self._ubx, lbg=self._lbg, ubg=self._ubg, **args)
-            st = self._solver.stats()
-        except RuntimeError as err:  # pragma: no cover - IPOPT internal failure
-            return False, f"error: {err}", 0, 0.0, math.nan, None, None
-        w = np.asarray(sol["x"]).ravel()
+            with solver_output_to_log():
+                sol = nlp.solver(p=par, lbx=nlp.lbx, ubx=nlp.ubx, lbg=nlp.lbg, ubg=nlp.ubg, **args)
+            st = nlp.solver.stats()
+        except RuntimeError as err:
+            if "KeyboardInterrupt" in str(err) or "interrupt" in str(err).lower():
+                raise KeyboardInterrupt from None
+            return False, f"error: {str(err).splitlines()[0]}", 0, 0.0, math.nan, None, None
         status = st.get("return_status", "unknown")
+        if status in _INTERRUPTED or st.get("unified_return_status") == "SOLVER_RET_USER_INTERRUPT":
+            raise KeyboardInterrupt
+        w = np.asarray(sol["x"]).ravel()
         ok = bool(st.get("success", False)) and bool(np.all(np.isfinite(w)))
         iters = int(st.get("iter_count", 0))
         stime = float(st.get("t_wall_total", st.get("t_wall_solver", 0.0)))
@@ -291,37 +239,5 @@ class NonlinearMPC(_MPCBase):
         self._lam_g = np.asarray(sol["lam_g"]).ravel()
         self._lam_x = np.asarray(sol["lam_x"]).ravel()
         X = w[:nx * (N + 1)].reshape(N + 1, nx)
-        U = w[self._iu:self._iu + 2 * N].reshape(N, 2)
+        U = w[nlp.iu:nlp.iu + 2 * N].reshape(N, 2)
         return True, status, iters, stime, float(sol["f"]), X, U
-
-    def _rti(self, k, x):
-        p = self.problem
-        N, nx, nq = p.horizon, p.nx, p.arm.nq
-        Xr, Ur = p.reference_window(k, N)
-        M = p.x_ref.shape[0]
-        zref = self._zref_all[np.minimum(np.arange(k, k + N), M - 1)]
-        Xg, Ug = self._guess(k, x)
-        iters, stime, res = 0, 0.0, None
-        for _ in range(self.sqp_iterations):
-            xn, A, B = (np.asarray(v) for v in self._Fmap(Xg[:-1].T, Ug.T))
-            A = A.reshape(nx, N, nx).transpose(1, 0, 2)
-            B = B.reshape(nx, N, 2).transpose(1, 0, 2)
-            r = xn.T - Xg[1:]
-            zbar = p.cost_outputs(Xg[:-1])
-            Cz = np.repeat(np.eye(nx)[None], N, axis=0)
-            if p.output == "tip":
-                Jt = np.asarray(self._tipjac(Xg[:-1, :nq].T)).reshape(2, N, nq).transpose(1, 0, 2)
-                Cz[:, :2, :] = 0.0
-                Cz[:, :2, :nq] = Jt
-            if not (np.all(np.isfinite(A)) and np.all(np.isfinite(r))):
-                return False, "non-finite linearisation", iters, stime, math.nan, None, None
-            res = self._qp.solve(x=x, u_prev=self._u_prev, xbar=Xg, ubar=Ug, A=A, B=B, r=r, zbar=zbar, Cz=Cz,
-                                 zref=zref, xref=Xr, uref=Ur, warm_x=np.zeros(self._qp.nvar), warm_y=self._prev_y)
-            iters += int(res.info.iter)
-            stime += float(res.info.run_time)
-            if not self._qp.accepted(res):
-                return False, res.info.status, iters, stime, math.nan, None, None
-            dX, dU = self._qp.split(res.x)
-            Xg, Ug = Xg + dX, Ug + dU
-            self._prev_y = np.array(res.y, copy=True)
-        return True, res.info.status, iters, stime, float(res.info.obj_val), Xg, Ug

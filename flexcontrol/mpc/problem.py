@@ -53,6 +53,7 @@ from flexcontrol.model.arm import Arm
 __all__ = [
     "OUTPUTS",
     "SOFT_GROUPS",
+    "DEFAULT_DEFLECTION_FRACTION",
     "MPCWeights",
     "MPCConstraints",
     "OSQPSettings",
@@ -67,9 +68,13 @@ __all__ = [
 #: Cost outputs ``y``: joint angles (rad) or tip position (m).
 OUTPUTS = ("joints", "tip")
 #: Constraint groups that may be softened.
-SOFT_GROUPS = ("theta", "deflection")
+SOFT_GROUPS = ("theta", "deflection", "modal_deflection", "deflection_rate")
+#: Default tip-deflection bound of the predictions, as a fraction of each link's length.
+DEFAULT_DEFLECTION_FRACTION = 0.05
 
-_LAZY = {"LinearMPC": "flexcontrol.mpc.linear", "NonlinearMPC": "flexcontrol.mpc.nonlinear"}
+_LAZY = {"LinearMPC": "flexcontrol.mpc.linear", "NonlinearMPC": "flexcontrol.mpc.nonlinear",
+         "MPCStatistics": "flexcontrol.mpc.metrics", "closed_loop_cost": "flexcontrol.mpc.metrics",
+         "constraint_violation": "flexcontrol.mpc.metrics", "_StatsMixin": "flexcontrol.mpc.metrics"}
 
 
 def __getattr__(name: str):
@@ -206,18 +211,42 @@ class MPCConstraints:
         Joint ranges (min, max), rad, imposed on the predicted states. Default (``"arm"``): the
         arm's finite joint ranges.
     deflection : (float, float) or None
-        ``|w_i| <= deflection_i``: tip-deflection bounds of the links, m.
+        ``|w_i| <= deflection_i``: tip-deflection bounds of the links, m, on the predicted states.
+    modal_deflection : (float, float), None or "model"
+        ``max_x |phi_ij(x)| |delta_ij| <= modal_deflection_i`` for every assumed mode j of link
+        i: the peak deflection each mode contributes along the link, m, on the predicted states.
+        Default (``"model"``): :data:`DEFAULT_DEFLECTION_FRACTION` of each link's length, the
+        region where the small-deflection design model holds (see the notes). It bounds the
+        tip deflection too (by the number of modes times the bound).
+    deflection_rate : (float, float) or None
+        ``|dw_i/dt| <= deflection_rate_i``, m/s, on the predicted states.
     soft : tuple of str
         Groups from :data:`SOFT_GROUPS` relaxed by slacks ``s >= 0`` with cost
         ``penalty * s + penalty_quadratic * s^2`` (an exact penalty when ``penalty`` exceeds the
-        constraint's multiplier).
+        constraint's multiplier). Default: the deflection bounds (always feasible, met exactly
+        whenever they can be).
     penalty, penalty_quadratic : float
-        Slack weights, per unit of violation (1/rad or 1/m) and its square.
+        Slack weights, per unit of violation (1/rad or 1/m) and its square, summed over the
+        horizon.
+
+    Notes
+    -----
+    Without a deflection bound an optimiser with large torques drives the prediction of the
+    explicit (small-deflection) model to deflections of 10-15 % of the link length, where its
+    mass matrix loses definiteness (preset arm: B(q) singular near 0.15 m = 0.3 L) and the
+    prediction, not the arm, diverges. A bound on the tip deflection alone is not enough: two
+    modes of opposite sign cancel at the tip while each deflects the link by 8 % of its length
+    (seen with IPOPT on the preset arm), hence the bound on every mode's peak. 5 % of the length
+    keeps the neglected terms of the Euler-Bernoulli kinematics (relative size (w/L)^2) at
+    0.25 % and is a fifth of the simulator's validity limit (0.25 L).
 
     Examples
     --------
-    >>> MPCConstraints(torque=0.2, deflection=(0.02, 0.02), soft=("deflection",)).torque
+    >>> MPCConstraints(torque=0.2, deflection=(0.02, 0.02)).torque
     (0.2, 0.2)
+    >>> from flexcontrol import Arm
+    >>> MPCConstraints().resolved(Arm.from_preset()).modal_deflection
+    (0.025, 0.025)
     """
 
     torque: Any = "arm"
@@ -225,7 +254,9 @@ class MPCConstraints:
     theta1: Any = "arm"
     theta2: Any = "arm"
     deflection: Any = None
-    soft: tuple[str, ...] = ()
+    modal_deflection: Any = "model"
+    deflection_rate: Any = None
+    soft: tuple[str, ...] = ("deflection", "modal_deflection", "deflection_rate")
     penalty: float = 1e4
     penalty_quadratic: float = 1e2
 
@@ -238,6 +269,11 @@ class MPCConstraints:
             if not (isinstance(v, str) and v == "arm"):
                 object.__setattr__(self, nm, _range_or_none(f"constraints.{nm}", v))
         object.__setattr__(self, "deflection", _pair_or_none("constraints.deflection", self.deflection))
+        if not (isinstance(self.modal_deflection, str) and self.modal_deflection == "model"):
+            object.__setattr__(self, "modal_deflection",
+                               _pair_or_none("constraints.modal_deflection", self.modal_deflection))
+        object.__setattr__(self, "deflection_rate",
+                           _pair_or_none("constraints.deflection_rate", self.deflection_rate))
         soft = (self.soft,) if isinstance(self.soft, str) else tuple(self.soft)
         for s in soft:
             if s not in SOFT_GROUPS:
@@ -249,7 +285,7 @@ class MPCConstraints:
             raise InputError("constraints.penalty_quadratic", self.penalty_quadratic, "must be a finite number >= 0")
 
     def resolved(self, arm: Arm) -> "MPCConstraints":
-        """The constraints with ``"arm"`` defaults replaced by the arm's limits."""
+        """The constraints with ``"arm"`` and ``"model"`` defaults replaced by the arm's values."""
         lim = arm.parameters.limits
         out = {}
         if isinstance(self.torque, str):
@@ -258,7 +294,27 @@ class MPCConstraints:
             if isinstance(getattr(self, nm), str):
                 lo, hi = getattr(lim, nm)
                 out[nm] = None if (math.isinf(lo) and math.isinf(hi)) else (lo, hi)
+        if isinstance(self.modal_deflection, str):
+            out["modal_deflection"] = tuple(float(DEFAULT_DEFLECTION_FRACTION * length) for length in arm.lengths)
         return replace(self, **out) if out else self
+
+    def output_bounds(self) -> list[tuple[str, tuple, tuple, bool]]:
+        """The state-output bound groups ``(name, lower (2,), upper (2,), soft)`` that are set.
+
+        ``name`` is ``"theta"`` (joint angles, rad), ``"deflection"`` (tip deflections, m),
+        ``"modal_deflection"`` (per link; m) or ``"deflection_rate"`` (m/s); unbounded sides are
+        +-inf. See :meth:`MPCProblem.bound_matrix` for the rows of each group.
+        """
+        inf = math.inf
+        out = []
+        if self.theta1 is not None or self.theta2 is not None:
+            r = [self.theta1 or (-inf, inf), self.theta2 or (-inf, inf)]
+            out.append(("theta", (r[0][0], r[1][0]), (r[0][1], r[1][1]), "theta" in self.soft))
+        for nm in ("deflection", "modal_deflection", "deflection_rate"):
+            b = getattr(self, nm)
+            if b is not None and not isinstance(b, str):
+                out.append((nm, (-b[0], -b[1]), (b[0], b[1]), nm in self.soft))
+        return out
 
 
 @dataclass(frozen=True)
@@ -401,56 +457,18 @@ class MPCProblem:
         >>> ocp.x_ref.shape, ocp.terminal.shape
         ((1, 12), (12, 12))
         """
-        from flexcontrol.linear.system import equilibrium_state
-
         if not isinstance(arm, Arm):
             raise InputError("arm", type(arm).__name__, "must be an Arm")
         horizon = _positive("horizon", horizon, integer=True)
         rate = _positive("rate", rate)
         if output not in OUTPUTS:
             raise InputError("output", output, f"must be one of {', '.join(OUTPUTS)}")
-        weights = MPCWeights() if weights is None else weights
-        if not isinstance(weights, MPCWeights):
-            raise InputError("weights", type(weights).__name__, "must be an MPCWeights")
+        weights = _check_weights(weights, arm.nq)
         constraints = MPCConstraints() if constraints is None else constraints
         if not isinstance(constraints, MPCConstraints):
             raise InputError("constraints", type(constraints).__name__, "must be an MPCConstraints")
         constraints = constraints.resolved(arm)
-        nq, nx = arm.nq, 2 * arm.nq
-        for nm, n in (("deflection", nq - 2), ("rates", nq)):
-            v = getattr(weights, nm)
-            if v.shape == (1,):
-                weights = replace(weights, **{nm: np.full(n, v[0])})
-            elif v.shape != (n,):
-                raise InputError(f"weights.{nm}", v.tolist(), f"must be one or {n} weights")
-        if x_ref is not None and target is not None:
-            raise InputError("target", target, "must not be given together with x_ref")
-        if x_ref is None:
-            X = equilibrium_state(arm, (0.0, 0.0) if target is None else target)[None, :]
-        else:
-            try:
-                X = np.array(x_ref, dtype=float)
-            except (TypeError, ValueError):
-                raise InputError("x_ref", x_ref, f"must be an (M, {nx}) array") from None
-            X = np.atleast_2d(X)
-            if X.ndim != 2 or X.shape[1] != nx or not np.all(np.isfinite(X)):
-                raise InputError("x_ref", X.shape, f"must be a finite (M, {nx}) array")
-        M = X.shape[0]
-        if u_ref is None:
-            Ur = np.zeros((M, 2))
-        else:
-            try:
-                Ur = np.atleast_2d(np.array(u_ref, dtype=float))
-            except (TypeError, ValueError):
-                raise InputError("u_ref", u_ref, "must be an (M, 2) array in N m") from None
-            if Ur.shape == (1, 2):
-                Ur = np.repeat(Ur, M, axis=0)
-            if Ur.shape != (M, 2) or not np.all(np.isfinite(Ur)):
-                raise InputError("u_ref", Ur.shape, f"must be a finite ({M}, 2) array in N m")
-        lim = constraints.torque
-        if lim is not None and np.any(np.abs(Ur) > np.asarray(lim) + 1e-12):
-            k = int(np.argmax(np.max(np.abs(Ur) / np.asarray(lim), axis=1)))
-            raise InputError(f"u_ref[{k}]", Ur[k].tolist(), f"exceeds the torque limit {list(lim)} N m")
+        X, Ur = _reference(arm, target, x_ref, u_ref, constraints.torque)
         if terminal_time_constant is not None:
             terminal_time_constant = _positive("terminal_time_constant", terminal_time_constant)
         P, K = _terminal_weight(arm, X[-1], Ur[-1], rate, output, weights, terminal_time_constant)
@@ -491,6 +509,43 @@ class MPCProblem:
         Cw[1, 2 + n1:arm.nq] = arm.modes[1].phi_e
         return Cw
 
+    def bound_matrix(self, name: str) -> np.ndarray:
+        """Map from x to a bounded output group of :meth:`MPCConstraints.output_bounds`, (m, 2 nq).
+
+        Two rows (one per link) for all groups but ``"modal_deflection"``, which has one row per
+        assumed mode (peak of the mode shape along the link times the modal coordinate).
+        """
+        if name == "theta":
+            return np.eye(self.nx)[:2].copy()
+        if name == "modal_deflection":
+            return self.modal_peak_matrix()
+        Cw = self.deflection_matrix()
+        if name == "deflection":
+            return Cw
+        if name == "deflection_rate":
+            return np.roll(Cw, self.arm.nq, axis=1)
+        raise InputError("name", name, f"is not a bound group (known: {', '.join(SOFT_GROUPS)})")
+
+    def modal_peak_matrix(self) -> np.ndarray:
+        """Map from x to each mode's peak deflection along its link, m, shape (nq - 2, 2 nq)."""
+        arm = self.arm
+        C = np.zeros((arm.nq - 2, self.nx))
+        j = 0
+        for m in arm.modes:
+            x = np.linspace(0.0, m.length, 401)
+            peak = np.max(np.abs(np.asarray(m.shape(x)).reshape(m.n, -1)), axis=1)
+            C[j:j + m.n, 2 + j:2 + j + m.n] = np.diag(peak)
+            j += m.n
+        return C
+
+    def bound_limits(self, name: str, lo, hi) -> tuple[np.ndarray, np.ndarray]:
+        """Per-row lower and upper bounds of a group from its per-link (or per-joint) values."""
+        lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+        if name != "modal_deflection":
+            return lo, hi
+        link = np.repeat([0, 1], [m.n for m in self.arm.modes])
+        return lo[link], hi[link]
+
     def cost_outputs(self, X: np.ndarray) -> np.ndarray:
         """z(x) = (y, delta, qd) for states X, shape (n, 2 nq) -> (n, 2 nq)."""
         X = np.atleast_2d(X)
@@ -530,17 +585,65 @@ class MPCProblem:
         x0 = np.asarray(x0, dtype=float).ravel()
         if x0.shape != (self.nx,) or not np.all(np.isfinite(x0)):
             raise InputError("x0", x0.tolist(), f"must be {self.nx} finite numbers")
-        c = self.constraints
-        for i, nm in enumerate(("theta1", "theta2")):
-            rng = getattr(c, nm)
-            if rng is not None and "theta" not in c.soft and not rng[0] <= x0[i] <= rng[1]:
-                raise InputError(f"x0[{nm}]", float(x0[i]), f"must lie in the hard joint range [{rng[0]:g}, {rng[1]:g}] rad")
-        if c.deflection is not None and "deflection" not in c.soft:
-            w = self.deflection_matrix() @ x0
-            for i in range(2):
-                if abs(w[i]) > c.deflection[i]:
-                    raise InputError(f"x0[w{i + 1}]", float(w[i]),
-                                     f"exceeds the hard tip-deflection bound {c.deflection[i]:g} m")
+        units = {"theta": "rad", "deflection": "m", "deflection_rate": "m/s"}
+        for name, lo, hi, soft in self.constraints.output_bounds():
+            if soft:
+                continue
+            v = self.bound_matrix(name) @ x0
+            lo, hi = self.bound_limits(name, lo, hi)
+            for i in range(len(v)):
+                if not lo[i] <= v[i] <= hi[i]:
+                    label = ("theta1", "theta2")[i] if name == "theta" else f"{name}{i + 1}"
+                    what = "joint" if name == "theta" else name.replace("_", " ")
+                    raise InputError(f"x0[{label}]", float(v[i]),
+                                     f"must lie in the hard {what} range [{lo[i]:g}, {hi[i]:g}] {units[name]}")
+
+
+def _check_weights(weights, nq) -> MPCWeights:
+    """The weights with scalar deflection and rate weights expanded to the arm's coordinates."""
+    weights = MPCWeights() if weights is None else weights
+    if not isinstance(weights, MPCWeights):
+        raise InputError("weights", type(weights).__name__, "must be an MPCWeights")
+    for nm, n in (("deflection", nq - 2), ("rates", nq)):
+        v = getattr(weights, nm)
+        if v.shape == (1,):
+            weights = replace(weights, **{nm: np.full(n, v[0])})
+        elif v.shape != (n,):
+            raise InputError(f"weights.{nm}", v.tolist(), f"must be one or {n} weights")
+    return weights
+
+
+def _reference(arm, target, x_ref, u_ref, lim):
+    """Reference states (M, 2 nq) and torques (M, 2) from a target or explicit arrays."""
+    from flexcontrol.linear.system import equilibrium_state
+
+    nx = 2 * arm.nq
+    if x_ref is not None and target is not None:
+        raise InputError("target", target, "must not be given together with x_ref")
+    if x_ref is None:
+        X = equilibrium_state(arm, (0.0, 0.0) if target is None else target)[None, :]
+    else:
+        try:
+            X = np.atleast_2d(np.array(x_ref, dtype=float))
+        except (TypeError, ValueError):
+            raise InputError("x_ref", x_ref, f"must be an (M, {nx}) array") from None
+        if X.ndim != 2 or X.shape[1] != nx or not np.all(np.isfinite(X)):
+            raise InputError("x_ref", X.shape, f"must be a finite (M, {nx}) array")
+    M = X.shape[0]
+    if u_ref is None:
+        return X, np.zeros((M, 2))
+    try:
+        Ur = np.atleast_2d(np.array(u_ref, dtype=float))
+    except (TypeError, ValueError):
+        raise InputError("u_ref", u_ref, "must be an (M, 2) array in N m") from None
+    if Ur.shape == (1, 2):
+        Ur = np.repeat(Ur, M, axis=0)
+    if Ur.shape != (M, 2) or not np.all(np.isfinite(Ur)):
+        raise InputError("u_ref", Ur.shape, f"must be a finite ({M}, 2) array in N m")
+    if lim is not None and np.any(np.abs(Ur) > np.asarray(lim) + 1e-12):
+        k = int(np.argmax(np.max(np.abs(Ur) / np.asarray(lim), axis=1)))
+        raise InputError(f"u_ref[{k}]", Ur[k].tolist(), f"exceeds the torque limit {list(lim)} N m")
+    return X, Ur
 
 
 def _terminal_weight(arm, x, u, rate, output, weights, tau):
@@ -568,142 +671,3 @@ def _terminal_weight(arm, x, u, rate, output, weights, tau):
     if not np.all(np.isfinite(P)) or np.max(np.abs(np.linalg.eigvals(lm.A - lm.B @ K))) >= 1.0:
         raise InputError("weights", "stage weights", "give no stabilising Riccati solution")
     return P, K
-
-
-# ---------------------------------------------------------------------- statistics
-@dataclass(frozen=True, eq=False)
-class MPCStatistics:
-    """Per-step statistics of an MPC run.
-
-    Attributes
-    ----------
-    t : ndarray
-        Sample times, s.
-    solve_time : ndarray
-        Wall time of the whole controller step (state in, torque out), s.
-    solver_time : ndarray
-        Time reported by the QP/NLP solver itself, s.
-    iterations : ndarray of int
-        Solver iterations.
-    status : ndarray of str
-        Solver status per step.
-    objective : ndarray
-        Optimal value (NaN when the solve failed).
-    fallback : ndarray of bool
-        True where the shifted previous plan or the saturated LQR was applied.
-    u : ndarray, shape (n, 2)
-        Torques returned, N m.
-    """
-
-    t: np.ndarray
-    solve_time: np.ndarray
-    solver_time: np.ndarray
-    iterations: np.ndarray
-    status: np.ndarray
-    objective: np.ndarray
-    fallback: np.ndarray
-    u: np.ndarray
-
-    def __len__(self) -> int:
-        return len(self.t)
-
-    def summary(self) -> dict:
-        """Median / 99th percentile step time (s), iterations, fallback count."""
-        st = self.solve_time
-        return {
-            "steps": int(len(st)),
-            "median_step_s": float(np.median(st)) if len(st) else math.nan,
-            "p99_step_s": float(np.percentile(st, 99)) if len(st) else math.nan,
-            "max_step_s": float(np.max(st)) if len(st) else math.nan,
-            "median_iterations": float(np.median(self.iterations)) if len(st) else math.nan,
-            "fallbacks": int(np.sum(self.fallback)),
-        }
-
-
-class _StatsMixin:
-    """Per-step statistics kept by the controllers (``stats``: list of dicts)."""
-
-    def _record(self, **row):
-        self.stats.append(row)
-
-    def statistics(self) -> MPCStatistics:
-        """The statistics of the steps since the last :meth:`reset` as arrays."""
-        s = self.stats
-
-        def col(key, dtype=float):
-            return np.array([r[key] for r in s], dtype=dtype)
-
-        return MPCStatistics(t=col("t"), solve_time=col("solve_time"), solver_time=col("solver_time"),
-                             iterations=col("iterations", int), status=np.array([r["status"] for r in s], dtype=str),
-                             objective=col("objective"), fallback=col("fallback", bool),
-                             u=np.array([r["u"] for r in s], dtype=float).reshape(-1, 2))
-
-
-# ---------------------------------------------------------------------- closed-loop metrics
-def closed_loop_cost(problem: MPCProblem, trajectory, *, rate: float | None = None) -> float:
-    """The OCP's stage cost summed over a closed-loop run at the controller samples.
-
-    Parameters
-    ----------
-    problem : MPCProblem
-    trajectory : Trajectory
-        From :func:`flexcontrol.simulate` with a controller at ``problem.rate`` (or ``rate``).
-
-    Returns
-    -------
-    float
-        ``sum_k dt l(x_k, u_k)`` (dimensionless), the first previous torque taken as zero.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from flexcontrol import Arm, simulate
-    >>> arm = Arm.from_preset()
-    >>> ocp = MPCProblem.create(arm, horizon=5)
-    >>> tr = simulate(arm, np.zeros(6), duration=0.05, controller=lambda t, x: np.zeros(2), rate=100.0)
-    >>> closed_loop_cost(ocp, tr)
-    0.0
-    """
-    rate = problem.rate if rate is None else rate
-    t = np.asarray(trajectory.t)
-    X = np.hstack([trajectory.q, trajectory.qd])
-    step = max(1, int(round((t[1] - t[0]) ** -1 / rate))) if len(t) > 1 else 1
-    idx = np.arange(0, len(t) - 1, step)
-    if len(idx) == 0:
-        return 0.0
-    return float(np.sum(problem.stage_costs(X[idx], trajectory.u[idx], np.zeros(2), 0)))
-
-
-def constraint_violation(problem: MPCProblem, trajectory) -> dict:
-    """Largest violations (>= 0) of the OCP's constraints along a trajectory.
-
-    Returns a dict with ``torque`` (N m), ``torque_rate`` (N m/s), ``theta`` (rad) and
-    ``deflection`` (m); zero where a constraint is absent or met.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from flexcontrol import Arm, simulate
-    >>> arm = Arm.from_preset()
-    >>> ocp = MPCProblem.create(arm, horizon=5, constraints=MPCConstraints(torque=0.1))
-    >>> tr = simulate(arm, np.zeros(6), duration=0.05, controller=lambda t, x: np.r_[0.1, 0.0], rate=100.0)
-    >>> constraint_violation(ocp, tr)["torque"]
-    0.0
-    """
-    c = problem.constraints
-    U = np.asarray(trajectory.u)
-    q = np.asarray(trajectory.q)
-    out = {"torque": 0.0, "torque_rate": 0.0, "theta": 0.0, "deflection": 0.0}
-    if c.torque is not None:
-        out["torque"] = float(max(0.0, np.max(np.abs(U) - np.asarray(c.torque))))
-    if c.torque_rate is not None and len(U) > 1:
-        du = np.abs(np.diff(U, axis=0)) * problem.rate
-        out["torque_rate"] = float(max(0.0, np.max(du - np.asarray(c.torque_rate))))
-    for i, nm in enumerate(("theta1", "theta2")):
-        r = getattr(c, nm)
-        if r is not None:
-            out["theta"] = max(out["theta"], float(max(0.0, np.max(q[:, i] - r[1]), np.max(r[0] - q[:, i]))))
-    if c.deflection is not None:
-        w = np.abs(problem.arm.tip_deflections(q))
-        out["deflection"] = float(max(0.0, np.max(w - np.asarray(c.deflection))))
-    return out
