@@ -139,3 +139,68 @@ def undamped(arm):
     return Arm(dataclasses.replace(
         p, link1=dataclasses.replace(p.link1, damping=(0.0,) * p.link1.modes),
         link2=dataclasses.replace(p.link2, damping=(0.0,) * p.link2.modes)))
+
+
+# ------------------------------------------------------------------ evaluation on the truth plant
+#: The plant every controller is evaluated on: the exact (untruncated) model with three modes per
+#: link, while the designs use the explicit two-mode model (a plant that is not the design model).
+PLANT_SPEC = "exact:3"
+
+#: Outcome classes of a closed-loop run, in the order of tables.
+OUTCOMES = ("settled", "not settled", "unstable", "model-invalid", "failed")
+
+#: Wall-time metrics: measured, not reproducible bit for bit, so kept out of swept results.
+TIMING_KEYS = ("step_time_s", "controller_time_s")
+
+
+def plant_for(arm, spec: str = PLANT_SPEC):
+    """The evaluation plant of ``arm`` (see :data:`PLANT_SPEC`)."""
+    from flexcontrol import plant_from_spec
+
+    return plant_from_spec(arm, spec)
+
+
+def classify(status: str, metrics: dict) -> str:
+    """The outcome class of a run (:data:`OUTCOMES`), from its simulation status and metrics.
+
+    ``model-invalid`` (the plant model left its validity region) is never counted as an
+    instability; ``unstable`` is a diverging or growing run on a valid model.
+
+    Examples
+    --------
+    >>> classify("success", {"tip_settling_time_s": 1.2}), classify("model-invalid", {})
+    ('settled', 'model-invalid')
+    >>> classify("diverged", {}), classify("success", {"tip_settling_time_s": float("inf")})
+    ('unstable', 'not settled')
+    """
+    import math
+
+    if status == "success":
+        return "settled" if math.isfinite(metrics.get("tip_settling_time_s", math.inf)) else "not settled"
+    if status == "model-invalid":
+        return "model-invalid"
+    if status in ("diverged", "unstable"):
+        return "unstable"
+    return "failed"
+
+
+def run_closed_loop(arm, plant, name: str, man, *, torque_limit, label: str | None = None, **options) -> dict:
+    """Design controller ``name`` (:mod:`flexcontrol.controllers`) on ``arm``, run ``man`` on ``plant``.
+
+    Returns a record: label, trajectory, metrics (SI keys), outcome, verdict and its reason, and for
+    linear designs their loop margins, for MPC the solver statistics.
+    """
+    from flexcontrol import build_controller, simulate
+    from flexcontrol.design import Design, loop_margins, manoeuvre_metrics
+    from flexcontrol.design.metrics import verdict
+
+    ctrl = build_controller(name, arm, target=man.target, torque_limit=torque_limit, **options)
+    q0 = np.zeros(plant.nq)
+    q0[:2] = man.start
+    tr = simulate(plant, q0, duration=man.duration, controller=ctrl)
+    metrics = manoeuvre_metrics(plant, tr, man)
+    margins = loop_margins(arm, ctrl.design) if isinstance(ctrl.design, Design) else None
+    ok, reason = verdict(metrics, tr.status, man, margins)
+    return {"name": name, "label": label or name, "trajectory": tr, "metrics": metrics, "status": tr.status,
+            "message": tr.message, "outcome": classify(tr.status, metrics), "passed": bool(ok), "reason": reason,
+            "margins": margins, "solver": ctrl.statistics(), "rate_hz": ctrl.rate}
