@@ -285,8 +285,8 @@ def _closed_loop(lm: LinearModel, Acl, Kr, K, *, dt, extra_states=()):
                  inputs=["theta1_ref", "theta2_ref"], outputs=list(lm.output_names) + ["u_tau1", "u_tau2"], **kw)
 
 
-def _static_design(name, arm, th, th_ref, rate, K, *, discrete, info, lqr=None):
-    """Package a static state feedback u = -K (x - x_ref)."""
+def _static_design(name, arm, th, th_ref, rate, K, *, discrete, info, lqr=None, transition=None):
+    """Package a static state feedback u = -K (x - x_ref), on a moving set-point with ``transition``."""
     lmc = linearize_matrices(arm, th)
     lmd = linearize_matrices(arm, th, dt=1.0 / rate)
     nx = lmc.A.shape[0]
@@ -298,7 +298,12 @@ def _static_design(name, arm, th, th_ref, rate, K, *, discrete, info, lqr=None):
     Kr = np.vstack([lm.B @ K @ Nx, K @ Nx])
     cl = _closed_loop(lm, Acl, Kr, K, dt=lm.dt)
     sampled = np.linalg.eigvals(lmd.A - lmd.B @ K)
-    ctrl = LinearStateFeedback(K, x_ref=_x_ref(arm, th_ref))
+    if transition is None:
+        ctrl = LinearStateFeedback(K, x_ref=_x_ref(arm, th_ref))
+    else:
+        from flexcontrol.design.setpoint import SetpointFeedback
+
+        ctrl = SetpointFeedback(K, _x_ref(arm, th_ref), transition)
     loop = LoopModel(A=lmd.A, B=lmd.B, C=K, dt=1.0 / rate)
     return Design(name=name, controller=ctrl, gain=K, closed_loop=cl, poles=np.linalg.eigvals(Acl),
                   sampled_poles=sampled, theta=th, x_ref=_x_ref(arm, th_ref), rate=rate, lqr=lqr, info=info,

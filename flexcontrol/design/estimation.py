@@ -18,6 +18,7 @@ import numpy as np
 
 from flexcontrol.design.base import DEFAULT_RATE, Design, LoopModel, _check_observable, _positive, _setup, _x_ref
 from flexcontrol.design.lqr import design_lqr
+from flexcontrol.design.setpoint import MovingReference, resolve_transition
 from flexcontrol.errors import InputError
 from flexcontrol.linear.system import OUTPUT_GROUPS, check_arm, check_configuration, linearize_matrices, root_curvature_matrix
 from flexcontrol.model.arm import Arm
@@ -30,21 +31,23 @@ class LQGController:
 
     At each sample: ``xhat = xpred + M (y - y_lin - C xpred)``, ``u = -K (xhat - dx_ref)``,
     ``xpred = Ad xhat + Bd u`` (deviations from the linearisation point). On the first call
-    after :meth:`reset` the joint-angle estimates start from the encoder readings.
+    after :meth:`reset` the joint-angle estimates start from the encoder readings, and the
+    set-point starts its ``transition`` (a step without one) from them.
     """
 
-    def __init__(self, *, K, M, Ad, Bd, C, x_lin, y_lin, x_ref, joint_rows=(0, 1)):
+    def __init__(self, *, K, M, Ad, Bd, C, x_lin, y_lin, x_ref, joint_rows=(0, 1), transition=None):
         self.K, self.M, self.Ad, self.Bd, self.C = (np.array(a, dtype=float) for a in (K, M, Ad, Bd, C))
         self.x_lin = np.array(x_lin, dtype=float)
         self.y_lin = np.array(y_lin, dtype=float)
         self.x_ref = np.array(x_ref, dtype=float)
-        self._dref = self.x_ref - self.x_lin
+        self.reference = MovingReference(self.x_ref, transition)
         self._joint_rows = tuple(joint_rows)
         self._xpred = None
 
     def reset(self) -> None:
-        """Forget the estimate."""
+        """Forget the estimate and the transition."""
         self._xpred = None
+        self.reference.reset()
 
     @property
     def estimate(self) -> np.ndarray | None:
@@ -58,8 +61,9 @@ class LQGController:
             for i, r in enumerate(self._joint_rows):
                 if r is not None:
                     self._xpred[i] = dy[r]
+            self.reference.start(t, self._xpred[:2] + self.x_lin[:2])
         xhat = self._xpred + self.M @ (dy - self.C @ self._xpred)
-        u = -self.K @ (xhat - self._dref)
+        u = -self.K @ (xhat - (self.reference(t) - self.x_lin))
         self._xpred = self.Ad @ xhat + self.Bd @ u
         return u
 
@@ -292,13 +296,14 @@ def _lqg_matrices(K, M, Ad, Bd, C):
 
 def design_lqg(arm: Arm, *, theta_ref=(0.0, 0.0), theta=None, Q=None, R=None,
                process_noise: float = 0.05, state_noise: float = 1e-6, noise_std=DEFAULT_NOISE,
-               seed: int = 0, rate: float = DEFAULT_RATE) -> Design:
+               seed: int = 0, transition="auto", rate: float = DEFAULT_RATE) -> Design:
     """LQG output feedback from joint encoders and root strain gauges, discrete at ``rate``.
 
     A discrete LQR (as :func:`design_lqr` with ``discrete=True``) acts on the estimate of a
     discrete Kalman filter (:func:`design_lqe`); the controller consumes
     ``y = (theta1, theta2, kappa1, kappa2)`` from :func:`measurement_model` (returned as
-    :attr:`Design.sensor`, with the same noise level and ``seed``).
+    :attr:`Design.sensor`, with the same noise level and ``seed``). ``transition`` moves the
+    set-point as in :func:`design_lqr`.
 
     Returns
     -------
@@ -326,7 +331,8 @@ def design_lqg(arm: Arm, *, theta_ref=(0.0, 0.0), theta=None, Q=None, R=None,
     M = est.current_gain
     nx = lm.A.shape[0]
     x_ref = _x_ref(arm, th_ref)
-    ctrl = LQGController(K=K, M=M, Ad=lm.A, Bd=lm.B, C=lm.C, x_lin=lm.x, y_lin=lm.y, x_ref=x_ref)
+    tr = resolve_transition(arm, th, transition)
+    ctrl = LQGController(K=K, M=M, Ad=lm.A, Bd=lm.B, C=lm.C, x_lin=lm.x, y_lin=lm.y, x_ref=x_ref, transition=tr)
     Acl, (Ku_x, Ku_p), loop = _lqg_matrices(K, M, lm.A, lm.B, lm.C)
     loop = LoopModel(A=loop.A, B=loop.B, C=loop.C, dt=dt)
     Nx = np.eye(nx, 2)
@@ -338,7 +344,7 @@ def design_lqg(arm: Arm, *, theta_ref=(0.0, 0.0), theta=None, Q=None, R=None,
                inputs=["theta1_ref", "theta2_ref"], outputs=list(lmall.output_names) + ["u_tau1", "u_tau2"])
     poles = np.linalg.eigvals(Acl)
     sensor = measurement_model(arm, noise_std=noise_std, seed=seed)
-    info = dict(reg.info, process_noise=process_noise, state_noise=state_noise,
+    info = dict(reg.info, transition_s=None if tr is None else tr.total_time, process_noise=process_noise, state_noise=state_noise,
                 noise_std=list(_noise_vector(noise_std, 4)), seed=seed, sensors=list(_SENSOR_GROUPS))
     return Design(name="lqg", controller=ctrl, gain=K, closed_loop=cl, poles=poles, sampled_poles=poles,
                   theta=th, x_ref=x_ref, rate=rate, lqr=reg.lqr, estimator=est.lqe, sensor=sensor,

@@ -23,26 +23,62 @@ import numpy as np
 
 from flexcontrol.design.base import (DEFAULT_RATE, Design, LoopModel, _check_controllable, _closed_loop, _setup,
                                      _static_design, _weight, _x_ref)
+from flexcontrol.design.setpoint import MovingReference, resolve_transition
 from flexcontrol.errors import InputError
 from flexcontrol.linear.system import check_arm, check_configuration, linearize_matrices
 from flexcontrol.model.arm import Arm
 
-__all__ = ["DEFAULT_Q", "DEFAULT_R", "IntegralStateFeedback", "design_lqr"]
+__all__ = ["TIP_SCALE", "KINETIC_WEIGHT", "default_weights", "IntegralStateFeedback", "design_lqr"]
 
-#: Default LQR state weights per state group: joint angles (1/rad^2), deflections (1/m^2),
-#: joint rates (s^2/rad^2), deflection rates (s^2/m^2). The rate weights are small so that the
-#: joint-rate gains stay moderate and the 1 kHz sampled loop stays stable.
-DEFAULT_Q = (1000.0, 1000.0, 0.1, 0.1)
-#: Default LQR input weights (1/(N m)^2): joint 2 is weighted more (its loop is the fast one).
-DEFAULT_R = (1.0, 10.0)
+#: Tip error scale of the default weights, as a fraction of the reach ``l1 + l2``.
+TIP_SCALE = 0.03
+#: Weight of the kinetic energy ``qd^T B(theta) qd`` in the default weights, 1/J.
+KINETIC_WEIGHT = 0.1
+
+
+def default_weights(arm: Arm, theta=(0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
+    """The default LQR weights ``(Q, R)`` at a configuration, by rule (any arm).
+
+    * tip: ``|tip error|^2 / (TIP_SCALE * reach)^2`` with the linearised tip map (deflections
+      included), so vibration is penalised where it matters, at the tip;
+    * joints: ``|theta - theta_ref|^2`` (1/rad^2), so the joint solution is the one kept;
+    * rates: ``KINETIC_WEIGHT * qd^T B(theta) qd``, twice the kinetic energy (1/J): damping is asked
+      of every mode in proportion to its energy, whatever the coordinates' scaling;
+    * torques: ``R_i = sqrt(J_max / J_i)`` (1/(N m)^2), with ``J_i`` the smallest inertia joint i
+      sees over the modelled modes (:func:`~flexcontrol.linear.modal.joint_effective_inertia`):
+      a joint that drives a stiff light local mode gets smaller gains, so its sampled loop keeps
+      its margins and one sample of delay.
+
+    Examples
+    --------
+    >>> from flexcontrol import Arm
+    >>> Q, R = default_weights(Arm.from_preset(), (0.5, 0.5))
+    >>> Q.shape, R.round(1).tolist()
+    ((12, 12), [[1.0, 0.0], [0.0, 24.0]])
+    """
+    from flexcontrol.linear.modal import joint_effective_inertia
+
+    th = check_configuration(arm, theta)
+    nq = arm.nq
+    Ct = linearize_matrices(arm, th, outputs=("tip",)).C[:, :nq]
+    q = np.zeros(nq)
+    q[:2] = th
+    Q = np.zeros((2 * nq, 2 * nq))
+    Q[:nq, :nq] = Ct.T @ Ct / (TIP_SCALE * sum(arm.lengths)) ** 2
+    Q[0, 0] += 1.0
+    Q[1, 1] += 1.0
+    Q[nq:, nq:] = KINETIC_WEIGHT * arm.mass_matrix(q)
+    J = joint_effective_inertia(arm, th)
+    return 0.5 * (Q + Q.T), np.diag(np.sqrt(np.max(J) / J))
 
 
 class IntegralStateFeedback:
-    """``u = -Kx (x - x_ref) - Ki z`` with ``z[k+1] = z[k] + T e[k]`` (integral action).
+    """``u = -Kx (x - r) - Ki z`` with ``z[k+1] = z[k] + T e[k]`` (integral action).
 
-    ``e`` is the joint-angle error ``theta - theta_ref`` (rad) or the tip-position error
-    ``tip(q) - tip_ref`` (m, exact kinematics). Call :meth:`reset` before a run (the simulator
-    does).
+    ``e = error(x, r)`` is the joint-angle error ``theta - theta_r`` (rad) or the tip-position
+    error ``tip(q) - tip(q_r)`` (m, exact kinematics), ``r`` the reference state (``x_ref``, or
+    moving along ``transition`` from the first reading). Call :meth:`reset` before a run (the
+    simulator does).
 
     Parameters
     ----------
@@ -53,32 +89,39 @@ class IntegralStateFeedback:
     period : float
         Sample period T, s (the rate the controller is called at).
     error : callable
-        ``e = error(x)``, shape (2,).
+        ``e = error(x, r)``, shape (2,).
+    transition : SetpointTransition, optional
+        Set-point profile (default: a step).
     """
 
-    def __init__(self, gain_x, gain_i, x_ref, *, period: float, error):
+    def __init__(self, gain_x, gain_i, x_ref, *, period: float, error, transition=None):
         self.gain_x = np.array(gain_x, dtype=float)
         self.gain_i = np.array(gain_i, dtype=float)
         self.x_ref = np.array(x_ref, dtype=float)
         self.period = float(period)
         self._error = error
+        self.reference = MovingReference(self.x_ref, transition)
         self._z = np.zeros(self.gain_i.shape[1])
 
     def reset(self) -> None:
-        """Clear the integrator."""
+        """Clear the integrator and the transition."""
         self._z = np.zeros(self.gain_i.shape[1])
+        self.reference.reset()
 
     def __call__(self, t: float, y: np.ndarray) -> np.ndarray:
         x = np.asarray(y, dtype=float)
-        u = -self.gain_x @ (x - self.x_ref) - self.gain_i @ self._z
-        self._z = self._z + self.period * self._error(x)
+        if not self.reference.started:
+            self.reference.start(t, x[:2])
+        r = self.reference(t)
+        u = -self.gain_x @ (x - r) - self.gain_i @ self._z
+        self._z = self._z + self.period * self._error(x, r)
         return u
 
 
-def _state_weights(arm, Q):
+def _state_weights(arm, Q, theta):
     nq = arm.nq
     if Q is None:
-        Q = DEFAULT_Q
+        return default_weights(arm, theta)[0]
     a = np.asarray(Q, dtype=float) if not isinstance(Q, str) else None
     if a is not None and a.shape == (4,):
         qt, qd, qv, qw = a
@@ -109,7 +152,8 @@ def _tip_target_to_theta(arm, tip_ref, elbow_hint):
 
 def design_lqr(arm: Arm, *, theta_ref=(0.0, 0.0), tip_ref=None, theta=None, Q=None, R=None,
                discrete: bool = False, integral: str | None = None, Qi=(100.0, 100.0),
-               actuators: Sequence[str] = _ACTUATORS, rate: float = DEFAULT_RATE) -> Design:
+               actuators: Sequence[str] = _ACTUATORS, transition="auto",
+               rate: float = DEFAULT_RATE) -> Design:
     """Linear-quadratic regulator, continuous or discrete at the controller rate.
 
     Minimises ``int (dx^T Q dx + du^T R du) dt`` (or the sum over samples for
@@ -129,9 +173,9 @@ def design_lqr(arm: Arm, *, theta_ref=(0.0, 0.0), tip_ref=None, theta=None, Q=No
     Q : array_like, optional
         State weights: a (2 nq, 2 nq) matrix, 2 nq diagonal entries, or 4 group values
         (angles 1/rad^2, deflections 1/m^2, joint rates, deflection rates); default
-        :data:`DEFAULT_Q`. Symmetric positive semidefinite.
+        :func:`default_weights`. Symmetric positive semidefinite.
     R : array_like, optional
-        Input weights (1/(N m)^2), symmetric positive definite; default :data:`DEFAULT_R`.
+        Input weights (1/(N m)^2), symmetric positive definite; default :func:`default_weights`.
     discrete : bool
         Design on the ZOH model at ``rate`` with :func:`control.dlqr`.
     integral : {None, "joints", "tip"}
@@ -140,6 +184,12 @@ def design_lqr(arm: Arm, *, theta_ref=(0.0, 0.0), tip_ref=None, theta=None, Q=No
         Weights of the integrated errors (1/(rad^2 s^2) or 1/(m^2 s^2)).
     actuators : sequence of str
         Torques the regulator may use (``"tau1"``, ``"tau2"``); an unused torque is held at 0.
+    transition : "auto", SetpointTransition or None
+        How the set-point moves from the arm's joint angles at the first sample to the target
+        (:mod:`flexcontrol.design.setpoint`): ``"auto"`` (default) a quintic over
+        :func:`~flexcontrol.design.setpoint.transition_duration` of the lowest flexible
+        frequency; None a step (the controller is then a compiled
+        :class:`~flexcontrol.sim.feedback.LinearStateFeedback`).
     rate : float
         Controller rate, Hz.
 
@@ -171,8 +221,8 @@ def design_lqr(arm: Arm, *, theta_ref=(0.0, 0.0), tip_ref=None, theta=None, Q=No
     if not acts or any(a not in _ACTUATORS for a in acts) or len(set(acts)) != len(acts):
         raise InputError("actuators", actuators, "must be a non-empty subset of ('tau1', 'tau2')")
     cols = [_ACTUATORS.index(a) for a in acts]
-    Qm = _state_weights(arm, Q)
-    Rm = _weight("R", DEFAULT_R if R is None else R, 2, definite=True)[np.ix_(cols, cols)]
+    Qm = _state_weights(arm, Q, th)
+    Rm = _weight("R", default_weights(arm, th)[1] if R is None else R, 2, definite=True)[np.ix_(cols, cols)]
     if integral not in (None, "joints", "tip"):
         raise InputError("integral", integral, "must be None, 'joints' or 'tip'")
     lmc = linearize_matrices(arm, th)
@@ -188,9 +238,14 @@ def design_lqr(arm: Arm, *, theta_ref=(0.0, 0.0), tip_ref=None, theta=None, Q=No
     if tip_ref is not None:
         info["tip_ref"] = [float(v) for v in np.ravel(tip_ref)]
     if integral is None:
-        return _static_design(name, arm, th, th_ref, rate, Kfull, discrete=discrete, info=info, lqr=(Kc, S, E))
+        tr = resolve_transition(arm, th, transition)
+        info["transition_s"] = None if tr is None else tr.total_time
+        return _static_design(name, arm, th, th_ref, rate, Kfull, discrete=discrete, info=info, lqr=(Kc, S, E),
+                              transition=tr)
+    tr = resolve_transition(arm, th, transition)
+    info["transition_s"] = None if tr is None else tr.total_time
     return _integral_design(name, arm, th, th_ref, rate, Kfull, integral=integral, discrete=discrete,
-                            info=info, lqr=(Kc, S, E))
+                            info=info, lqr=(Kc, S, E), transition=tr)
 
 
 def _integrator_blocks(A, Ci, dt, discrete):
@@ -222,7 +277,7 @@ def _solve_riccati(lm, cols, Qm, Rm, integral, Qim, dt, discrete):
     return np.asarray(K), np.asarray(S), np.asarray(E)
 
 
-def _integral_design(name, arm, th, th_ref, rate, Kfull, *, integral, discrete, info, lqr):
+def _integral_design(name, arm, th, th_ref, rate, Kfull, *, integral, discrete, info, lqr, transition):
     """Package ``u = -Kx (x - x_ref) - Ki z`` with integrators ``z`` of the joint or tip error."""
     nq, nx = arm.nq, 2 * arm.nq
     dt = 1.0 / rate
@@ -243,14 +298,12 @@ def _integral_design(name, arm, th, th_ref, rate, Kfull, *, integral, discrete, 
     Aad = _integrator_blocks(lmd.A, Cid, dt, True)
     Bad = np.vstack([lmd.B, np.zeros((2, 2))])
     if integral == "joints":
-        def err(x, _r=th_ref):
-            return x[:2] - _r
+        def err(x, r):
+            return x[:2] - r[:2]
     else:
-        tip_target = arm.tip_position(x_ref[:nq])
-
-        def err(x, _arm=arm, _p=tip_target, _nq=nq):
-            return _arm.tip_position(x[:_nq]) - _p
-    ctrl = IntegralStateFeedback(Kx, Ki, x_ref, period=dt, error=err)
+        def err(x, r, _arm=arm, _nq=nq):
+            return _arm.tip_position(x[:_nq]) - _arm.tip_position(r[:_nq])
+    ctrl = IntegralStateFeedback(Kx, Ki, x_ref, period=dt, error=err, transition=transition)
     return Design(name=f"{name}+int-{integral}", controller=ctrl, gain=Kfull, closed_loop=cl,
                   poles=np.linalg.eigvals(Acl), sampled_poles=np.linalg.eigvals(Aad - Bad @ Kfull), theta=th,
                   x_ref=x_ref, rate=rate, lqr=lqr, info=info, arm=arm,

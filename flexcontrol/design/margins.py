@@ -2,14 +2,14 @@
 
 Each channel's loop is broken at the plant input with the other channel closed, on the loop
 sampled at the design rate (zero-order hold; :class:`flexcontrol.design.base.LoopModel`). The
-frequency response ``L_i(e^{j w T})`` is evaluated exactly from the eigen-decomposition of the loop
+frequency response ``L_i(e^{j w T})`` is evaluated by linear solves
 on a grid refined around every lightly damped pole, and its crossings are located by root finding:
 
 * gain margins: where ``L_i`` is real and negative the loop closed with a torque factor
   ``k = -1 / L_i`` has a pole on the unit circle. Every such candidate is checked on the
   closed-loop eigenvalues (``A - k b c``), and the nearest ones below and above 1 where stability
   actually changes are ``gain_margin_lower`` (< 1; 0 when the loop stays stable down to zero gain)
-  and ``gain_margin_upper`` (> 1; inf when there is none);
+  and ``gain_margin_upper`` (> 1; inf when there is none); factors below 1e-6 count as zero;
 * phase margin: at each gain crossover ``|L_i| = 1``, the distance of ``arg L_i`` from -180 deg;
   the smallest one is reported, and ``delay_margin_s`` is the smallest ``PM / w_c``;
 * ``disk_margin``: :func:`control.disk_margins` (balanced, skew 0) on the same grid;
@@ -45,6 +45,8 @@ __all__ = ["ChannelMargins", "MarginsResult", "loop_margins", "frequency_grid", 
            "delayed_loop_radius"]
 
 _CHANNELS = ("tau1", "tau2")
+#: Torque factors below this count as zero gain (a free rigid mode makes the loop marginal there).
+_MIN_FACTOR = 1e-6
 
 
 @dataclass(frozen=True)
@@ -155,23 +157,29 @@ def _channel(loop: LoopModel, i: int):
 
 
 class _Response:
-    """Exact evaluation of ``c (zI - A)^-1 b`` at ``z = exp(j w T)`` by eigen-decomposition."""
+    """Evaluation of ``c (zI - A)^-1 b`` at ``z = exp(j w T)`` by linear solves (batched)."""
 
     def __init__(self, A, b, c, dt):
-        lam, V = np.linalg.eig(A)
-        self.lam, self.dt = lam, dt
-        self.r = (c @ V) * np.linalg.solve(V, b.astype(complex))
+        self.A, self.b, self.c, self.dt = A, b.astype(complex), c, dt
+        self.lam = np.linalg.eigvals(A)
 
     def __call__(self, w):
         z = np.exp(1j * np.asarray(w, dtype=float) * self.dt)
-        return np.sum(self.r[None, :] / (z[:, None] - self.lam[None, :]), axis=1)
+        n = self.A.shape[0]
+        M = z[:, None, None] * np.eye(n)[None] - self.A[None]
+        x = np.linalg.solve(M, np.broadcast_to(self.b, (len(z), n))[..., None])[..., 0]
+        return x @ self.c
 
-    def at_z(self, z: float) -> complex:
-        """``L(z)`` at a real point (inf at a pole)."""
-        d = z - self.lam
-        if np.min(np.abs(d)) < 1e-12:
+    def exact(self, w: float) -> complex:
+        """``L(e^{j w T})`` at one frequency, rad/s."""
+        return self.at_z(np.exp(1j * float(w) * self.dt))
+
+    def at_z(self, z: complex) -> complex:
+        """``L(z)`` (inf at a pole)."""
+        if np.min(np.abs(z - self.lam)) < 1e-12:
             return complex(math.inf)
-        return complex(np.sum(self.r / d))
+        n = self.A.shape[0]
+        return complex(self.c @ np.linalg.solve(z * np.eye(n) - self.A, self.b))
 
 
 def frequency_grid(loop: LoopModel, *, points: int = 4000) -> np.ndarray:
@@ -207,24 +215,24 @@ def _gain_margins(loop: LoopModel, i: int, resp: _Response, w) -> tuple[float, f
     for z_end in (resp.at_z(-1.0), resp.at_z(1.0)):      # L is real at Nyquist and at DC
         if np.isfinite(z_end) and z_end.real < 0:
             cands.append(-1.0 / z_end.real)
-    for wc in _roots(lambda x: float(resp([x])[0].imag), w, L.imag):
-        v = resp([wc])[0]
+    for wc in _roots(lambda x: float(resp.exact(x).imag), w, L.imag):
+        v = resp.exact(wc)
         if v.real < 0:
             cands.append(-1.0 / v.real)
     gains = [1.0, 1.0]
 
-    def stable(k):
+    def unstable(k):
         gains[i] = k
-        return closed_loop_radius(loop, gains) < 1.0
+        return closed_loop_radius(loop, gains) > 1.0 + 1e-9    # marginal (a free rigid mode) is no boundary
 
     upper = math.inf
     for k in sorted(c for c in cands if c > 1.0):
-        if not stable(k * (1 + 1e-6)):
+        if unstable(k * (1 + 1e-6)):
             upper = k
             break
     lower = 0.0
-    for k in sorted((c for c in cands if c < 1.0), reverse=True):
-        if not stable(k * (1 - 1e-6)):
+    for k in sorted((c for c in cands if _MIN_FACTOR < c < 1.0), reverse=True):
+        if unstable(k * (1 - 1e-6)):
             lower = k
             break
     return float(lower), float(upper)
@@ -239,8 +247,8 @@ def _phase_margin(resp: _Response, w) -> tuple[float, float, float]:
     """
     L = resp(w)
     pm, fc, delay = math.inf, math.nan, math.inf
-    for wc in _roots(lambda x: float(abs(resp([x])[0]) - 1.0), w, np.abs(L) - 1.0):
-        lag = (180.0 + math.degrees(np.angle(resp([wc])[0]))) % 360.0
+    for wc in _roots(lambda x: float(abs(resp.exact(x)) - 1.0), w, np.abs(L) - 1.0):
+        lag = (180.0 + math.degrees(np.angle(resp.exact(wc)))) % 360.0
         if min(lag, 360.0 - lag) < pm:
             pm, fc = min(lag, 360.0 - lag), wc / (2 * math.pi)
         delay = min(delay, math.radians(lag) / wc)
@@ -260,14 +268,14 @@ def _disk_margin(A, b, c, dt, w):
 
 
 def _peaks(loop: LoopModel, w) -> tuple[float, float]:
-    lam, V = np.linalg.eig(loop.A)
-    CV, VB = loop.C @ V, np.linalg.solve(V, loop.B.astype(complex))
-    s_max = t_max = 0.0
-    for z in np.exp(1j * w * loop.dt):
-        L = (CV / (z - lam)[None, :]) @ VB
-        S = np.linalg.inv(np.eye(2) + L)
-        s_max = max(s_max, float(np.linalg.norm(S, 2)))
-        t_max = max(t_max, float(np.linalg.norm(np.eye(2) - S, 2)))
+    """Largest singular values over ``w`` of the input sensitivity S and of T = I - S."""
+    n = loop.A.shape[0]
+    z = np.exp(1j * w * loop.dt)
+    X = np.linalg.solve(z[:, None, None] * np.eye(n)[None] - loop.A[None], np.broadcast_to(loop.B, (len(z),) + loop.B.shape))
+    L = loop.C[None] @ X
+    S = np.linalg.inv(np.eye(2)[None] + L)
+    s_max = float(np.max(np.linalg.norm(S, 2, axis=(1, 2))))
+    t_max = float(np.max(np.linalg.norm(np.eye(2)[None] - S, 2, axis=(1, 2))))
     return s_max, t_max
 
 

@@ -14,6 +14,7 @@ import numpy as np
 
 from flexcontrol.design.base import DEFAULT_RATE, ScheduledDesign, _x_ref
 from flexcontrol.design.lqr import design_lqr
+from flexcontrol.design.setpoint import MovingReference, resolve_transition
 from flexcontrol.errors import InputError
 from flexcontrol.linear.system import check_arm, check_configuration
 from flexcontrol.model.arm import Arm
@@ -22,15 +23,17 @@ __all__ = ["ScheduledFeedback", "design_scheduled"]
 
 
 class ScheduledFeedback:
-    """``u = -K(theta2) (x - x_ref)`` with K interpolated linearly in the measured elbow angle.
+    """``u = -K(theta2) (x - r(t))`` with K interpolated linearly in the measured elbow angle.
 
-    Outside the grid the end gains are used.
+    Outside the grid the end gains are used. ``r(t)`` is ``x_ref``, or moves along
+    ``transition`` from the first reading after :meth:`reset`.
     """
 
-    def __init__(self, theta2_grid, gains, x_ref):
+    def __init__(self, theta2_grid, gains, x_ref, transition=None):
         self.grid = np.array(theta2_grid, dtype=float)
         self.gains = np.array(gains, dtype=float)
         self.x_ref = np.array(x_ref, dtype=float)
+        self.reference = MovingReference(self.x_ref, transition)
 
     def gain_at(self, theta2: float) -> np.ndarray:
         """The interpolated gain at elbow angle ``theta2`` (rad)."""
@@ -44,15 +47,18 @@ class ScheduledFeedback:
         return (1.0 - s) * self.gains[k] + s * self.gains[k + 1]
 
     def reset(self) -> None:
-        """Stateless: nothing to reset."""
+        """Forget the transition's start."""
+        self.reference.reset()
 
     def __call__(self, t: float, y: np.ndarray) -> np.ndarray:
         x = np.asarray(y, dtype=float)
-        return -self.gain_at(float(x[1])) @ (x - self.x_ref)
+        if not self.reference.started:
+            self.reference.start(t, x[:2])
+        return -self.gain_at(float(x[1])) @ (x - self.reference(t))
 
 
 def design_scheduled(arm: Arm, theta2_grid, *, theta_ref=(0.0, 0.0), Q=None, R=None,
-                     discrete: bool = True, rate: float = DEFAULT_RATE) -> ScheduledDesign:
+                     discrete: bool = True, transition="auto", rate: float = DEFAULT_RATE) -> ScheduledDesign:
     """Gain-scheduled LQR: designs on a grid of elbow angles, gains interpolated in theta2.
 
     The dynamics do not depend on the shoulder angle, so one grid in theta2 covers the
@@ -66,8 +72,8 @@ def design_scheduled(arm: Arm, theta2_grid, *, theta_ref=(0.0, 0.0), Q=None, R=N
         Increasing elbow angles, rad, inside the joint range.
     theta_ref : (float, float)
         Joint set-point, rad.
-    Q, R, discrete, rate
-        As for :func:`design_lqr`.
+    Q, R, discrete, transition, rate
+        As for :func:`design_lqr` (the transition's duration from the modes at the set-point).
 
     Returns
     -------
@@ -95,9 +101,9 @@ def design_scheduled(arm: Arm, theta2_grid, *, theta_ref=(0.0, 0.0), Q=None, R=N
         if not lo <= g <= hi:
             raise InputError(f"theta2_grid[{k}]", float(g), f"must lie in the joint range [{lo:.4g}, {hi:.4g}] rad")
     designs = tuple(design_lqr(arm, theta_ref=th_ref, theta=(th_ref[0], g), Q=Q, R=R, discrete=discrete,
-                               rate=rate) for g in grid)
+                               rate=rate, transition=None) for g in grid)
     gains = np.array([d.gain for d in designs])
     x_ref = _x_ref(arm, th_ref)
-    ctrl = ScheduledFeedback(grid, gains, x_ref)
+    ctrl = ScheduledFeedback(grid, gains, x_ref, transition=resolve_transition(arm, th_ref, transition))
     return ScheduledDesign(theta2_grid=grid, gains=gains, designs=designs, controller=ctrl, x_ref=x_ref,
-                           rate=float(rate))
+                           rate=float(rate), arm=arm)

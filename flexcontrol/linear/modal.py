@@ -20,7 +20,7 @@ from flexcontrol.errors import InputError
 from flexcontrol.linear.system import check_arm, check_configuration
 from flexcontrol.model.arm import Arm
 
-__all__ = ["ModalResult", "modal_analysis"]
+__all__ = ["ModalResult", "modal_analysis", "ModalControllability", "modal_controllability", "joint_effective_inertia"]
 
 _JOINT_MODES = ("pinned", "clamped")
 
@@ -186,3 +186,105 @@ def modal_analysis(arm: Arm, theta2_grid, *, joints="pinned", theta1: float = 0.
     return ModalResult(theta2=grid, joints=kind, frequencies_hz=np.array(fr), damping=np.array(zs),
                        eigenvalues=np.array(es), gains=gains, success=True,
                        message=f"{len(grid)} configurations, {kind} joints")
+
+
+@dataclass(frozen=True, eq=False)
+class ModalControllability:
+    """How strongly the joint torques reach each flexible mode at one configuration.
+
+    The modes are the pinned (free-joint) modes of ``K phi = w^2 B(theta) phi``, mass-normalised
+    (``phi^T B phi = 1``). The torques enter the joint coordinates only, so the modal input vector
+    of mode k is ``b_k = phi_k[:2]`` (1/sqrt(kg m^2)), and a collocated joint-rate gain
+    ``kd`` (N m s/rad) on both joints adds, to first order, the damping ratio
+    ``kd |b_k|^2 / (2 w_k)`` to mode k. :attr:`damping_per_gain` is that ratio per unit gain.
+
+    Attributes
+    ----------
+    theta : ndarray, shape (2,)
+        Configuration, rad.
+    frequencies_hz : ndarray, shape (n_flex,)
+        Pinned flexible frequencies, Hz, ascending.
+    participation : ndarray, shape (n_flex, 2)
+        ``b_k``: the joint components of the mass-normalised modes, 1/sqrt(kg m^2).
+    damping_per_gain : ndarray, shape (n_flex,)
+        ``|b_k|^2 / (2 w_k)``, damping ratio per N m s/rad of collocated rate gain.
+    reference_gain : float
+        Rate gain (N m s/rad) used to call a mode controllable.
+    controllable : ndarray of bool
+        ``damping_per_gain * reference_gain >= target_damping``: the gain can give the mode the
+        target damping alone. The other modes are left alone by a bounded-gain design (reported).
+    target_damping : float
+        The damping ratio asked of controllable modes.
+    """
+
+    theta: np.ndarray
+    frequencies_hz: np.ndarray
+    participation: np.ndarray
+    damping_per_gain: np.ndarray
+    reference_gain: float
+    controllable: np.ndarray
+    target_damping: float
+
+    def summary(self) -> str:
+        """One line per mode: frequency, damping per gain, controllable or left alone."""
+        return "; ".join(f"{f:.3g} Hz: {g:.2g}/(N m s/rad) {'controllable' if c else 'left alone'}"
+                         for f, g, c in zip(self.frequencies_hz, self.damping_per_gain, self.controllable))
+
+
+def joint_effective_inertia(arm: Arm, theta=(0.0, 0.0)) -> np.ndarray:
+    """Smallest inertia each joint sees over the modelled modes, kg m^2: ``1 / max_k b_k,i^2``.
+
+    Rigid and flexible modes both count; a joint whose torque drives a stiff local mode (the
+    elbow of a light link behind a heavy hub) sees a very small inertia at high frequency, which
+    bounds the rate gain a sampled loop can apply to it.
+    """
+    from scipy.linalg import eigh
+
+    check_arm(arm)
+    th = check_configuration(arm, theta)
+    q = np.zeros(arm.nq)
+    q[:2] = th
+    _, Phi = eigh(arm.stiffness_matrix, arm.mass_matrix(q))
+    return 1.0 / np.max(Phi[:2] ** 2, axis=1)
+
+
+def modal_controllability(arm: Arm, theta=(0.0, 0.0), *, reference_gain: float = 1.0,
+                          target_damping: float = 0.05) -> ModalControllability:
+    """Controllability measure of every flexible mode from the joint torques (see the class).
+
+    Parameters
+    ----------
+    arm : Arm
+        The arm.
+    theta : (float, float)
+        Configuration, rad.
+    reference_gain : float
+        Collocated rate gain that counts as "bounded", N m s/rad.
+    target_damping : float
+        Damping ratio a controllable mode must be able to reach with that gain.
+
+    Examples
+    --------
+    >>> from flexcontrol import Arm
+    >>> mc = modal_controllability(Arm.from_preset(), (0.5, 0.5))
+    >>> mc.frequencies_hz.round(2).tolist(), mc.controllable.tolist()
+    ([1.42, 2.61, 16.08, 29.28], [True, False, False, True])
+    """
+    from scipy.linalg import eigh
+
+    check_arm(arm)
+    th = check_configuration(arm, theta)
+    for name, v in (("reference_gain", reference_gain), ("target_damping", target_damping)):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+            raise InputError(name, v, "must be a finite number > 0")
+    q = np.zeros(arm.nq)
+    q[:2] = th
+    w2, Phi = eigh(arm.stiffness_matrix, arm.mass_matrix(q))
+    flex = w2 > 1e-9 * max(1.0, float(np.max(w2)))
+    w = np.sqrt(w2[flex])
+    b = Phi[:2, flex].T
+    per_gain = np.sum(b ** 2, axis=1) / (2.0 * w)
+    return ModalControllability(theta=th, frequencies_hz=w / (2 * math.pi), participation=b,
+                                damping_per_gain=per_gain, reference_gain=float(reference_gain),
+                                controllable=per_gain * reference_gain >= target_damping,
+                                target_damping=float(target_damping))
