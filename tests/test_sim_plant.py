@@ -107,3 +107,13 @@ def test_duration_must_fit_the_rate_and_substeps_are_bounded(arm):
         simulate(arm, np.zeros(6), duration=0.1, method="rk4", substeps=10**6)
     with pytest.raises(InputError, match="controller"):
         simulate(arm, np.zeros(6), duration=0.01, controller=lambda t, y: np.zeros(3))
+
+
+@pytest.mark.parametrize("method", ["dop853", "rk4"])
+def test_joint_limits_end_the_run_when_asked(arm, method):
+    q0, qd0 = np.array([0.0, 3.0, 0, 0, 0, 0]), np.array([0.0, 1.0, 0, 0, 0, 0])
+    tr = simulate(arm, q0, qd0, duration=1.0, joint_limits=True, method=method)
+    # theta2 = 3 rad turning at about 1 rad/s reaches pi (the default range) after ~0.14 s
+    assert tr.status == "joint-limit" and 0.1 < tr.t[-1] < 0.2 and "theta2" in tr.message
+    assert tr.q[-1, 1] <= np.pi
+    assert simulate(arm, q0, qd0, duration=1.0, method=method).success

@@ -57,12 +57,16 @@ class BdfRun:
                                 {"abstol": opts["atol"], "reltol": opts["rtol"], "linear_multistep_method": "bdf",
                                  "max_num_steps": 100000, "disable_internal_warnings": True})
         self.lim = opts["max_deflection"] * np.array(arm.lengths)
+        self.joint_limits = opts["joint_limits"]
         self.n_done, self.t_last, self.xfail = 1, float(grid[0]), np.array(x0, dtype=float)
 
     def _check(self, x) -> int:
         if not np.all(np.isfinite(x)):
             return 1
         q = x[:self.arm.nq]
+        lim = self.arm.parameters.limits
+        if self.joint_limits and not (lim.theta1[0] <= q[0] <= lim.theta1[1] and lim.theta2[0] <= q[1] <= lim.theta2[1]):
+            return 8
         if np.any(np.abs(self.arm.tip_deflections(q)) > self.lim):
             return 2
         try:

@@ -10,7 +10,8 @@
  * u = sat(U[k] + uff[k] - gain (x(t_k) - xref[k])), where U[k] is the caller's controller output
  * (zero without one); the applied torque is written back to U[k].
  *
- * Model validity: every accepted step checks finiteness, the tip deflections against their
+ * Model validity: every accepted step checks finiteness, the joint ranges (if enabled), the tip
+ * deflections against their
  * limits and the positive definiteness of B(q) (a Cholesky factorisation). A trial step whose
  * stage state has a B that is not positive definite is rejected; when the step size then falls
  * below its minimum, the run ends "model invalid" (not "step size").
@@ -28,7 +29,7 @@
 #define FC_PD_TOL 1e-8
 
 enum { FC_OK = 0, FC_NONFINITE = 1, FC_DEFLECTION = 2, FC_MAXSTEPS = 3, FC_STEPSIZE = 4,
-       FC_MODEL_ERROR = 5, FC_NOT_PD = 6, FC_BAD_TORQUE = 7 };
+       FC_MODEL_ERROR = 5, FC_NOT_PD = 6, FC_BAD_TORQUE = 7, FC_JOINT_LIMIT = 8 };
 
 typedef int (*fc_ode_t)(const double* x, const double* u, double* xdot);
 typedef int (*fc_mass_t)(const double* q, double* B);
@@ -41,6 +42,8 @@ typedef struct {
   double phie[FC_MAXX];
   fc_ode_t ode;
   fc_mass_t mass;
+  int joint_limits;    /* 1: theta_i must stay in [theta_lo[i], theta_hi[i]] (0, e.g. zeroed: unchecked) */
+  double theta_lo[2], theta_hi[2];
 } fc_opts;
 
 typedef struct {
@@ -159,6 +162,8 @@ static int fc_check(const double* x, const fc_opts* o) {
   int i;
   double w1 = 0.0, w2 = 0.0;
   if (!fc_finite(x, o->nx)) return FC_NONFINITE;
+  if (o->joint_limits)
+    for (i = 0; i < 2; ++i) if (x[i] < o->theta_lo[i] || x[i] > o->theta_hi[i]) return FC_JOINT_LIMIT;
   for (i = 0; i < o->n1; ++i) w1 += o->phie[i] * x[2 + i];
   for (i = o->n1; i < o->nq - 2; ++i) w2 += o->phie[i] * x[2 + i];
   if (fabs(w1) > o->defl_lim[0] || fabs(w2) > o->defl_lim[1]) return FC_DEFLECTION;

@@ -35,6 +35,7 @@ STATUS = {
     5: ("model-error", "model evaluation failed"),
     6: ("model-invalid", "B(q) is no longer positive definite"),
     7: ("controller-error", "torque became non-finite"),
+    8: ("joint-limit", "a joint angle left its declared range"),
 }
 #: Largest state dimension of the compiled driver (``FC_MAXX`` in driver.c).
 MAX_STATES = 64
@@ -47,7 +48,8 @@ class _Opts(ctypes.Structure):
     _fields_ = [("rtol", _D), ("atol", _D), ("h0", _D), ("hmax", _D), ("hmin", _D),
                 ("max_steps", ctypes.c_long), ("nx", ctypes.c_int), ("nq", ctypes.c_int),
                 ("n1", ctypes.c_int), ("method", ctypes.c_int), ("substeps", ctypes.c_int),
-                ("defl_lim", _D * 2), ("phie", _D * MAX_STATES), ("ode", _VP), ("mass", _VP)]
+                ("defl_lim", _D * 2), ("phie", _D * MAX_STATES), ("ode", _VP), ("mass", _VP),
+                ("joint_limits", ctypes.c_int), ("theta_lo", _D * 2), ("theta_hi", _D * 2)]
 
 
 class _Run(ctypes.Structure):
@@ -91,6 +93,8 @@ class Engine:
         self.n1 = arm.modes[0].n
         self.phie = np.concatenate([arm.modes[0].phi_e, arm.modes[1].phi_e])
         self.lengths = np.array(arm.lengths)
+        lim = arm.parameters.limits
+        self.theta_range = np.array([lim.theta1, lim.theta2], dtype=float)  # (2, [lo, hi]) rad
         driver = _driver() if self.nx <= MAX_STATES else None
         self._native = arm._native if driver is not None else None
         self._driver = driver if self._native is not None else None
@@ -101,15 +105,17 @@ class Engine:
         return self.arm.forward_dynamics(q, qd, u)
 
     def start(self, tgrid, x0, uff=None, *, gain=None, xref=None, umax=None, method="dop853",
-              rtol=1e-8, atol=1e-10, substeps=1, max_deflection=0.25, max_steps=10_000_000):
+              rtol=1e-8, atol=1e-10, substeps=1, max_deflection=0.25, max_steps=10_000_000,
+              joint_limits=False):
         """A run over ``tgrid`` (s) from ``x0``; see the module docstring.
 
         ``uff`` (n - 1, 2) N m is added to the torque of each interval, ``gain`` (2, nx) and
         ``xref`` (n - 1, nx) give the feedback ``- gain (x(t_k) - xref_k)``, ``umax`` (2,) N m
         saturates. ``method``: "dop853" (``rtol``, ``atol``) or "rk4" (``substeps`` per interval).
+        ``joint_limits``: end the run when a joint angle leaves the arm's declared range.
         """
         opts = dict(method=method, rtol=rtol, atol=atol, substeps=substeps,
-                    lim=max_deflection * self.lengths, max_steps=max_steps)
+                    lim=max_deflection * self.lengths, max_steps=max_steps, joint_limits=bool(joint_limits))
         cls = _CRun if self.compiled else _PyRun
         return cls(self, np.ascontiguousarray(tgrid, dtype=float), x0, uff, gain, xref, umax, opts)
 
@@ -153,6 +159,9 @@ class _CRun(_RunBase):
         for i, v in enumerate(eng.phie):
             o.phie[i] = float(v)
         o.ode, o.mass = eng._native.address["ode"], eng._native.address["mass"]
+        o.joint_limits = int(opts["joint_limits"])
+        for i in range(2):
+            o.theta_lo[i], o.theta_hi[i] = (float(v) for v in eng.theta_range[i])
         r = self._r = _Run()
         r.o, r.n_out, r.tgrid, r.X, r.U = ctypes.addressof(o), self.n, _addr(tgrid), _addr(self.X), _addr(self.U)
         r.uff, r.gain, r.xref, r.umax = _addr(self.uff), _addr(self.gain), _addr(self.xref), _addr(self.umax)
@@ -201,6 +210,8 @@ class _PyRun(_RunBase):
         e = self.eng
         if not np.all(np.isfinite(x)):
             return 1
+        if self.opts["joint_limits"] and (np.any(x[:2] < e.theta_range[:, 0]) or np.any(x[:2] > e.theta_range[:, 1])):
+            return 8
         w = np.abs([e.phie[:e.n1] @ x[2:2 + e.n1], e.phie[e.n1:] @ x[2 + e.n1:e.nq]])
         if np.any(w > self.opts["lim"]):
             return 2

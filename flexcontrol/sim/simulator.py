@@ -192,6 +192,7 @@ def simulate(
     substeps: int = 4,
     max_deflection: float = DEFAULT_MAX_DEFLECTION,
     max_steps: int = 10_000_000,
+    joint_limits: bool = False,
     progress: Callable[[float], None] | None = None,
 ) -> Trajectory:
     """Simulate the nonlinear arm (the plant).
@@ -229,6 +230,9 @@ def simulate(
         RK4 steps per output interval (1 to 10000).
     max_deflection : float
         Declared range of the model: tip deflection of each link over its length.
+    joint_limits : bool
+        End the run with status ``"joint-limit"`` when a joint angle leaves the arm's
+        ``limits.theta1`` / ``limits.theta2`` (default: not checked).
     progress : callable, optional
         Called with the fraction done (0..1) from the sample loop.
 
@@ -243,6 +247,7 @@ def simulate(
                          np.zeros(arm.nq) if qd0 is None else finite_vector("qd0", qd0, arm.nq)])
     duration = positive("duration", duration)
     opts = _options(method, rtol, atol, substeps, max_deflection, max_steps)
+    opts["joint_limits"] = bool(joint_limits)
     loop = _resolve_loop(arm, controller, rate, sensor, torque_limit)
     grid, rate, uff = _open_loop(arm, duration, dt, loop, torque)
     started = time.perf_counter()
@@ -275,7 +280,8 @@ def _start(arm, grid, x0, uff, loop, opts):
         uff = np.broadcast_to(ff[None, :] + (0.0 if uff is None else uff), (len(grid) - 1, 2))
     run = engine_for(arm).start(grid, x0, uff, gain=gain, umax=loop.umax, method=opts["method"],
                                 rtol=opts["rtol"], atol=opts["atol"], substeps=opts["substeps"],
-                                max_deflection=opts["max_deflection"], max_steps=opts["max_steps"])
+                                max_deflection=opts["max_deflection"], max_steps=opts["max_steps"],
+                                joint_limits=opts["joint_limits"])
     return run, direct
 
 
@@ -323,6 +329,10 @@ def _two_torques(uc) -> np.ndarray:
 def _message(arm: Arm, status: int, out: dict, opts: dict) -> tuple[str, str]:
     name, what = STATUS[status]
     t = out["t_last"]
+    if name == "joint-limit":
+        th, lim = out["xfail"][:2], arm.parameters.limits
+        return name, (f"{what} at t = {t:.6g} s: theta = ({th[0]:.4g}, {th[1]:.4g}) rad, ranges "
+                      f"theta1 {list(lim.theta1)}, theta2 [{lim.theta2[0]:.4g}, {lim.theta2[1]:.4g}] rad")
     if name != "model-invalid":
         return name, f"{what} at t = {t:.6g} s"
     xf = out["xfail"]
@@ -335,7 +345,8 @@ def _message(arm: Arm, status: int, out: dict, opts: dict) -> tuple[str, str]:
     lim = opts["max_deflection"] * np.array(arm.lengths)
     return name, (f"{what} at t = {t:.6g} s: tip deflections {w[0] * 1e3:.4g} mm (link 1), "
                   f"{w[1] * 1e3:.4g} mm (link 2) against a declared range of {lim[0] * 1e3:.4g} / "
-                  f"{lim[1] * 1e3:.4g} mm; smallest eigenvalue of B {lam:.3g} ({arm.model} model)")
+                  f"{lim[1] * 1e3:.4g} mm, largest modal coordinate {np.max(np.abs(q[2:])) * 1e3:.4g} mm; "
+                  f"smallest eigenvalue of B {lam:.3g} ({arm.model} model)")
 
 
 def _trajectory(arm, grid, run, status, wall, opts, rate, umax) -> Trajectory:
