@@ -150,19 +150,22 @@ def test_baselines_still_work(arm, path):
     assert lin.success and lin.t_pre > 0 and ct.t_pre == 0 and np.all(pd.u_ff == 0)
 
 
-def test_cli_plan_and_simulate(tmp_path, capsys):
+def test_cli_plan_and_replay(tmp_path, capsys):
     from flexcontrol.cli.app import main
+    from flexcontrol.planning import replay_plan
 
     out = tmp_path / "plan.npz"
     args = ["plan", "--from", str(0.4 * C45), str(0.4 * C45), "--to", str(0.8 * C45), str(0.8 * C45),
             "--duration", "1.5", "--out", str(out), "--json"]
     assert main(args) == 0
     summary = json.loads(capsys.readouterr().out)
-    assert summary["success"] and summary["method"] == "inversion" and out.exists()
-    traj = tmp_path / "traj.npz"
-    assert main(["simulate-plan", "--plan", str(out), "--controller", "lqr", "--out", str(traj), "--json"]) == 0
-    res = json.loads(capsys.readouterr().out)
-    assert res["tip_rms_move_m"] < 1e-3 and traj.exists()
+    assert summary["success"] and summary["method"] == "inversion" and summary["model"] == "exact" and out.exists()
+    plan = FeedforwardPlan.load(out)
+    tr, err = replay_plan(Arm.from_preset(), plan, feedback="lqr")
+    # replayed on its own (exact) design model: the plan's model residual (<= 0.1 mm tolerance)
+    # bounds the tracking error; the final state is regulated to rest at the goal
+    assert tr.success and err["design_model"] == "exact"
+    assert err["tip_max_move"] < 1e-4 and err["final_tip_error"] < 1e-4
 
 
 def test_cli_bad_input(capsys):
@@ -171,4 +174,4 @@ def test_cli_bad_input(capsys):
     rc = main(["plan", "--from", "0.3", "0.3", "--to", "0.9", "0.9", "--duration", "1.5"])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and err[0].startswith("error: path") and "workspace" in err[0]
-    assert main(["simulate-plan", "--plan", "missing.npz"]) == 2
+    assert main(["plan", "--from", "0.5", "0.5", "--to", "0.1", "0.6", "--duration", "1.5", "--model", "rigid"]) == 2

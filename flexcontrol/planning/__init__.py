@@ -31,5 +31,7 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "track_plan": ".tracking",
     "tracking_errors": ".tracking",
     "evaluate_plan": ".tracking",
+    "replay_plan": ".tracking",
+    "design_model": ".tracking",
     "PLANNERS": ".registry",
 })

@@ -73,7 +73,8 @@ class InversionOptions:
     max_iter: int = 40
     tip_tol: float = 1e-4
     defect_tol: float = 1e-5
-    smoothing: float = 1e-6
+    smoothing: float = 1e-2
+    hf_cutoff: float = 10.0
     constraint_weight: float = 100.0
     limit_weight: float = 100.0
     end_rest: float = 1.0
@@ -85,7 +86,7 @@ class InversionOptions:
 
     def __post_init__(self):
         for name in ("dt", "knot_spacing", "segment", "tip_tol", "defect_tol", "constraint_weight",
-                     "limit_weight", "max_prepost"):
+                     "limit_weight", "max_prepost", "hf_cutoff"):
             positive(name, getattr(self, name))
         if isinstance(self.tol, bool) or not isinstance(self.tol, (int, float)) or not 0 < self.tol < 1:
             raise InputError("tol", self.tol, "must lie in (0, 1)")
@@ -161,8 +162,8 @@ def _setup(arm, path: TipPath, o: InversionOptions) -> _Setup:
     p, v, _ = path.evaluate(t - t_pre)
     lm0 = linearize_matrices(arm, theta=tuple(th_ends[0]), outputs=("tip",))
     substeps = o.substeps
-    if substeps is None:  # RK4 accurate to ~1e-7 per step on the fastest vibration mode
-        substeps = max(2, int(math.ceil(np.max(np.abs(np.linalg.eigvals(lm0.A))) * dt / 0.5)))
+    if substeps is None:  # RK4 with |lambda h| <= 0.6 on the fastest vibration mode (checked by the tests)
+        substeps = max(1, int(math.ceil(np.max(np.abs(np.linalg.eigvals(lm0.A))) * dt / 0.6)))
     xs, xe = rest_state(arm, th_ends[0]), rest_state(arm, th_ends[1])
     end_rows = np.vstack([Le, np.eye(2 * nq) * o.end_rest]) if o.end_rest > 0 else Le
     Bm = spline_basis(t[:-1] + 0.5 * dt, float(t[-1]), o.knot_spacing)
@@ -171,7 +172,7 @@ def _setup(arm, path: TipPath, o: InversionOptions) -> _Setup:
     wmax = frac * np.asarray(arm.lengths)
     problem = ShootingProblem(discrete_model(arm, dt, substeps), p, L, Bm, xs, xe, np.eye(2 * nq),
                               end_rows, deflection_matrix(arm), ulim, wmax, o.constraint_weight, o.smoothing,
-                              o.limit_weight)
+                              o.limit_weight, o.hf_cutoff)
     th_path = rigid_joint_path(arm.lengths, path, t - t_pre, elbow=o.elbow)[0]
     return _Setup(problem, t, t_pre, float(t[-1] - t_pre - T), v, th_path, Le, (z_start, z_end), substeps,
                   ulim, wmax)
@@ -297,8 +298,8 @@ def plan_inversion(arm, path: TipPath, *, initial: FeedforwardPlan | None = None
         All settings; keyword ``settings`` override its fields: ``dt`` (torque hold period and
         tip sample spacing, s), ``tol`` (relative size of the neglected pre/post-actuation tails),
         ``elbow``, ``knot_spacing`` (torque spline, s), ``segment`` (shooting segment, s),
-        ``max_iter``, ``tip_tol`` (m), ``defect_tol``, ``smoothing`` (weight of the torque
-        spline's third differences, m^2 / (N m)^2), ``constraint_weight``, ``limit_weight``,
+        ``max_iter``, ``tip_tol`` (m), ``defect_tol``, ``smoothing`` (weight of the torque's
+        content above ``hf_cutoff`` Hz, m^2 / (N m)^2), ``constraint_weight``, ``limit_weight``,
         ``end_rest``, ``substeps`` (RK4 steps per hold period), ``max_prepost`` (s),
         ``torque_limit`` ((2,) N m; default the arm's ``limits.torque``), ``max_deflection``
         (fraction of link length; default the model's validity bound), ``continuation``.

@@ -15,8 +15,10 @@ start          the first node minus rest at the start configuration (the plan   
 defects        end of each segment's RK4 rollout minus the next node             ``w_con``
 end            unstable zero-dynamics modes at the last node; the whole state   ``w_con``
                at rest (weighted ``end_rest``)
-smoothing      third differences of the spline coefficients (a high-pass of    ``sqrt(smooth)``
-               the torque: no zero-dynamics ripple is left in it)
+smoothing      the torque's content above ``hf_cutoff`` Hz (rows of a factor   ``sqrt(smooth)``
+               of the quadratic form of the discrete Fourier transform's
+               high band): keeps the zero-dynamics ripple and the fast
+               pre/post-actuation transients out of the torque
 torque limit   ``max(0, |u_k| - u_max)``, every held sample (N m)               ``w_lim``
 deflection     ``max(0, |w_i(q_k)| - w_max)``, each link's tip deflection,      ``w_lim``
                every sample (m)
@@ -51,6 +53,29 @@ def spline_basis(t_mid, t_end: float, spacing: float):
     m = max(1, int(np.ceil(t_end / spacing)))
     knots = np.concatenate([[0.0] * 3, np.linspace(0.0, t_end, m + 1), [t_end] * 3])
     return BSpline.design_matrix(np.clip(t_mid, 0.0, t_end), knots, 3).tocsr()
+
+
+_HF_CACHE: dict = {}
+
+
+def high_pass_rows(Bm, dt: float, cutoff: float) -> np.ndarray:
+    """Rows ``R`` with ``|R c|^2`` = the energy above ``cutoff`` Hz of the held torque ``Bm c``
+    (its discrete Fourier transform over the plan), for one joint's spline coefficients ``c``;
+    ``R`` is the Cholesky factor of the quadratic form (cached per grid)."""
+    key = (Bm.shape, Bm.nnz, float(dt), float(cutoff), float(Bm.data.sum()))
+    if key not in _HF_CACHE:
+        B = Bm.toarray()
+        F = np.fft.rfft(B, axis=0)
+        f = np.fft.rfftfreq(B.shape[0], dt)
+        F[f <= cutoff] = 0.0
+        H = np.fft.irfft(F, n=B.shape[0], axis=0)
+        G = H.T @ H
+        G += 1e-12 * np.trace(G) / len(G) * np.eye(len(G))
+        R = np.linalg.cholesky(G).T
+        R[np.abs(R) < 1e-12 * np.max(np.abs(R))] = 0.0
+        _HF_CACHE.clear()
+        _HF_CACHE[key] = R
+    return _HF_CACHE[key]
 
 
 def _grid(r0, cols, nr):
@@ -106,10 +131,12 @@ class ShootingProblem:
         Largest tip deflection of each link, m.
     w_con, smooth, w_lim : float
         Weights (see the module docstring).
+    hf_cutoff : float
+        Lowest penalised torque frequency, Hz.
     """
 
     def __init__(self, dm, p, L, Bm, xs, xe, start_rows, end_rows, phi, torque_limit, deflection_limit,
-                 w_con, smooth, w_lim):
+                 w_con, smooth, w_lim, hf_cutoff=10.0):
         self.dm, self.p, self.L, self.Bm = dm, p, L, Bm.tocsr()
         self.xs, self.xe, self.start_rows, self.end_rows, self.phi = xs, xe, start_rows, end_rows, phi
         self.umax = None if torque_limit is None else np.asarray(torque_limit, dtype=float)
@@ -123,8 +150,7 @@ class ShootingProblem:
         self.nc = nc = Bm.shape[1]
         self.ncx = nx * (M + 1)
         self.n_var = self.ncx + 2 * nc
-        D3 = sp.diags([-1.0, 3.0, -3.0, 1.0], [0, 1, 2, 3], shape=(max(nc - 3, 0), nc))
-        self.D3 = sp.kron(D3, sp.eye(2)).tocoo()
+        self.Hf = sp.kron(sp.csr_matrix(high_pass_rows(self.Bm, dm.dt, hf_cutoff)), sp.eye(2)).tocoo()
         self._pattern()
 
     # ------------------------------------------------------------------ structure
@@ -145,7 +171,7 @@ class ShootingProblem:
         self.r_con = self.r_start + ns
         self.r_end = self.r_con + M * nx
         self.r_reg = self.r_end + ne
-        self.r_tq = self.r_reg + self.D3.shape[0]
+        self.r_tq = self.r_reg + self.Hf.shape[0]
         self.r_df = self.r_tq + 2 * (n - 1)
         self.n_rows = self.r_df + 2 * (n - 1)
         seg_rep = np.repeat(seg_cols[:, None, :], L, axis=1)
@@ -155,13 +181,15 @@ class ShootingProblem:
                   _grid(self.r_con + np.arange(M) * nx, seg_cols, nx),
                   _grid(self.r_con + np.arange(M) * nx, np.arange(1, M + 1)[:, None] * nx + np.arange(nx), nx),
                   _grid(np.array(self.r_end), M * nx + np.arange(nx), ne),
-                  (self.r_reg + self.D3.row, self.ncx + self.D3.col),
                   (np.concatenate([self.r_tq + 2 * Bc.row, self.r_tq + 2 * Bc.row + 1]),
                    np.concatenate([self.ncx + 2 * Bc.col, self.ncx + 2 * Bc.col + 1])),
                   _grid(self.r_df - 2 + r_tip, seg_rep, 2)]
         self.rows = np.concatenate([b[0] for b in blocks])
         self.cols = np.concatenate([b[1] for b in blocks])
         self._bc = Bc
+        Hc = (self.reg ** 2) * (self.Hf.T @ self.Hf).tocoo()
+        self.extra_hessian = sp.csr_matrix((Hc.data, (self.ncx + Hc.row, self.ncx + Hc.col)),
+                                           shape=(self.n_var, self.n_var))
 
     # ------------------------------------------------------------------ evaluation
     def split(self, w):
@@ -185,7 +213,7 @@ class ShootingProblem:
         u_ex = np.zeros_like(U) if self.umax is None else np.maximum(np.abs(U) - self.umax, 0.0)
         wc = self.w_con
         r = np.concatenate([e_tip.ravel(), wc * (self.start_rows @ (Xn[0] - self.xs)), wc * defect.ravel(),
-                            wc * (self.end_rows @ (Xn[-1] - self.xe)), self.reg * (self.D3 @ C.ravel()),
+                            wc * (self.end_rows @ (Xn[-1] - self.xe)), self.reg * (self.Hf @ C.ravel()),
                             self.w_lim * u_ex.ravel(), self.w_lim * d_ex.ravel()])
         if not finite:
             r = np.full_like(r, np.nan)
@@ -194,7 +222,9 @@ class ShootingProblem:
                           X=X, U=U, stages=S, Jt=Jt, w=w, defl=defl)
 
     def jacobian(self, ev: Evaluation):
-        """Sparse Jacobian of the residuals at ``ev`` (exact sensitivities)."""
+        """Sparse Jacobian of the residuals at ``ev`` (exact sensitivities), without the rows of the
+        constant high-pass block: their contribution to the normal equations is
+        :attr:`extra_hessian` (its gradient ``extra_hessian @ w``)."""
         nq, nx, M, L, P = self.nq, self.nx, self.M, self.L, self.P
         A, Bu = self.dm.jacobians(ev.stages.reshape(M * L, -1, nx), ev.U)
         A, Bu = A.reshape(M, L, nx, nx), Bu.reshape(M, L, nx, 2)
@@ -217,5 +247,5 @@ class ShootingProblem:
         wc = self.w_con
         vals = np.concatenate([ev.Jt[0].ravel(), v_tip.ravel(), (wc * self.start_rows).ravel(), (wc * S).ravel(),
                                np.broadcast_to(-wc * np.eye(nx), (M, nx, nx)).ravel(), (wc * self.end_rows).ravel(),
-                               self.reg * self.D3.data, v_tq, self.w_lim * v_df.ravel()])
+                               v_tq, self.w_lim * v_df.ravel()])
         return sp.csr_matrix((vals, (self.rows, self.cols)), shape=(self.n_rows, self.n_var))

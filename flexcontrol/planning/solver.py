@@ -1,6 +1,7 @@
 """Gauss-Newton (Levenberg-Marquardt) iteration for the inversion's least-squares problem.
 
-Each iteration solves the sparse normal equations ``(J^T J + mu diag(J^T J)) dw = -J^T r`` by a
+Each iteration solves the sparse normal equations ``(H + mu diag(H)) dw = -g`` (``H = J^T J``
+plus the problem's constant quadratic terms, ``g`` the gradient) by a
 sparse LU factorisation and accepts the step if the cost falls; a rejected step (or one whose
 rollout leaves the model's validity and turns non-finite) raises the damping ``mu`` tenfold, an
 accepted one lowers it. The iteration ends converged when the tolerances hold, stalled when no
@@ -38,8 +39,8 @@ def _step(problem, ev, mu):
     from scipy.sparse.linalg import splu
 
     J = problem.jacobian(ev)
-    H = (J.T @ J).tocsc()
-    g = J.T @ ev.r
+    H = (J.T @ J + problem.extra_hessian).tocsc()
+    g = J.T @ ev.r + problem.extra_hessian @ ev.w
     dH = sp.diags(H.diagonal() + 1e-30)
     for _ in range(12):
         try:

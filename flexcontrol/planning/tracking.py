@@ -36,7 +36,8 @@ import numpy as np
 from flexcontrol.errors import InputError
 from flexcontrol.planning.plan import FeedforwardPlan
 
-__all__ = ["PlanTracker", "plan_lqr", "feedback_gain", "track_plan", "tracking_errors", "evaluate_plan"]
+__all__ = ["PlanTracker", "plan_lqr", "feedback_gain", "track_plan", "tracking_errors", "evaluate_plan", "replay_plan",
+           "design_model"]
 
 
 def _weights(arm, Q, R, dt):
@@ -279,3 +280,44 @@ def evaluate_plan(arm, plan: FeedforwardPlan, plants: dict, *, gain=None, settle
             row[key] = {"status": tr.status, "success": tr.success, **(err if tr.success else {})}
         out[name] = row
     return out
+
+
+def design_model(arm, plan: FeedforwardPlan):
+    """The arm a plan was computed on: ``arm``'s parameters with the model kind recorded in the plan
+    (``plan.info["model"]``, default ``arm``'s own)."""
+    kind = plan.info.get("model", getattr(arm, "model", "explicit"))
+    if kind != getattr(arm, "model", "explicit"):
+        from flexcontrol.model.arm import Arm
+
+        arm = Arm(arm.parameters, model=kind)
+    if plan.x_ref.shape[1] != 2 * arm.nq:
+        raise InputError("plan", f"{plan.x_ref.shape[1]} states",
+                         f"does not fit the {kind} model of these parameters ({2 * arm.nq} states)")
+    return arm
+
+
+def replay_plan(arm, plan: FeedforwardPlan, *, plant=None, feedback: str = "lqr", settle: float = 0.5,
+                **simulate_options):
+    """Replay ``plan`` with feedback on ``plant``: the library call behind ``simulate --plan``.
+
+    Parameters
+    ----------
+    arm : Arm
+        Parameters of the plan's arm (the design model kind is taken from the plan).
+    plan : FeedforwardPlan
+    plant : Arm, optional
+        The simulated arm (default the design model).
+    feedback : {"lqr", "lqr-fixed", "pd", "none"}
+        Feedback around the plan (see :func:`feedback_gain`; ``"none"``: open loop).
+    settle : float
+        Simulated time after the plan, s.
+
+    Returns
+    -------
+    (Trajectory, dict)
+        The trajectory and :func:`tracking_errors` (plus ``design_model``).
+    """
+    design = design_model(arm, plan)
+    gain = np.zeros((2, 2 * design.nq)) if feedback == "none" else feedback_gain(design, plan, feedback)
+    tr, err = track_plan(design, plan, gain, settle=settle, plant=plant, **simulate_options)
+    return tr, dict(err, design_model=str(getattr(design, "model", "explicit")))
