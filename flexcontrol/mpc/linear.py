@@ -84,8 +84,12 @@ __all__ = ["LinearMPC", "MODES", "FORMULATIONS", "QP_SOLVERS", "rk4_step_functio
 
 def condensed_qp(problem, *, qp_solver: str, settings: OSQPSettings, regularisation: float = 1e-9):
     """The condensed QP object for ``qp_solver`` (see :data:`QP_SOLVERS`)."""
+    if qp_solver == "auto":
+        import importlib.util
+
+        qp_solver = "daqp" if importlib.util.find_spec("daqp") is not None else "osqp"
     if qp_solver not in QP_SOLVERS:
-        raise InputError("qp_solver", qp_solver, f"must be one of {', '.join(QP_SOLVERS)}")
+        raise InputError("qp_solver", qp_solver, f"must be one of auto, {', '.join(QP_SOLVERS)}")
     cls = DenseQP if qp_solver == "daqp" else CondensedQP
     return cls(problem, settings=settings, extra_settings=_CONDENSED_OSQP, regularisation=regularisation)
 
@@ -121,10 +125,10 @@ class LinearMPC(MPCBase):
         QP formulation (see the module notes). None: the faster one for ``mode``, ``"condensed"``
         for ``"fixed"`` and ``"sparse"`` for ``"ltv"`` (the only one there). The formulation used
         is the attribute ``formulation``.
-    qp_solver : {"daqp", "osqp"}
+    qp_solver : {"auto", "daqp", "osqp"}
         Solver of the condensed QP (:data:`QP_SOLVERS`): DAQP's dual active set (exact, fast
-        with active deflection bounds; the default) or OSQP (ADMM; ``settings`` apply). The
-        sparse QP is always solved by OSQP.
+        with active deflection bounds; ``"auto"`` where it is installed) or OSQP (ADMM;
+        ``settings`` apply). The sparse QP is always solved by OSQP.
 
     Notes
     -----
@@ -147,7 +151,7 @@ class LinearMPC(MPCBase):
 
     def __init__(self, problem: MPCProblem, *, mode: str = "fixed", theta=None,
                  settings: OSQPSettings | None = None, warm_start: bool = True,
-                 formulation: str | None = None, qp_solver: str = "daqp"):
+                 formulation: str | None = None, qp_solver: str = "auto"):
         self._init_common(problem)
         if mode not in MODES:
             raise InputError("mode", mode, f"must be one of {', '.join(MODES)}")

@@ -74,7 +74,7 @@ class NonlinearMPC(MPCBase):
         diagonal entry.
     ipopt_options : dict, optional
         Extra CasADi/IPOPT options (``"ipopt.tol"``, ``"ipopt.max_iter"``, ...) for ``"ipopt"``.
-    qp_solver : {"daqp", "osqp"}
+    qp_solver : {"auto", "daqp", "osqp"}
         ``"rti"``: solver of the condensed QP (see :class:`~flexcontrol.mpc.linear.LinearMPC`).
 
     Notes
@@ -95,7 +95,7 @@ class NonlinearMPC(MPCBase):
 
     def __init__(self, problem: MPCProblem, *, mode: str = "ipopt", rk4_steps: int = 1, sqp_iterations: int = 1,
                  settings: OSQPSettings | None = None, regularisation: float = 1e-9,
-                 ipopt_options: dict | None = None, qp_solver: str = "daqp"):
+                 ipopt_options: dict | None = None, qp_solver: str = "auto"):
         self._init_common(problem)
         if mode not in NMPC_MODES:
             raise InputError("mode", mode, f"must be one of {', '.join(NMPC_MODES)}")

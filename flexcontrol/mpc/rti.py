@@ -41,7 +41,7 @@ class RealTimeIteration:
     """
 
     def __init__(self, problem: MPCProblem, *, rk4_steps: int, settings: OSQPSettings, regularisation: float,
-                 qp_solver: str = "daqp"):
+                 qp_solver: str = "auto"):
         from flexcontrol.mpc.linear import condensed_qp
 
         p = problem
