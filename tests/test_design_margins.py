@@ -105,6 +105,6 @@ def test_lqg_loop_includes_the_estimator(arm):
 
 
 def test_unstable_design_reports_status(arm):
-    d = design_pd(arm, theta_ref=TARGET, kd=(0.3, 5.0))   # elbow rate gain the 1 kHz loop cannot realise
+    d = design_pd(arm, theta_ref=TARGET, kp=(2.0, 1.0), kd=(0.3, 5.0))   # elbow rate gain 1 kHz cannot realise
     m = loop_margins(arm, d)
     assert not d.stable and not m.success and m.status == "unstable" and not m.channels

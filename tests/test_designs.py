@@ -121,7 +121,8 @@ def test_integral_tip_design_is_stable(arm):
 
 
 @pytest.mark.parametrize("make, field", [
-    (lambda a: design_pd(a, kp=(-1.0, 1.0)), "kp"),
+    (lambda a: design_pd(a, kp=(-1.0, 1.0), kd=0.1), "kp"),
+    (lambda a: design_pd(a, kp=(1.0, 1.0)), "kd"),
     (lambda a: design_pd(a, theta_ref=(0.0, 4.0)), "theta_ref[1]"),
     (lambda a: design_lqr(a, Q=np.triu(np.ones((12, 12)))), "Q"),
     (lambda a: design_lqr(a, Q=-np.eye(12)), "Q"),

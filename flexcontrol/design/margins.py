@@ -182,7 +182,7 @@ class _Response:
         return complex(self.c @ np.linalg.solve(z * np.eye(n) - self.A, self.b))
 
 
-def frequency_grid(loop: LoopModel, *, points: int = 4000) -> np.ndarray:
+def frequency_grid(loop: LoopModel, *, points: int = 2000) -> np.ndarray:
     """Frequencies (rad/s) up to Nyquist, log-spaced, refined around every lightly damped pole."""
     wN = math.pi / loop.dt
     w = [np.logspace(-3, math.log10(wN), points)]
@@ -190,7 +190,7 @@ def frequency_grid(loop: LoopModel, *, points: int = 4000) -> np.ndarray:
     for l0 in lam[(np.abs(lam) > 0.9) & (np.abs(lam) != 0)]:
         w0 = abs(np.angle(l0)) / loop.dt
         if w0 > 1e-3:
-            off = np.logspace(-8, -0.5, 120)
+            off = np.logspace(-8, -0.5, 60)
             w.append(w0 * np.concatenate([1 - off, 1 + off]))
     g = np.unique(np.concatenate(w))
     return g[(g > 0) & (g < wN * (1 - 1e-9))]
@@ -209,8 +209,7 @@ def _roots(f, w, vals):
 
 
 # ---------------------------------------------------------------------- per-channel margins
-def _gain_margins(loop: LoopModel, i: int, resp: _Response, w) -> tuple[float, float]:
-    L = resp(w)
+def _gain_margins(loop: LoopModel, i: int, resp: _Response, w, L) -> tuple[float, float]:
     cands = []
     for z_end in (resp.at_z(-1.0), resp.at_z(1.0)):      # L is real at Nyquist and at DC
         if np.isfinite(z_end) and z_end.real < 0:
@@ -238,14 +237,13 @@ def _gain_margins(loop: LoopModel, i: int, resp: _Response, w) -> tuple[float, f
     return float(lower), float(upper)
 
 
-def _phase_margin(resp: _Response, w) -> tuple[float, float, float]:
+def _phase_margin(resp: _Response, w, L) -> tuple[float, float, float]:
     """(phase margin deg, its crossover Hz, delay margin s) over every gain crossover.
 
     At a crossover of phase ``phi`` the loop reaches -1 after a rotation of ``(180 + phi) mod 360``
     deg of lag (what a delay adds) or the rest of the turn in lead; the phase margin is the
     smaller of the two, the delay margin the lag divided by the crossover frequency.
     """
-    L = resp(w)
     pm, fc, delay = math.inf, math.nan, math.inf
     for wc in _roots(lambda x: float(abs(resp.exact(x)) - 1.0), w, np.abs(L) - 1.0):
         lag = (180.0 + math.degrees(np.angle(resp.exact(wc)))) % 360.0
@@ -279,7 +277,7 @@ def _peaks(loop: LoopModel, w) -> tuple[float, float]:
     return s_max, t_max
 
 
-def loop_margins(arm, design) -> MarginsResult:
+def loop_margins(arm, design, *, disk: bool = True, peaks: bool = True) -> MarginsResult:
     """Gain, phase, delay and disk margins of each torque channel, and the peaks of S and T.
 
     Parameters
@@ -288,6 +286,11 @@ def loop_margins(arm, design) -> MarginsResult:
         The design model (checked to be the design's).
     design : Design
         Any design with a sampled loop model (:attr:`Design.loop`).
+    disk : bool
+        Compute the disk margins (:func:`control.disk_margins`, the slow part); without them
+        the disk fields are nan.
+    peaks : bool
+        Compute the peaks of S and T (nan without).
 
     Returns
     -------
@@ -310,13 +313,14 @@ def loop_margins(arm, design) -> MarginsResult:
     for i, name in enumerate(_CHANNELS):
         A, b, c = _channel(loop, i)
         resp = _Response(A, b, c, loop.dt)
-        lower, upper = _gain_margins(loop, i, resp, w)
-        pm, fc, delay = _phase_margin(resp, w)
-        dm, dgm, dpm = _disk_margin(A, b, c, loop.dt, w)
+        L = resp(w)
+        lower, upper = _gain_margins(loop, i, resp, w, L)
+        pm, fc, delay = _phase_margin(resp, w, L)
+        dm, dgm, dpm = _disk_margin(A, b, c, loop.dt, w) if disk else (math.nan, (math.nan, math.nan), math.nan)
         chans[name] = ChannelMargins(gain_margin_lower=lower, gain_margin_upper=upper, phase_margin_deg=pm,
                                      crossover_hz=fc, delay_margin_s=delay, disk_margin=dm,
                                      disk_gain_margin=dgm, disk_phase_margin_deg=dpm)
-    s_pk, t_pk = _peaks(loop, w)
+    s_pk, t_pk = _peaks(loop, w) if peaks else (math.nan, math.nan)
     delayed = delayed_loop_radius(loop, 1) < 1.0
     return MarginsResult(channels=chans, sensitivity_peak=s_pk, complementary_peak=t_pk,
                          one_sample_delay_stable=delayed, spectral_radius=rho, rate=rate,

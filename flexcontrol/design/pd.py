@@ -1,42 +1,154 @@
-"""Collocated joint PD.
+"""Collocated joint PD, with gains tuned by rule.
+
+The default gains come from :func:`tune_pd`: a coordinate search over the four gains (on
+log-spaced grids scaled by each joint's inertia and the first flexible frequency) that
+maximises the slowest decay rate of the sampled closed loop, among gains that keep every mode
+the joints can control (:func:`~flexcontrol.linear.modal.modal_controllability`) at a damping
+ratio of at least 0.05, survive one sample of extra delay, and stay stable with each torque
+scaled by 1.5 and 2. Collocated rate feedback damps the first flexible modes well; the modes it
+cannot reach are reported in ``info["left_alone_hz"]``.
 
 Examples
 --------
 >>> from flexcontrol import Arm
 >>> from flexcontrol.design.pd import design_pd
->>> design_pd(Arm.from_preset(), theta_ref=(0.5, 0.5)).stable
-True
+>>> d = design_pd(Arm.from_preset(), theta_ref=(0.5, 0.5))
+>>> d.stable, d.info["rule"]
+(True, 'tuned')
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from flexcontrol.design.base import DEFAULT_RATE, Design, _gain_pair, _setup, _static_design
+from flexcontrol.design.base import DEFAULT_RATE, Design, LoopModel, _gain_pair, _setup, _static_design
 from flexcontrol.errors import InputError
+from flexcontrol.linear.modal import modal_controllability
+from flexcontrol.linear.system import linearize_matrices
 from flexcontrol.model.arm import Arm
 
-__all__ = ["design_pd"]
+__all__ = ["design_pd", "tune_pd", "MIN_DAMPING"]
+
+#: Smallest damping ratio a tuned design leaves on a mode it can control.
+MIN_DAMPING = 0.05
+#: Torque factors each channel must tolerate (upper gain margin of at least 2, no window below).
+_GAIN_CHECKS = ((1.5, 1.0), (2.0, 1.0), (1.0, 1.5), (1.0, 2.0))
 
 
-def design_pd(arm: Arm, *, kp=(2.0, 1.0), kd=(0.3, 0.05), theta_ref=(0.0, 0.0), theta=None,
+def _pd_gain(nq, kp, kd):
+    K = np.zeros((2, 2 * nq))
+    K[0, 0], K[1, 1] = kp
+    K[0, nq], K[1, nq + 1] = kd
+    return K
+
+
+def modal_rates(z, rate, left_alone_hz):
+    """(slowest decay rate 1/s, smallest damping) of the sampled poles ``z``, skipping the modes
+    within 5 % of a left-alone frequency (Hz)."""
+    s = np.log(np.asarray(z, dtype=complex)) * rate
+    f = np.abs(s) / (2 * math.pi)
+    keep = np.ones(len(s), bool)
+    for fl in left_alone_hz:
+        keep &= np.abs(f - fl) > 0.05 * fl
+    s = s[keep]
+    if s.size == 0:
+        return math.inf, math.inf
+    zeta = -s.real / np.maximum(np.abs(s), 1e-300)
+    return float(np.min(-s.real)), float(np.min(zeta))
+
+
+def _admissible(A, B, K, dt):
+    from flexcontrol.design.margins import closed_loop_radius, delayed_loop_radius
+
+    loop = LoopModel(A=A, B=B, C=K, dt=dt)
+    if closed_loop_radius(loop) >= 1.0 or delayed_loop_radius(loop, 1) >= 1.0:
+        return False
+    return all(closed_loop_radius(loop, g) < 1.0 for g in _GAIN_CHECKS)
+
+
+def _candidates(arm, theta, lm, rate, left):
+    """Scored gain sets of the coarse grid, best first: (decay rate, min damping, kp1, kp2, kd1, kd2)."""
+    q = np.zeros(arm.nq)
+    q[:2] = theta
+    J = np.diag(arm.mass_matrix(q))[:2]
+    w1 = 2 * math.pi * float(modal_controllability(arm, theta).frequencies_hz[0])
+    f = np.geomspace(1e-2, 10.0, 7)
+    out = []
+    for kp1 in J[0] * w1 ** 2 * f:
+        for kp2 in J[1] * w1 ** 2 * f:
+            for kd1 in J[0] * w1 * f:
+                for kd2 in J[1] * w1 * f:
+                    K = _pd_gain(arm.nq, (kp1, kp2), (kd1, kd2))
+                    z = np.linalg.eigvals(lm.A - lm.B @ K)
+                    if np.max(np.abs(z)) >= 1.0:
+                        continue
+                    sig, zmin = modal_rates(z, rate, left)
+                    if zmin >= MIN_DAMPING:
+                        out.append((sig, zmin, kp1, kp2, kd1, kd2))
+    return sorted(out, reverse=True)
+
+
+def tune_pd(arm: Arm, theta=(0.0, 0.0), *, rate: float = DEFAULT_RATE, min_phase_margin_deg: float = 30.0):
+    """Joint PD gains by rule (see the module docstring).
+
+    The coarse grid (7 values per gain, log-spaced from 1e-2 to 10 times ``J_i w1^2`` and
+    ``J_i w1``, with ``J_i`` the joint's rigid inertia and ``w1`` the first flexible frequency) is
+    ranked by the slowest decay rate; the best gains that pass the robustness checks and have a
+    phase margin of at least ``min_phase_margin_deg`` on both channels are kept.
+
+    Returns
+    -------
+    (kp, kd, info)
+        Gains (N m/rad, N m s/rad, per joint) and a dict with the decay rate (1/s), smallest
+        damping of the controlled modes and the left-alone frequencies (Hz).
+
+    Examples
+    --------
+    >>> from flexcontrol import Arm
+    >>> kp, kd, info = tune_pd(Arm.from_preset(), (0.5, 0.5))
+    >>> bool(info["min_damping"] >= 0.05)
+    True
+    """
+    from flexcontrol.design.margins import loop_margins
+
+    lm = linearize_matrices(arm, theta, dt=1.0 / rate)
+    mc = modal_controllability(arm, theta)
+    left = mc.frequencies_hz[~mc.controllable]
+    for sig, zmin, kp1, kp2, kd1, kd2 in _candidates(arm, theta, lm, rate, left):
+        K = _pd_gain(arm.nq, (kp1, kp2), (kd1, kd2))
+        if not _admissible(lm.A, lm.B, K, 1.0 / rate):
+            continue
+        trial = Design(name="pd", controller=None, gain=K, closed_loop=None, poles=np.zeros(0),
+                       sampled_poles=np.zeros(0), theta=np.asarray(theta), x_ref=np.zeros(2 * arm.nq), rate=rate,
+                       arm=arm, loop=LoopModel(A=lm.A, B=lm.B, C=K, dt=1.0 / rate))
+        m = loop_margins(arm, trial, disk=False, peaks=False)
+        if m.success and all(c.phase_margin_deg >= min_phase_margin_deg for c in m.channels.values()):
+            return (np.array([kp1, kp2]), np.array([kd1, kd2]),
+                    {"decay_rate_1_s": sig, "min_damping": zmin, "left_alone_hz": left.tolist()})
+    raise InputError("arm", arm.parameters.name, "no joint PD on the search grid meets the robustness rule")
+
+
+def design_pd(arm: Arm, *, kp=None, kd=None, theta_ref=(0.0, 0.0), theta=None, transition="auto",
               rate: float = DEFAULT_RATE) -> Design:
-    """Collocated joint PD: ``tau_i = kp_i (theta_ref_i - theta_i) - kd_i theta_i_dot``.
+    """Collocated joint PD: ``tau_i = kp_i (theta_r,i - theta_i) - kd_i theta_i_dot``.
 
     Parameters
     ----------
     arm : Arm
         The arm.
-    kp : float or (float, float)
-        Proportional gains, N m/rad.
-    kd : float or (float, float)
-        Rate gains, N m s/rad. Keep them moderate: the elbow loop sees a very small effective
-        inertia, and a large ``kd[1]`` makes the 1 kHz sampled loop unstable
-        (check :attr:`Design.stable`).
+    kp : float or (float, float), optional
+        Proportional gains, N m/rad (default: :func:`tune_pd`, with ``kd``).
+    kd : float or (float, float), optional
+        Rate gains, N m s/rad. The elbow loop sees a very small effective inertia, and a large
+        ``kd[1]`` makes the sampled loop unstable (check :attr:`Design.stable`).
     theta_ref : (float, float)
         Joint set-point, rad.
     theta : (float, float), optional
         Configuration of the closed-loop linear model, rad (default ``theta_ref``).
+    transition : "auto", SetpointTransition or None
+        Set-point transition, as in :func:`~flexcontrol.design.lqr.design_lqr`.
     rate : float
         Controller rate, Hz.
 
@@ -47,18 +159,24 @@ def design_pd(arm: Arm, *, kp=(2.0, 1.0), kd=(0.3, 0.05), theta_ref=(0.0, 0.0), 
     Examples
     --------
     >>> from flexcontrol import Arm
-    >>> d = design_pd(Arm.from_preset(), theta_ref=(0.2, 0.0))
+    >>> d = design_pd(Arm.from_preset(), kp=(2.0, 1.0), kd=(0.3, 0.05), theta_ref=(0.2, 0.0))
     >>> float(d.gain[0, 0]), float(d.gain[0, 6]), d.stable
     (2.0, 0.3, True)
     """
+    from flexcontrol.design.setpoint import resolve_transition
+
     th, th_ref, rate = _setup(arm, theta, theta_ref, rate)
+    info = {"rule": "given"}
+    if kp is None and kd is None:
+        kp, kd, tuned = tune_pd(arm, th, rate=rate)
+        info = {"rule": "tuned", **tuned}
+    elif kp is None or kd is None:
+        raise InputError("kp" if kp is None else "kd", None, "must be given together with the other gain (or neither)")
     kp = _gain_pair("kp", kp)
     kd = _gain_pair("kd", kd)
     if np.any(kp <= 0):
         raise InputError("kp", kp.tolist(), "must be > 0 N m/rad (a rigid mode stays unstable otherwise)")
-    nq = arm.nq
-    K = np.zeros((2, 2 * nq))
-    K[0, 0], K[1, 1] = kp
-    K[0, nq], K[1, nq + 1] = kd
-    return _static_design("pd", arm, th, th_ref, rate, K, discrete=False,
-                          info={"kp": kp.tolist(), "kd": kd.tolist()})
+    tr = resolve_transition(arm, th, transition)
+    info.update(kp=kp.tolist(), kd=kd.tolist(), transition_s=None if tr is None else tr.total_time)
+    return _static_design("pd", arm, th, th_ref, rate, _pd_gain(arm.nq, kp, kd), discrete=False, info=info,
+                          transition=tr)
