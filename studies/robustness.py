@@ -142,7 +142,7 @@ def evaluate_case(case: dict) -> dict:
 
     ctrl = _design(json.dumps(case["design_parameters"], sort_keys=True), case["controller"])
     plant = Arm(ArmParameters.from_dict(case["plant"]), model="exact")
-    man = Manoeuvre(start=START, target=TARGET, duration=case["duration"], window=1.0)
+    man = Manoeuvre(start=START, target=TARGET, duration=case["duration"], window=min(1.0, case["duration"] / 2))
     rng = np.random.default_rng(np.random.SeedSequence(case["seed"][0], spawn_key=tuple(case["seed"][1:]) + (1,)))
     with warnings.catch_warnings():
         # an MPC's rate cannot resolve the plant's highest (unmodelled) modes: that is the test, stated in the study

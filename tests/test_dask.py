@@ -20,11 +20,8 @@ def cluster():
 @pytest.fixture(scope="module")
 def cases(arm):
     """A small robustness sweep: short runs of cheap controllers on two plants."""
-    out = []
-    for c in rb.make_cases(arm, quick=True):
-        if c["controller"] in ("joint PD", "DLQR", "LQG") and c["family"] in ("nominal", "stiffness"):
-            out.append(dict(c, duration=0.3, window=0.1))
-    assert len(out) == 6
+    out = [dict(c, duration=0.3, draws=1) for c in rb.make_cases(arm, quick=True) if c["controller"] in ("pd", "dlqr")]
+    assert len(out) == 2 * rb.PLANTS["linear"][0]
     return out
 
 
@@ -37,7 +34,7 @@ def test_dask_equals_local_and_resumes(cluster, cases, local_results, tmp_path):
     out = tmp_path / "cases"
     got = run_cases(cases, rb.evaluate_case, out_dir=out, executor="dask", scheduler=cluster.scheduler_address)
     assert got == local_results  # same numbers, whichever process computed them
-    assert all(r["sim_status"] == "success" for r in got)  # short runs: all reach their end time
+    assert all(run["status"] == "success" for r in got for run in r["runs"])  # short runs: all reach their end time
     files = sorted(out.glob("*.json"))
     assert len(files) == len(cases)
     for f in files:
