@@ -18,11 +18,20 @@ import numpy as np
 
 from flexcontrol.errors import InputError
 
-__all__ = ["positive", "nonnegative", "integer", "finite_vector"]
+__all__ = ["number", "positive", "nonnegative", "integer", "finite_vector"]
 
 
 def _is_number(v) -> bool:
     return not isinstance(v, bool) and isinstance(v, (int, float, np.integer, np.floating))
+
+
+def number(name: str, value, *, error=InputError) -> float:
+    """``value`` as a float if it is a finite real number (not a bool)."""
+    if not _is_number(value):
+        raise error(name, value, "must be a number")
+    if not math.isfinite(value):
+        raise error(name, value, "must be finite")
+    return float(value)
 
 
 def positive(name: str, value, *, error=InputError) -> float:

@@ -40,6 +40,24 @@ def test_pulse_breaks_the_explicit_model_not_the_exact_one(arm, exact):
     assert tr.status == "success" and tr.t[-1] == 3.0
 
 
+@pytest.mark.parametrize("method", ["rk4", "bdf"])
+def test_breakdown_is_model_invalid_with_every_integrator(arm, method):
+    q0 = np.array([0, 1.5, 0, 0, 0, 0.0])
+    tr = simulate(arm, q0, duration=0.7, torque=PULSE, method=method)
+    assert tr.status == "model-invalid" and 0.62 < tr.t[-1] < 0.623, tr.message
+
+
+def test_fixed_step_too_large_is_step_size_not_model_invalid(arm):
+    K = np.zeros((2, 12))
+    K[0, 0] = K[1, 1] = 1.0
+    # one RK4 step of 0.1 s is unstable for the 100 rad/s mode (|lambda h| = 10 > 2.8); the
+    # same interval integrated adaptively is fine, so the integrator is named, not the model
+    with pytest.warns(UserWarning, match="cannot resolve"):
+        tr = simulate(arm, np.r_[0, 0, 0, 0, 0, 1e-3], duration=1.0, controller=LinearStateFeedback(K), rate=10.0,
+                      method="rk4", substeps=1)
+    assert tr.status == "step-size" and "RK4 step is too large" in tr.message
+
+
 def test_plant_specs():
     arm = Arm.from_preset()
     for spec, kind, n in (("exact", "exact", 2), ("explicit:3", "explicit", 3), ("exact:1", "exact", 1)):

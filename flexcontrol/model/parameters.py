@@ -31,6 +31,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
 
+from flexcontrol import checks
 from flexcontrol.errors import FlexcontrolWarning, ParameterError
 
 __all__ = [
@@ -59,12 +60,7 @@ PRESETS = ("deluca-siciliano-1991",)
 
 
 def _number(field_name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterError(field_name, value, "must be a number")
-    x = float(value)
-    if not math.isfinite(x):
-        raise ParameterError(field_name, value, "must be finite")
-    return x
+    return checks.number(field_name, value, error=ParameterError)
 
 
 def _positive(field_name: str, value: Any) -> float:

@@ -24,12 +24,33 @@ import numpy as np
 from flexcontrol.checks import integer
 from flexcontrol.errors import InputError
 
-__all__ = ["definite_range", "smallest_eigenvalue"]
+__all__ = ["definite_range", "smallest_eigenvalue", "scaled_smallest_eigenvalue", "is_definite", "PD_TOLERANCE"]
+
+#: B counts as positive definite when its diagonally scaled form S B S (S = diag(B)^-1/2, unit
+#: diagonal) has its smallest eigenvalue above this (``FC_PD_TOL`` of the compiled driver): nearer
+#: to singular, accelerations lose more than half of a double's digits.
+PD_TOLERANCE = 1e-8
 
 
 def smallest_eigenvalue(arm, q) -> float:
     """Smallest eigenvalue of B(q) (kg m^2 scale, mixed units), for one state."""
     return float(np.linalg.eigvalsh(arm.mass_matrix(np.asarray(q, dtype=float)))[0])
+
+
+def scaled_smallest_eigenvalue(B) -> float:
+    """Smallest eigenvalue of ``S B S`` with ``S = diag(B)^-1/2`` (dimensionless); -inf if a
+    diagonal entry is not positive."""
+    B = np.asarray(B, dtype=float)
+    d = np.diag(B)
+    if not np.all(d > 0):
+        return -math.inf
+    s = 1.0 / np.sqrt(d)
+    return float(np.linalg.eigvalsh(B * s[:, None] * s[None, :])[0])
+
+
+def is_definite(B) -> bool:
+    """True if ``B`` is positive definite in the sense of :data:`PD_TOLERANCE`."""
+    return scaled_smallest_eigenvalue(B) > PD_TOLERANCE
 
 
 def definite_range(arm, theta2: float, *, link: int = 1, mode: int = 1, reach: float = 1.0,

@@ -11,6 +11,8 @@ import threading
 
 import numpy as np
 
+from flexcontrol.model.validity import is_definite
+
 __all__ = ["BdfRun"]
 
 
@@ -69,11 +71,19 @@ class BdfRun:
             return 8
         if np.any(np.abs(self.arm.tip_deflections(q)) > self.lim):
             return 2
-        try:
-            np.linalg.cholesky(self.arm.mass_matrix(q))
-        except np.linalg.LinAlgError:
-            return 6
-        return 0
+        return 0 if is_definite(self.arm.mass_matrix(q)) else 6
+
+    def _diagnose(self, k: int, u) -> tuple[int, np.ndarray]:
+        """Why CVODES failed on interval k: integrate it again with SciPy's DOP853 and classify
+        where that stops (model-invalid if B is no longer definite there, else diverged)."""
+        from scipy.integrate import solve_ivp
+
+        f = self.arm.casadi_function("ode")
+        t0, t1 = float(self.grid[k]), float(self.grid[k + 1])
+        sol = solve_ivp(lambda t, y: np.asarray(f(y, u)).ravel(), (t0, t1), self.X[k], method="DOP853",
+                        rtol=1e-8, atol=1e-10)
+        x = sol.y[:, -1]
+        return (6 if self._check(x) == 6 else 1), x
 
     def begin(self) -> int:
         return self._check(self.X[0])
@@ -92,7 +102,9 @@ class BdfRun:
                 ok = self._F.stats().get("success", True)
             except RuntimeError:
                 xn, ok = np.full(self.X.shape[1], np.nan), False
-        st = self._check(xn) if ok else 1
+        st = self._check(xn)
+        if not ok:
+            st, xn = self._diagnose(k, u)
         if st:
             self.xfail, self.t_last = xn, t0
             return st

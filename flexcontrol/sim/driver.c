@@ -29,7 +29,8 @@
 #define FC_PD_TOL 1e-8
 
 enum { FC_OK = 0, FC_NONFINITE = 1, FC_DEFLECTION = 2, FC_MAXSTEPS = 3, FC_STEPSIZE = 4,
-       FC_MODEL_ERROR = 5, FC_NOT_PD = 6, FC_BAD_TORQUE = 7, FC_JOINT_LIMIT = 8 };
+       FC_MODEL_ERROR = 5, FC_NOT_PD = 6, FC_BAD_TORQUE = 7, FC_JOINT_LIMIT = 8,
+       FC_RK4_STEP = 9 };
 
 typedef int (*fc_ode_t)(const double* x, const double* u, double* xdot);
 typedef int (*fc_mass_t)(const double* q, double* B);
@@ -269,6 +270,28 @@ static int fc_dop853(fc_run* r, double* x, const double* u, double t0, double t1
   return FC_OK;
 }
 
+/* A fixed RK4 step from x failed its check: the same step by adaptive DOP853 (from a copy) tells
+ * the model's breakdown (FC_NOT_PD, FC_DEFLECTION, ...) from a step too large (FC_RK4_STEP). */
+static int fc_classify_rk4(fc_run* r, const double* x, const double* u, double t, double hh) {
+  double y[FC_MAXX], h_saved = r->h, t_saved = r->t_last, xf[FC_MAXX];
+  long stats[3];
+  int st;
+  memcpy(y, x, sizeof(double) * r->o->nx);
+  memcpy(stats, r->stats, sizeof(stats));
+  memcpy(xf, r->xfail, sizeof(xf));
+  r->h = hh;
+  st = fc_dop853(r, y, u, t, t + hh);
+  r->h = h_saved;
+  memcpy(r->stats, stats, sizeof(stats));
+  if (st == FC_OK || st == FC_STEPSIZE || st == FC_MAXSTEPS) {
+    r->t_last = t_saved;
+    memcpy(r->xfail, xf, sizeof(xf));
+    return st == FC_OK ? FC_RK4_STEP : FC_NONFINITE;
+  }
+  r->t_last = t_saved;
+  return st;
+}
+
 static int fc_torque(fc_run* r, int k, const double* x, double* u) {
   const fc_opts* o = r->o;
   int i, j;
@@ -302,7 +325,11 @@ int fc_interval(fc_run* r, int k) {
         r->stats[0] += 1;
         if ((st = fc_check(x, o))) memcpy(r->xfail, x, sizeof(double) * n);
       }
-      if (st) { memcpy(x, xprev, sizeof(double) * n); break; }
+      if (st) {
+        memcpy(x, xprev, sizeof(double) * n);
+        if (st == FC_NONFINITE || st == FC_NOT_PD || st == FC_DEFLECTION) st = fc_classify_rk4(r, x, u, t0 + i * hh, hh);
+        break;
+      }
       r->t_last = t0 + (i + 1) * hh;
     }
   } else {

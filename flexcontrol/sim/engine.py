@@ -22,6 +22,7 @@ from importlib import resources
 import numpy as np
 
 from flexcontrol.model.native import load_library
+from flexcontrol.model.validity import is_definite
 
 __all__ = ["Engine", "engine_for", "STATUS", "MAX_STATES"]
 
@@ -36,6 +37,8 @@ STATUS = {
     6: ("model-invalid", "B(q) is no longer positive definite"),
     7: ("controller-error", "torque became non-finite"),
     8: ("joint-limit", "a joint angle left its declared range"),
+    9: ("step-size", "the fixed RK4 step is too large for the motion (its state failed the checks; "
+                     "an adaptive step integrates it)"),
 }
 #: Largest state dimension of the compiled driver (``FC_MAXX`` in driver.c).
 MAX_STATES = 64
@@ -212,14 +215,9 @@ class _PyRun(_RunBase):
             return 1
         if self.opts["joint_limits"] and (np.any(x[:2] < e.theta_range[:, 0]) or np.any(x[:2] > e.theta_range[:, 1])):
             return 8
-        w = np.abs([e.phie[:e.n1] @ x[2:2 + e.n1], e.phie[e.n1:] @ x[2 + e.n1:e.nq]])
-        if np.any(w > self.opts["lim"]):
+        if np.any(np.abs(e.arm.tip_deflections(x[:e.nq])) > self.opts["lim"]):
             return 2
-        try:
-            np.linalg.cholesky(self._mass(x[:e.nq]))
-        except np.linalg.LinAlgError:
-            return 6
-        return 0
+        return 0 if is_definite(self._mass(x[:e.nq])) else 6
 
     def _torque(self, k, x):
         u = self.U[k] + (0.0 if self.uff is None else self.uff[k])
@@ -249,8 +247,8 @@ class _PyRun(_RunBase):
             self.stats[0] += len(sol.t) - 1
             self.stats[1] += sol.nfev
             if not sol.success:
-                self.t_last = float(t0)
-                return 4
+                self.t_last, self.xfail = float(t0), np.array(sol.y[:, -1])
+                return 6 if self._check(self.xfail) == 6 else 4
             xn = sol.y[:, -1]
         st = self._check(xn)
         if st:
