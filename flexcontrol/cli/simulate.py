@@ -162,17 +162,18 @@ def _run_controller(arm, plant, name, target, q_start, *, duration, rate, horizo
 def _run_plan(arm, plant, path: Path, feedback: str, duration, limit):
     from flexcontrol import planning
 
-    if feedback not in ("lqr", "pd"):
-        fail(f"--controller with --plan must be 'lqr' or 'pd' (got {feedback!r})")
+    if feedback not in ("lqr", "pd", "none"):
+        fail(f"--controller with --plan must be 'lqr' or 'pd' (or 'none': open loop) (got {feedback!r})")
     fp = planning.FeedforwardPlan.load(path)
     if fp.x_ref.shape[1] != 2 * arm.nq:
         fail(f"--plan {str(path)!r} has {fp.x_ref.shape[1]} states; the design model has {2 * arm.nq}")
     settle = 0.5 if duration is None else duration - fp.duration
     if settle < 0:
         fail(f"--duration must cover the plan ({fp.duration:.4g} s) (got {duration})")
-    tr, err = planning.track_plan(arm, fp, planning.feedback_gain(arm, fp, feedback), settle=settle)
-    return tr, {"mode": "plan", "plan": str(path), "feedback": feedback, "plant": _describe(arm),
-                "design_model": _describe(arm), "tracking": err}
+    opts = {} if limit is None else {"torque_limit": limit}
+    tr, err = planning.replay_plan(arm, fp, plant=plant, feedback=feedback, settle=settle, **opts)
+    return tr, {"mode": "plan", "plan": str(path), "feedback": feedback, "plant": _describe(plant),
+                "design_model": err.pop("design_model", _describe(arm)), "tracking": err}
 
 
 def _describe(arm) -> str:
