@@ -5,9 +5,10 @@ arm, torque limits |u| <= (0.3, 0.15) N m (they bind for most of the transfer), 
 ``--rate`` Hz, the same OCP (:class:`flexcontrol.mpc.problem.MPCProblem`) for every solver. Closed loop
 on the nonlinear simulator (dop853, rtol 1e-8).
 
-Controllers: LinearMPC (OSQP, horizon 50) in both QP formulations (condensed: the 2N torques
-only; sparse: states and torques), NonlinearMPC RTI (one Gauss-Newton QP on OSQP per
-sample), NonlinearMPC IPOPT (converged reference) and, if importable, do-mpc with the same
+Controllers: LinearMPC (horizon 50) in both QP formulations (condensed: the 2N torques only,
+on DAQP and on OSQP; sparse: states and torques, OSQP), NonlinearMPC RTI (one Gauss-Newton QP
+per sample, prepared between samples; the feedback phase is timed separately), NonlinearMPC
+IPOPT (converged reference) and, if importable, do-mpc with the same
 stage, terminal and torque-rate costs, the same RK4 discretisation (as a discrete model) and
 IPOPT. Printed: closed-loop cost (the OCP's stage cost summed over the run), largest
 constraint violations, median and 99th-percentile wall time per controller step, median and
@@ -116,12 +117,14 @@ class DoMPCController:
         return u
 
 
-def run(ctrl, arm, rate, duration):
-    tr = simulate(arm, np.zeros(6), duration=duration, controller=ctrl, rate=rate, torque_limit=LIMIT)
+def run(ctrl, arm, rate, duration, limit=LIMIT):
+    tr = simulate(arm, np.zeros(6), duration=duration, controller=ctrl, rate=rate,
+                  torque_limit=False if limit is None else limit)
     if isinstance(ctrl, DoMPCController):
-        return tr, np.asarray(ctrl.stats), 0, np.zeros(0, int)
+        return tr, np.asarray(ctrl.stats), np.asarray(ctrl.stats), 0, np.zeros(0, int)
     st = ctrl.statistics()
-    return tr, np.asarray(st.solve_time), int(st.summary()["fallbacks"]), np.asarray(st.iterations)
+    return (tr, np.asarray(st.solve_time), np.asarray(st.feedback_time), int(st.summary()["fallbacks"]),
+            np.asarray(st.iterations))
 
 
 def main(argv=None):
@@ -137,25 +140,29 @@ def main(argv=None):
     print_header("MPC benchmark: theta (0, 0) -> (0.5, 0.5) rad, |u| <= (0.3, 0.15) N m", machine_info(),
                  "quick" if quick else "full")
     n_lin = 50
-    n_nl = 10 if quick else 20
+    n_nl = 20
     duration = 1.0 if quick else 3.0
-    cons = MPCConstraints(torque=LIMIT)
+    # torque limits only (no deflection bounds): the OCP that do-mpc solves too
+    cons = MPCConstraints(torque=LIMIT, modal_deflection=None)
     ocp_lin = MPCProblem.create(arm, target=TARGET, horizon=n_lin, rate=rate, constraints=cons)
     ocp_nl = MPCProblem.create(arm, target=TARGET, horizon=n_nl, rate=rate, constraints=cons)
     rows, results = [], {}
 
-    def add(name, ocp, make, repeat=1):
-        meds, p99s = [], []
+    def add(name, ocp, make, repeat=1, limit=LIMIT, dur=None):
+        meds, p99s, fmeds, fp99s = [], [], [], []
         for _ in range(repeat):
             t0 = time.perf_counter()
             ctrl = make()
             build = time.perf_counter() - t0
-            tr, st, fb, its = run(ctrl, arm, rate, duration)
+            tr, st, ft, fb, its = run(ctrl, arm, rate, dur or duration, limit)
             meds.append(float(np.median(st)))
             p99s.append(float(np.percentile(st, 99)))
+            fmeds.append(float(np.median(ft)))
+            fp99s.append(float(np.percentile(ft, 99)))
         viol = constraint_violation(ocp, tr)
         cost = closed_loop_cost(ocp, tr)
         results[name] = dict(cost=cost, median=min(meds), p99=min(p99s), medians=meds, p99s=p99s, repeats=repeat,
+                             feedback_median=min(fmeds), feedback_p99=min(fp99s),
                              build=build, violation_torque=viol["torque"], fallbacks=fb, N=ocp.horizon,
                              iterations_median=float(np.median(its)) if its.size else math.nan,
                              iterations_max=int(np.max(its)) if its.size else -1,
@@ -163,13 +170,16 @@ def main(argv=None):
         r = results[name]
         it = f"{r['iterations_median']:.0f} / {r['iterations_max']}" if its.size else "-"
         rows.append([name, ocp.horizon, f"{cost:.5g}", f"{viol['torque']:.1e}", fb, fmt_time(r["median"]),
-                     fmt_time(r["p99"]), it, repeat, fmt_time(build), f"{r['final_error']:.3g}"])
+                     fmt_time(r["p99"]), fmt_time(r["feedback_median"]), fmt_time(r["feedback_p99"]), it, repeat,
+                     fmt_time(build), f"{r['final_error']:.3g}"])
 
     section(f"closed loop, {duration:g} s at {rate:g} Hz")
     rep = max(1, args.repeat)
     add("LinearMPC condensed", ocp_lin, lambda: LinearMPC(ocp_lin, formulation="condensed"), rep)
+    add("LinearMPC condensed (OSQP)", ocp_lin, lambda: LinearMPC(ocp_lin, formulation="condensed",
+                                                                  qp_solver="osqp"), rep)
     add("LinearMPC sparse", ocp_lin, lambda: LinearMPC(ocp_lin, formulation="sparse"), rep)
-    add("NMPC-RTI (OSQP)", ocp_nl, lambda: NonlinearMPC(ocp_nl, mode="rti"))
+    add("NMPC-RTI", ocp_nl, lambda: NonlinearMPC(ocp_nl, mode="rti"), rep)
     add("NMPC (IPOPT)", ocp_nl, lambda: NonlinearMPC(ocp_nl, mode="ipopt"))
     try:
         with warnings.catch_warnings():
@@ -181,13 +191,21 @@ def main(argv=None):
         print("do-mpc not importable: its row is skipped (pip install do-mpc)")
     if have_dompc:
         add("do-mpc (IPOPT)", ocp_nl, lambda: DoMPCController(ocp_nl))
+    # the default OCP: deflection bounds on, no torque limit (the command line's default manoeuvre)
+    ocp_dl = MPCProblem.create(arm, target=TARGET, horizon=n_lin, rate=rate, constraints=MPCConstraints(torque=None))
+    ocp_dn = MPCProblem.create(arm, target=TARGET, horizon=n_nl, rate=rate, constraints=MPCConstraints(torque=None))
+    add("default OCP: LinearMPC condensed", ocp_dl, lambda: LinearMPC(ocp_dl), rep, limit=None)
+    add("default OCP: NMPC-RTI", ocp_dn, lambda: NonlinearMPC(ocp_dn, mode="rti"), rep, limit=None)
     print_table(["controller", "N", "cost", "max u viol (N m)", "fallbacks", "median step", "p99 step",
-                 "iters med / max", "runs", "build", "final |err| (rad)"], rows)
+                 "median feedback", "p99 feedback", "iters med / max", "runs", "build", "final |err| (rad)"], rows)
     print(f"median and p99 step: best of {rep} runs for the LinearMPC rows (other processes may share the "
           "machine), one run otherwise")
     section("targets")
     lin, sp = results["LinearMPC condensed"], results["LinearMPC sparse"]
-    rti, ip = results["NMPC-RTI (OSQP)"], results["NMPC (IPOPT)"]
+    rti, ip = results["NMPC-RTI"], results["NMPC (IPOPT)"]
+    drti = results["default OCP: NMPC-RTI"]
+    period = 1.0 / rate
+    worst = max(r["p99"] for k, r in results.items() if "IPOPT" not in k)
     lines = [
         ("LinearMPC N=50 median <= 1 ms (condensed)", fmt_time(lin["median"]), lin["median"] <= 1e-3),
         ("LinearMPC N=50 p99 <= 3 ms (condensed)", fmt_time(lin["p99"]), lin["p99"] <= 3e-3),
@@ -195,7 +213,14 @@ def main(argv=None):
         ("LinearMPC N=50 p99 <= 3 ms (sparse)", fmt_time(sp["p99"]), sp["p99"] <= 3e-3),
         ("condensed vs sparse median step", f"{sp['median'] / lin['median']:.2f}x faster", None),
         ("condensed vs sparse closed-loop cost", f"{100 * (lin['cost'] / sp['cost'] - 1):+.3f} %", None),
-        ("NMPC-RTI median <= 5 ms", fmt_time(rti["median"]), rti["median"] <= 5e-3),
+        ("NMPC-RTI N=20 feedback median <= 0.5 ms", fmt_time(rti["feedback_median"]), rti["feedback_median"] <= 5e-4),
+        ("NMPC-RTI N=20 step median <= 2 ms", fmt_time(rti["median"]), rti["median"] <= 2e-3),
+        ("NMPC-RTI N=20 step p99 <= 4 ms", fmt_time(rti["p99"]), rti["p99"] <= 4e-3),
+        ("default OCP: NMPC-RTI feedback median <= 0.5 ms", fmt_time(drti["feedback_median"]),
+         drti["feedback_median"] <= 5e-4),
+        ("default OCP: NMPC-RTI step median <= 2 ms", fmt_time(drti["median"]), drti["median"] <= 2e-3),
+        ("default OCP: NMPC-RTI step p99 <= 4 ms", fmt_time(drti["p99"]), drti["p99"] <= 4e-3),
+        ("largest p99 step (all but IPOPT) < sample period", fmt_time(worst), worst < period),
         ("NMPC-RTI cost within 2 % of IPOPT", f"{100 * (rti['cost'] / ip['cost'] - 1):+.3f} %",
          abs(rti["cost"] / ip["cost"] - 1) <= 0.02),
     ]

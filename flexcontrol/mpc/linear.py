@@ -67,7 +67,6 @@ Examples
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np

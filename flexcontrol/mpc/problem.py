@@ -41,7 +41,7 @@ Examples
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, replace
 from importlib import import_module
 from typing import Any
 
@@ -83,67 +83,8 @@ def __getattr__(name: str):
     raise AttributeError(f"module 'flexcontrol.mpc.problem' has no attribute {name!r}")
 
 
-# ---------------------------------------------------------------------- validation helpers
-def _positive(name, v, *, integer=False):
-    if integer:
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v <= 0:
-            raise InputError(name, v, "must be an integer > 0")
-        return int(v)
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or not math.isfinite(v) or v <= 0:
-        raise InputError(name, v, "must be a finite number > 0")
-    return float(v)
-
-
-def _matrix(name, W, n, *, definite: bool) -> np.ndarray:
-    """A symmetric PSD (or PD) weight from a scalar, n diagonal entries or an n x n matrix."""
-    try:
-        M = np.array(W, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(name, W, f"must be a number, {n} diagonal weights or a {n} x {n} matrix") from None
-    if M.ndim == 0:
-        M = np.eye(n) * float(M)
-    elif M.ndim == 1 and M.shape == (n,):
-        M = np.diag(M)
-    if M.shape != (n, n):
-        raise InputError(name, W if M.size < 20 else M.shape, f"must be a number, {n} diagonal weights or a {n} x {n} matrix")
-    if not np.all(np.isfinite(M)):
-        raise InputError(name, W, "must be finite")
-    scale = max(1.0, float(np.max(np.abs(M))))
-    if not np.allclose(M, M.T, rtol=0.0, atol=1e-12 * scale):
-        raise InputError(name, M.tolist(), "must be symmetric")
-    M = 0.5 * (M + M.T)
-    ev = np.linalg.eigvalsh(M)
-    tol = 1e-12 * scale
-    if definite and ev.min() <= tol:
-        raise InputError(name, M.tolist(), "must be positive definite")
-    if ev.min() < -tol:
-        raise InputError(name, M.tolist(), "must be positive semidefinite")
-    M.setflags(write=False)
-    return M
-
-
-def _pair_or_none(name, v, *, positive=True):
-    if v is None:
-        return None
-    try:
-        a = np.broadcast_to(np.asarray(v, dtype=float), (2,))
-    except (TypeError, ValueError):
-        raise InputError(name, v, "must be one or two numbers") from None
-    if not np.all(np.isfinite(a)) or (positive and np.any(a <= 0)):
-        raise InputError(name, v, "must be finite numbers > 0")
-    return (float(a[0]), float(a[1]))
-
-
-def _range_or_none(name, v):
-    if v is None:
-        return None
-    try:
-        a = np.asarray(v, dtype=float).ravel()
-    except (TypeError, ValueError):
-        raise InputError(name, v, "must be a range (min, max) in rad") from None
-    if a.shape != (2,) or np.any(np.isnan(a)) or not a[0] < a[1]:
-        raise InputError(name, v, "must be a range (min, max) with min < max, rad")
-    return (float(a[0]), float(a[1]))
+from flexcontrol.mpc._checks import _matrix, _pair_or_none, _positive, _range_or_none  # noqa: E402
+from flexcontrol.mpc.settings import OSQPSettings  # noqa: E402,F401 (re-exported)
 
 
 # ---------------------------------------------------------------------- value objects
@@ -315,49 +256,6 @@ class MPCConstraints:
             if b is not None and not isinstance(b, str):
                 out.append((nm, (-b[0], -b[1]), (b[0], b[1]), nm in self.soft))
         return out
-
-
-@dataclass(frozen=True)
-class OSQPSettings:
-    """OSQP settings with real-time defaults (see the OSQP documentation for each).
-
-    ``time_limit`` is in s (None: no limit). ``polishing`` refines the active set after convergence.
-
-    Examples
-    --------
-    >>> OSQPSettings(max_iter=50).as_dict()["max_iter"]
-    50
-    """
-
-    eps_abs: float = 1e-4
-    eps_rel: float = 1e-4
-    max_iter: int = 4000
-    polishing: bool = False
-    time_limit: float | None = None
-    check_termination: int = 5
-    adaptive_rho: bool = True
-    rho: float = 0.1
-    scaling: int = 10
-
-    def __post_init__(self):
-        for nm in ("eps_abs", "eps_rel"):
-            v = getattr(self, nm)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-                raise InputError(f"osqp.{nm}", v, "must be a finite tolerance >= 0")
-        _positive("osqp.max_iter", self.max_iter, integer=True)
-        _positive("osqp.rho", self.rho)
-        if self.time_limit is not None:
-            _positive("osqp.time_limit", self.time_limit)
-        if isinstance(self.check_termination, bool) or not isinstance(self.check_termination, int) or self.check_termination < 0:
-            raise InputError("osqp.check_termination", self.check_termination, "must be an integer >= 0")
-
-    def as_dict(self) -> dict:
-        d = {f.name: getattr(self, f.name) for f in fields(self)}
-        if d["time_limit"] is None:
-            del d["time_limit"]
-        else:
-            d["time_limit"] = float(d["time_limit"])
-        return d
 
 
 def _ro(a):

@@ -141,7 +141,18 @@ class StructuredQP:
             Pp.add(np.arange(self.iu0 + N * nu, nvar), np.arange(self.iu0 + N * nu, nvar), np.ones((1, 1), bool))  # 4
         Pp.finalize()
         self.Pp = Pp
-        # ------------------------------------------------ constraint pattern
+        self._constraint_pattern(p, c, N, nx, nu, nvar)
+        # constant parts
+        self.S = p.weights.torque_rate / p.dt
+        self.R = p.weights.torque * p.dt
+        self.settings = settings
+        self.solver = osqp.OSQP()
+        self._osqp = osqp
+        self.setup_count = 0
+        self._P_cache = None
+        self._A_cache = None
+
+    def _constraint_pattern(self, p, c, N, nx, nu, nvar):
         rows = 0
         Ap = _Pattern((0, nvar))  # shape fixed after counting rows
         self.row_init = rows
@@ -189,15 +200,6 @@ class StructuredQP:
         Ap.shape = (rows, nvar)
         Ap.finalize()
         self.Ap = Ap
-        # constant parts
-        self.S = p.weights.torque_rate / p.dt
-        self.R = p.weights.torque * p.dt
-        self.settings = settings
-        self.solver = osqp.OSQP()
-        self._osqp = osqp
-        self.setup_count = 0
-        self._P_cache = None
-        self._A_cache = None
 
     # ------------------------------------------------------------------ matrix values
     def _P_values(self, Cz):
