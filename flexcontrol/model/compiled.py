@@ -80,7 +80,8 @@ class CompiledModel:
                 fn.restype = ctypes.c_int
                 fn.argtypes = extra + [_P] * (f.n_in() + 1)
         self.address = {k: ctypes.cast(getattr(lib, f"fc_{k}"), ctypes.c_void_p).value for k in fns}
-        self._fd = lib.fc_fd
+        self._fd = lib["fc_fd"]  # a separate function object without argtypes: arguments are
+        self._fd.restype = ctypes.c_int  # prebuilt c_void_p objects (no per-call conversion)
         self._nq = self.sizes["fd"][1]
         self._local = threading.local()
 
@@ -90,8 +91,8 @@ class CompiledModel:
         buf = np.zeros(2 * nq + 2 + nq)
         base = buf.ctypes.data
         views = (buf[:nq], buf[nq:2 * nq], buf[2 * nq:2 * nq + 2], buf[2 * nq + 2:])
-        ptrs = (base, base + 8 * nq, base + 16 * nq, base + 8 * (2 * nq + 2))
-        self._local.b = (views, ptrs)
+        ptrs = tuple(ctypes.c_void_p(a) for a in (base, base + 8 * nq, base + 16 * nq, base + 8 * (2 * nq + 2)))
+        self._local.b = (views, ptrs, buf)
         return self._local.b
 
     def fd_single(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -101,9 +102,9 @@ class CompiledModel:
         avoids numpy's per-call pointer conversion (about 1 us per array).
         """
         try:
-            (bq, bqd, bu, out), ptrs = self._local.b
+            (bq, bqd, bu, out), ptrs, _ = self._local.b
         except AttributeError:
-            (bq, bqd, bu, out), ptrs = self._buffers()
+            (bq, bqd, bu, out), ptrs, _ = self._buffers()
         bq[:] = q
         bqd[:] = qd
         bu[:] = u

@@ -171,6 +171,8 @@ class _CRun(_RunBase):
         r.h, r.n_done, r.t_last = o.h0, 1, float(tgrid[0])
         self._ptr = ctypes.addressof(r)
         self._interval = eng._driver.fc_interval
+        self._fast = eng._driver["fc_interval"]  # own function object without argtypes (cheaper calls)
+        self._fast.restype = ctypes.c_int
         self.kind = "compiled"
 
     def begin(self) -> int:
@@ -183,7 +185,7 @@ class _CRun(_RunBase):
         """``step(k) -> status``: :meth:`interval` with its C arguments bound (no method lookup)."""
         import functools
 
-        return functools.partial(self._interval, self._ptr)
+        return functools.partial(self._fast, ctypes.c_void_p(self._ptr))
 
     def run_all(self) -> int:
         return self.eng._driver.fc_simulate(self._ptr)
