@@ -12,3 +12,16 @@ def test_readme_opens_with_two_commands_and_ci_runs_the_test_command():
     test_cmd = tests.split("&&")[-1].strip()
     ci = (ROOT / ".ci" / "run").read_text().strip().splitlines()
     assert ci[-1].strip() == test_cmd
+
+
+def test_readme_closed_loop_example_runs(tmp_path, monkeypatch):
+    """The README's script example (design -> exact plant -> metrics -> plot) runs as printed."""
+    text = (ROOT / "README.md").read_text()
+    code = text.split("## A closed loop in a script", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
+    monkeypatch.chdir(tmp_path)
+    env: dict = {}
+    exec(compile(code, "README.md", "exec"), env)
+    assert env["tr"].status == "success"
+    # the default LQR settles the tip of the exact plant within 1 mm (the issue's rule: within 4 s)
+    assert env["m"]["tip_settling_time_s"] <= 4.0
+    assert (tmp_path / "lqr.png").stat().st_size > 1000
