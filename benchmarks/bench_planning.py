@@ -1,34 +1,40 @@
-"""Benchmark: nonlinear stable-inversion planning against rigid baselines on the benchmark arm.
+"""Benchmark: nonlinear stable-inversion planning on the benchmark arm, against rigid computed torque.
 
-Moves (De Luca-Siciliano preset arm, septic timing law, 1.5 s):
+Design model: the exact model of the De Luca-Siciliano preset (2 + 2 modes). Moves (septic law):
 
-* ``radial``: the tip along the 45 deg diagonal from r = 0.4 m to r = 0.8 m;
-* ``stretched``: the same diagonal from r = 0.55 m to r = 0.95 m (elbow near straight at the end).
+* ``diagonal``: the tip along the 45 deg diagonal from r = 0.4 m to r = 0.8 m in 1.5 s;
+* ``line T``: the 0.41 m line from (0.5, 0.5) to (0.1, 0.6) m in T = 1.0, 1.5, 2.0 s.
 
-For each move every planner (nonlinear inversion, linear inversion about mid-path, rigid
-computed torque, joint PD = no feedforward) is tracked on the nonlinear simulator at 1 kHz with
-the same feedback: the discrete LQR gain at the rigid mid-path configuration, via
-``plan.tracker(K)`` from ``q0 = plan.q0``. Printed: tip RMS error during the move, largest error
-during the move, residual vibration (largest tip error in the 0.5 s after the plan, after the
-move), planning time (median of ``--repeat`` runs after one warm-up run that also builds the
-compiled model functions), and the ratio of each baseline's RMS error to the inversion's.
+For each move: planning status, iterations, planning time (median of ``--repeat`` runs after a
+warm-up), largest tip error and peak torque of the plan on its model, the torque's content above
+10 Hz (fraction of its RMS), and for a converged plan the tip RMS during the move when it is
+replayed with the time-varying LQR along it (same feedback design for the baseline) on: the design
+model, the exact plant with 3 modes per link, payload +-0.1 kg and EI +-10 %; the same for rigid
+computed torque + the same feedback design. A move that does not converge gets the shortest
+feasible duration by bisection on the move time. The first plan of a fresh process (compilation
+included, empty cache) is timed in a subprocess.
 
-Targets: RMS ratio vs rigid computed torque >= 20, residual vibration <= 1 mm, planning <= 1 s.
+Targets: 1.5 s diagonal move planned in <= 1 s after the first call; first call <= 10 s; torque
+content above 10 Hz <= 1 %; the feedback does not worsen the nominal replay; exact-plant RMS <= 1 mm.
 
 Usage::
 
-    python benchmarks/bench_planning.py            # both moves, 3 planning repeats
-    python benchmarks/bench_planning.py --quick    # radial move only, 1 repeat
+    python benchmarks/bench_planning.py            # all moves, 3 planning repeats
+    python benchmarks/bench_planning.py --quick    # diagonal move only, 1 repeat, no fresh process
     python benchmarks/bench_planning.py --json out.json
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
+import os
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -37,71 +43,119 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _util import machine_info, print_footer, print_header, print_table, section  # noqa: E402
 
 C45 = math.cos(math.pi / 4)
-MOVES = {"radial": (0.4, 0.8), "stretched": (0.55, 0.95)}
+MOVES = {"diagonal": ((0.4 * C45, 0.4 * C45), (0.8 * C45, 0.8 * C45), 1.5),
+         "line 1.0 s": ((0.5, 0.5), (0.1, 0.6), 1.0), "line 1.5 s": ((0.5, 0.5), (0.1, 0.6), 1.5),
+         "line 2.0 s": ((0.5, 0.5), (0.1, 0.6), 2.0)}
+FRESH = ("import time; t0 = time.perf_counter(); from flexcontrol import Arm; from flexcontrol.planning import line, "
+         "plan_inversion; p = plan_inversion(Arm.from_preset(model='exact'), line((0.5, 0.5), (0.1, 0.6), 2.0)); "
+         "print(time.perf_counter() - t0, p.status)")
 
 
-def run_move(arm, name, repeat):
-    from flexcontrol.planning.paths import line
-    from flexcontrol.planning.inversion import PLANNERS, feedback_gain, track_plan
+def plants(arm):
+    from flexcontrol.model.arm import Arm
 
-    r0, r1 = MOVES[name]
-    path = line((r0 * C45, r0 * C45), (r1 * C45, r1 * C45), 1.5)
-    plans, times = {}, {}
-    for method, planner in PLANNERS.items():
-        planner(arm, path)  # warm-up (builds compiled functions once)
-        ts = []
-        for _ in range(repeat):
-            t0 = time.perf_counter()
-            plans[method] = planner(arm, path)
-            ts.append(time.perf_counter() - t0)
-        times[method] = statistics.median(ts)
-    gain = feedback_gain(arm, plans["inversion"], "lqr")
-    out = {}
-    for method, plan in plans.items():
-        _, err = track_plan(arm, plan, gain, settle=0.5)
-        out[method] = {"planning_time_s": times[method], "success": plan.success, "iterations": plan.iterations,
-                       "model_residual_m": plan.residual, "t_pre_s": plan.t_pre, "t_post_s": plan.t_post, **err}
-    base = out["inversion"]["tip_rms_move"]
-    for method in out:
-        out[method]["rms_ratio_vs_inversion"] = out[method]["tip_rms_move"] / base
-    return out
+    p = arm.parameters
+    pay = p.payload
+    ei = lambda f: dataclasses.replace(p, link1=dataclasses.replace(p.link1, flexural_rigidity=p.link1.flexural_rigidity * f),
+                                       link2=dataclasses.replace(p.link2, flexural_rigidity=p.link2.flexural_rigidity * f))
+    mk = lambda q: Arm(q, model="exact")
+    from flexcontrol.model.plant import plant_from_spec
+
+    return {"model": arm, "exact 3+3": plant_from_spec(arm, "exact:3"),
+            "payload -0.1": mk(dataclasses.replace(p, payload=dataclasses.replace(pay, mass=pay.mass - 0.1))),
+            "payload +0.1": mk(dataclasses.replace(p, payload=dataclasses.replace(pay, mass=pay.mass + 0.1))),
+            "EI -10%": mk(ei(0.9)), "EI +10%": mk(ei(1.1))}
+
+
+def run_move(arm, name, repeat, plant_set):
+    from flexcontrol.planning import computed_torque_plan, evaluate_plan, line, plan_inversion, shortest_duration
+
+    a, b, T = MOVES[name]
+    path = line(a, b, T)
+    plan_inversion(arm, path, max_iter=2)  # warm-up
+    ts = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        plan = plan_inversion(arm, path)
+        ts.append(time.perf_counter() - t0)
+    row = {"status": plan.status, "iterations": plan.iterations, "planning_time_s": statistics.median(ts),
+           "tip_max_model_m": plan.residual, "peak_torque_Nm": [float(v) for v in plan.peak_torque],
+           "hf_fraction": plan.high_frequency_fraction(10.0), "message": plan.message}
+    if plan.success:
+        row["replay"] = evaluate_plan(arm, plan, plant_set, baseline=computed_torque_plan(arm, path, dt=plan.dt))
+        row["open_loop_model"] = evaluate_plan(arm, plan, {"model": arm}, gain=[[0.0] * 2 * arm.nq] * 2)["model"]["plan"]
+    else:
+        r = shortest_duration(arm, path, low=0.5 * T, high=T)
+        row["shortest_duration_s"] = r.duration
+        row["shortest_message"] = r.message
+    return row
+
+
+def fresh_process() -> float | None:
+    with tempfile.TemporaryDirectory() as tmp:
+        env = dict(os.environ, FLEXCONTROL_CACHE=tmp, MPLBACKEND="Agg")
+        t0 = time.perf_counter()
+        out = subprocess.run([sys.executable, "-c", FRESH], env=env, capture_output=True, text=True, timeout=600)
+        wall = time.perf_counter() - t0
+    if out.returncode != 0:
+        print(out.stderr[-2000:])
+        return None
+    return wall
+
+
+def _fmt(v, scale=1e3, nd=4):
+    return "-" if v is None else f"{v * scale:.{nd}g}"
+
+
+def print_move(name, r):
+    section(f"{name}: {r['status']}, {r['iterations']} iterations, planning {r['planning_time_s']:.3f} s, "
+            f"tip max on the model {r['tip_max_model_m'] * 1e3:.4f} mm, peak |u| {[round(v, 3) for v in r['peak_torque_Nm']]} N m, "
+            f"torque above 10 Hz {r['hf_fraction'] * 100:.2f} %")
+    if "replay" not in r:
+        print(f"  {r['message']}\n  {r['shortest_message']}")
+        return
+    rows = []
+    for plant, res in r["replay"].items():
+        inv, ct = res["plan"], res["baseline"]
+        rows.append([plant, inv["status"], _fmt(inv.get("tip_rms_move")), _fmt(inv.get("final_tip_error")),
+                     ct["status"], _fmt(ct.get("tip_rms_move"))])
+    print_table(["plant", "inversion+TVLQR", "tip RMS mm", "final mm", "rigid CT+TVLQR", "tip RMS mm"], rows)
+    print(f"  open loop on the model: tip RMS {_fmt(r['open_loop_model'].get('tip_rms_move'))} mm")
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="radial move only, one planning run")
-    ap.add_argument("--repeat", type=int, default=3, help="planning runs per planner (median)")
+    ap.add_argument("--quick", action="store_true", help="diagonal move only, one planning run")
+    ap.add_argument("--repeat", type=int, default=3, help="planning runs per move (median)")
     ap.add_argument("--json", type=Path, help="write the figures as JSON")
     args = ap.parse_args(argv)
     from flexcontrol import Arm
 
     info = machine_info()
     print_header("flexcontrol planning benchmark", info, "quick" if args.quick else "full")
-    arm = Arm.from_preset()
+    arm = Arm.from_preset(model="exact")
+    plant_set = plants(arm)
     results = {"machine": info, "moves": {}}
+    if not args.quick:
+        results["first_call_s"] = fresh_process()
+        print(f"first plan in a fresh process (empty cache, compilation included): {_fmt(results['first_call_s'], 1, 3)} s")
+    for name in (["diagonal"] if args.quick else list(MOVES)):
+        results["moves"][name] = r = run_move(arm, name, 1 if args.quick else args.repeat, plant_set)
+        print_move(name, r)
+    d = results["moves"]["diagonal"]
+    rep = d.get("replay", {})
+    checks = [("diagonal 1.5 s planned in <= 1 s", d["planning_time_s"] <= 1.0, f"{d['planning_time_s']:.3f} s"),
+              ("torque above 10 Hz <= 1 %", d["hf_fraction"] <= 0.01, f"{d['hf_fraction'] * 100:.2f} %"),
+              ("feedback does not worsen the nominal replay",
+               rep.get("model", {}).get("plan", {}).get("tip_rms_move", 1.0)
+               <= 1.05 * d.get("open_loop_model", {}).get("tip_rms_move", 0.0) + 1e-6, ""),
+              ("exact 3+3 plant tip RMS <= 1 mm", rep.get("exact 3+3", {}).get("plan", {}).get("tip_rms_move", 1.0) <= 1e-3, "")]
+    if "first_call_s" in results and results["first_call_s"] is not None:
+        checks.append(("first call <= 10 s", results["first_call_s"] <= 10.0, f"{results['first_call_s']:.2f} s"))
     ok = True
-    for name in (["radial"] if args.quick else list(MOVES)):
-        res = run_move(arm, name, 1 if args.quick else args.repeat)
-        results["moves"][name] = res
-        r0, r1 = MOVES[name]
-        section(f"move '{name}': diagonal r = {r0} -> {r1} m in 1.5 s; feedback: discrete LQR at mid-path")
-        rows = []
-        for method, r in res.items():
-            rows.append([method, f"{r['tip_rms_move'] * 1e3:.4f}", f"{r['tip_max_move'] * 1e3:.4f}",
-                         f"{r['residual_vibration'] * 1e3:.4f}", f"{r['rms_ratio_vs_inversion']:.1f}",
-                         f"{r['planning_time_s'] * 1e3:.1f}", str(r["iterations"]),
-                         f"{r['t_pre_s']:.3f}/{r['t_post_s']:.3f}"])
-        print_table(["planner", "tip RMS mm", "tip max mm", "residual mm", "RMS / inversion", "planning ms",
-                     "iterations", "pre/post s"], rows)
-        inv, ct = res["inversion"], res["rigid-computed-torque"]
-        ratio = ct["tip_rms_move"] / inv["tip_rms_move"]
-        checks = [("RMS ratio vs rigid computed torque >= 20", ratio >= 20, f"{ratio:.0f}"),
-                  ("residual vibration <= 1 mm", inv["residual_vibration"] <= 1e-3,
-                   f"{inv['residual_vibration'] * 1e3:.4f} mm"),
-                  ("planning time <= 1 s", inv["planning_time_s"] <= 1.0, f"{inv['planning_time_s']:.3f} s")]
-        for text, passed, value in checks:
-            print(f"  {'PASS' if passed else 'FAIL'}  {text}: {value}")
-            ok &= passed
+    for text, passed, value in checks:
+        print(f"  {'PASS' if passed else 'FAIL'}  {text} {value}")
+        ok &= bool(passed)
     print_footer(results)
     if args.json:
         args.json.write_text(json.dumps(results, indent=2, default=float))

@@ -241,6 +241,20 @@ def _binding(s: _Setup, ev) -> list[str]:
     return out
 
 
+def _singularity(s: _Setup, ev) -> str:
+    """Where the tip error is largest, how near singular the tip's decoupling matrix ``J B^-1 Q``
+    is (the tip loses relative degree 2 there and an exact inverse needs unbounded torque)."""
+    pb = s.problem
+    nq = pb.nq
+    X = np.nan_to_num(ev.X)
+    k = int(np.argmax(np.linalg.norm(pb.dm.tip(X[:, :nq])[0] - pb.p, axis=1)))
+    B, _, _, _ = pb.dm.ev.idj(X[k:k + 1, :nq], X[k:k + 1, nq:], np.zeros((1, nq)))
+    J = pb.dm.tip(X[k:k + 1, :nq])[1][0]
+    sv = np.linalg.svd(J @ np.linalg.solve(B[0], pb.dm.Q), compute_uv=False)
+    return (f"largest tip error at t = {s.t[k] - s.t_pre:.3f} s, where the tip's decoupling matrix J B^-1 Q has "
+            f"singular values {sv[0]:.3g} and {sv[1]:.3g} (deflection of link 1 {ev.defl[k, 0]:.4g} m)")
+
+
 def _make_plan(arm, path, s: _Setup, o: InversionOptions, res, started: float) -> FeedforwardPlan:
     ev = res.ev
     X = ev.X
@@ -260,7 +274,7 @@ def _make_plan(arm, path, s: _Setup, o: InversionOptions, res, started: float) -
         msg = (f"{status} after {res.iterations} iterations (limit {o.max_iter}): largest tip error "
                f"{ev.tip_error:.2e} m (tolerance {o.tip_tol:g} m), segment mismatch {ev.defect:.2e} "
                f"(tolerance {o.defect_tol:g})")
-        msg += "; binding: " + ", ".join(binding) if binding else "; no limit binds"
+        msg += "; binding: " + ", ".join(binding) if binding else "; no limit binds; " + _singularity(s, ev)
     z_start, z_end = s.zeros
     info = {"zeros_start": [[float(c.real), float(c.imag)] for c in z_start],
             "zeros_end": [[float(c.real), float(c.imag)] for c in z_end],

@@ -40,24 +40,32 @@ __all__ = ["PlanTracker", "plan_lqr", "feedback_gain", "track_plan", "tracking_e
            "design_model"]
 
 
-def _weights(arm, Q, R, dt):
-    try:
-        from flexcontrol.design.lqr import DEFAULT_Q, DEFAULT_R
-    except ImportError:  # the design defaults: joint angles, deflections, joint rates, deflection rates
-        DEFAULT_Q, DEFAULT_R = (1000.0, 1000.0, 0.1, 0.1), (1.0, 10.0)
+#: Default weights of :func:`plan_lqr`, per second: state groups (joint angles 1/rad^2,
+#: deflections 1/m^2, joint rates s^2/rad^2, deflection rates s^2/m^2), inputs 1/(N m)^2 and the
+#: tip-position error 1/m^2. The tip error is what a plan is for; joints are weighted lightly and
+#: deflections not at all (their feedback spills over into unmodelled modes), and the input
+#: weights are ten times those of the regulator design so that the 1 kHz loop stays stable on a
+#: plant with three modes per link (the benchmark checks it).
+PLAN_LQR_Q = (10.0, 0.0, 0.1, 0.0)
+PLAN_LQR_R = (10.0, 100.0)
+PLAN_LQR_TIP = 1e4
 
+
+def _weights(arm, Q, R, dt):
     nq = arm.nq
-    q = DEFAULT_Q if Q is None else Q
+    q = PLAN_LQR_Q if Q is None else Q
     if np.ndim(q) == 1 and len(q) == 4:
         q = np.concatenate([[q[0]] * 2, [q[1]] * (nq - 2), [q[2]] * 2, [q[3]] * (nq - 2)])
     Qm = np.diag(q) if np.ndim(q) == 1 else np.asarray(q, dtype=float)
-    Rm = np.diag(DEFAULT_R if R is None else R) if np.ndim(DEFAULT_R if R is None else R) == 1 else np.asarray(R)
+    r = PLAN_LQR_R if R is None else R
+    Rm = np.diag(r) if np.ndim(r) == 1 else np.asarray(r, dtype=float)
     if Qm.shape != (2 * nq, 2 * nq) or Rm.shape != (2, 2):
         raise InputError("Q", np.shape(Q), f"must give ({2 * nq}, {2 * nq}) state and (2, 2) input weights")
     return Qm * dt, Rm * dt
 
 
-def plan_lqr(arm, plan: FeedforwardPlan, *, Q=None, R=None, substeps: int | None = None) -> np.ndarray:
+def plan_lqr(arm, plan: FeedforwardPlan, *, Q=None, R=None, tip_weight: float = PLAN_LQR_TIP,
+             substeps: int | None = None) -> np.ndarray:
     """Time-varying discrete LQR gains along ``plan`` on its design model ``arm``.
 
     Parameters
@@ -66,9 +74,11 @@ def plan_lqr(arm, plan: FeedforwardPlan, *, Q=None, R=None, substeps: int | None
         The plan's design model.
     plan : FeedforwardPlan
     Q, R : array_like, optional
-        State and input weights per second (default those of
-        :func:`flexcontrol.design.lqr.design_lqr`: 4 group values or full matrices), scaled by the
-        plan's period.
+        State and input weights per second (4 group values or a full matrix; 2 values or a
+        matrix), scaled by the plan's period; default :data:`PLAN_LQR_Q`, :data:`PLAN_LQR_R`.
+    tip_weight : float
+        Weight of the tip-position error (1/m^2 per second), added to ``Q`` through the tip
+        Jacobian along the plan.
     substeps : int, optional
         RK4 steps per period of the linearisation (default the plan's own).
 
@@ -90,14 +100,17 @@ def plan_lqr(arm, plan: FeedforwardPlan, *, Q=None, R=None, substeps: int | None
     _, S = dm.rollout(X, U[:, None, :])
     A, B = dm.jacobians(S[:, 0], U)
     Qd, Rd = _weights(arm, Q, R, plan.dt)
-    P = solve_discrete_are(A[-1], B[-1], Qd, Rd)
+    Jt = dm.tip(X[:, :arm.nq])[1]
+    Ct = np.concatenate([Jt, np.zeros_like(Jt)], axis=2)  # tip error from the state error
+    Qk = Qd + tip_weight * plan.dt * np.einsum("kai,kaj->kij", Ct, Ct)
+    P = solve_discrete_are(A[-1], B[-1], Qk[-1], Rd)
     K = np.empty((len(X), 2, nx))
     K[-1] = np.linalg.solve(Rd + B[-1].T @ P @ B[-1], B[-1].T @ P @ A[-1])
     for k in range(len(X) - 2, -1, -1):
         Ak, Bk = A[k], B[k]
         BP = Bk.T @ P
         K[k] = np.linalg.solve(Rd + BP @ Bk, BP @ Ak)
-        P = Qd + Ak.T @ P @ (Ak - Bk @ K[k])
+        P = Qk[k] + Ak.T @ P @ (Ak - Bk @ K[k])
         P = 0.5 * (P + P.T)
     if not np.all(np.isfinite(K)):
         raise InputError("plan", plan.method, "gives a non-finite LQR gain along it (the plan left the model's validity)")
@@ -149,8 +162,11 @@ class PlanTracker:
         u = self._u[k]
         return u
 
-    def __call__(self, t: float, x) -> np.ndarray:
-        """Feedforward plus feedback (for use as a plain callable controller)."""
+    def torque(self, t: float, x) -> np.ndarray:
+        """Feedforward plus feedback at sample time ``t`` for the design-model state ``x``, N m.
+
+        (Not ``__call__``: a callable is taken by the simulator as a plain controller, without the
+        state map onto the design model.)"""
         return self.feedforward(t) + self.controller(t, x)
 
     def reset(self) -> None:
@@ -200,7 +216,8 @@ def track_plan(arm, plan: FeedforwardPlan, gain, *, settle: float = 0.5, plant=N
     Returns
     -------
     (Trajectory, dict)
-        The trajectory and :func:`tracking_errors`.
+        The trajectory and :func:`tracking_errors` (empty if the run stopped before the move ended:
+        ``Trajectory.status`` says why).
     """
     from flexcontrol.sim.simulator import simulate
 
@@ -213,6 +230,8 @@ def track_plan(arm, plan: FeedforwardPlan, gain, *, settle: float = 0.5, plant=N
         q0 = plan.q0
     n = int(round((plan.duration + settle) * plan.rate))
     tr = simulate(plant, q0, duration=n / plan.rate, controller=PlanTracker(plan, gain, arm=arm), **simulate_options)
+    if not tr.success and (len(tr.t) == 0 or tr.t[-1] < plan.t_pre + plan.move_duration):
+        return tr, {}
     return tr, tracking_errors(plan, tr)
 
 
@@ -277,7 +296,8 @@ def evaluate_plan(arm, plan: FeedforwardPlan, plants: dict, *, gain=None, settle
             if p is None:
                 continue
             tr, err = track_plan(arm, p, g, settle=settle, plant=plant)
-            row[key] = {"status": tr.status, "success": tr.success, **(err if tr.success else {})}
+            row[key] = {"status": tr.status, "success": tr.success, "message": tr.message,
+                        **(err if tr.success else {})}
         out[name] = row
     return out
 

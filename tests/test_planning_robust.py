@@ -1,0 +1,139 @@
+"""Limits, diagnosis, shortest duration, high-frequency content and feedback around plans."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from flexcontrol import Arm
+from flexcontrol.errors import InputError
+from flexcontrol.planning import (FeedforwardPlan, computed_torque_plan, evaluate_plan, line, plan_inversion, plan_lqr,
+                                  shortest_duration, track_plan)
+from flexcontrol.planning.shooting import discrete_model
+
+C45 = math.cos(math.pi / 4)
+
+
+@pytest.fixture(scope="module")
+def exact():
+    return Arm.from_preset(model="exact")
+
+
+@pytest.fixture(scope="module")
+def diagonal():
+    return line((0.4 * C45, 0.4 * C45), (0.8 * C45, 0.8 * C45), 1.5)
+
+
+@pytest.fixture(scope="module")
+def plan(exact, diagonal):
+    return plan_inversion(exact, diagonal)
+
+
+def test_step_jacobians_match_finite_differences(exact):
+    dm = discrete_model(exact, 1e-3, 1)
+    rng = np.random.default_rng(1)
+    x = exact.rest_state([0.3, 1.2])
+    x[2:6] = 0.01 * rng.normal(size=4)
+    x[6:] = 0.1 * rng.normal(size=6)
+    u = np.array([[0.3, -0.1]])
+    _, S = dm.rollout(x[None], u[None])
+    A, B = dm.jacobians(S[:, 0], u)
+    step = lambda xx, uu: dm.rollout(xx[None], uu[None, None])[0][0, 1]
+    eps = 1e-6
+    Afd = np.stack([(step(x + eps * e, u[0]) - step(x - eps * e, u[0])) / (2 * eps) for e in np.eye(12)], axis=1)
+    Bfd = np.stack([(step(x, u[0] + eps * e) - step(x, u[0] - eps * e)) / (2 * eps) for e in np.eye(2)], axis=1)
+    # central differences: truncation ~ eps^2 |x'''| plus round-off ~ 1e-16 / eps, relative to |A| ~ 40
+    assert np.max(np.abs(A[0] - Afd)) < 1e-6 * np.max(np.abs(A[0]))
+    assert np.max(np.abs(B[0] - Bfd)) < 1e-6 * np.max(np.abs(B[0]))
+
+
+def test_converges_fast_and_clean(plan):
+    assert plan.success and plan.iterations <= 10
+    assert plan.residual <= 1e-4
+    # the high-pass penalty keeps the torque's content above 10 Hz (the zero-dynamics ripple and the
+    # fast pre/post-actuation transients) at most 1 % of its RMS (the issue's target)
+    assert plan.high_frequency_fraction(10.0) <= 0.01
+    assert plan.info["model"] == "exact"
+
+
+def test_torque_limit_is_a_constraint(exact, diagonal, plan):
+    lim = 0.8 * plan.peak_torque[0]
+    p = plan_inversion(exact, diagonal, torque_limit=(lim, 10.0), max_iter=15)
+    # either the limit is met by a converged plan or the plan reports the limit as binding
+    if p.success:
+        assert p.peak_torque[0] <= lim * (1 + 1e-9)
+    else:
+        assert p.status == "infeasible" and "torque limit of joint 1" in p.message
+
+
+def test_infeasible_move_names_the_limit_and_the_shortest_duration(exact):
+    path = line((0.5, 0.5), (0.1, 0.6), 1.0)
+    lim = (0.8, 0.8)
+    p = plan_inversion(exact, path, torque_limit=lim, max_iter=15)
+    assert not p.success and p.status == "infeasible" and "torque limit" in p.message
+    assert np.all(p.peak_torque <= np.array(lim) * (1 + 1e-9))
+    r = shortest_duration(exact, path, low=1.0, high=2.0, rel_tol=0.1, torque_limit=lim, max_iter=15)
+    # the bracket is consistent: infeasible below, a converged plan within the limits at the duration
+    assert r.success and 1.0 <= r.infeasible_below < r.duration <= 2.0
+    assert r.duration - r.infeasible_below <= 0.1 * r.duration
+    assert r.plan.success and np.all(r.plan.peak_torque <= np.array(lim) * (1 + 1e-9))
+
+
+def test_feedback_does_not_worsen_nominal_tracking(exact, plan):
+    _, open_loop = track_plan(exact, plan, np.zeros((2, 12)))
+    _, closed = track_plan(exact, plan, plan_lqr(exact, plan))
+    # on its design model the plan is exact up to the integration error; the tracker acts on that
+    # error only, so it may not add more than 5 % (or 1 um) to it
+    assert closed["tip_rms_move"] <= 1.05 * open_loop["tip_rms_move"] + 1e-6
+    assert closed["tip_rms_move"] < 2e-5
+
+
+def test_replay_on_other_plants_beats_rigid_computed_torque(exact, diagonal, plan):
+    from flexcontrol.model.plant import plant_from_spec
+
+    p = exact.parameters
+    soft = Arm(dataclasses.replace(p, link1=dataclasses.replace(p.link1, flexural_rigidity=0.9),
+                                   link2=dataclasses.replace(p.link2, flexural_rigidity=0.9)), model="exact")
+    res = evaluate_plan(exact, plan, {"3+3": plant_from_spec(exact, "exact:3"), "EI-10%": soft},
+                        baseline=computed_torque_plan(exact, diagonal))
+    for name, row in res.items():
+        assert row["plan"]["success"] and row["baseline"]["success"], name
+        assert row["plan"]["tip_rms_move"] * 5 <= row["baseline"]["tip_rms_move"], name
+    # an unmodelled third mode per link changes the replay by less than 1 mm RMS (the issue's target)
+    assert res["3+3"]["plan"]["tip_rms_move"] < 1e-3
+
+
+def test_tracker_protocol(exact, plan):
+    t = plan.tracker(exact)
+    assert t.rate == plan.rate and t.sensor is None and t.arm is exact
+    assert np.allclose(t.feedforward(plan.t[:5]), plan.u_ff[:5])
+    assert np.allclose(t.controller(0.0, plan.x_ref[0]), 0.0)
+    with pytest.raises(InputError, match="gain"):
+        t.__class__(plan, np.zeros((3, 12)))
+
+
+def test_paths_elbows_and_arcs(exact):
+    from flexcontrol.planning import arc
+
+    neg = plan_inversion(exact, line((0.6, -0.2), (0.6, 0.2), 2.0), elbow="negative")
+    assert neg.success and np.all(neg.x_ref[:, 1] < 0)
+    a = plan_inversion(exact, arc((0.0, 0.0), 0.6, 0.2, 0.8, 2.0))
+    assert a.success and a.residual <= 1e-4
+    with pytest.raises(InputError, match="singularity"):
+        plan_inversion(exact, line((0.6, 0.0), (0.9999, 0.0), 1.5))
+
+
+def test_retimed_sampled_path():
+    from flexcontrol.planning import sampled
+
+    t = np.linspace(0.0, 1.0, 11)
+    p = sampled(t, np.stack([0.5 + 0.1 * t ** 3, 0.2 * t], axis=1))
+    q = p.retimed(2.0)
+    assert q.duration == 2.0
+    assert np.allclose(q.position([1.0, 2.0]), p.position([0.5, 1.0]), atol=1e-12)
+
+
+def test_unknown_option():
+    with pytest.raises(InputError, match="unknown option"):
+        plan_inversion(Arm.from_preset(), line((0.5, 0.5), (0.1, 0.6), 2.0), knots=3)
