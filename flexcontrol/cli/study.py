@@ -33,15 +33,19 @@ SchedulerOpt = typer.Option(None, "--scheduler", help="Dask scheduler address (w
 
 @contextlib.contextmanager
 def _progress():
-    """A progress callback ``(done, total, label)`` drawing rich bars on stderr (none if --quiet)."""
-    if quiet():
+    """A progress callback ``(done, total, label)``: rich bars with elapsed and remaining time on a
+    terminal; nothing per step otherwise (each study then ends with one summary line)."""
+    import sys
+
+    if quiet() or not sys.stderr.isatty():
         yield lambda name: (lambda done, total, label: None)
         return
     from rich.console import Console
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
     bars = Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed:.0f}/{task.total:.0f}"),
-                    TimeElapsedColumn(), console=Console(stderr=True), transient=False)
+                    TimeElapsedColumn(), TextColumn("remaining"), TimeRemainingColumn(), console=Console(stderr=True),
+                    transient=False)
     with bars:
         def for_study(name: str):
             task = bars.add_task(name, total=1)
@@ -66,11 +70,14 @@ def _run(names: list[str], preset, params, out: Path, quick: bool, executor: str
     check_executor(executor, scheduler)
     arm = load_arm(preset, params)
     failed = []
+    import time
+
     with _progress() as bar:
         for name in names:
+            started = time.perf_counter()
             res = run_study(name, arm, out, quick=quick, progress=bar(name), executor=executor, scheduler=scheduler)
             typer.echo(f"{name}\t{res.status}\t{out / name}")
-            info(f"{name}: {res.status}: {res.message}")
+            info(f"{name}: {res.status}: {res.message} ({time.perf_counter() - started:.1f} s)")
             if not res.success:
                 failed.append(name)
     if failed:
