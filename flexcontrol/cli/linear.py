@@ -83,22 +83,25 @@ def design_cmd(
         fail(f"--plot must end in .png, .pdf or .svg (got {str(plot)!r})")
     arm = load_arm(preset, params)
     d = build(name, arm, target=pair(target, "--target"), rate=rate).design
-    margins = loop_margins(arm, d)
+    margins = loop_margins(arm, d).as_dict()
     out = {"design": d.name, "target": d.x_ref[:2].tolist(), "rate_hz": d.rate, "gain": d.gain.tolist(),
            "closed_loop_poles": _cplx(d.poles), "sampled_spectral_radius": d.spectral_radius,
            "stable": d.stable, "margins": margins}
     if plot is not None:
-        from flexcontrol.viz.design_plots import plot_loops
         from flexcontrol.viz.plotting import save_figure
-
+        try:
+            from flexcontrol.viz.design_plots import plot_loops
+        except ImportError:
+            fail("--plot needs flexcontrol.viz.design_plots, which this installation lacks")
         save_figure(plot_loops(arm, d), plot)
         info(f"wrote {plot}")
     if json_:
         typer.echo(to_json(out))
         return
     print_rows([("design", d.name, ""), ("rate", d.rate, "Hz"), ("stable (sampled loop)", bool(d.stable), ""),
-                ("spectral radius", d.spectral_radius, "")])
-    typer.echo("gain (rows: torque 1, 2; columns: " + ", ".join(getattr(d, "state_names", ())) + ")")
+                ("spectral radius (max |z|)", f"{d.spectral_radius:.6f}", "")])
+    names = list(arm.state_names)[: np.asarray(d.gain).shape[1]]
+    typer.echo("gain (rows: tau1, tau2; columns: " + ", ".join(names) + "; N m per rad, m, rad/s, m/s)")
     typer.echo(np.array2string(np.asarray(d.gain), precision=4, max_line_width=160))
     _print_margins(margins)
 
@@ -106,13 +109,17 @@ def design_cmd(
 def _print_margins(margins) -> None:
     if not margins:
         return
+    rest = []
     for channel, m in margins.items():
         if not isinstance(m, dict):
-            print_rows([(channel, m, "")])
+            rest.append((channel.replace("_", " "), m, ""))
             continue
         rows = []
         for k, v in m.items():
             unit = "deg" if k.endswith("_deg") else "s" if k.endswith("_s") else ""
             label = k.removesuffix("_deg").removesuffix("_s").replace("_", " ")
             rows.append((label, v, unit))
-        print_rows(rows, title=f"margins, {channel} (loop broken at the plant input, other loop closed)")
+        print_rows(rows, title=f"margins, {channel} (loop broken at the plant input, other loop closed; gain margins "
+                               "are factors on that torque)")
+    if rest:
+        print_rows(rest, title="multivariable")
