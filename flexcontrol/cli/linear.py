@@ -100,7 +100,7 @@ def design_cmd(
         return
     print_rows([("design", d.name, ""), ("rate", d.rate, "Hz"), ("stable (sampled loop)", bool(d.stable), ""),
                 ("spectral radius (max |z|)", f"{d.spectral_radius:.6f}", "")])
-    names = list(arm.state_names)[: np.asarray(d.gain).shape[1]]
+    names = [*arm.state_names, *(f"d{n}/dt" for n in arm.state_names)][: np.asarray(d.gain).shape[1]]
     typer.echo("gain (rows: tau1, tau2; columns: " + ", ".join(names) + "; N m per rad, m, rad/s, m/s)")
     typer.echo(np.array2string(np.asarray(d.gain), precision=4, max_line_width=160))
     _print_margins(margins)
