@@ -94,6 +94,20 @@ def test_protocol_object_runs_design_controller_on_another_plant(arm, exact3):
     assert np.max(np.abs(c.u[:, 0])) > 0.3
 
 
+def test_callable_protocol_object_brings_its_rate_and_limit(arm):
+    class Law:  # callable and carrying the protocol, like the MPC objects (controller is itself)
+        rate, sensor, torque_limit = 250.0, None, (0.05, 0.05)
+
+        def __init__(self, arm):
+            self.arm, self.controller = arm, self
+
+        def __call__(self, t, y):
+            return np.array([1.0, -1.0])
+
+    tr = simulate(arm, np.zeros(6), duration=0.1, controller=Law(arm))
+    assert tr.info["rate_hz"] == 250.0 and len(tr) == 26 and np.all(np.abs(tr.u) == 0.05)
+
+
 def test_feedforward_attribute_is_added(arm):
     obj = SimpleNamespace(controller=lambda t, y: np.zeros(2), rate=1000.0, sensor=None, arm=arm,
                           feedforward=lambda t: np.broadcast_to([0.1, 0.0], np.shape(t) + (2,)))

@@ -112,7 +112,7 @@ def _resolve_loop(plant: Arm, controller, rate, sensor, torque_limit) -> _Loop:
     """Apply the sampled-controller protocol: attributes of ``controller``, overridden by the
     explicit keyword arguments of :func:`simulate`."""
     feedforward, S = None, None
-    if controller is not None and not callable(controller) and hasattr(controller, "controller"):
+    if controller is not None and not isinstance(controller, LinearStateFeedback) and hasattr(controller, "controller"):
         obj = controller
         controller = obj.controller
         rate = getattr(obj, "rate", None) if rate is None else rate
