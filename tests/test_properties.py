@@ -1,6 +1,7 @@
 """Property-based tests over random valid arms and states."""
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -85,3 +86,20 @@ def test_Bdot_minus_2C_skew_for_random_arms(p, seed):
         assert np.max(np.abs(N + N.T)) <= 1e-12 * scale  # skew to round-off
         h_scale = max(np.max(np.abs(arm.bias_forces(qq, vv))), 1e-12)
         assert np.max(np.abs(r)) <= 1e-10 * h_scale  # h = C(q, qd) qd to round-off
+
+
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(arms(), st.integers(0, 2**32 - 1))
+def test_exact_kinetic_energy_matches_direct_quadrature_for_random_arms(p, seed):
+    from test_model_exact import direct_kinetic_energy
+
+    arm = Arm(p, model="exact")
+    rng = np.random.default_rng(seed)
+    for _ in range(3):
+        # deflections up to 30 % of the link length: far outside the explicit model's range
+        q = np.r_[rng.uniform(-np.pi, np.pi, 2), rng.uniform(-0.3, 0.3, 4) * p.link1.length]
+        qd = rng.normal(size=6)
+        B = arm.mass_matrix(q)
+        assert np.linalg.eigvalsh(B)[0] > 0
+        # central differences at h = 1e-6 in the reference: ~1e-10 relative error
+        assert 0.5 * qd @ B @ qd == pytest.approx(direct_kinetic_energy(arm, q, qd), rel=1e-8)

@@ -25,6 +25,7 @@ _P = ctypes.c_void_p
 #: Compiled models kept per process (least recently used beyond this are dropped).
 MAX_MODELS = 64
 _MODELS: "OrderedDict[object, CompiledModel | None]" = OrderedDict()
+_MODELS_LOCK = threading.Lock()
 
 
 def _wrapper(f, cname: str) -> str:
@@ -129,14 +130,15 @@ def compiled_model(key, functions, name: str):
 
     if compiler_available() is None:
         return None
-    if key in _MODELS:
-        _MODELS.move_to_end(key)
-        return _MODELS[key]
-    try:
-        model = CompiledModel(name, functions())
-    except OSError:
-        model = None
-    _MODELS[key] = model
-    while len(_MODELS) > MAX_MODELS:
-        _MODELS.popitem(last=False)
-    return model
+    with _MODELS_LOCK:
+        if key in _MODELS:
+            _MODELS.move_to_end(key)
+            return _MODELS[key]
+        try:
+            model = CompiledModel(name, functions())
+        except OSError:
+            model = None
+        _MODELS[key] = model
+        while len(_MODELS) > MAX_MODELS:
+            _MODELS.popitem(last=False)
+        return model
