@@ -174,27 +174,11 @@ def _options(method, rtol, atol, substeps, max_deflection, max_steps) -> dict:
                 max_steps=integer("max_steps", max_steps, low=1))
 
 
-def simulate(
-    arm: Arm,
-    q0,
-    qd0=None,
-    *,
-    duration: float,
-    torque=None,
-    controller=None,
-    rate: float | None = None,
-    dt: float | None = None,
-    sensor: Callable | None = None,
-    torque_limit=None,
-    method: str = "dop853",
-    rtol: float = 1e-8,
-    atol: float = 1e-10,
-    substeps: int = 4,
-    max_deflection: float = DEFAULT_MAX_DEFLECTION,
-    max_steps: int = 10_000_000,
-    joint_limits: bool = False,
-    progress: Callable[[float], None] | None = None,
-) -> Trajectory:
+def simulate(arm: Arm, q0, qd0=None, *, duration: float, torque=None, controller=None,
+             rate: float | None = None, dt: float | None = None, sensor: Callable | None = None,
+             torque_limit=None, method: str = "dop853", rtol: float = 1e-8, atol: float = 1e-10,
+             substeps: int = 4, max_deflection: float = DEFAULT_MAX_DEFLECTION, max_steps: int = 10_000_000,
+             joint_limits: bool = False, progress: Callable[[float], None] | None = None) -> Trajectory:
     """Simulate the nonlinear arm (the plant).
 
     Parameters
@@ -219,9 +203,8 @@ def simulate(
         ``y = sensor(t, x)``: what the controller sees (default: the full state x = (q, qd), in
         the design model's coordinates).
     torque_limit : array_like or False, optional
-        Saturation |u_i| <= limit_i, N m, of the total torque (feedforward + feedback, every
-        kind of controller). Default: the controller object's, else the arm's
-        ``limits.torque`` (if any); False disables saturation.
+        Saturation |u_i| <= limit_i (N m) of the total torque, every kind of controller. Default:
+        the controller object's, else the arm's ``limits.torque``; False: none.
     method : {"dop853", "rk4", "bdf"}
         Integrator (see module docstring).
     rtol, atol, max_steps : float, float, int
@@ -231,8 +214,7 @@ def simulate(
     max_deflection : float
         Declared range of the model: tip deflection of each link over its length.
     joint_limits : bool
-        End the run with status ``"joint-limit"`` when a joint angle leaves the arm's
-        ``limits.theta1`` / ``limits.theta2`` (default: not checked).
+        End with status ``"joint-limit"`` when a joint leaves ``limits.theta1/theta2``.
     progress : callable, optional
         Called with the fraction done (0..1) from the sample loop.
 
