@@ -118,9 +118,9 @@ def test_bad_input_before_solving(arm):
 
 def test_tracking_beats_rigid_baseline(arm, path, plan):
     # the same feedback design (time-varying LQR along each plan) around both feedforwards
-    _, inv = track_plan(arm, plan, feedback_gain(arm, plan, "lqr"))
+    _, inv = track_plan(arm, plan, feedback_gain(arm, plan, "tvlqr"))
     ctp = computed_torque_plan(arm, path)
-    _, ct = track_plan(arm, ctp, feedback_gain(arm, ctp, "lqr"))
+    _, ct = track_plan(arm, ctp, feedback_gain(arm, ctp, "tvlqr"))
     assert inv["tip_rms_move"] * 20 <= ct["tip_rms_move"]
     assert inv["residual_vibration"] <= 1e-3
     assert inv["tip_max_before"] < 1e-3
@@ -130,9 +130,9 @@ def test_tracking_beats_rigid_baseline(arm, path, plan):
 def test_tracking_near_stretched_arm(arm):
     path = radial(0.55, 0.95)
     plan = plan_inversion(arm, path)
-    _, inv = track_plan(arm, plan, feedback_gain(arm, plan, "lqr"))
+    _, inv = track_plan(arm, plan, feedback_gain(arm, plan, "tvlqr"))
     ctp = computed_torque_plan(arm, path)
-    _, ct = track_plan(arm, ctp, feedback_gain(arm, ctp, "lqr"))
+    _, ct = track_plan(arm, ctp, feedback_gain(arm, ctp, "tvlqr"))
     assert plan.success and inv["tip_rms_move"] * 20 <= ct["tip_rms_move"] and inv["residual_vibration"] <= 1e-3
 
 

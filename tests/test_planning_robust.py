@@ -105,8 +105,11 @@ def test_replay_on_other_plants_beats_rigid_computed_torque(exact, diagonal, pla
 
 
 def test_tracker_protocol(exact, plan):
-    t = plan.tracker(exact)
+    t = plan.tracker(arm=exact)
     assert t.rate == plan.rate and t.sensor is None and t.arm is exact
+    loop = t.loop()
+    assert not callable(loop) and loop.arm is exact and loop.rate == plan.rate
+    assert np.allclose(t(0.0, plan.x_ref[0]), plan.u_ff[0])
     assert np.allclose(t.feedforward(plan.t[:5]), plan.u_ff[:5])
     assert np.allclose(t.controller(0.0, plan.x_ref[0]), 0.0)
     with pytest.raises(InputError, match="gain"):

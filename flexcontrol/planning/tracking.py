@@ -36,7 +36,7 @@ import numpy as np
 from flexcontrol.errors import InputError
 from flexcontrol.planning.plan import FeedforwardPlan
 
-__all__ = ["PlanTracker", "plan_lqr", "feedback_gain", "track_plan", "tracking_errors", "evaluate_plan", "replay_plan",
+__all__ = ["PlanTracker", "PlanLoop", "FEEDBACKS", "plan_lqr", "feedback_gain", "track_plan", "tracking_errors", "evaluate_plan", "replay_plan",
            "design_model"]
 
 
@@ -162,21 +162,43 @@ class PlanTracker:
         u = self._u[k]
         return u
 
-    def torque(self, t: float, x) -> np.ndarray:
-        """Feedforward plus feedback at sample time ``t`` for the design-model state ``x``, N m.
-
-        (Not ``__call__``: a callable is taken by the simulator as a plain controller, without the
-        state map onto the design model.)"""
+    def __call__(self, t: float, x) -> np.ndarray:
+        """Feedforward plus feedback at sample time ``t`` for the state ``x``, N m (a plain
+        controller ``u = f(t, x)``: the simulator then feeds it the plant's own state)."""
         return self.feedforward(t) + self.controller(t, x)
+
+    def loop(self) -> "PlanLoop":
+        """The sampled-controller protocol view of this tracker (not callable, so the simulator maps
+        a plant that differs from :attr:`arm` onto its coordinates and adds :meth:`feedforward`)."""
+        return PlanLoop(self)
 
     def reset(self) -> None:
         """Stateless."""
 
 
+class PlanLoop:
+    """Sampled-controller protocol object of a :class:`PlanTracker`: attributes ``controller`` (the
+    feedback), ``feedforward``, ``rate``, ``sensor`` (None: full state), ``arm`` (design model) and
+    ``torque_limit``."""
+
+    def __init__(self, tracker: PlanTracker):
+        self.tracker = tracker
+        self.controller, self.feedforward = tracker.controller, tracker.feedforward
+        self.rate, self.sensor, self.arm, self.torque_limit = tracker.rate, None, tracker.arm, tracker.torque_limit
+
+    def reset(self) -> None:
+        """Stateless."""
+
+
+#: Feedback designs around a plan, by name (see :func:`feedback_gain`).
+FEEDBACKS = ("tvlqr", "lqr", "pd")
+
+
 def feedback_gain(arm, plan: FeedforwardPlan, controller: str = "lqr") -> np.ndarray:
-    """A tracking gain for ``plan``: ``"lqr"`` the time-varying LQR along it (:func:`plan_lqr`),
-    ``"lqr-fixed"`` the discrete LQR and ``"pd"`` the joint PD designed at the rigid configuration
-    in the middle of the move, at the plan's rate.
+    """A tracking gain for ``plan``: ``"tvlqr"`` the time-varying LQR designed along it
+    (:func:`plan_lqr`: tracks the full state, robust default for replays), ``"lqr"`` the discrete
+    LQR and ``"pd"`` the joint PD designed at the rigid configuration in the middle of the move,
+    at the plan's rate.
 
     Returns
     -------
@@ -184,15 +206,15 @@ def feedback_gain(arm, plan: FeedforwardPlan, controller: str = "lqr") -> np.nda
     """
     from flexcontrol.design.laws import design_lqr, design_pd
 
-    if controller == "lqr":
+    if controller == "tvlqr":
         return plan_lqr(arm, plan)
     k = int(np.argmin(np.abs(plan.t - (plan.t_pre + 0.5 * plan.move_duration))))
     theta = tuple(float(v) for v in plan.x_ref[k, :2])
-    if controller == "lqr-fixed":
+    if controller == "lqr":
         return np.asarray(design_lqr(arm, theta_ref=theta, discrete=True, rate=plan.rate).gain)
     if controller == "pd":
         return np.asarray(design_pd(arm, theta_ref=theta, rate=plan.rate).gain)
-    raise InputError("controller", controller, "must be 'lqr', 'lqr-fixed' or 'pd'")
+    raise InputError("controller", controller, f"must be one of {', '.join(FEEDBACKS)}")
 
 
 def track_plan(arm, plan: FeedforwardPlan, gain, *, settle: float = 0.5, plant=None, **simulate_options):
@@ -229,7 +251,8 @@ def track_plan(arm, plan: FeedforwardPlan, gain, *, settle: float = 0.5, plant=N
     if plant.nq == arm.nq:
         q0 = plan.q0
     n = int(round((plan.duration + settle) * plan.rate))
-    tr = simulate(plant, q0, duration=n / plan.rate, controller=PlanTracker(plan, gain, arm=arm), **simulate_options)
+    loop = PlanTracker(plan, gain, arm=arm).loop()
+    tr = simulate(plant, q0, duration=n / plan.rate, controller=loop, **simulate_options)
     if not tr.success and (len(tr.t) == 0 or tr.t[-1] < plan.t_pre + plan.move_duration):
         return tr, {}
     return tr, tracking_errors(plan, tr)
@@ -316,7 +339,7 @@ def design_model(arm, plan: FeedforwardPlan):
     return arm
 
 
-def replay_plan(arm, plan: FeedforwardPlan, *, plant=None, feedback: str = "lqr", settle: float = 0.5,
+def replay_plan(arm, plan: FeedforwardPlan, *, plant=None, feedback: str = "tvlqr", settle: float = 0.5,
                 **simulate_options):
     """Replay ``plan`` with feedback on ``plant``: the library call behind ``simulate --plan``.
 
@@ -327,8 +350,10 @@ def replay_plan(arm, plan: FeedforwardPlan, *, plant=None, feedback: str = "lqr"
     plan : FeedforwardPlan
     plant : Arm, optional
         The simulated arm (default the design model).
-    feedback : {"lqr", "lqr-fixed", "pd", "none"}
-        Feedback around the plan (see :func:`feedback_gain`; ``"none"``: open loop).
+    feedback : {"tvlqr", "lqr", "pd", "none"}
+        Feedback around the plan (see :func:`feedback_gain`; ``"none"``: open loop). For a plan,
+        ``"lqr"`` is read as the LQR designed along it (``"tvlqr"``); ``"lqr-mid"`` is the
+        discrete LQR at the middle of the move.
     settle : float
         Simulated time after the plan, s.
 
@@ -338,6 +363,7 @@ def replay_plan(arm, plan: FeedforwardPlan, *, plant=None, feedback: str = "lqr"
         The trajectory and :func:`tracking_errors` (plus ``design_model``).
     """
     design = design_model(arm, plan)
-    gain = np.zeros((2, 2 * design.nq)) if feedback == "none" else feedback_gain(design, plan, feedback)
+    kind = {"lqr": "tvlqr", "lqr-mid": "lqr"}.get(feedback, feedback)
+    gain = np.zeros((2, 2 * design.nq)) if kind == "none" else feedback_gain(design, plan, kind)
     tr, err = track_plan(design, plan, gain, settle=settle, plant=plant, **simulate_options)
     return tr, dict(err, design_model=str(getattr(design, "model", "explicit")))
