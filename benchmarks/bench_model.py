@@ -131,37 +131,8 @@ def model_targets(repeat: int, min_time: float, n: int) -> dict:
     return out
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--quick", action="store_true", help="small sizes and few repeats (a few seconds)")
-    ap.add_argument("--json", metavar="PATH", help="also write the results as JSON")
-    args = ap.parse_args(argv)
-
-    import casadi as ca
-
-    from flexcontrol import Arm
-    from flexcontrol.sim.native import compile_function
-
-    sizes = (1_000, 10_000) if args.quick else (1_000, 10_000, 100_000)
-    repeat = 3 if args.quick else 7
-    min_time = 0.03 if args.quick else 0.15
-
-    monitor = CpuMonitor()
-    info = machine_info()
-    print_header("flexcontrol benchmark: forward dynamics evaluation", info, "quick" if args.quick else "full")
-
-    arm, t_arm = wall(Arm.from_preset)
-    f, t_fn = wall(lambda: arm.casadi_function("forward_dynamics"))
-    fc, t_cc = wall(lambda: compile_function(f))
-    compiled = fc.class_name() != f.class_name()
-    print(f"model: {arm!r}")
-    print(f"Arm.from_preset(): {fmt_time(t_arm)};  casadi_function('forward_dynamics') (first, builds all "
-          f"CasADi functions): {fmt_time(t_fn)};  compile_function in this process: {fmt_time(t_cc)} "
-          f"({'C library' if compiled else 'no compiler: CasADi virtual machine'})")
-    results: dict = {"machine": info, "mode": "quick" if args.quick else "full", "sizes": list(sizes)}
-    results["targets"] = model_targets(repeat, min_time, sizes[-1])
-
-    # ------------------------------------------------------------------ agreement
+def agreement(arm, f, fc) -> dict:
+    """The three evaluation paths on the same states."""
     section("Agreement of the three paths (N = 1000 random valid states)")
     q, qd, u = random_states(arm, 1000)
     a = arm._numpy_forward_dynamics(q, qd, u)
@@ -171,9 +142,12 @@ def main(argv=None) -> int:
     rel_b = float(np.max(np.abs(b - a) / scale))
     rel_c = float(np.max(np.abs(c - a) / scale))
     print(f"max |casadi - numpy| / max|qdd_i| = {rel_b:.1e};  max |compiled - numpy| / max|qdd_i| = {rel_c:.1e}")
-    results["agreement"] = {"casadi_vs_numpy_rel": rel_b, "compiled_vs_numpy_rel": rel_c}
+    return {"casadi_vs_numpy_rel": rel_b, "compiled_vs_numpy_rel": rel_c}
 
-    # ------------------------------------------------------------------ single state
+
+def single_state(arm, f, fc, repeat: int, min_time: float) -> list:
+    """Per-call cost of one-state evaluations on every path."""
+    q, qd, u = random_states(arm, 1)
     section("Single-state evaluation: per-call overhead (one state per call)")
     q1, qd1, u1 = q[0].copy(), qd[0].copy(), u[0].copy()
     single = [
@@ -192,9 +166,13 @@ def main(argv=None) -> int:
         rows.append([path, call, fmt_time(t["median"]), fmt_time(t["min"]), f"{base / t['median']:.1f}x"])
         res_single.append({"path": path, "call": call, **t})
     print_table(["path", "call", "median/call", "best/call", "speed-up vs arm"], rows, right={2, 3, 4})
-    results["single_state"] = res_single
+    return res_single
 
-    # ------------------------------------------------------------------ batches
+
+def batched(arm, f, fc, sizes, repeat: int, min_time: float, compiled: bool) -> list:
+    """Time per state of batched evaluations on every path."""
+    import casadi as ca
+
     section(f"Batched evaluation: time per state (target <= {TARGET_PER_STATE * 1e6:.0f} us/state)")
     print("numpy->CasADi conversion of the inputs and DM->numpy of the output are included unless the\n"
           "row says 'kernel only' (pre-converted DM inputs, DM output); map(N) construction is one-off.")
@@ -238,7 +216,6 @@ def main(argv=None) -> int:
     rows.pop()
     print_table(["N", "path", "call", "us/state", "best", "per batch", "vs arm", "map(N) build", "<=2us"], rows,
                 right={3, 4, 5, 6, 7})
-    results["batched"] = res_batch
 
     def per(call):
         return {r["n"]: r["per_state_s"] for r in res_batch if r["call"] == call}
@@ -249,8 +226,11 @@ def main(argv=None) -> int:
         print("compiled C vs CasADi virtual machine, with conversions: "
               + ", ".join(f"N={n:g}: {vm[n] / cc[n]:.1f}x" for n in sizes)
               + ";  kernel only: " + ", ".join(f"N={n:g}: {vmk[n] / cck[n]:.1f}x" for n in sizes))
+    return res_batch
 
-    # ------------------------------------------------------------------ one-off costs
+
+def one_off_costs() -> dict:
+    """compile_function in fresh processes, cold and warm cache."""
     section("One-off cost of compile_function (fresh process, temporary cache directory)")
     costs = compile_costs()
     rows = []
@@ -262,12 +242,43 @@ def main(argv=None) -> int:
             rows.append([label, text, fmt_time(r.get("compile_function_s")), fmt_time(r.get("first_eval_s")),
                          fmt_time(r.get("setup_s"))])
     print_table(["cache", "what", "compile_function", "first call", "import + Arm + casadi fns"], rows, right={2, 3, 4})
-    results["compile_costs"] = costs
+    return costs
 
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="small sizes and few repeats (a few seconds)")
+    ap.add_argument("--json", metavar="PATH", help="also write the results as JSON")
+    args = ap.parse_args(argv)
+
+    from flexcontrol import Arm
+    from flexcontrol.sim.native import compile_function
+
+    sizes = (1_000, 10_000) if args.quick else (1_000, 10_000, 100_000)
+    repeat = 3 if args.quick else 7
+    min_time = 0.03 if args.quick else 0.15
+
+    monitor = CpuMonitor()
+    info = machine_info()
+    print_header("flexcontrol benchmark: forward dynamics evaluation", info, "quick" if args.quick else "full")
+
+    arm, t_arm = wall(Arm.from_preset)
+    f, t_fn = wall(lambda: arm.casadi_function("forward_dynamics"))
+    fc, t_cc = wall(lambda: compile_function(f))
+    compiled = fc.class_name() != f.class_name()
+    print(f"model: {arm!r}")
+    print(f"Arm.from_preset(): {fmt_time(t_arm)};  casadi_function('forward_dynamics') (first, builds all "
+          f"CasADi functions): {fmt_time(t_fn)};  compile_function in this process: {fmt_time(t_cc)} "
+          f"({'C library' if compiled else 'no compiler: CasADi virtual machine'})")
+    results: dict = {"machine": info, "mode": "quick" if args.quick else "full", "sizes": list(sizes)}
+    results["targets"] = model_targets(repeat, min_time, sizes[-1])
+    results["agreement"] = agreement(arm, f, fc)
+    results["single_state"] = single_state(arm, f, fc, repeat, min_time)
+    results["batched"] = batched(arm, f, fc, sizes, repeat, min_time, compiled)
+    results["compile_costs"] = one_off_costs()
     print_footer(results, monitor)
     write_json(args.json, results)
     return 0
-
 
 if __name__ == "__main__":
     raise SystemExit(main())
