@@ -238,7 +238,7 @@ def _rank_test(A, M, *, right: bool):
     return worst
 
 
-_PBH_TOL = 1e-10
+_PBH_TOL = 1e-13
 
 
 def _check_controllable(A, B, field_name, value):

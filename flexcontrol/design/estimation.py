@@ -331,7 +331,7 @@ def design_lqg(arm: Arm, *, theta_ref=(0.0, 0.0), theta=None, Q=None, R=None,
     M = est.current_gain
     nx = lm.A.shape[0]
     x_ref = _x_ref(arm, th_ref)
-    tr = resolve_transition(arm, th, transition)
+    tr = resolve_transition(arm, th, transition, gain=K, rate=rate)
     ctrl = LQGController(K=K, M=M, Ad=lm.A, Bd=lm.B, C=lm.C, x_lin=lm.x, y_lin=lm.y, x_ref=x_ref, transition=tr)
     Acl, (Ku_x, Ku_p), loop = _lqg_matrices(K, M, lm.A, lm.B, lm.C)
     loop = LoopModel(A=loop.A, B=loop.B, C=loop.C, dt=dt)

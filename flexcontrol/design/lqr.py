@@ -28,22 +28,29 @@ from flexcontrol.errors import InputError
 from flexcontrol.linear.system import check_arm, check_configuration, linearize_matrices
 from flexcontrol.model.arm import Arm
 
-__all__ = ["TIP_SCALE", "KINETIC_WEIGHT", "default_weights", "IntegralStateFeedback", "design_lqr"]
+__all__ = ["TIP_SCALE", "KINETIC_WEIGHTS", "MIN_DAMPING", "default_weights", "IntegralStateFeedback", "design_lqr"]
 
 #: Tip error scale of the default weights, as a fraction of the reach ``l1 + l2``.
 TIP_SCALE = 0.03
-#: Weight of the kinetic energy ``qd^T B(theta) qd`` in the default weights, 1/J.
-KINETIC_WEIGHT = 0.1
+#: Weights of the kinetic energy ``qd^T B(theta) qd`` tried by the default design, 1/J: the first
+#: that leaves every controllable mode damped to at least MIN_DAMPING is kept.
+KINETIC_WEIGHTS = (10.0, 30.0, 90.0)
+KINETIC_WEIGHT = KINETIC_WEIGHTS[0]
+#: Smallest damping ratio the default LQR leaves on a mode the joints can control.
+MIN_DAMPING = 0.05
 
 
-def default_weights(arm: Arm, theta=(0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
+def default_weights(arm: Arm, theta=(0.0, 0.0), *, kinetic_weight: float = KINETIC_WEIGHT
+                    ) -> tuple[np.ndarray, np.ndarray]:
     """The default LQR weights ``(Q, R)`` at a configuration, by rule (any arm).
 
     * tip: ``|tip error|^2 / (TIP_SCALE * reach)^2`` with the linearised tip map (deflections
       included), so vibration is penalised where it matters, at the tip;
     * joints: ``|theta - theta_ref|^2`` (1/rad^2), so the joint solution is the one kept;
-    * rates: ``KINETIC_WEIGHT * qd^T B(theta) qd``, twice the kinetic energy (1/J): damping is asked
-      of every mode in proportion to its energy, whatever the coordinates' scaling;
+    * rates: ``kinetic_weight * qd^T B(theta) qd``, twice the kinetic energy (1/J): damping is
+      asked of every mode in proportion to its energy, whatever the coordinates' scaling
+      (:func:`design_lqr` raises the weight through :data:`KINETIC_WEIGHTS` until every
+      controllable mode has a damping ratio of at least :data:`MIN_DAMPING`);
     * torques: ``R_i = sqrt(J_max / J_i)`` (1/(N m)^2), with ``J_i`` the smallest inertia joint i
       sees over the modelled modes (:func:`~flexcontrol.linear.modal.joint_effective_inertia`):
       a joint that drives a stiff light local mode gets smaller gains, so its sampled loop keeps
@@ -67,7 +74,7 @@ def default_weights(arm: Arm, theta=(0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]
     Q[:nq, :nq] = Ct.T @ Ct / (TIP_SCALE * sum(arm.lengths)) ** 2
     Q[0, 0] += 1.0
     Q[1, 1] += 1.0
-    Q[nq:, nq:] = KINETIC_WEIGHT * arm.mass_matrix(q)
+    Q[nq:, nq:] = kinetic_weight * arm.mass_matrix(q)
     J = joint_effective_inertia(arm, th)
     return 0.5 * (Q + Q.T), np.diag(np.sqrt(np.max(J) / J))
 
@@ -221,12 +228,14 @@ def design_lqr(arm: Arm, *, theta_ref=(0.0, 0.0), tip_ref=None, theta=None, Q=No
     if not acts or any(a not in _ACTUATORS for a in acts) or len(set(acts)) != len(acts):
         raise InputError("actuators", actuators, "must be a non-empty subset of ('tau1', 'tau2')")
     cols = [_ACTUATORS.index(a) for a in acts]
+    lmc = linearize_matrices(arm, th)
+    _check_controllable(lmc.A, lmc.B[:, cols], "actuators", list(acts))
+    if Q is None and integral is None:
+        Q = _damping_weights(arm, th, cols, R, rate, discrete)
     Qm = _state_weights(arm, Q, th)
     Rm = _weight("R", default_weights(arm, th)[1] if R is None else R, 2, definite=True)[np.ix_(cols, cols)]
     if integral not in (None, "joints", "tip"):
         raise InputError("integral", integral, "must be None, 'joints' or 'tip'")
-    lmc = linearize_matrices(arm, th)
-    _check_controllable(lmc.A, lmc.B[:, cols], "actuators", list(acts))
     Qim = None if integral is None else _weight("Qi", Qi, 2, definite=False)
     lm = linearize_matrices(arm, th, dt=1.0 / rate if discrete else None, outputs=("joints", "tip"))
     Kc, S, E = _solve_riccati(lm, cols, Qm, Rm, integral, Qim, 1.0 / rate, discrete)
@@ -238,14 +247,34 @@ def design_lqr(arm: Arm, *, theta_ref=(0.0, 0.0), tip_ref=None, theta=None, Q=No
     if tip_ref is not None:
         info["tip_ref"] = [float(v) for v in np.ravel(tip_ref)]
     if integral is None:
-        tr = resolve_transition(arm, th, transition)
+        tr = resolve_transition(arm, th, transition, gain=Kfull, rate=rate)
         info["transition_s"] = None if tr is None else tr.total_time
         return _static_design(name, arm, th, th_ref, rate, Kfull, discrete=discrete, info=info, lqr=(Kc, S, E),
                               transition=tr)
-    tr = resolve_transition(arm, th, transition)
+    tr = resolve_transition(arm, th, transition, gain=Kfull, rate=rate)
     info["transition_s"] = None if tr is None else tr.total_time
     return _integral_design(name, arm, th, th_ref, rate, Kfull, integral=integral, discrete=discrete,
                             info=info, lqr=(Kc, S, E), transition=tr)
+
+
+def _damping_weights(arm, th, cols, R, rate, discrete):
+    """Default Q with the smallest kinetic weight of :data:`KINETIC_WEIGHTS` that damps every
+    controllable mode to :data:`MIN_DAMPING` (the largest if none does)."""
+    from flexcontrol.design.pd import modal_rates
+    from flexcontrol.linear.modal import modal_controllability
+
+    mc = modal_controllability(arm, th)
+    left = mc.frequencies_hz[~mc.controllable]
+    lm = linearize_matrices(arm, th, dt=1.0 / rate if discrete else None, outputs=("joints", "tip"))
+    lmd = linearize_matrices(arm, th, dt=1.0 / rate)
+    for kw in KINETIC_WEIGHTS:
+        Q, R0 = default_weights(arm, th, kinetic_weight=kw)
+        Rm = _weight("R", R0 if R is None else R, 2, definite=True)[np.ix_(cols, cols)]
+        K = np.zeros((2, 2 * arm.nq))
+        K[cols] = _solve_riccati(lm, cols, Q, Rm, None, None, 1.0 / rate, discrete)[0]
+        if modal_rates(np.linalg.eigvals(lmd.A - lmd.B @ K), rate, left)[1] >= MIN_DAMPING:
+            break
+    return Q
 
 
 def _integrator_blocks(A, Ci, dt, discrete):

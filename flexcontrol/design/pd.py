@@ -74,7 +74,7 @@ def _candidates(arm, theta, lm, rate, left):
     q[:2] = theta
     J = np.diag(arm.mass_matrix(q))[:2]
     w1 = 2 * math.pi * float(modal_controllability(arm, theta).frequencies_hz[0])
-    f = np.geomspace(1e-2, 10.0, 7)
+    f = np.geomspace(1e-3, 10.0, 9)
     out = []
     for kp1 in J[0] * w1 ** 2 * f:
         for kp2 in J[1] * w1 ** 2 * f:
@@ -93,7 +93,7 @@ def _candidates(arm, theta, lm, rate, left):
 def tune_pd(arm: Arm, theta=(0.0, 0.0), *, rate: float = DEFAULT_RATE, min_phase_margin_deg: float = 30.0):
     """Joint PD gains by rule (see the module docstring).
 
-    The coarse grid (7 values per gain, log-spaced from 1e-2 to 10 times ``J_i w1^2`` and
+    The coarse grid (9 values per gain, log-spaced from 1e-3 to 10 times ``J_i w1^2`` and
     ``J_i w1``, with ``J_i`` the joint's rigid inertia and ``w1`` the first flexible frequency) is
     ranked by the slowest decay rate; the best gains that pass the robustness checks and have a
     phase margin of at least ``min_phase_margin_deg`` on both channels are kept.
@@ -176,7 +176,7 @@ def design_pd(arm: Arm, *, kp=None, kd=None, theta_ref=(0.0, 0.0), theta=None, t
     kd = _gain_pair("kd", kd)
     if np.any(kp <= 0):
         raise InputError("kp", kp.tolist(), "must be > 0 N m/rad (a rigid mode stays unstable otherwise)")
-    tr = resolve_transition(arm, th, transition)
+    K = _pd_gain(arm.nq, kp, kd)
+    tr = resolve_transition(arm, th, transition, gain=K, rate=rate)
     info.update(kp=kp.tolist(), kd=kd.tolist(), transition_s=None if tr is None else tr.total_time)
-    return _static_design("pd", arm, th, th_ref, rate, _pd_gain(arm.nq, kp, kd), discrete=False, info=info,
-                          transition=tr)
+    return _static_design("pd", arm, th, th_ref, rate, K, discrete=False, info=info, transition=tr)

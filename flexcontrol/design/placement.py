@@ -7,12 +7,12 @@ Two ways:
   torques barely reach costs very large gains; the caller's responsibility;
 * by rule (default): the loop of the tuned joint PD (:func:`~flexcontrol.design.pd.design_pd`) is
   the start, and only the modes it controls (rigid and controllable flexible ones, see
-  :func:`~flexcontrol.linear.modal.modal_controllability`) are moved, by partial (modal) pole
-  placement on their left invariant subspace: their natural frequency is multiplied by a
-  speed-up factor and their damping ratio raised to 0.7; every other pole stays exactly where the
-  PD put it. The largest speed-up of (1.5, 1.25, 1.0) whose gains stay within ten times the PD's
-  and that passes the robustness checks (one sample of delay, torque factors 1.5 and 2, phase
-  margins of 30 deg) is kept.
+  :func:`~flexcontrol.linear.modal.modal_controllability`, below 5 % of the sample rate) are
+  moved, by partial (modal) pole placement on their left invariant subspace: their natural
+  frequency is multiplied by a speed-up factor and their damping ratio raised to 0.7; every other
+  pole stays exactly where the PD put it. The largest speed-up of (1.5, 1.25, 1.0) whose gains stay
+  within three times the default LQR's and that passes the robustness checks (one sample of
+  delay, torque factors 1.5 and 2, phase margins of 30 deg) is kept.
 
 Examples
 --------
@@ -31,6 +31,7 @@ import warnings
 import numpy as np
 
 from flexcontrol.design.base import DEFAULT_RATE, Design, _setup, _static_design
+from flexcontrol.design.setpoint import resolve_transition
 from flexcontrol.errors import InputError
 from flexcontrol.linear.modal import modal_analysis
 from flexcontrol.linear.system import check_arm, check_configuration, linearize_matrices
@@ -42,8 +43,11 @@ __all__ = ["placement_poles", "design_place", "partial_placement"]
 SPEEDUPS = (1.5, 1.25, 1.0)
 #: Damping ratio asked of the moved modes.
 MOVED_DAMPING = 0.7
-#: Largest gain entry allowed, as a multiple of the PD's largest.
-GAIN_BOUND = 10.0
+#: Largest gain entry allowed, as a multiple of the default LQR's largest.
+GAIN_BOUND = 3.0
+#: Only modes below this fraction of the sample rate are moved (a sampled loop reshapes the
+#: dynamics well below a tenth of Nyquist; faster ones keep the PD's damping).
+MOVE_BANDWIDTH = 0.05
 
 
 def placement_poles(arm: Arm, theta=(0.0, 0.0), *, rigid=((2.0, 0.7), (3.0, 0.7)), flexible=(0.2, 0.1, 0.02, 0.02)):
@@ -181,7 +185,11 @@ def _rule_placement(arm, th, th_ref, rate, transition):
     move = np.ones(len(s), bool)
     for fl in mc.frequencies_hz[~mc.controllable]:
         move &= np.abs(np.abs(s) / (2 * math.pi) - fl) > 0.05 * fl
-    bound = GAIN_BOUND * float(np.max(np.abs(pd.gain)))
+    move &= np.abs(s) < 2 * math.pi * MOVE_BANDWIDTH * rate
+    from flexcontrol.design.lqr import design_lqr
+
+    bound = GAIN_BOUND * float(np.max(np.abs(design_lqr(arm, theta_ref=th_ref, theta=th, rate=rate,
+                                                           transition=None).gain)))
     for speed in SPEEDUPS:
         try:
             K = pd.gain + partial_placement(A0, lm.B, move, _moved_targets(s, move, speed, rate))
@@ -189,15 +197,16 @@ def _rule_placement(arm, th, th_ref, rate, transition):
             continue
         if np.max(np.abs(K)) > bound or not _admissible(lm.A, lm.B, K, 1.0 / rate):
             continue
-        d = _static_design("place", arm, th, th_ref, rate, K, discrete=True, info={}, transition=transition)
+        tr = resolve_transition(arm, th, transition, gain=K, rate=rate)
+        d = _static_design("place", arm, th, th_ref, rate, K, discrete=True, info={}, transition=tr)
         m = loop_margins(arm, d, disk=False, peaks=False)
         if m.success and all(c.phase_margin_deg >= 30.0 for c in m.channels.values()):
             sig, zmin = modal_rates(d.sampled_poles, rate, mc.frequencies_hz[~mc.controllable])
             d.info.update(rule="partial", speedup=speed, moved_damping=MOVED_DAMPING, decay_rate_1_s=sig,
                           min_damping=zmin, left_alone_hz=mc.frequencies_hz[~mc.controllable].tolist(),
-                          discrete=True, transition_s=None if transition is None else transition.total_time)
+                          discrete=True, transition_s=None if tr is None else tr.total_time)
             return d
-    raise InputError("arm", arm.parameters.name, "no partial placement on the tuned PD meets the robustness rule")
+    raise InputError("arm", arm.parameters.name, f"no partial placement on the tuned PD meets the robustness rule (gain bound {bound:.3g})")
 
 
 def design_place(arm: Arm, *, theta_ref=(0.0, 0.0), theta=None, poles=None, rigid=None, flexible=None,
@@ -245,14 +254,12 @@ def design_place(arm: Arm, *, theta_ref=(0.0, 0.0), theta=None, poles=None, rigi
     >>> bool(np.allclose(np.sort_complex(d.poles), np.sort_complex(z), rtol=1e-6))
     True
     """
-    from flexcontrol.design.setpoint import resolve_transition
-
     th, th_ref, rate = _setup(arm, theta, theta_ref, rate)
-    tr = resolve_transition(arm, th, transition)
     if poles is None and rigid is None and flexible is None:
-        return _rule_placement(arm, th, th_ref, rate, tr)
+        return _rule_placement(arm, th, th_ref, rate, transition)
     p = _given_poles(arm, th, poles, rigid, flexible)
     K = _full_placement(arm, th, p, rate, discrete)
+    tr = resolve_transition(arm, th, transition, gain=K, rate=rate)
     return _static_design("place", arm, th, th_ref, rate, K, discrete=discrete, transition=tr,
                           info={"rule": "given", "poles": p.tolist(), "discrete": discrete,
                                 "transition_s": None if tr is None else tr.total_time})

@@ -104,6 +104,8 @@ def design_scheduled(arm: Arm, theta2_grid, *, theta_ref=(0.0, 0.0), Q=None, R=N
                                rate=rate, transition=None) for g in grid)
     gains = np.array([d.gain for d in designs])
     x_ref = _x_ref(arm, th_ref)
-    ctrl = ScheduledFeedback(grid, gains, x_ref, transition=resolve_transition(arm, th_ref, transition))
+    near = int(np.argmin(np.abs(grid - th_ref[1])))
+    tr = resolve_transition(arm, (th_ref[0], grid[near]), transition, gain=gains[near], rate=rate)
+    ctrl = ScheduledFeedback(grid, gains, x_ref, transition=tr)
     return ScheduledDesign(theta2_grid=grid, gains=gains, designs=designs, controller=ctrl, x_ref=x_ref,
                            rate=float(rate), arm=arm)

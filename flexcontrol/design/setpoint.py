@@ -48,12 +48,21 @@ class SetpointTransition:
     amplitudes, delays : tuple of float
         Input-shaper impulses (sum of amplitudes 1, delays in s, the first 0); default one
         impulse at 0 (no shaping). The shaped profile is ``sum_i A_i p(t - t_i)``.
+    deflection_per_rad : tuple of tuple, optional
+        ``d[i][j]``: peak tip deflection of link j (m) for a 1 rad move of joint i over
+        ``duration`` (linear closed loop). With ``allowed_deflection`` the quintic is stretched
+        for large moves: deflection scales with acceleration, so the duration becomes
+        ``duration * sqrt(max_j (sum_i |delta_i| d[i][j]) / allowed_j)`` when that exceeds 1.
+    allowed_deflection : tuple of float, optional
+        Peak tip deflection allowed per link, m.
     """
 
     duration: float = 1.0
     profile: str = "quintic"
     amplitudes: tuple = (1.0,)
     delays: tuple = (0.0,)
+    deflection_per_rad: tuple | None = None
+    allowed_deflection: tuple | None = None
 
     def __post_init__(self):
         if self.profile not in _PROFILES:
@@ -74,19 +83,24 @@ class SetpointTransition:
 
     @property
     def total_time(self) -> float:
-        """Time after which the set-point is at the target, s."""
+        """Time after which the set-point is at the target for a move within the allowance, s."""
         return (self.duration if self.profile == "quintic" else 0.0) + max(self.delays)
 
-    def _base(self, tau):
-        tau = np.asarray(tau, dtype=float)
-        if self.profile == "step":
-            return (tau >= 0.0).astype(float)
-        return _quintic(tau / self.duration)
+    def duration_for(self, delta) -> float:
+        """Profile duration for the joint move ``delta`` (rad), stretched if it would deflect too much."""
+        if self.profile == "step" or self.deflection_per_rad is None or self.allowed_deflection is None:
+            return self.duration
+        d = np.abs(np.asarray(delta, dtype=float)[:2]) @ np.asarray(self.deflection_per_rad, dtype=float)
+        ratio = float(np.max(d / np.asarray(self.allowed_deflection, dtype=float)))
+        return self.duration * max(1.0, math.sqrt(ratio))
 
-    def fraction(self, tau) -> np.ndarray:
+    def fraction(self, tau, duration: float | None = None) -> np.ndarray:
         """Fraction of the move (0 to 1) at time ``tau`` (s) after the start."""
         tau = np.asarray(tau, dtype=float)
-        return sum(A * self._base(tau - d) for A, d in zip(self.amplitudes, self.delays))
+        T = self.duration if duration is None else duration
+        if self.profile == "step":
+            return sum(A * (tau - d >= 0.0).astype(float) for A, d in zip(self.amplitudes, self.delays))
+        return sum(A * _quintic((tau - d) / T) for A, d in zip(self.amplitudes, self.delays))
 
 
 def transition_duration(frequency_hz: float, *, periods: float = 2.0) -> float:
@@ -128,13 +142,20 @@ class MovingReference:
 
     def start(self, t: float, theta) -> None:
         """Begin the transition at time ``t`` (s) from the joint angles ``theta`` (rad)."""
-        self._start = (float(t), np.array(theta, dtype=float)[:2].copy())
+        th0 = np.array(theta, dtype=float)[:2].copy()
+        T = None if self.transition is None else self.transition.duration_for(self.x_ref[:2] - th0)
+        self._start = (float(t), th0, T)
+
+    @property
+    def duration(self) -> float | None:
+        """Profile duration of the current transition, s (None before the start)."""
+        return None if self._start is None else self._start[2]
 
     def __call__(self, t: float) -> np.ndarray:
         r = self.x_ref.copy()
         if self._start is not None and self.transition is not None:
-            t0, th0 = self._start
-            r[:2] = th0 + (self.x_ref[:2] - th0) * float(self.transition.fraction(t - t0))
+            t0, th0, T = self._start
+            r[:2] = th0 + (self.x_ref[:2] - th0) * float(self.transition.fraction(t - t0, T))
         return r
 
 
@@ -173,11 +194,39 @@ class SetpointFeedback:
         return -self.gain @ (x - self.reference(t))
 
 
-def resolve_transition(arm, theta, transition):
+#: Peak link tip deflection a default transition aims for, as a fraction of the link length.
+ALLOWED_DEFLECTION = 0.15
+
+
+def deflection_per_rad(arm, theta, gain, rate: float, duration: float) -> np.ndarray:
+    """``d[i][j]``: peak tip deflection of link j (m) when joint i's set-point moves 1 rad along a
+    quintic of ``duration`` s, on the sampled linear closed loop ``u = -K (x - r)``."""
+    from flexcontrol.linear.system import linearize_matrices
+
+    lm = linearize_matrices(arm, theta, dt=1.0 / rate, outputs=("deflection",))
+    K = np.asarray(gain, dtype=float)[:, :lm.A.shape[0]]
+    Acl = lm.A - lm.B @ K
+    n = int(round((duration + 1.0) * rate))
+    frac = _quintic(np.arange(n) / rate / duration)
+    d = np.zeros((2, 2))
+    for i in range(2):
+        x = np.zeros(lm.A.shape[0])
+        Bi = lm.B @ K[:, i]
+        peak = np.zeros(2)
+        for k in range(n):
+            x = Acl @ x + Bi * frac[k]
+            peak = np.maximum(peak, np.abs(lm.C @ x))
+        d[i] = peak
+    return d
+
+
+def resolve_transition(arm, theta, transition, *, gain=None, rate: float = 1000.0):
     """The transition of a design option: ``"auto"``, a :class:`SetpointTransition` or None.
 
     ``"auto"`` is a quintic over two periods of the lowest pinned flexible frequency at
-    ``theta`` (:func:`transition_duration`).
+    ``theta`` (:func:`transition_duration`); with the design's ``gain`` it is also calibrated
+    (:func:`deflection_per_rad`) to stretch for moves that would deflect a link tip by more
+    than :data:`ALLOWED_DEFLECTION` of its length.
     """
     if transition is None or isinstance(transition, SetpointTransition):
         return transition
@@ -186,4 +235,9 @@ def resolve_transition(arm, theta, transition):
     from flexcontrol.linear.modal import modal_analysis
 
     f1 = float(modal_analysis(arm, [theta[1]], joints="pinned", theta1=theta[0]).frequencies_hz[0, 0])
-    return SetpointTransition(duration=transition_duration(f1))
+    T = transition_duration(f1)
+    if gain is None:
+        return SetpointTransition(duration=T)
+    d = deflection_per_rad(arm, theta, gain, rate, T)
+    return SetpointTransition(duration=T, deflection_per_rad=tuple(map(tuple, d.tolist())),
+                              allowed_deflection=tuple(ALLOWED_DEFLECTION * L for L in arm.lengths))
