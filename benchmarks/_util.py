@@ -12,6 +12,8 @@ import time
 import timeit
 from importlib.metadata import PackageNotFoundError, version
 
+import numpy as np
+
 
 def pkg_version(name: str) -> str:
     try:
@@ -190,3 +192,23 @@ def write_json(path: str | None, payload: dict) -> None:
 
 
 _IMPORT_MONITOR = CpuMonitor()
+
+
+def timed(fn, repeat: int) -> dict:
+    """One warm-up call, then ``repeat`` timed calls of ``fn() -> Trajectory``."""
+    tr, first = wall(fn)
+    total, engine = [], []
+    for _ in range(repeat):
+        tr, t = wall(fn)
+        total.append(t)
+        engine.append(tr.info["wall_time_s"])
+    return {"median": statistics.median(total), "min": min(total), "max": max(total),
+            "engine_median": statistics.median(engine), "first_in_process": first, "runs": total, "tr": tr}
+
+
+def max_err(X, ref_x):
+    """Largest abs differences of the coordinates and of the rates of states X from ref_x."""
+    n = len(X)
+    d = np.abs(X - ref_x[:n])
+    nq = X.shape[1] // 2
+    return float(np.max(d[:, :nq])), float(np.max(d[:, nq:]))

@@ -52,17 +52,17 @@ import argparse
 import json
 import os
 import shutil
-import statistics
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _util import (CpuMonitor, fmt_sci, fmt_time, machine_info, print_footer,  # noqa: E402
-                   print_header, print_table, section, wall, write_json)
+from _util import (CpuMonitor, fmt_sci, fmt_time, machine_info, max_err, print_footer,  # noqa: E402
+                   print_header, print_table, section, timed, wall, write_json)
 
 SPEC = "pulse:0.1,0,1"
 DURATION = 10.0
@@ -157,18 +157,6 @@ def plant_targets(repeat: int) -> dict:
     print_table(["plant", "run", "median", "best", "status / check", "target"], rows, right={2, 3})
     out["baseline_per_sample_s"] = t_base
     return out
-
-
-def timed(fn, repeat: int) -> dict:
-    """One warm-up call, then ``repeat`` timed calls of ``fn() -> Trajectory``."""
-    tr, first = wall(fn)
-    total, engine = [], []
-    for _ in range(repeat):
-        tr, t = wall(fn)
-        total.append(t)
-        engine.append(tr.info["wall_time_s"])
-    return {"median": statistics.median(total), "min": min(total), "max": max(total),
-            "engine_median": statistics.median(engine), "first_in_process": first, "runs": total, "tr": tr}
 
 
 _FIRST_CALL_PROBE = r"""
@@ -383,11 +371,173 @@ def budgeted(run, pilot: float, budget: float) -> dict:
             "ok": ok, "pilot_s": t_pilot, "predicted_10s": per_sim_s * DURATION}
 
 
-def max_err(X, ref_x):
-    n = len(X)
-    d = np.abs(X - ref_x[:n])
-    nq = X.shape[1] // 2
-    return float(np.max(d[:, :nq])), float(np.max(d[:, nq:]))
+def first_call_section() -> dict:
+    """First simulate() call in fresh processes, cold and warm cache."""
+    section("First call in a fresh process (10 s open loop; temporary cache directory)")
+    fc_costs = first_call_costs()
+    rows = []
+    for label, text in (("cold", "empty cache: CasADi codegen + cc -O3 + load + run"),
+                        ("warm", "engine library on disk: codegen + hash + load + run")):
+        r = fc_costs.get(label, {})
+        if "error" in r:
+            rows.append([label, text, "failed: " + r["error"], "", "", ""])
+        else:
+            rows.append([label, text, fmt_time(r["first_s"]), fmt_time(r["second_s"]), fmt_time(r["import_s"]),
+                         fmt_time(r["arm_s"])])
+    print_table(["cache", "first simulate() call includes", "first call", "second call", "import", "Arm()"],
+                rows, right={2, 3, 4, 5})
+    return fc_costs
+
+
+def timings_section(c) -> dict:
+    """flexcontrol.simulate on the three problems (sets c.fct)."""
+    section("flexcontrol.simulate, 10 s simulated")
+    runs = {
+        "open loop, dop853": (lambda: fc_open(c.arm), TARGET_OPEN),
+        "closed loop 1 kHz, dop853": (lambda: fc_closed(c.arm, c.ctrl, "dop853"), TARGET_CLOSED),
+        "closed loop 1 kHz, rk4 (4 substeps)": (lambda: fc_closed(c.arm, c.ctrl, "rk4"), TARGET_CLOSED),
+    }
+    fct = {}
+    rows = []
+    for name, (fn, target) in runs.items():
+        r = timed(fn, c.repeat)
+        fct[name] = r
+        tr = r["tr"]
+        rows.append([name, fmt_time(r["median"]), fmt_time(r["min"]), fmt_time(r["engine_median"]),
+                     fmt_time(r["first_in_process"]), str(tr.info["nsteps"]), str(tr.info["nfev"]),
+                     f"{tr.success} ({tr.status})", f"<= {fmt_time(target)}: {'yes' if r['median'] <= target else 'NO'}"])
+    print_table(["run", "median", "best", "integration", "1st in process", "steps", "f evals", "success",
+                 "target"], rows, right={1, 2, 3, 4, 5, 6})
+    trc = fct["closed loop 1 kHz, dop853"]["tr"]
+    print(f"closed loop at t = 10 s: theta = ({trc.q[-1, 0]:.4f}, {trc.q[-1, 1]:.4f}) rad "
+          f"(x_ref (0.5, 0.3)), tip deflections {np.round(c.arm.tip_deflections(trc.q[-1]), 5).tolist()} m")
+    c.fct = fct
+    return {k: {kk: vv for kk, vv in v.items() if kk != "tr"} | {
+        "nsteps": v["tr"].info["nsteps"], "nfev": v["tr"].info["nfev"], "success": bool(v["tr"].success),
+        "status": v["tr"].status} for k, v in fct.items()}
+
+
+def references_section(c) -> list:
+    """Reference solutions and their independent checks (sets c.rox, c.rcx and the grids)."""
+    section("Reference solutions and their checks (differences on the 1 ms grid)")
+    # open loop: DOP853 at rtol 1e-12 with steps <= 0.25 ms (output every 0.25 ms, taken every 4th)
+    ref_open = fc_open(c.arm, rtol=REF_RTOL, atol=REF_ATOL, dt=2.5e-4)
+    # closed loop: RK4 with 128 steps per 1 ms sample (a different integrator from the one timed)
+    ref_closed = fc_closed(c.arm, c.ctrl, "rk4", substeps=128)
+    grid_open = np.asarray(c.fct["open loop, dop853"]["tr"].t)
+    grid_closed = np.asarray(ref_closed.t)
+    assert len(grid_open) == 10001 and len(grid_closed) == 10001
+    assert np.allclose(np.asarray(ref_open.t)[::4], grid_open, rtol=0, atol=1e-12)
+    rox, rcx = np.asarray(ref_open.x)[::4], np.asarray(ref_closed.x)
+    rows = [["open loop", f"REFERENCE: flexcontrol dop853 rtol={REF_RTOL:g}, atol={REF_ATOL:g}, steps <= 0.25 ms",
+             "10 s", "", "", str(ref_open.success)]]
+    chk = fc_open(c.arm, rtol=1e-13, atol=1e-15, dt=1e-4)
+    rows.append(["open loop", "flexcontrol dop853 rtol=1e-13, atol=1e-15, steps <= 0.1 ms", "10 s",
+                 *map(fmt_sci, max_err(np.asarray(chk.x)[::10], rox)), str(chk.success)])
+    chk = fc_open(c.arm, method="rk4", substeps=128)
+    rows.append(["open loop", "flexcontrol rk4, 128 steps per ms", "10 s", *map(fmt_sci, max_err(chk.x, rox)),
+                 str(chk.success)])
+    h_chk = 1.0 if c.args.quick else DURATION
+    (Xs, _, ok), t_s = wall(lambda: ivp_open(c.arm, grid_open, "DOP853", REF_RTOL, REF_ATOL, "compiled")(h_chk))
+    rows.append(["open loop", f"scipy DOP853 rtol={REF_RTOL:g}, atol={REF_ATOL:g}, compiled RHS, 3 segments",
+                 f"{h_chk:g} s", *map(fmt_sci, max_err(Xs, rox)), str(ok)])
+    rows.append(["closed loop", "REFERENCE: flexcontrol rk4, 128 steps per 1 ms sample", "10 s", "", "",
+                 str(ref_closed.success)])
+    chk = fc_closed(c.arm, c.ctrl, "dop853", rtol=1e-13, atol=1e-15)
+    rows.append(["closed loop", "flexcontrol dop853 rtol=1e-13, atol=1e-15", "10 s", *map(fmt_sci, max_err(chk.x, rcx)),
+                 str(chk.success)])
+    h_chk = 0.2 if c.args.quick else 2.0
+    (Xs, _, ok), t_s = wall(lambda: ivp_closed(c.arm, c.ctrl, grid_closed, "DOP853", REF_RTOL, REF_ATOL, "compiled")(h_chk))
+    rows.append(["closed loop", f"scipy DOP853 rtol={REF_RTOL:g} per sample, compiled RHS", f"{h_chk:g} s",
+                 *map(fmt_sci, max_err(Xs, rcx)), str(ok)])
+    print_table(["problem", "solution", "horizon", "max|dq|", "max|dqd|", "success"], rows, right={2, 3, 4})
+    print("max|dq|: largest abs difference over the six coordinates (rad, m); max|dqd|: over their rates "
+          "(rad/s, m/s)")
+    c.rox, c.rcx, c.grid_open, c.grid_closed = rox, rcx, grid_open, grid_closed
+    return [dict(zip(["problem", "solution", "horizon", "max_dq", "max_dqd", "success"], r)) for r in rows]
+
+
+class FcTimes:
+    """flexcontrol median times per problem and horizon (the 10 s ones from the timings)."""
+
+    def __init__(self, c):
+        self.c, self.cache = c, {}
+
+    def __call__(self, kind: str, horizon: float) -> float:
+        c, key = self.c, (kind, horizon)
+        if key not in self.cache:
+            if horizon == DURATION:
+                self.cache[key] = c.fct[kind]["median"]
+            elif kind.startswith("open"):
+                self.cache[key] = timed(lambda: fc_open(c.arm, duration=horizon), c.repeat)["median"]
+            else:
+                meth = "rk4" if "rk4" in kind else "dop853"
+                self.cache[key] = timed(lambda: fc_closed(c.arm, c.ctrl, meth, duration=horizon), c.repeat)["median"]
+        return self.cache[key]
+
+
+def open_baselines(c) -> list:
+    """Open-loop baselines beside flexcontrol on the same horizon."""
+    section("Open loop: baselines vs flexcontrol (ratio = baseline time / flexcontrol time, same horizon)")
+    base_open = [
+        ("solve_ivp RK45, numpy RHS, 3 segments", ivp_open(c.arm, c.grid_open, "RK45", RTOL, ATOL)),
+        ("solve_ivp DOP853, numpy RHS, 3 segments", ivp_open(c.arm, c.grid_open, "DOP853", RTOL, ATOL)),
+        ("python-control RK45, u on 1 ms grid", pc_open(c.arm, c.grid_open, "RK45", RTOL, ATOL)),
+        ("python-control DOP853, u on 1 ms grid", pc_open(c.arm, c.grid_open, "DOP853", RTOL, ATOL)),
+        ("python-control RK45, 3 segments", pc_open_segments(c.arm, c.grid_open, "RK45", RTOL, ATOL)),
+        ("python-control DOP853, 3 segments", pc_open_segments(c.arm, c.grid_open, "DOP853", RTOL, ATOL)),
+        ("(extra) solve_ivp DOP853, compiled RHS", ivp_open(c.arm, c.grid_open, "DOP853", RTOL, ATOL, "compiled")),
+    ]
+    kind = "open loop, dop853"
+    tr = c.fct[kind]["tr"]
+    rows = [["flexcontrol simulate dop853 (rtol 1e-8)", "10 s", fmt_time(c.fct[kind]["median"]), "", "1", str(tr.info["nfev"]),
+             *map(fmt_sci, max_err(tr.x, c.rox)), "True"]]
+    res_open = []
+    for name, run in base_open:
+        r = budgeted(run, c.pilot_open, c.budget)
+        ratio = r["time"] / c.fc_time(kind, r["horizon"])
+        scaled = r["horizon"] != DURATION
+        eq, eqd = max_err(r["X"], c.rox)
+        rows.append([name, f"{r['horizon']:g} s", fmt_time(r["time"]), fmt_time(r["scaled_10s"]) + (" *" if scaled else ""),
+                     f"{ratio:.0f}", str(r["nfev"]), fmt_sci(eq), fmt_sci(eqd), str(r["ok"])])
+        res_open.append({"baseline": name, **{k: v for k, v in r.items() if k != "X"}, "ratio": ratio,
+                         "max_dq": eq, "max_dqd": eqd})
+    print_table(["solution", "horizon", "time", "time for 10 s", "ratio", "f evals", "max|dq|", "max|dqd|", "ok"],
+                rows, right={1, 2, 3, 4, 5, 6, 7})
+    return res_open
+
+
+def closed_baselines(c) -> list:
+    """Closed-loop baselines beside flexcontrol on the same horizon."""
+    section("Closed loop 1 kHz: baselines vs flexcontrol (ratio = baseline time / flexcontrol time, same horizon)")
+    base_closed = [
+        ("solve_ivp RK45 per sample, numpy RHS", ivp_closed(c.arm, c.ctrl, c.grid_closed, "RK45", RTOL, ATOL)),
+        ("solve_ivp DOP853 per sample, numpy RHS", ivp_closed(c.arm, c.ctrl, c.grid_closed, "DOP853", RTOL, ATOL)),
+        ("python-control RK45 per sample", pc_closed(c.arm, c.ctrl, c.grid_closed, "RK45", RTOL, ATOL)),
+        ("(extra) solve_ivp DOP853/sample, compiled RHS",
+         ivp_closed(c.arm, c.ctrl, c.grid_closed, "DOP853", RTOL, ATOL, "compiled")),
+    ]
+    kd, kr = "closed loop 1 kHz, dop853", "closed loop 1 kHz, rk4 (4 substeps)"
+    rows = []
+    for k in (kd, kr):
+        tr = c.fct[k]["tr"]
+        rows.append([f"flexcontrol simulate {k.split(', ')[1]}", "10 s", fmt_time(c.fct[k]["median"]), "",
+                     f"{c.fct[k]['median'] / c.fct[kd]['median']:.2f}", f"{c.fct[k]['median'] / c.fct[kr]['median']:.2f}",
+                     str(tr.info["nfev"]), *map(fmt_sci, max_err(tr.x, c.rcx)), str(tr.success)])
+    res_closed = []
+    for name, run in base_closed:
+        r = budgeted(run, c.pilot_closed, c.budget)
+        rd = r["time"] / c.fc_time(kd, r["horizon"])
+        rr = r["time"] / c.fc_time(kr, r["horizon"])
+        scaled = r["horizon"] != DURATION
+        eq, eqd = max_err(r["X"], c.rcx)
+        rows.append([name, f"{r['horizon']:g} s", fmt_time(r["time"]), fmt_time(r["scaled_10s"]) + (" *" if scaled else ""),
+                     f"{rd:.0f}", f"{rr:.0f}", str(r["nfev"]), fmt_sci(eq), fmt_sci(eqd), str(r["ok"])])
+        res_closed.append({"baseline": name, **{k: v for k, v in r.items() if k != "X"}, "ratio_vs_dop853": rd,
+                           "ratio_vs_rk4": rr, "max_dq": eq, "max_dqd": eqd})
+    print_table(["solution", "horizon", "time", "time for 10 s", "ratio/dop853", "ratio/rk4", "f evals", "max|dq|",
+                 "max|dqd|", "ok"], rows, right={1, 2, 3, 4, 5, 6, 7, 8})
+    return res_closed
 
 
 def main(argv=None) -> int:
@@ -415,167 +565,19 @@ def main(argv=None) -> int:
     print(f"flexcontrol figures: median of {repeat} runs after one warm-up; baselines: one run each "
           f"(after a pilot run), budget {budget:g} s per run")
     results: dict = {"machine": info, "mode": mode, "repeat": repeat, "budget_s": budget}
-
-    # ------------------------------------------------------------------ first call
-    section("First call in a fresh process (10 s open loop; temporary cache directory)")
-    fc_costs = first_call_costs()
-    rows = []
-    for label, text in (("cold", "empty cache: CasADi codegen + cc -O3 + load + run"),
-                        ("warm", "engine library on disk: codegen + hash + load + run")):
-        r = fc_costs.get(label, {})
-        if "error" in r:
-            rows.append([label, text, "failed: " + r["error"], "", "", ""])
-        else:
-            rows.append([label, text, fmt_time(r["first_s"]), fmt_time(r["second_s"]), fmt_time(r["import_s"]),
-                         fmt_time(r["arm_s"])])
-    print_table(["cache", "first simulate() call includes", "first call", "second call", "import", "Arm()"],
-                rows, right={2, 3, 4, 5})
-    results["first_call"] = fc_costs
-
-    # ------------------------------------------------------------------ flexcontrol timings
-    section("flexcontrol.simulate, 10 s simulated")
-    runs = {
-        "open loop, dop853": (lambda: fc_open(arm), TARGET_OPEN),
-        "closed loop 1 kHz, dop853": (lambda: fc_closed(arm, ctrl, "dop853"), TARGET_CLOSED),
-        "closed loop 1 kHz, rk4 (4 substeps)": (lambda: fc_closed(arm, ctrl, "rk4"), TARGET_CLOSED),
-    }
-    fct = {}
-    rows = []
-    for name, (fn, target) in runs.items():
-        r = timed(fn, repeat)
-        fct[name] = r
-        tr = r["tr"]
-        rows.append([name, fmt_time(r["median"]), fmt_time(r["min"]), fmt_time(r["engine_median"]),
-                     fmt_time(r["first_in_process"]), str(tr.info["nsteps"]), str(tr.info["nfev"]),
-                     f"{tr.success} ({tr.status})", f"<= {fmt_time(target)}: {'yes' if r['median'] <= target else 'NO'}"])
-    print_table(["run", "median", "best", "integration", "1st in process", "steps", "f evals", "success",
-                 "target"], rows, right={1, 2, 3, 4, 5, 6})
-    trc = fct["closed loop 1 kHz, dop853"]["tr"]
-    print(f"closed loop at t = 10 s: theta = ({trc.q[-1, 0]:.4f}, {trc.q[-1, 1]:.4f}) rad "
-          f"(x_ref (0.5, 0.3)), tip deflections {np.round(arm.tip_deflections(trc.q[-1]), 5).tolist()} m")
-    results["flexcontrol"] = {k: {kk: vv for kk, vv in v.items() if kk != "tr"} | {
-        "nsteps": v["tr"].info["nsteps"], "nfev": v["tr"].info["nfev"], "success": bool(v["tr"].success),
-        "status": v["tr"].status} for k, v in fct.items()}
-
+    c = SimpleNamespace(arm=arm, ctrl=ctrl, repeat=repeat, budget=budget, args=args, pilot_open=pilot_open,
+                        pilot_closed=pilot_closed)
+    c.fc_time = FcTimes(c)
+    results["first_call"] = first_call_section()
+    results["flexcontrol"] = timings_section(c)
     results["plant_targets"] = plant_targets(repeat)
-
-    # ------------------------------------------------------------------ references
-    section("Reference solutions and their checks (differences on the 1 ms grid)")
-    # open loop: DOP853 at rtol 1e-12 with steps <= 0.25 ms (output every 0.25 ms, taken every 4th)
-    ref_open = fc_open(arm, rtol=REF_RTOL, atol=REF_ATOL, dt=2.5e-4)
-    # closed loop: RK4 with 128 steps per 1 ms sample (a different integrator from the one timed)
-    ref_closed = fc_closed(arm, ctrl, "rk4", substeps=128)
-    grid_open = np.asarray(fct["open loop, dop853"]["tr"].t)
-    grid_closed = np.asarray(ref_closed.t)
-    assert len(grid_open) == 10001 and len(grid_closed) == 10001
-    assert np.allclose(np.asarray(ref_open.t)[::4], grid_open, rtol=0, atol=1e-12)
-    rox, rcx = np.asarray(ref_open.x)[::4], np.asarray(ref_closed.x)
-    rows = [["open loop", f"REFERENCE: flexcontrol dop853 rtol={REF_RTOL:g}, atol={REF_ATOL:g}, steps <= 0.25 ms",
-             "10 s", "", "", str(ref_open.success)]]
-    chk = fc_open(arm, rtol=1e-13, atol=1e-15, dt=1e-4)
-    rows.append(["open loop", "flexcontrol dop853 rtol=1e-13, atol=1e-15, steps <= 0.1 ms", "10 s",
-                 *map(fmt_sci, max_err(np.asarray(chk.x)[::10], rox)), str(chk.success)])
-    chk = fc_open(arm, method="rk4", substeps=128)
-    rows.append(["open loop", "flexcontrol rk4, 128 steps per ms", "10 s", *map(fmt_sci, max_err(chk.x, rox)),
-                 str(chk.success)])
-    h_chk = 1.0 if args.quick else DURATION
-    (Xs, _, ok), t_s = wall(lambda: ivp_open(arm, grid_open, "DOP853", REF_RTOL, REF_ATOL, "compiled")(h_chk))
-    rows.append(["open loop", f"scipy DOP853 rtol={REF_RTOL:g}, atol={REF_ATOL:g}, compiled RHS, 3 segments",
-                 f"{h_chk:g} s", *map(fmt_sci, max_err(Xs, rox)), str(ok)])
-    rows.append(["closed loop", "REFERENCE: flexcontrol rk4, 128 steps per 1 ms sample", "10 s", "", "",
-                 str(ref_closed.success)])
-    chk = fc_closed(arm, ctrl, "dop853", rtol=1e-13, atol=1e-15)
-    rows.append(["closed loop", "flexcontrol dop853 rtol=1e-13, atol=1e-15", "10 s", *map(fmt_sci, max_err(chk.x, rcx)),
-                 str(chk.success)])
-    h_chk = 0.2 if args.quick else 2.0
-    (Xs, _, ok), t_s = wall(lambda: ivp_closed(arm, ctrl, grid_closed, "DOP853", REF_RTOL, REF_ATOL, "compiled")(h_chk))
-    rows.append(["closed loop", f"scipy DOP853 rtol={REF_RTOL:g} per sample, compiled RHS", f"{h_chk:g} s",
-                 *map(fmt_sci, max_err(Xs, rcx)), str(ok)])
-    print_table(["problem", "solution", "horizon", "max|dq|", "max|dqd|", "success"], rows, right={2, 3, 4})
-    print("max|dq|: largest abs difference over the six coordinates (rad, m); max|dqd|: over their rates "
-          "(rad/s, m/s)")
-    results["reference_checks"] = [dict(zip(["problem", "solution", "horizon", "max_dq", "max_dqd", "success"], r))
-                                   for r in rows]
-
-    fc_same_horizon: dict = {}
-
-    def fc_time(kind: str, horizon: float) -> float:
-        """flexcontrol median time for the problem over ``horizon`` (cached)."""
-        key = (kind, horizon)
-        if key not in fc_same_horizon:
-            if horizon == DURATION:
-                fc_same_horizon[key] = fct[kind]["median"]
-            elif kind.startswith("open"):
-                fc_same_horizon[key] = timed(lambda: fc_open(arm, duration=horizon), repeat)["median"]
-            else:
-                meth = "rk4" if "rk4" in kind else "dop853"
-                fc_same_horizon[key] = timed(lambda: fc_closed(arm, ctrl, meth, duration=horizon), repeat)["median"]
-        return fc_same_horizon[key]
-
-    # ------------------------------------------------------------------ open-loop baselines
-    section("Open loop: baselines vs flexcontrol (ratio = baseline time / flexcontrol time, same horizon)")
-    base_open = [
-        ("solve_ivp RK45, numpy RHS, 3 segments", ivp_open(arm, grid_open, "RK45", RTOL, ATOL)),
-        ("solve_ivp DOP853, numpy RHS, 3 segments", ivp_open(arm, grid_open, "DOP853", RTOL, ATOL)),
-        ("python-control RK45, u on 1 ms grid", pc_open(arm, grid_open, "RK45", RTOL, ATOL)),
-        ("python-control DOP853, u on 1 ms grid", pc_open(arm, grid_open, "DOP853", RTOL, ATOL)),
-        ("python-control RK45, 3 segments", pc_open_segments(arm, grid_open, "RK45", RTOL, ATOL)),
-        ("python-control DOP853, 3 segments", pc_open_segments(arm, grid_open, "DOP853", RTOL, ATOL)),
-        ("(extra) solve_ivp DOP853, compiled RHS", ivp_open(arm, grid_open, "DOP853", RTOL, ATOL, "compiled")),
-    ]
-    kind = "open loop, dop853"
-    tr = fct[kind]["tr"]
-    rows = [["flexcontrol simulate dop853 (rtol 1e-8)", "10 s", fmt_time(fct[kind]["median"]), "", "1", str(tr.info["nfev"]),
-             *map(fmt_sci, max_err(tr.x, rox)), "True"]]
-    res_open = []
-    for name, run in base_open:
-        r = budgeted(run, pilot_open, budget)
-        ratio = r["time"] / fc_time(kind, r["horizon"])
-        scaled = r["horizon"] != DURATION
-        eq, eqd = max_err(r["X"], rox)
-        rows.append([name, f"{r['horizon']:g} s", fmt_time(r["time"]), fmt_time(r["scaled_10s"]) + (" *" if scaled else ""),
-                     f"{ratio:.0f}", str(r["nfev"]), fmt_sci(eq), fmt_sci(eqd), str(r["ok"])])
-        res_open.append({"baseline": name, **{k: v for k, v in r.items() if k != "X"}, "ratio": ratio,
-                         "max_dq": eq, "max_dqd": eqd})
-    print_table(["solution", "horizon", "time", "time for 10 s", "ratio", "f evals", "max|dq|", "max|dqd|", "ok"],
-                rows, right={1, 2, 3, 4, 5, 6, 7})
-    results["baselines_open"] = res_open
-
-    # ------------------------------------------------------------------ closed-loop baselines
-    section("Closed loop 1 kHz: baselines vs flexcontrol (ratio = baseline time / flexcontrol time, same horizon)")
-    base_closed = [
-        ("solve_ivp RK45 per sample, numpy RHS", ivp_closed(arm, ctrl, grid_closed, "RK45", RTOL, ATOL)),
-        ("solve_ivp DOP853 per sample, numpy RHS", ivp_closed(arm, ctrl, grid_closed, "DOP853", RTOL, ATOL)),
-        ("python-control RK45 per sample", pc_closed(arm, ctrl, grid_closed, "RK45", RTOL, ATOL)),
-        ("(extra) solve_ivp DOP853/sample, compiled RHS",
-         ivp_closed(arm, ctrl, grid_closed, "DOP853", RTOL, ATOL, "compiled")),
-    ]
-    kd, kr = "closed loop 1 kHz, dop853", "closed loop 1 kHz, rk4 (4 substeps)"
-    rows = []
-    for k in (kd, kr):
-        tr = fct[k]["tr"]
-        rows.append([f"flexcontrol simulate {k.split(', ')[1]}", "10 s", fmt_time(fct[k]["median"]), "",
-                     f"{fct[k]['median'] / fct[kd]['median']:.2f}", f"{fct[k]['median'] / fct[kr]['median']:.2f}",
-                     str(tr.info["nfev"]), *map(fmt_sci, max_err(tr.x, rcx)), str(tr.success)])
-    res_closed = []
-    for name, run in base_closed:
-        r = budgeted(run, pilot_closed, budget)
-        rd = r["time"] / fc_time(kd, r["horizon"])
-        rr = r["time"] / fc_time(kr, r["horizon"])
-        scaled = r["horizon"] != DURATION
-        eq, eqd = max_err(r["X"], rcx)
-        rows.append([name, f"{r['horizon']:g} s", fmt_time(r["time"]), fmt_time(r["scaled_10s"]) + (" *" if scaled else ""),
-                     f"{rd:.0f}", f"{rr:.0f}", str(r["nfev"]), fmt_sci(eq), fmt_sci(eqd), str(r["ok"])])
-        res_closed.append({"baseline": name, **{k: v for k, v in r.items() if k != "X"}, "ratio_vs_dop853": rd,
-                           "ratio_vs_rk4": rr, "max_dq": eq, "max_dqd": eqd})
-    print_table(["solution", "horizon", "time", "time for 10 s", "ratio/dop853", "ratio/rk4", "f evals", "max|dq|",
-                 "max|dqd|", "ok"], rows, right={1, 2, 3, 4, 5, 6, 7, 8})
-    results["baselines_closed"] = res_closed
-
+    results["reference_checks"] = references_section(c)
+    res_open, res_closed = open_baselines(c), closed_baselines(c)
+    results["baselines_open"], results["baselines_closed"] = res_open, res_closed
     if any(r["horizon"] != DURATION for r in res_open + res_closed):
         print("\n* baseline run over a shortened horizon (predicted > budget): 'time for 10 s' is scaled linearly;\n"
               "  its ratio and errors are against flexcontrol / the reference over the same shortened horizon.")
-    results["flexcontrol_same_horizon"] = {f"{k[0]} @ {k[1]:g} s": v for k, v in fc_same_horizon.items()}
+    results["flexcontrol_same_horizon"] = {f"{k[0]} @ {k[1]:g} s": v for k, v in c.fc_time.cache.items()}
     print_footer(results, monitor)
     write_json(args.json, results)
     return 0
