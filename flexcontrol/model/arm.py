@@ -366,7 +366,8 @@ class Arm:
         """Raise :class:`ModelValidityError` if ``q`` is outside the model's validity region.
 
         The region: finite values, each link's tip deflection at most ``max_deflection`` times
-        its length, and B(q) positive definite.
+        its length, and B(q) positive definite in the simulator's sense
+        (:data:`flexcontrol.model.validity.PD_TOLERANCE`).
         """
         q = self._check_q(q)
         if not np.all(np.isfinite(q)):
@@ -378,10 +379,13 @@ class Arm:
             raise ModelValidityError(
                 f"tip deflection of link {i + 1} is {float(np.max(w[..., i])):.4g} m, above "
                 f"{max_deflection:g} x its length ({lim[i]:.4g} m)")
-        try:
-            np.linalg.cholesky(self.mass_matrix(q))
-        except np.linalg.LinAlgError:
-            raise ModelValidityError("B(q) is not positive definite at q") from None
+        from flexcontrol.model.validity import PD_TOLERANCE, scaled_smallest_eigenvalue
+
+        for Bk in np.reshape(self.mass_matrix(q), (-1, self.nq, self.nq)):
+            lam = scaled_smallest_eigenvalue(Bk)
+            if not lam > PD_TOLERANCE:
+                raise ModelValidityError(f"B(q) is not positive definite at q (smallest eigenvalue of the "
+                                         f"diagonally scaled B {lam:.3g} <= {PD_TOLERANCE:g}, {self._model} model)")
 
     # ------------------------------------------------------------------ symbolic
     def symbolic(self, q, qd, u=None):
