@@ -15,5 +15,6 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "state_map": ".plant",
     "plant_from_spec": ".plant",
     "with_modes": ".plant",
+    "definite_range": ".validity",
     "LagrangianModel": ".derivation",
 })

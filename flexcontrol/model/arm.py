@@ -272,8 +272,9 @@ class Arm:
         """Accelerations qdd = B^-1 (Q u - h - K q - D qd) by a Cholesky solve.
 
         Evaluated by the compiled model (a few microseconds for one state, a fraction of a
-        microsecond per state in a batch); without a C compiler by numpy (explicit model, LAPACK
-        Cholesky) or CasADi's virtual machine.
+        microsecond per state in a batch; the first call builds it, or loads it from the cache
+        of :mod:`flexcontrol.model.native`); without a C compiler by numpy (explicit model,
+        LAPACK Cholesky) or CasADi's virtual machine.
 
         Parameters
         ----------
