@@ -184,3 +184,21 @@ def test_model_kind_is_validated_and_reported(tmp_path):
     x = a.rest_state([0.5, -0.5])
     assert x.shape == (12,) and x[:2].tolist() == [0.5, -0.5] and not x[2:].any()
     assert dataclasses.replace(a.parameters) == a.parameters
+
+
+def test_linearisation_at_rest_equals_the_explicit_models(arm, exact):
+    """At rest B(theta, 0), K and D are the same for both models and h is quadratic in the
+    rates, so the two linearisations coincide (the models part only away from rest)."""
+    import casadi as ca
+
+    x, u = ca.SX.sym("x", 12), ca.SX.sym("u", 2)
+    for th in ([0.0, 0.0], [0.3, 1.5], [-1.0, 2.8]):
+        x0 = arm.rest_state(th)
+        AB = []
+        for a in (arm, exact):
+            f = a.casadi_function("ode")
+            J = ca.Function("J", [x, u], [ca.jacobian(f(x, u), x), ca.jacobian(f(x, u), u)])
+            AB.append([np.asarray(m) for m in J(x0, np.zeros(2))])
+        # same expressions at delta = 0 evaluated through different graphs: round-off x cond(B)
+        for m_ex, m_exact in zip(*AB):
+            np.testing.assert_allclose(m_exact, m_ex, rtol=1e-10, atol=1e-10 * np.max(np.abs(m_ex)))
