@@ -150,15 +150,13 @@ def test_deterministic(arm):
 
 
 def test_compiled_forward_dynamics_equals_numpy(arm, rng):
-    from flexcontrol.sim.engine import engine_for
-
     q = np.column_stack([rng.uniform(-3, 3, (400, 2)), rng.uniform(-0.02, 0.02, (400, 4))])
     qd, u = rng.normal(size=(400, 6)), rng.normal(size=(400, 2))
-    a = arm.forward_dynamics(q, qd, u)
-    b = engine_for(arm).forward_dynamics(q, qd, u)
+    a = arm._numpy_forward_dynamics(q, qd, u)  # numpy coefficients + LAPACK Cholesky
+    b = arm.forward_dynamics(q, qd, u)  # generated C, unrolled Cholesky
     # unrolled Cholesky in C vs LAPACK: round-off amplified by cond(B) ~ 1e4
     np.testing.assert_allclose(b, a, rtol=1e-9, atol=1e-10 * np.max(np.abs(a)))
-    np.testing.assert_allclose(engine_for(arm).forward_dynamics(q[0], qd[0], u[0]), a[0], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(arm.forward_dynamics(q[0], qd[0], u[0]), a[0], rtol=1e-9, atol=1e-10 * np.max(np.abs(a[0])))
 
 
 def test_fallback_engine_without_compiler_agrees(tmp_path):
