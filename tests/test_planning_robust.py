@@ -67,12 +67,18 @@ def test_torque_limit_is_a_constraint(exact, diagonal, plan):
         assert p.status == "infeasible" and "torque limit of joint 1" in p.message
 
 
-def test_infeasible_move_names_the_limit_and_the_shortest_duration(exact):
+def test_infeasible_move_names_the_limit(exact):
     path = line((0.5, 0.5), (0.1, 0.6), 1.0)
     lim = (0.8, 0.8)
     p = plan_inversion(exact, path, torque_limit=lim, max_iter=15)
     assert not p.success and p.status == "infeasible" and "torque limit" in p.message
     assert np.all(p.peak_torque <= np.array(lim) * (1 + 1e-9))
+
+
+@pytest.mark.slow
+def test_shortest_duration_brackets_the_limit(exact):
+    path = line((0.5, 0.5), (0.1, 0.6), 1.0)
+    lim = (0.8, 0.8)
     r = shortest_duration(exact, path, low=1.0, high=2.0, rel_tol=0.1, torque_limit=lim, max_iter=15)
     # the bracket is consistent: infeasible below, a converged plan within the limits at the duration
     assert r.success and 1.0 <= r.infeasible_below < r.duration <= 2.0

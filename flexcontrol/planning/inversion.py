@@ -56,7 +56,7 @@ from flexcontrol.planning.paths import TipPath, rigid_joint_path
 from flexcontrol.planning.plan import FeedforwardPlan
 from flexcontrol.planning.problem import ShootingProblem, spline_basis
 from flexcontrol.planning.shooting import discrete_model
-from flexcontrol.planning.solver import solve_least_squares
+from flexcontrol.planning.solver import SOLVERS
 
 __all__ = ["InversionOptions", "plan_inversion", "deflection_matrix"]
 
@@ -83,6 +83,7 @@ class InversionOptions:
     torque_limit: tuple | None = None
     max_deflection: float | None = None
     continuation: bool = False
+    solver: str = "sqp"
 
     def __post_init__(self):
         for name in ("dt", "knot_spacing", "segment", "tip_tol", "defect_tol", "constraint_weight",
@@ -95,6 +96,8 @@ class InversionOptions:
         integer_at_least("max_iter", self.max_iter, 1)
         if self.substeps is not None:
             integer_at_least("substeps", self.substeps, 1)
+        if self.solver not in SOLVERS:
+            raise InputError("solver", self.solver, f"is not a solver (known: {', '.join(SOLVERS)})")
         if self.elbow not in ("positive", "negative"):
             raise InputError("elbow", self.elbow, "must be 'positive' or 'negative' (sign of theta2)")
         if self.torque_limit is not None:
@@ -212,8 +215,15 @@ def _solve(arm, s: _Setup, path, o: InversionOptions, initial):
     costs = [s.problem.evaluate(w).cost for w in starts]
     costs = [c if np.isfinite(c) else np.inf for c in costs]
     w0 = starts[int(np.argmin(costs))]
-    return solve_least_squares(s.problem, w0, max_iter=o.max_iter, tip_tol=o.tip_tol, defect_tol=o.defect_tol,
-                               limit_tol=_limit_tol(s))
+    kw = dict(max_iter=o.max_iter, tip_tol=o.tip_tol, defect_tol=o.defect_tol, limit_tol=_limit_tol(s))
+    res = SOLVERS[o.solver](s.problem, w0, **kw)
+    if res.status != "converged" and o.solver == "sqp":
+        # the exact-penalty limit rows are not smooth; the damped iteration copes with a start
+        # far outside the limits, where full SQP steps fail
+        res2 = SOLVERS["gauss-newton"](s.problem, w0, **kw)
+        if res2.status == "converged" or (res.status == "diverged" and res2.status != "diverged"):
+            res = res2
+    return res
 
 
 def _limit_tol(s: _Setup) -> float:
@@ -260,7 +270,7 @@ def _make_plan(arm, path, s: _Setup, o: InversionOptions, res, started: float) -
     X = ev.X
     binding = _binding(s, ev)
     ok = res.status == "converged" and bool(np.all(np.isfinite(X)))
-    status = res.status if ok or not binding else "infeasible"
+    status = res.status if ok or not (binding or res.status == "stationary") else "infeasible"
     u_ff = np.vstack([ev.U, np.zeros((1, 2))])
     if s.torque_limit is not None:  # the exact penalty leaves excesses below the accepted tolerance
         u_ff = np.clip(u_ff, -np.asarray(s.torque_limit), np.asarray(s.torque_limit))
@@ -274,7 +284,13 @@ def _make_plan(arm, path, s: _Setup, o: InversionOptions, res, started: float) -
         msg = (f"{status} after {res.iterations} iterations (limit {o.max_iter}): largest tip error "
                f"{ev.tip_error:.2e} m (tolerance {o.tip_tol:g} m), segment mismatch {ev.defect:.2e} "
                f"(tolerance {o.defect_tol:g})")
-        msg += "; binding: " + ", ".join(binding) if binding else "; no limit binds; " + _singularity(s, ev)
+        if binding:
+            msg += "; binding: " + ", ".join(binding)
+        elif res.status == "stationary":
+            msg += ("; binding: the tip tolerance: no smooth torque tracks the path closer with the dynamics "
+                    "met (the constrained optimum), " + _singularity(s, ev))
+        else:
+            msg += "; no limit binds; " + _singularity(s, ev)
     z_start, z_end = s.zeros
     info = {"zeros_start": [[float(c.real), float(c.imag)] for c in z_start],
             "zeros_end": [[float(c.real), float(c.imag)] for c in z_end],
@@ -314,7 +330,9 @@ def plan_inversion(arm, path: TipPath, *, initial: FeedforwardPlan | None = None
         ``elbow``, ``knot_spacing`` (torque spline, s), ``segment`` (shooting segment, s),
         ``max_iter``, ``tip_tol`` (m), ``defect_tol``, ``smoothing`` (weight of the torque's
         content above ``hf_cutoff`` Hz, m^2 / (N m)^2), ``constraint_weight``, ``limit_weight``,
-        ``end_rest``, ``substeps`` (RK4 steps per hold period), ``max_prepost`` (s),
+        ``end_rest``, ``substeps`` (RK4 steps per hold period), ``max_prepost`` (s), ``solver``
+        (``"sqp"``: segment joins and boundary conditions as constraints; ``"gauss-newton"``:
+        as weighted residuals),
         ``torque_limit`` ((2,) N m; default the arm's ``limits.torque``), ``max_deflection``
         (fraction of link length; default the model's validity bound), ``continuation``.
 

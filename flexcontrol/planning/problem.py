@@ -187,6 +187,7 @@ class ShootingProblem:
         self.rows = np.concatenate([b[0] for b in blocks])
         self.cols = np.concatenate([b[1] for b in blocks])
         self._bc = Bc
+        self.constraint_rows = np.arange(self.r_start, self.r_reg)
         Hc = (self.reg ** 2) * (self.Hf.T @ self.Hf).tocoo()
         self.extra_hessian = sp.csr_matrix((Hc.data, (self.ncx + Hc.row, self.ncx + Hc.col)),
                                            shape=(self.n_var, self.n_var))
