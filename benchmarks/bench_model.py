@@ -194,11 +194,6 @@ def batched(arm, f, fc, sizes, repeat: int, min_time: float, compiled: bool) -> 
         fct, t_tmap = wall(lambda: fc.map(n, "thread", 2))
         cases.append(("compiled", "fc.map(N, 'thread', 2)(...)", t_tmap,
                       lambda fct=fct: np.asarray(fct(qT, qdT, uT))))
-        from flexcontrol.sim.engine import engine_for
-
-        eng = engine_for(arm)
-        cases.append(("engine", "engine_for(arm).forward_dynamics(q, qd, u)", None,
-                      lambda eng=eng: eng.forward_dynamics(q, qd, u)))
         cases.append(("casadi", "f.map(N)(DM...) kernel only", None, lambda fm=fm: fm(dq, dqd, du)))
         cases.append(("compiled", "fc.map(N)(DM...) kernel only", None, lambda fcm=fcm: fcm(dq, dqd, du)))
         base = None

@@ -103,10 +103,6 @@ class Engine:
         self._driver = driver if self._native is not None else None
         self.compiled = self._driver is not None
 
-    def forward_dynamics(self, q, qd, u) -> np.ndarray:
-        """Accelerations of the arm (same as ``arm.forward_dynamics``)."""
-        return self.arm.forward_dynamics(q, qd, u)
-
     def start(self, tgrid, x0, uff=None, *, gain=None, xref=None, umax=None, method="dop853",
               rtol=1e-8, atol=1e-10, substeps=1, max_deflection=0.25, max_steps=10_000_000,
               joint_limits=False):
