@@ -84,31 +84,28 @@ class Controller:
 
 
 def _design(fn_name: str, **fixed):
-    def factory(arm, *, target, rate, torque_limit, horizon):
+    def factory(arm, *, target, rate, torque_limit, horizon, options):
         from flexcontrol import design
 
         fn = getattr(design, fn_name)
-        kw = dict(fixed, theta_ref=tuple(target))
+        kw = dict(fixed, theta_ref=tuple(target), **options)
         if rate is not None:
             kw["rate"] = rate
-        d = fn(arm, **kw)
-        return d, {}
+        return fn(arm, **kw), {}
     return factory
 
 
 def _mpc(kind: str):
-    def factory(arm, *, target, rate, torque_limit, horizon):
+    def factory(arm, *, target, rate, torque_limit, horizon, options):
         from flexcontrol import mpc
 
-        kw = {"target": tuple(target)}
+        kw = dict(options, target=tuple(target), torque_limit=torque_limit)
         if horizon is not None:
             kw["horizon"] = horizon
         if rate is not None:
             kw["rate"] = rate
-        cons = mpc.MPCConstraints() if torque_limit is None else mpc.MPCConstraints(torque=tuple(torque_limit))
-        ocp = mpc.MPCProblem.create(arm, constraints=cons, **kw)
-        ctrl = mpc.LinearMPC(ocp) if kind == "lmpc" else mpc.NonlinearMPC(ocp, mode="ipopt" if kind == "nmpc" else "rti")
-        return ctrl, {"horizon": ocp.horizon, "rate_hz": ocp.rate}
+        ctrl = mpc.build(kind, arm, **kw)
+        return ctrl, {"horizon": ctrl.problem.horizon, "rate_hz": ctrl.rate}
     return factory
 
 
@@ -149,7 +146,7 @@ def _check_limit(torque_limit):
 
 
 def build(name: str, arm, *, target, rate: float | None = None, horizon: int | None = None,
-          torque_limit=None) -> Controller:
+          torque_limit=None, **options) -> Controller:
     """Design controller ``name`` on the design model ``arm`` for the joint set-point ``target``.
 
     Parameters
@@ -166,6 +163,10 @@ def build(name: str, arm, *, target, rate: float | None = None, horizon: int | N
         MPC horizon, samples (MPC only).
     torque_limit : (float, float), optional
         Torque saturation, N m (every controller; MPCs also as a constraint).
+    **options
+        Further keyword options of the design function (``flexcontrol.design.design_NAME``) or of
+        :func:`flexcontrol.mpc.build` (e.g. ``modal_deflection=None`` for an MPC without the
+        deflection constraint); an unknown one is an error.
 
     Returns
     -------
@@ -197,7 +198,12 @@ def build(name: str, arm, *, target, rate: float | None = None, horizon: int | N
     if rate is not None and (not math.isfinite(rate) or rate <= 0):
         raise InputError("rate", rate, "must be a rate > 0 in Hz")
     lim = _check_limit(torque_limit)
-    obj, info = entry.factory(arm, target=tgt, rate=rate, torque_limit=lim, horizon=horizon)
+    try:
+        obj, info = entry.factory(arm, target=tgt, rate=rate, torque_limit=lim, horizon=horizon, options=options)
+    except TypeError as err:
+        if "unexpected keyword" not in str(err):
+            raise
+        raise InputError("options", sorted(options), f"do not apply to controller {name!r} ({err})") from None
     ctrl = getattr(obj, "controller", obj)
     out_rate = float(info.get("rate_hz", getattr(obj, "rate", rate or 1000.0)))
     return Controller(name=name, controller=ctrl, rate=out_rate, sensor=getattr(obj, "sensor", None),

@@ -50,6 +50,7 @@ CONTROLLERS = (
     ("dlqr", "DLQR", {}),
     ("lqg", "LQG", {}),
     ("lmpc", "linear MPC", {}),
+    ("lmpc", "linear MPC, no deflection bound", {"modal_deflection": None}),
     ("nmpc-rti", "NMPC-RTI", {}),
 )
 
