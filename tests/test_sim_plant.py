@@ -149,3 +149,19 @@ def test_joint_limits_end_the_run_when_asked(arm, method):
     assert tr.status == "joint-limit" and 0.1 < tr.t[-1] < 0.2 and "theta2" in tr.message
     assert tr.q[-1, 1] <= np.pi
     assert simulate(arm, q0, qd0, duration=1.0, method=method).success
+
+
+def test_nyquist_warning_refers_to_the_design_model(arm, exact3):
+    import warnings
+
+    from flexcontrol.errors import FlexcontrolWarning
+
+    zero = lambda t, y: np.zeros(2)
+    # design model: highest pinned mode 29 Hz, resolved at 100 Hz; the plant's 105 Hz mode is
+    # unmodelled dynamics for this controller, not a sampling error
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", FlexcontrolWarning)
+        simulate(exact3, np.zeros(8), duration=0.1, controller=SimpleNamespace(controller=zero, rate=100.0, sensor=None,
+                                                                                 arm=arm))
+    with pytest.warns(FlexcontrolWarning, match="105"):
+        simulate(exact3, np.zeros(8), duration=0.1, controller=zero, rate=100.0)

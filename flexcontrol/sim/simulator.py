@@ -69,6 +69,7 @@ class _Loop:
     feedforward: Callable | None
     umax: np.ndarray | None
     S: np.ndarray | None  # plant state -> design state, None if the same coordinates
+    design: Arm | None  # the controller's design model, if it declares one
 
 
 def _torque_fn(torque) -> tuple[Callable | None, tuple[float, ...]]:
@@ -111,7 +112,7 @@ def _limit(torque_limit, arm: Arm):
 def _resolve_loop(plant: Arm, controller, rate, sensor, torque_limit) -> _Loop:
     """Apply the sampled-controller protocol: attributes of ``controller``, overridden by the
     explicit keyword arguments of :func:`simulate`."""
-    feedforward, S = None, None
+    feedforward, S, design = None, None, None
     if controller is not None and not isinstance(controller, LinearStateFeedback) and hasattr(controller, "controller"):
         obj = controller
         controller = obj.controller
@@ -131,7 +132,8 @@ def _resolve_loop(plant: Arm, controller, rate, sensor, torque_limit) -> _Loop:
         raise InputError("sensor", sensor, "must be callable as y = sensor(t, x)")
     if feedforward is not None and not callable(feedforward):
         raise InputError("controller.feedforward", feedforward, "must be callable as u = feedforward(t)")
-    return _Loop(controller, rate, sensor, feedforward, _limit(torque_limit, plant), S)
+    return _Loop(controller, rate, sensor, feedforward, _limit(torque_limit, plant), S,
+                 design if isinstance(design, Arm) else None)
 
 
 def _grid(plant: Arm, duration: float, dt, loop: _Loop, breaks) -> tuple[np.ndarray, float | None]:
@@ -148,7 +150,9 @@ def _grid(plant: Arm, duration: float, dt, loop: _Loop, breaks) -> tuple[np.ndar
     n = int(round(duration * rate))
     if n < 1 or abs(n - duration * rate) > 1e-6 * max(1.0, duration * rate):
         raise InputError("duration", duration, f"must be a whole number of controller samples (rate {rate:g} Hz)")
-    f_max = plant.highest_frequency_hz
+    # the rate must resolve the modes the controller was designed on (a richer plant's extra
+    # modes are unmodelled dynamics, not a sampling error)
+    f_max = (loop.design or plant).highest_frequency_hz
     if rate < 2.0 * f_max:
         warnings.warn(f"rate = {rate:g} Hz cannot resolve the highest modelled mode ({f_max:.4g} Hz; "
                       f"Nyquist rate {2 * f_max:.4g} Hz)", FlexcontrolWarning, stacklevel=3)
