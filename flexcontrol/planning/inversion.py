@@ -68,7 +68,7 @@ class InversionOptions:
     dt: float = 1e-3
     tol: float = 1e-4
     elbow: str = "positive"
-    knot_spacing: float = 0.01
+    knot_spacing: float = 0.02
     segment: float = 0.02
     max_iter: int = 40
     tip_tol: float = 1e-4
@@ -217,7 +217,7 @@ def _solve(arm, s: _Setup, path, o: InversionOptions, initial):
     w0 = starts[int(np.argmin(costs))]
     kw = dict(max_iter=o.max_iter, tip_tol=o.tip_tol, defect_tol=o.defect_tol, limit_tol=_limit_tol(s))
     res = SOLVERS[o.solver](s.problem, w0, **kw)
-    if res.status != "converged" and o.solver == "sqp":
+    if res.status not in ("converged", "stationary") and o.solver == "sqp":
         # the exact-penalty limit rows are not smooth; the damped iteration copes with a start
         # far outside the limits, where full SQP steps fail
         res2 = SOLVERS["gauss-newton"](s.problem, w0, **kw)
