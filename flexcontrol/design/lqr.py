@@ -263,7 +263,7 @@ def _damping_weights(arm, th, cols, R, rate, discrete):
     from flexcontrol.design.pd import modal_rates
     from flexcontrol.linear.modal import modal_controllability
 
-    mc = modal_controllability(arm, th)
+    mc = modal_controllability(arm, th, rate=rate)
     left = mc.frequencies_hz[~mc.controllable]
     lm = linearize_matrices(arm, th, dt=1.0 / rate if discrete else None, outputs=("joints", "tip"))
     lmd = linearize_matrices(arm, th, dt=1.0 / rate)

@@ -73,7 +73,7 @@ def _candidates(arm, theta, lm, rate, left):
     q = np.zeros(arm.nq)
     q[:2] = theta
     J = np.diag(arm.mass_matrix(q))[:2]
-    w1 = 2 * math.pi * float(modal_controllability(arm, theta).frequencies_hz[0])
+    w1 = 2 * math.pi * float(modal_controllability(arm, theta, rate=rate).frequencies_hz[0])
     f = np.geomspace(1e-3, 10.0, 9)
     out = []
     for kp1 in J[0] * w1 ** 2 * f:
@@ -114,7 +114,7 @@ def tune_pd(arm: Arm, theta=(0.0, 0.0), *, rate: float = DEFAULT_RATE, min_phase
     from flexcontrol.design.margins import loop_margins
 
     lm = linearize_matrices(arm, theta, dt=1.0 / rate)
-    mc = modal_controllability(arm, theta)
+    mc = modal_controllability(arm, theta, rate=rate)
     left = mc.frequencies_hz[~mc.controllable]
     for sig, zmin, kp1, kp2, kd1, kd2 in _candidates(arm, theta, lm, rate, left):
         K = _pd_gain(arm.nq, (kp1, kp2), (kd1, kd2))

@@ -181,7 +181,7 @@ def _rule_placement(arm, th, th_ref, rate, transition):
     lm = linearize_matrices(arm, th, dt=1.0 / rate)
     A0 = lm.A - lm.B @ pd.gain
     s = np.log(eig(A0, right=False).astype(complex)) * rate
-    mc = modal_controllability(arm, th)
+    mc = modal_controllability(arm, th, rate=rate)
     move = np.ones(len(s), bool)
     for fl in mc.frequencies_hz[~mc.controllable]:
         move &= np.abs(np.abs(s) / (2 * math.pi) - fl) > 0.05 * fl

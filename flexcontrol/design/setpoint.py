@@ -55,6 +55,10 @@ class SetpointTransition:
         ``duration * sqrt(max_j (sum_i |delta_i| d[i][j]) / allowed_j)`` when that exceeds 1.
     allowed_deflection : tuple of float, optional
         Peak tip deflection allowed per link, m.
+    delay_table : (tuple, tuple of tuple), optional
+        ``(theta2_grid, delays)``: impulse delays (s) at each elbow angle (rad) of the grid, for
+        shapers re-timed along the move (:mod:`flexcontrol.design.shaping`); interpolated at the
+        elbow angle passed to :meth:`fraction`.
     """
 
     duration: float = 1.0
@@ -63,6 +67,7 @@ class SetpointTransition:
     delays: tuple = (0.0,)
     deflection_per_rad: tuple | None = None
     allowed_deflection: tuple | None = None
+    delay_table: tuple | None = None
 
     def __post_init__(self):
         if self.profile not in _PROFILES:
@@ -94,13 +99,22 @@ class SetpointTransition:
         ratio = float(np.max(d / np.asarray(self.allowed_deflection, dtype=float)))
         return self.duration * max(1.0, math.sqrt(ratio))
 
-    def fraction(self, tau, duration: float | None = None) -> np.ndarray:
-        """Fraction of the move (0 to 1) at time ``tau`` (s) after the start."""
+    def delays_at(self, theta2: float | None) -> tuple:
+        """Impulse delays (s), at elbow angle ``theta2`` (rad) when there is a delay table."""
+        if self.delay_table is None or theta2 is None:
+            return self.delays
+        grid, rows = (np.asarray(v, dtype=float) for v in self.delay_table)
+        return tuple(float(np.interp(theta2, grid, rows[:, i])) for i in range(rows.shape[1]))
+
+    def fraction(self, tau, duration: float | None = None, theta2: float | None = None) -> np.ndarray:
+        """Fraction of the move (0 to 1) at time ``tau`` (s) after the start (elbow ``theta2`` rad
+        for a configuration-dependent shaper)."""
         tau = np.asarray(tau, dtype=float)
         T = self.duration if duration is None else duration
+        delays = self.delays_at(theta2)
         if self.profile == "step":
-            return sum(A * (tau - d >= 0.0).astype(float) for A, d in zip(self.amplitudes, self.delays))
-        return sum(A * _quintic((tau - d) / T) for A, d in zip(self.amplitudes, self.delays))
+            return sum(A * (tau - d >= 0.0).astype(float) for A, d in zip(self.amplitudes, delays))
+        return sum(A * _quintic((tau - d) / T) for A, d in zip(self.amplitudes, delays))
 
 
 def transition_duration(frequency_hz: float, *, periods: float = 2.0) -> float:
@@ -131,10 +145,12 @@ class MovingReference:
         self.x_ref = np.array(x_ref, dtype=float)
         self.transition = transition
         self._start = None
+        self._elbow = None
 
     def reset(self) -> None:
         """Forget the start."""
         self._start = None
+        self._elbow = None
 
     @property
     def started(self) -> bool:
@@ -145,6 +161,7 @@ class MovingReference:
         th0 = np.array(theta, dtype=float)[:2].copy()
         T = None if self.transition is None else self.transition.duration_for(self.x_ref[:2] - th0)
         self._start = (float(t), th0, T)
+        self._elbow = float(th0[1])
 
     @property
     def duration(self) -> float | None:
@@ -155,7 +172,8 @@ class MovingReference:
         r = self.x_ref.copy()
         if self._start is not None and self.transition is not None:
             t0, th0, T = self._start
-            r[:2] = th0 + (self.x_ref[:2] - th0) * float(self.transition.fraction(t - t0, T))
+            r[:2] = th0 + (self.x_ref[:2] - th0) * float(self.transition.fraction(t - t0, T, self._elbow))
+            self._elbow = float(r[1])
         return r
 
 
@@ -206,6 +224,8 @@ def deflection_per_rad(arm, theta, gain, rate: float, duration: float) -> np.nda
     lm = linearize_matrices(arm, theta, dt=1.0 / rate, outputs=("deflection",))
     K = np.asarray(gain, dtype=float)[:, :lm.A.shape[0]]
     Acl = lm.A - lm.B @ K
+    if np.max(np.abs(np.linalg.eigvals(Acl))) >= 1.0:
+        return np.full((2, 2), np.nan)       # an unstable loop has no peak deflection
     n = int(round((duration + 1.0) * rate))
     frac = _quintic(np.arange(n) / rate / duration)
     d = np.zeros((2, 2))
@@ -239,5 +259,7 @@ def resolve_transition(arm, theta, transition, *, gain=None, rate: float = 1000.
     if gain is None:
         return SetpointTransition(duration=T)
     d = deflection_per_rad(arm, theta, gain, rate, T)
+    if not np.all(np.isfinite(d)):
+        return SetpointTransition(duration=T)
     return SetpointTransition(duration=T, deflection_per_rad=tuple(map(tuple, d.tolist())),
                               allowed_deflection=tuple(ALLOWED_DEFLECTION * L for L in arm.lengths))

@@ -208,11 +208,19 @@ class ModalControllability:
         ``b_k``: the joint components of the mass-normalised modes, 1/sqrt(kg m^2).
     damping_per_gain : ndarray, shape (n_flex,)
         ``|b_k|^2 / (2 w_k)``, damping ratio per N m s/rad of collocated rate gain.
-    reference_gain : float
-        Rate gain (N m s/rad) used to call a mode controllable.
+    reference_gain : ndarray, shape (2,)
+        Bounded rate gain per joint (N m s/rad): the smaller of ``J_hf,i * rate / 4``, with
+        ``J_hf,i`` the smallest inertia joint i sees (:func:`joint_effective_inertia`) -- a rate
+        loop on that inertia sampled at ``rate`` keeps a gain margin of 2 and tolerates a sample
+        of delay below it -- and ``B_ii w_1 / 2`` (half the rate gain that critically damps the
+        joint's rigid inertia at the first flexible frequency ``w_1``: beyond it the joint is
+        clamped rather than damped, and the first-order estimate no longer holds).
+    achievable_damping : ndarray, shape (n_flex,)
+        ``sum_i reference_gain_i b_k,i^2 / (2 w_k)``: the damping ratio the bounded collocated
+        rate gains give mode k (first order).
     controllable : ndarray of bool
-        ``damping_per_gain * reference_gain >= target_damping``: the gain can give the mode the
-        target damping alone. The other modes are left alone by a bounded-gain design (reported).
+        ``achievable_damping >= target_damping``. The other modes are left alone by a
+        bounded-gain design (reported).
     target_damping : float
         The damping ratio asked of controllable modes.
     """
@@ -221,14 +229,15 @@ class ModalControllability:
     frequencies_hz: np.ndarray
     participation: np.ndarray
     damping_per_gain: np.ndarray
-    reference_gain: float
+    reference_gain: np.ndarray
+    achievable_damping: np.ndarray
     controllable: np.ndarray
     target_damping: float
 
     def summary(self) -> str:
         """One line per mode: frequency, damping per gain, controllable or left alone."""
-        return "; ".join(f"{f:.3g} Hz: {g:.2g}/(N m s/rad) {'controllable' if c else 'left alone'}"
-                         for f, g, c in zip(self.frequencies_hz, self.damping_per_gain, self.controllable))
+        return "; ".join(f"{f:.3g} Hz: zeta up to {g:.2g} ({'controllable' if c else 'left alone'})"
+                         for f, g, c in zip(self.frequencies_hz, self.achievable_damping, self.controllable))
 
 
 def joint_effective_inertia(arm: Arm, theta=(0.0, 0.0)) -> np.ndarray:
@@ -248,7 +257,7 @@ def joint_effective_inertia(arm: Arm, theta=(0.0, 0.0)) -> np.ndarray:
     return 1.0 / np.max(Phi[:2] ** 2, axis=1)
 
 
-def modal_controllability(arm: Arm, theta=(0.0, 0.0), *, reference_gain: float = 1.0,
+def modal_controllability(arm: Arm, theta=(0.0, 0.0), *, rate: float = 1000.0,
                           target_damping: float = 0.05) -> ModalControllability:
     """Controllability measure of every flexible mode from the joint torques (see the class).
 
@@ -258,10 +267,10 @@ def modal_controllability(arm: Arm, theta=(0.0, 0.0), *, reference_gain: float =
         The arm.
     theta : (float, float)
         Configuration, rad.
-    reference_gain : float
-        Collocated rate gain that counts as "bounded", N m s/rad.
+    rate : float
+        Controller rate, Hz (bounds the rate gains).
     target_damping : float
-        Damping ratio a controllable mode must be able to reach with that gain.
+        Damping ratio a controllable mode must be able to reach with the bounded gains.
 
     Examples
     --------
@@ -274,7 +283,7 @@ def modal_controllability(arm: Arm, theta=(0.0, 0.0), *, reference_gain: float =
 
     check_arm(arm)
     th = check_configuration(arm, theta)
-    for name, v in (("reference_gain", reference_gain), ("target_damping", target_damping)):
+    for name, v in (("rate", rate), ("target_damping", target_damping)):
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
             raise InputError(name, v, "must be a finite number > 0")
     q = np.zeros(arm.nq)
@@ -284,7 +293,9 @@ def modal_controllability(arm: Arm, theta=(0.0, 0.0), *, reference_gain: float =
     w = np.sqrt(w2[flex])
     b = Phi[:2, flex].T
     per_gain = np.sum(b ** 2, axis=1) / (2.0 * w)
+    w1 = float(np.min(w))
+    kd = np.minimum(1.0 / np.max(Phi[:2] ** 2, axis=1) * rate / 4.0, np.diag(arm.mass_matrix(q))[:2] * w1 / 2.0)
+    achievable = (b ** 2 @ kd) / (2.0 * w)
     return ModalControllability(theta=th, frequencies_hz=w / (2 * math.pi), participation=b,
-                                damping_per_gain=per_gain, reference_gain=float(reference_gain),
-                                controllable=per_gain * reference_gain >= target_damping,
-                                target_damping=float(target_damping))
+                                damping_per_gain=per_gain, reference_gain=kd, achievable_damping=achievable,
+                                controllable=achievable >= target_damping, target_damping=float(target_damping))
