@@ -115,6 +115,19 @@ def test_feedforward_attribute_is_added(arm):
     assert np.all(tr.u[:, 0] == 0.1) and np.all(tr.u[:, 1] == 0.0)
 
 
+def test_torque_callable_is_not_reinterpreted(arm):
+    # vectorised over an array of times this returns shape (2, n): it must be sampled per time
+    f = lambda t: np.array([0.1 * np.cos(t), 0.05 * np.sin(t)])
+    tr = simulate(arm, np.zeros(6), duration=0.05, dt=0.01, torque=f)
+    np.testing.assert_allclose(tr.u[:-1], np.column_stack([0.1 * np.cos(tr.t[:-1]), 0.05 * np.sin(tr.t[:-1])]))
+
+
+def test_feedforward_only_object_runs_open_loop_at_its_rate(arm):
+    obj = SimpleNamespace(controller=None, rate=200.0, sensor=None, arm=arm, feedforward=lambda t: np.array([0.1, 0.0]))
+    tr = simulate(arm, np.zeros(6), duration=0.1, controller=obj)
+    assert tr.success and len(tr) == 21 and np.all(tr.u == [0.1, 0.0])
+
+
 def test_failed_run_records_the_applied_torques(arm):
     sent = []
     K = 1e4 * np.eye(2, 12)

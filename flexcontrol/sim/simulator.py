@@ -88,11 +88,15 @@ def _torque_fn(torque) -> tuple[Callable | None, tuple[float, ...]]:
 
 
 def _sample(fn, times: np.ndarray, name: str) -> np.ndarray:
-    """``fn`` on the sample times, (n, 2) N m: vectorised if it accepts an array, else per sample."""
+    """``fn`` on the sample times, (n, 2) N m: vectorised if it returns exactly (n, 2) for the
+    array of times (an (2, n) or ragged answer is not reinterpreted), else sample by sample."""
+    n = len(times)
     try:
-        out = np.asarray(fn(times), dtype=float).reshape(len(times), 2)
+        out = np.asarray(fn(times), dtype=float)
     except (TypeError, ValueError, IndexError):
-        out = np.array([np.asarray(fn(float(t)), dtype=float).reshape(2) for t in times])
+        out = None
+    if out is None or out.shape != (n, 2) or n == 2:
+        out = np.array([np.asarray(fn(float(t)), dtype=float).reshape(2) for t in times]).reshape(n, 2)
     if not np.all(np.isfinite(out)):
         raise InputError(name, "u(t)", "returned non-finite torques")
     return out
@@ -137,7 +141,7 @@ def _resolve_loop(plant: Arm, controller, rate, sensor, torque_limit) -> _Loop:
 
 
 def _grid(plant: Arm, duration: float, dt, loop: _Loop, breaks) -> tuple[np.ndarray, float | None]:
-    if loop.controller is None:
+    if loop.controller is None and loop.feedforward is None:
         if loop.rate is not None:
             raise InputError("rate", loop.rate, "needs a controller")
         step = 1e-3 if dt is None else positive("dt", dt)
