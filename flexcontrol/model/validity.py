@@ -60,7 +60,8 @@ def definite_range(arm, theta2: float, *, link: int = 1, mode: int = 1, reach: f
     The deflection is that of mode ``mode`` of ``link`` alone at elbow angle ``theta2`` (rad),
     other coordinates zero (B does not depend on theta1). The interval is scanned up to
     ``reach`` times the link length each way and its ends refined by bisection to 1e-6 of the
-    length; an end not reached is infinite.
+    length; an end not reached is infinite. The ends are where the smallest eigenvalue of B
+    reaches zero; the simulator stops marginally inside them (:data:`PD_TOLERANCE`).
 
     Returns
     -------
