@@ -37,11 +37,10 @@ MIN_DAMPING = 0.05
 _GAIN_CHECKS = ((1.5, 1.0), (2.0, 1.0), (1.0, 1.5), (1.0, 2.0))
 
 
-def _pd_gain(nq, kp, kd):
-    K = np.zeros((2, 2 * nq))
-    K[0, 0], K[1, 1] = kp
-    K[0, nq], K[1, nq + 1] = kd
-    return K
+def _pd_gain(nq, kp, kd, output=None):
+    """State gain of ``u = -diag(kp) y - diag(kd) dy/dt`` with ``y = C q`` (joints by default)."""
+    C = np.eye(2, nq) if output is None else np.asarray(output, dtype=float)
+    return np.hstack([np.diag(kp) @ C, np.diag(kd) @ C])
 
 
 def modal_rates(z, rate, left_alone_hz):
@@ -68,7 +67,7 @@ def _admissible(A, B, K, dt):
     return all(closed_loop_radius(loop, g) < 1.0 for g in _GAIN_CHECKS)
 
 
-def _candidates(arm, theta, lm, rate, left):
+def _candidates(arm, theta, lm, rate, left, output=None):
     """Scored gain sets of the coarse grid, best first: (decay rate, min damping, kp1, kp2, kd1, kd2)."""
     q = np.zeros(arm.nq)
     q[:2] = theta
@@ -80,7 +79,7 @@ def _candidates(arm, theta, lm, rate, left):
         for kp2 in J[1] * w1 ** 2 * f:
             for kd1 in J[0] * w1 * f:
                 for kd2 in J[1] * w1 * f:
-                    K = _pd_gain(arm.nq, (kp1, kp2), (kd1, kd2))
+                    K = _pd_gain(arm.nq, (kp1, kp2), (kd1, kd2), output)
                     z = np.linalg.eigvals(lm.A - lm.B @ K)
                     if np.max(np.abs(z)) >= 1.0:
                         continue
@@ -90,13 +89,15 @@ def _candidates(arm, theta, lm, rate, left):
     return sorted(out, reverse=True)
 
 
-def tune_pd(arm: Arm, theta=(0.0, 0.0), *, rate: float = DEFAULT_RATE, min_phase_margin_deg: float = 30.0):
+def tune_pd(arm: Arm, theta=(0.0, 0.0), *, rate: float = DEFAULT_RATE, min_phase_margin_deg: float = 30.0,
+            output=None):
     """Joint PD gains by rule (see the module docstring).
 
     The coarse grid (9 values per gain, log-spaced from 1e-3 to 10 times ``J_i w1^2`` and
     ``J_i w1``, with ``J_i`` the joint's rigid inertia and ``w1`` the first flexible frequency) is
     ranked by the slowest decay rate; the best gains that pass the robustness checks and have a
-    phase margin of at least ``min_phase_margin_deg`` on both channels are kept.
+    phase margin of at least ``min_phase_margin_deg`` on both channels are kept. ``output``
+    (2 x nq) makes it a PD on ``y = output q`` instead of the joint angles.
 
     Returns
     -------
@@ -116,8 +117,8 @@ def tune_pd(arm: Arm, theta=(0.0, 0.0), *, rate: float = DEFAULT_RATE, min_phase
     lm = linearize_matrices(arm, theta, dt=1.0 / rate)
     mc = modal_controllability(arm, theta, rate=rate)
     left = mc.frequencies_hz[~mc.controllable]
-    for sig, zmin, kp1, kp2, kd1, kd2 in _candidates(arm, theta, lm, rate, left):
-        K = _pd_gain(arm.nq, (kp1, kp2), (kd1, kd2))
+    for sig, zmin, kp1, kp2, kd1, kd2 in _candidates(arm, theta, lm, rate, left, output):
+        K = _pd_gain(arm.nq, (kp1, kp2), (kd1, kd2), output)
         if not _admissible(lm.A, lm.B, K, 1.0 / rate):
             continue
         trial = Design(name="pd", controller=None, gain=K, closed_loop=None, poles=np.zeros(0),
