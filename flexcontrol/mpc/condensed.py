@@ -184,11 +184,12 @@ class CondensedQP:
         QG = (CzW @ Cz) @ G[1:N]                                               # stage weights times G
         GN = G[N]
         PG = p.terminal @ GN
-        G2 = G[1:N].reshape(-1, nv)
-        H = G2.T @ QG.reshape(-1, nv) + GN.T @ PG + self.Hu
+        # sums of per-stage products: small GEMMs that OpenBLAS runs on one thread (one large GEMM
+        # is split over threads, which costs milliseconds when the cores are busy)
+        H = np.matmul(G[1:N].transpose(0, 2, 1), QG).sum(axis=0) + GN.T @ PG + self.Hu
         H = 0.5 * (H + H.T)
         H[np.diag_indices(nv)] += self.reg * max(1.0, float(np.max(np.diag(H))))
-        self.Fx = 2 * (QG.reshape(-1, nv).T @ Phi[1:N].reshape(-1, nx) + PG.T @ Phi[N])
+        self.Fx = 2 * (np.matmul(QG.transpose(0, 2, 1), Phi[1:N]).sum(axis=0) + PG.T @ Phi[N])
         Fz = 2 * (G[1:N].transpose(0, 2, 1) @ CzW)                             # (N-1, nv, nz)
         self.Fz2 = Fz.transpose(1, 0, 2).reshape(nv, -1)
         self.FN = 2 * PG.T

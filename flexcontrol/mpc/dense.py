@@ -129,6 +129,9 @@ class DenseQP(CondensedQP):
             sense[act] |= _ACTIVE
             sense[warm_y < 0.0] |= _LOWER
         if not self._loaded:
+            if not (np.all(np.isfinite(self._H)) and np.all(np.isfinite(self._Ag))):
+                return _Result(np.full(self.nvar, np.nan), np.zeros(self.nrows),
+                               _Info("non-finite QP data", -100, 0, 0.0, np.nan))
             self.solver.setup(self._H, q, self._Ag, hi, lo, sense)
             c = self.problem.constraints
             n = self.nrows

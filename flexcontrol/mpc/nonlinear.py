@@ -42,7 +42,17 @@ from flexcontrol.mpc.nlp import build_nlp
 from flexcontrol.mpc.problem import MPCProblem, OSQPSettings
 from flexcontrol.mpc.rti import RealTimeIteration
 
-__all__ = ["NonlinearMPC", "NMPC_MODES"]
+__all__ = ["NonlinearMPC", "NMPC_MODES", "default_rk4_steps"]
+
+
+def default_rk4_steps(problem: MPCProblem) -> int:
+    """RK4 steps per sample so that ``omega_max * dt / steps <= 1`` (omega_max: highest mode, rad/s).
+
+    RK4 is stable up to ``|lambda h| ~ 2.8`` on the imaginary axis, but its phase error there is
+    large; at ``|lambda h| <= 1`` it is below 1 % per step (the preset arm at 100 Hz: 1 step).
+    """
+    w = 2 * math.pi * problem.arm.highest_frequency_hz
+    return max(1, math.ceil(w * problem.dt - 1e-9))
 
 #: Solvers of :class:`NonlinearMPC`.
 NMPC_MODES = ("ipopt", "rti")
@@ -63,8 +73,9 @@ class NonlinearMPC(MPCBase):
         The OCP.
     mode : {"ipopt", "rti"}
         Solver (see the module docstring).
-    rk4_steps : int
-        RK4 steps per sample in the shooting map (1 or 2 suffice at 100-200 Hz).
+    rk4_steps : int, optional
+        RK4 steps per sample in the shooting map. Default (:func:`default_rk4_steps`): enough
+        that each step spans at most one radian of the highest modelled mode.
     sqp_iterations : int
         Gauss-Newton SQP steps per sample in ``"rti"`` mode (1: the real-time iteration).
     settings : OSQPSettings, optional
@@ -93,12 +104,15 @@ class NonlinearMPC(MPCBase):
     ['Solve_Succeeded']
     """
 
-    def __init__(self, problem: MPCProblem, *, mode: str = "ipopt", rk4_steps: int = 1, sqp_iterations: int = 1,
+    def __init__(self, problem: MPCProblem, *, mode: str = "ipopt", rk4_steps: int | None = None,
+                 sqp_iterations: int = 1,
                  settings: OSQPSettings | None = None, regularisation: float = 1e-9,
                  ipopt_options: dict | None = None, qp_solver: str = "auto"):
         self._init_common(problem)
         if mode not in NMPC_MODES:
             raise InputError("mode", mode, f"must be one of {', '.join(NMPC_MODES)}")
+        if rk4_steps is None:
+            rk4_steps = default_rk4_steps(problem)
         for nm, v in (("rk4_steps", rk4_steps), ("sqp_iterations", sqp_iterations)):
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise InputError(nm, v, "must be an integer >= 1")
