@@ -46,15 +46,21 @@ def test_default_bound_is_a_fraction_of_each_link(arm):
 
 
 def test_rti_defaults_stay_valid_on_the_exact_plant(arm, plant):
-    # unlimited torque: without the deflection bound the prediction leaves the explicit model's
-    # validity region within 0.1 s; with it the run completes with no fallback
+    # unlimited torque, the default bound on each mode's peak deflection (2.5 cm here)
     rti = build("nmpc-rti", arm, target=(0.5, 0.5), horizon=20)
-    tr = _on(plant, rti, 1.0)
+    tr = _on(plant, rti, 1.5)
     st = rti.statistics().summary()
     assert tr.success and st["fallbacks"] == 0 and st["message"] == "ok"
+    C = rti.problem.modal_peak_matrix()
+    bound = rti.problem.constraints.modal_deflection[0]
+    peak = np.max(np.abs(np.hstack([tr.q, tr.qd]) @ C.T))
+    # the exact penalty keeps the prediction on the bound; the plant (exact model, same modes)
+    # follows it to within a few per cent
+    assert peak <= 1.05 * bound
     free = build("nmpc-rti", arm, target=(0.5, 0.5), horizon=20, modal_deflection=None)
-    tr_free = _on(plant, free, 1.0)
-    assert not tr_free.success or free.statistics().summary()["fallbacks"] > 0
+    tr_free = _on(plant, free, 1.5)
+    # without the bound the same move deflects the links several times as much
+    assert np.max(np.abs(np.hstack([tr_free.q, tr_free.qd]) @ C.T)) > 2.5 * bound
 
 
 def test_rti_feedback_is_a_part_of_the_step(arm):
