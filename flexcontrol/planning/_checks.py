@@ -6,31 +6,16 @@ import math
 
 import numpy as np
 
+from flexcontrol.checks import integer, nonnegative, positive
 from flexcontrol.errors import InputError
 from flexcontrol.planning.paths import TipPath, rigid_joint_path
 
 __all__ = ["check_path", "check_torque", "plan_times", "rest_state", "positive", "nonnegative", "integer_at_least"]
 
 
-def positive(name: str, val) -> float:
-    """``val`` as a float, or an :class:`InputError` unless it is a finite number > 0."""
-    if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val) or val <= 0:
-        raise InputError(name, val, "must be a finite number > 0")
-    return float(val)
-
-
-def nonnegative(name: str, val) -> float:
-    """``val`` as a float, or an :class:`InputError` unless it is a finite number >= 0."""
-    if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val) or val < 0:
-        raise InputError(name, val, "must be a finite number >= 0")
-    return float(val)
-
-
 def integer_at_least(name: str, val, low: int) -> int:
     """``val`` unless it is not an integer >= ``low``."""
-    if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < low:
-        raise InputError(name, val, f"must be an integer >= {low}")
-    return int(val)
+    return integer(name, val, low=low)
 
 
 def check_path(arm, path, elbow: str, dt) -> None:

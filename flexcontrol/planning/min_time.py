@@ -8,11 +8,14 @@ time between an infeasible and a feasible duration.
 
 Examples
 --------
+>>> import math
 >>> from flexcontrol import Arm
 >>> from flexcontrol.planning.paths import line
->>> r = shortest_duration(Arm.from_preset(), line((0.5, 0.5), (0.1, 0.6), 1.5), low=1.0, rel_tol=0.1,
-...                       torque_limit=(2.0, 2.0))
->>> r.success, 1.0 <= r.duration <= 1.5
+>>> c = math.cos(math.pi / 4)
+>>> path = line((0.4 * c, 0.4 * c), (0.8 * c, 0.8 * c), 1.5)   # needs 0.47 N m on joint 1 in 1.5 s
+>>> r = shortest_duration(Arm.from_preset(model="exact"), path, low=1.5, high=2.5, rel_tol=0.2,
+...                       torque_limit=(0.3, 1.0))
+>>> r.success, 1.5 <= r.infeasible_below < r.duration <= 2.5
 (True, True)
 """
 
