@@ -21,6 +21,8 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "tune_pd": ".pd",
     "partial_placement": ".placement",
     "verdict": ".metrics",
+    "design_composite": ".composite",
+    "CompositeController": ".composite",
     "IntegralStateFeedback": ".lqr",
     "design_lqr": ".lqr",
     "DEFAULT_NOISE": ".estimation",
