@@ -38,54 +38,29 @@ DURATION = 3.0
 RTOL = 1e-9
 
 
-def _min_eig(arm, q) -> np.ndarray:
-    return np.linalg.eigvalsh(np.asarray(arm.mass_matrix(np.atleast_2d(q)))).min(axis=-1)
+def _min_eig(arm, q) -> float:
+    from flexcontrol.model.validity import smallest_eigenvalue
 
-
-def breakdown(arm, theta2: float, link: int, sign: float, *, iters: int = 40) -> float:
-    """Smallest tip deflection (m) of ``link`` (0 or 1), along its first mode with ``sign``, at which
-    the inertia matrix of ``arm`` stops being positive definite; inf when it stays so up to one link length."""
-    mode = arm.modes[link]
-    col = 2 + (0 if link == 0 else arm.modes[0].n)
-    reach = arm.lengths[link] / abs(float(mode.phi_e[0]))
-
-    def q_at(s):
-        q = np.zeros(arm.nq)
-        q[1], q[col] = theta2, sign * s
-        return q
-
-    if _min_eig(arm, q_at(reach))[0] > 0:
-        lo_pd = np.linspace(0.0, reach, 64)
-        bad = np.nonzero(_min_eig(arm, np.array([q_at(s) for s in lo_pd])) <= 0)[0]
-        if bad.size == 0:
-            return float("inf")
-        hi = lo_pd[bad[0]]
-    else:
-        grid = np.linspace(0.0, reach, 64)
-        bad = np.nonzero(_min_eig(arm, np.array([q_at(s) for s in grid])) <= 0)[0]
-        hi = grid[bad[0]]
-    lo = 0.0
-    for _ in range(iters):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if _min_eig(arm, q_at(mid))[0] > 0 else (lo, mid)
-    return float(abs(mode.phi_e[0]) * hi)
+    return float(smallest_eigenvalue(arm, q))
 
 
 def validity_region(explicit, exact, grid) -> dict:
-    """Breakdown tip deflections (m) of each link and sign over ``grid``, and the exact model's smallest eigenvalue there."""
+    """Breakdown tip deflections (m, > 0 each way) of each link's first mode over ``grid``
+    (:func:`flexcontrol.model.validity.definite_range`), and the exact model's smallest eigenvalue there."""
+    from flexcontrol.model.validity import definite_range
+
     out = {"theta2": np.asarray(grid, dtype=float)}
-    for link in (0, 1):
-        for sign, tag in ((1.0, "pos"), (-1.0, "neg")):
-            w = np.array([breakdown(explicit, th, link, sign) for th in grid])
-            out[f"link{link + 1}_{tag}_m"] = w
-    out["link1_m"] = np.minimum(out["link1_pos_m"], out["link1_neg_m"])
-    out["link2_m"] = np.minimum(out["link2_pos_m"], out["link2_neg_m"])
+    for link in (1, 2):
+        ends = np.array([definite_range(explicit, float(th), link=link) for th in grid])
+        out[f"link{link}_pos_m"], out[f"link{link}_neg_m"] = ends[:, 1], -ends[:, 0]
+        out[f"link{link}_m"] = np.minimum(ends[:, 1], -ends[:, 0])
     eig = []
-    for th, w in zip(grid, out["link1_m"]):
+    for th, lo, hi in zip(grid, -out["link1_neg_m"], out["link1_pos_m"]):
+        w = lo if abs(lo) <= abs(hi) else hi
         q = np.zeros(exact.nq)
         q[1] = th
-        q[2] = (w if np.isfinite(w) else exact.lengths[0]) / abs(float(exact.modes[0].phi_e[0]))
-        eig.append(_min_eig(exact, q)[0])
+        q[2] = (w if np.isfinite(w) else exact.lengths[0]) / float(exact.modes[0].phi_e[0])
+        eig.append(_min_eig(exact, q))
     out["exact_min_eig_at_link1_breakdown"] = np.array(eig)
     return out
 

@@ -27,7 +27,7 @@ def test_time_step_far_too_large_is_a_status(arm):
     with pytest.warns(FlexcontrolWarning, match=r"rate = 10 Hz cannot resolve the highest modelled mode \(29.\d+ Hz; Nyquist rate 5"):
         tr = simulate(arm, np.r_[0, 0, 0, 0, 0, 1e-3], duration=20.0, controller=LinearStateFeedback(K), rate=10.0,
                       method="rk4", substeps=1)
-    assert not tr.success and tr.status in ("non-finite", "deflection-limit")
+    assert not tr.success and tr.status in ("diverged", "model-invalid", "step-size")
     assert all(np.all(np.isfinite(a)) for a in (tr.q, tr.qd, tr.u, tr.tip, tr.energy))
 
 
@@ -71,7 +71,7 @@ def test_trajectory_file_round_trip(n, seed, tmp_path_factory):
     rng = np.random.default_rng(seed)
     tr = Trajectory(t=np.sort(rng.uniform(0, 10, n)), q=rng.normal(size=(n, 6)), qd=rng.normal(size=(n, 6)),
                     u=rng.normal(size=(n, 2)), tip=rng.normal(size=(n, 2)), energy=rng.uniform(0, 1, n),
-                    success=bool(seed % 2), status="success" if seed % 2 else "non-finite", message="m", info={"k": 1})
+                    success=bool(seed % 2), status="success" if seed % 2 else "diverged", message="m", info={"k": 1})
     d = tmp_path_factory.mktemp("rt")
     for suffix in (".npz", ".csv"):
         back = Trajectory.load(tr.save(d / f"t{suffix}"))
