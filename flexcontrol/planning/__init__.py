@@ -26,6 +26,7 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "shortest_duration": ".min_time",
     "MinTimeResult": ".min_time",
     "PlanTracker": ".tracking",
+    "PlanLoop": ".tracking",
     "plan_lqr": ".tracking",
     "feedback_gain": ".tracking",
     "track_plan": ".tracking",

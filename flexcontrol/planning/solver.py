@@ -110,7 +110,10 @@ def _kkt_step(problem, ev, mu):
     H = H + mu * sp.diags(H.diagonal() + 1e-12)
     g = Jo.T @ ro + problem.extra_hessian @ ev.w
     K = sp.bmat([[H, A.T], [A, -1e-14 * sp.eye(A.shape[0])]]).tocsc()
-    sol = splu(K).solve(-np.concatenate([g, c]))
+    rhs = -np.concatenate([g, c])
+    lu = splu(K)
+    sol = lu.solve(rhs)
+    sol += lu.solve(rhs - K @ sol)  # one step of iterative refinement (the KKT matrix is badly scaled)
     return sol[:len(g)], sol[len(g):], c
 
 
