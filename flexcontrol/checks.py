@@ -34,10 +34,10 @@ def number(name: str, value, *, error=InputError) -> float:
     return float(value)
 
 
-def positive(name: str, value, *, error=InputError) -> float:
+def positive(name: str, value, *, error=InputError, reason: str = "must be a finite number > 0") -> float:
     """``value`` as a float if it is a finite number > 0, else ``error(name, value, reason)``."""
     if not _is_number(value) or not math.isfinite(value) or value <= 0:
-        raise error(name, value, "must be a finite number > 0")
+        raise error(name, value, reason)
     return float(value)
 
 

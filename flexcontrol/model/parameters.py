@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from flexcontrol import checks
+from flexcontrol.checks import positive
 from flexcontrol.errors import FlexcontrolWarning, ParameterError
 
 __all__ = [
@@ -63,11 +64,9 @@ def _number(field_name: str, value: Any) -> float:
     return checks.number(field_name, value, error=ParameterError)
 
 
-def _positive(field_name: str, value: Any) -> float:
-    x = _number(field_name, value)
-    if not x > 0.0:
-        raise ParameterError(field_name, value, "must be > 0")
-    return x
+def _pos(field_name: str, value: Any) -> float:
+    """``value`` as a float > 0 (a parameter file's number: ParameterError otherwise)."""
+    return positive(field_name, _number(field_name, value), error=ParameterError, reason="must be > 0")
 
 
 def _nonnegative(field_name: str, value: Any) -> float:
@@ -107,10 +106,10 @@ class Link:
     damping: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "length", _positive("length", self.length))
-        object.__setattr__(self, "density", _positive("density", self.density))
+        object.__setattr__(self, "length", _pos("length", self.length))
+        object.__setattr__(self, "density", _pos("density", self.density))
         object.__setattr__(
-            self, "flexural_rigidity", _positive("flexural_rigidity", self.flexural_rigidity)
+            self, "flexural_rigidity", _pos("flexural_rigidity", self.flexural_rigidity)
         )
         if isinstance(self.modes, bool) or not isinstance(self.modes, int):
             raise ParameterError("modes", self.modes, "must be an integer")
@@ -223,7 +222,7 @@ class Limits:
             if not isinstance(t, (list, tuple)) or len(t) != 2:
                 raise ParameterError("torque", t, "must be a pair [u1_max, u2_max] in N m")
             object.__setattr__(
-                self, "torque", (_positive("torque[0]", t[0]), _positive("torque[1]", t[1]))
+                self, "torque", (_pos("torque[0]", t[0]), _pos("torque[1]", t[1]))
             )
         object.__setattr__(self, "theta1", _pair("theta1", self.theta1))
         object.__setattr__(self, "theta2", _pair("theta2", self.theta2))
@@ -465,21 +464,21 @@ def _link_from(data: Any, key: str) -> Link:
     if "density" not in data and "mass" not in data:
         raise ParameterError(f"{key}.density", None, "is missing (give density or mass)")
     try:
-        length = _positive("length", data["length"])
+        length = _pos("length", data["length"])
         if "density" in data:
-            density = _positive("density", data["density"])
+            density = _pos("density", data["density"])
             if "mass" in data:
-                mass = _positive("mass", data["mass"])
+                mass = _pos("mass", data["mass"])
                 _consistent("mass", mass, density * length, "density * length")
         else:
-            density = _positive("mass", data["mass"]) / length
+            density = _pos("mass", data["mass"]) / length
         if "com" in data:
-            com = _positive("com", data["com"])
+            com = _pos("com", data["com"])
             if com > length:
                 raise ParameterError("com", data["com"], f"must lie within the link (<= length = {length:g} m)")
             _consistent("com", com, 0.5 * length, "length / 2 for a uniform beam")
         if "joint_inertia" in data:
-            ji = _positive("joint_inertia", data["joint_inertia"])
+            ji = _pos("joint_inertia", data["joint_inertia"])
             _consistent("joint_inertia", ji, density * length**3 / 3.0, "mass * length^2 / 3 for a uniform beam")
         return Link(length=length, density=density,
                     flexural_rigidity=data["flexural_rigidity"],

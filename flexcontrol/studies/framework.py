@@ -27,13 +27,11 @@ True
 from __future__ import annotations
 
 import argparse
-import concurrent.futures as cf
 import contextvars
 import hashlib
 import importlib
 import json
 import math
-import multiprocessing
 import pkgutil
 import sys
 import time
@@ -46,6 +44,7 @@ import numpy as np
 
 from flexcontrol.errors import FlexcontrolError, InputError
 from flexcontrol.io import atomic_path, atomic_write_text
+from flexcontrol.studies.executors import EXECUTORS, check_executor  # noqa: F401  (part of the framework API)
 
 __all__ = [
     "StudyResult", "Study", "STUDIES", "EXECUTORS", "get_study", "run_study", "run_cases", "case_key",
@@ -429,107 +428,10 @@ def _load_case(path: Path, case: Any) -> tuple[bool, Any]:
     return True, doc["result"]
 
 
-def _serial(fn, pending, scheduler, on_done):
-    for i, case in pending:
-        on_done(i, fn(case))
-
-
-def _watch_parent(ppid: int, period: float = 0.5) -> None:
-    """Worker initializer: end this worker as soon as its parent is gone (killed or crashed)."""
-    import os
-    import threading
-
-    def watch():
-        while True:
-            if os.getppid() != ppid:
-                os._exit(1)
-            time.sleep(period)
-
-    threading.Thread(target=watch, name="flexcontrol-parent-watchdog", daemon=True).start()
-
-
-def _kill_workers(pool) -> None:
-    for proc in list(getattr(pool, "_processes", {}).values()):
-        if proc.is_alive():
-            proc.kill()
-
-
-def _local(fn, pending, scheduler, on_done):
-    import os
-
-    ctx = multiprocessing.get_context("spawn")
-    with cf.ProcessPoolExecutor(max_workers=min(2, len(pending)), mp_context=ctx, initializer=_watch_parent,
-                                initargs=(os.getpid(),)) as pool:
-        futs = {pool.submit(fn, case): i for i, case in pending}
-        recorded = set()
-        try:
-            for f in cf.as_completed(futs):
-                on_done(futs[f], f.result())
-                recorded.add(f)
-        except SystemExit:  # SIGTERM: end every worker now, keep what is on disk
-            for f in futs:
-                f.cancel()
-            _kill_workers(pool)
-            raise
-        except BaseException:
-            for f in futs:
-                f.cancel()
-            # keep what the running workers still finish, then re-raise
-            for f in futs:
-                if f in recorded or f.cancelled():
-                    continue
-                try:
-                    res = f.result()
-                except BaseException:
-                    continue
-                on_done(futs[f], res)
-            raise
-
-
-def _dask(fn, pending, scheduler, on_done):
-    from dask.distributed import Client, as_completed
-
-    # the built-in cluster listens on loopback only and opens no dashboard
-    client = Client(scheduler) if scheduler else Client(processes=True, n_workers=2, threads_per_worker=1,
-                                                        host="127.0.0.1", dashboard_address=None)
-    try:
-        futs = {client.submit(fn, case, pure=False): i for i, case in pending}
-        recorded = set()
-        try:
-            for f in as_completed(list(futs)):
-                on_done(futs[f], f.result())
-                recorded.add(f)
-        except BaseException:
-            # keep every case that did finish, so that a rerun resumes after it
-            for f in futs:
-                if f not in recorded and f.status == "finished":
-                    on_done(futs[f], f.result())
-            raise
-    finally:
-        client.close()
-
-
-#: Sweep executors by name.
-EXECUTORS: dict[str, Callable] = {"local": _local, "dask": _dask, "serial": _serial}
-
 #: Executor and scheduler for sweeps that do not name one (set by :func:`run_study` for the
 #: duration of a study, so the study functions keep the plain ``run(arm, out_dir, ...)`` form).
 _SWEEP: contextvars.ContextVar[tuple[str, str | None]] = contextvars.ContextVar(
     "flexcontrol_sweep_executor", default=("local", None))
-
-
-def check_executor(executor: str, scheduler: str | None = None) -> None:
-    """Raise :class:`InputError` if ``executor`` is unknown or cannot be used here."""
-    if executor not in EXECUTORS:
-        raise InputError("executor", executor, f"is not an executor (known: {', '.join(EXECUTORS)})")
-    if scheduler is not None and executor != "dask":
-        raise InputError("scheduler", scheduler, "is only used with executor 'dask' (--executor dask)")
-    if executor == "dask":
-        try:
-            import dask.distributed  # noqa: F401
-        except ImportError:
-            raise InputError("executor", "dask", "needs dask.distributed, which is not installed "
-                             "(pip install 'dask[distributed]'), or use --executor local") from None
 
 
 def run_cases(cases: Sequence[Mapping], fn: Callable[[Mapping], Any], *, out_dir: str | Path,

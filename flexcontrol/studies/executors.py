@@ -1,0 +1,118 @@
+"""Sweep executors of :func:`flexcontrol.studies.framework.run_cases`: serial, a local process pool, Dask.
+
+Each executor is ``executor(fn, pending, scheduler, on_done)``: it evaluates ``fn(case)`` for the
+``(index, case)`` pairs in ``pending`` and calls ``on_done(index, result)`` in this process as each
+finishes. The local pool's workers end as soon as their parent is gone (a watchdog thread) and are
+killed on SIGTERM; on Ctrl-C the cases still running are finished and kept, then the interrupt
+propagates.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import multiprocessing
+import time
+from typing import Callable
+
+from flexcontrol.errors import InputError
+
+__all__ = ["EXECUTORS", "check_executor"]
+
+
+def _serial(fn, pending, scheduler, on_done):
+    for i, case in pending:
+        on_done(i, fn(case))
+
+
+def _watch_parent(ppid: int, period: float = 0.5) -> None:
+    """Worker initializer: end this worker as soon as its parent is gone (killed or crashed)."""
+    import os
+    import threading
+
+    def watch():
+        while True:
+            if os.getppid() != ppid:
+                os._exit(1)
+            time.sleep(period)
+
+    threading.Thread(target=watch, name="flexcontrol-parent-watchdog", daemon=True).start()
+
+
+def _kill_workers(pool) -> None:
+    for proc in list(getattr(pool, "_processes", {}).values()):
+        if proc.is_alive():
+            proc.kill()
+
+
+def _local(fn, pending, scheduler, on_done):
+    import os
+
+    ctx = multiprocessing.get_context("spawn")
+    with cf.ProcessPoolExecutor(max_workers=min(2, len(pending)), mp_context=ctx, initializer=_watch_parent,
+                                initargs=(os.getpid(),)) as pool:
+        futs = {pool.submit(fn, case): i for i, case in pending}
+        recorded = set()
+        try:
+            for f in cf.as_completed(futs):
+                on_done(futs[f], f.result())
+                recorded.add(f)
+        except SystemExit:  # SIGTERM: end every worker now, keep what is on disk
+            for f in futs:
+                f.cancel()
+            _kill_workers(pool)
+            raise
+        except BaseException:
+            for f in futs:
+                f.cancel()
+            # keep what the running workers still finish, then re-raise
+            for f in futs:
+                if f in recorded or f.cancelled():
+                    continue
+                try:
+                    res = f.result()
+                except BaseException:
+                    continue
+                on_done(futs[f], res)
+            raise
+
+
+def _dask(fn, pending, scheduler, on_done):
+    from dask.distributed import Client, as_completed
+
+    # the built-in cluster listens on loopback only and opens no dashboard
+    client = Client(scheduler) if scheduler else Client(processes=True, n_workers=2, threads_per_worker=1,
+                                                        host="127.0.0.1", dashboard_address=None)
+    try:
+        futs = {client.submit(fn, case, pure=False): i for i, case in pending}
+        recorded = set()
+        try:
+            for f in as_completed(list(futs)):
+                on_done(futs[f], f.result())
+                recorded.add(f)
+        except BaseException:
+            # keep every case that did finish, so that a rerun resumes after it
+            for f in futs:
+                if f not in recorded and f.status == "finished":
+                    on_done(futs[f], f.result())
+            raise
+    finally:
+        client.close()
+
+
+#: Sweep executors by name.
+EXECUTORS: dict[str, Callable] = {"local": _local, "dask": _dask, "serial": _serial}
+
+def check_executor(executor: str, scheduler: str | None = None) -> None:
+    """Raise :class:`InputError` if ``executor`` is unknown or cannot be used here."""
+    if executor not in EXECUTORS:
+        raise InputError("executor", executor, f"is not an executor (known: {', '.join(EXECUTORS)})")
+    if scheduler is not None and executor != "dask":
+        raise InputError("scheduler", scheduler, "is only used with executor 'dask' (--executor dask)")
+    if executor == "dask":
+        try:
+            import dask.distributed  # noqa: F401
+        except ImportError:
+            raise InputError("executor", "dask", "needs dask.distributed, which is not installed "
+                             "(pip install 'dask[distributed]'), or use --executor local") from None
+
+
