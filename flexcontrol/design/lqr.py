@@ -161,56 +161,44 @@ def design_lqr(arm: Arm, *, theta_ref=(0.0, 0.0), tip_ref=None, theta=None, Q=No
                discrete: bool = False, integral: str | None = None, Qi=(100.0, 100.0),
                actuators: Sequence[str] = _ACTUATORS, transition="auto",
                rate: float = DEFAULT_RATE) -> Design:
-    """Linear-quadratic regulator, continuous or discrete at the controller rate.
-
-    Minimises ``int (dx^T Q dx + du^T R du) dt`` (or the sum over samples for
-    ``discrete=True``, with the ZOH-sampled model and weights scaled by the period).
+    """Linear-quadratic regulator, continuous or discrete (``control.dlqr`` on the ZOH model at
+    ``rate``, weights scaled by the period), minimising ``int dx^T Q dx + du^T R du dt``.
 
     Parameters
     ----------
     arm : Arm
         The arm.
-    theta_ref : (float, float)
-        Joint set-point, rad.
-    tip_ref : (float, float), optional
-        Tip set-point (x, y), m, instead of ``theta_ref`` (the undeflected joint solution on the
-        elbow side of ``theta_ref[1]`` is used).
+    theta_ref, tip_ref : (float, float)
+        Joint set-point (rad), or a tip set-point (x, y) in m (undeflected joint solution on the
+        elbow side of ``theta_ref[1]``).
     theta : (float, float), optional
         Design configuration, rad (default: the set-point).
-    Q : array_like, optional
-        State weights: a (2 nq, 2 nq) matrix, 2 nq diagonal entries, or 4 group values
-        (angles 1/rad^2, deflections 1/m^2, joint rates, deflection rates); default
-        :func:`default_weights`. Symmetric positive semidefinite.
-    R : array_like, optional
-        Input weights (1/(N m)^2), symmetric positive definite; default :func:`default_weights`.
+    Q, R : array_like, optional
+        State weights (a 2 nq matrix, 2 nq diagonal entries, or 4 group values: angles 1/rad^2,
+        deflections 1/m^2, joint rates, deflection rates; symmetric PSD) and torque weights
+        (1/(N m)^2, PD). Default :func:`default_weights` (kinetic weight by rule).
     discrete : bool
-        Design on the ZOH model at ``rate`` with :func:`control.dlqr`.
-    integral : {None, "joints", "tip"}
-        Integral action on the joint-angle or tip-position error (a controller with memory).
-    Qi : array_like
-        Weights of the integrated errors (1/(rad^2 s^2) or 1/(m^2 s^2)).
+        Design on the sampled model.
+    integral, Qi : {None, "joints", "tip"}, array_like
+        Integral action on the joint or tip error, and its weights (1/(rad^2 s^2), 1/(m^2 s^2)).
     actuators : sequence of str
         Torques the regulator may use (``"tau1"``, ``"tau2"``); an unused torque is held at 0.
     transition : "auto", SetpointTransition or None
-        How the set-point moves from the arm's joint angles at the first sample to the target
-        (:mod:`flexcontrol.design.setpoint`): ``"auto"`` (default) a quintic over
-        :func:`~flexcontrol.design.setpoint.transition_duration` of the lowest flexible
-        frequency; None a step (the controller is then a compiled
-        :class:`~flexcontrol.sim.feedback.LinearStateFeedback`).
+        Set-point motion from the first reading (:mod:`flexcontrol.design.setpoint`); None a
+        step (then a compiled :class:`~flexcontrol.sim.feedback.LinearStateFeedback`).
     rate : float
         Controller rate, Hz.
 
     Returns
     -------
     Design
-        ``lqr`` holds ``(K, S, E)`` as returned by python-control (for the augmented system
-        with integral action).
+        ``lqr`` holds ``(K, S, E)`` as returned by python-control.
 
     Raises
     ------
     InputError
-        For non-symmetric or indefinite weights, an uncontrollable request (e.g. one actuator
-        only) or a set-point outside the joint ranges.
+        Non-symmetric or indefinite weights, an uncontrollable request (one actuator only) or
+        a set-point outside the joint ranges.
 
     Examples
     --------
@@ -224,37 +212,38 @@ def design_lqr(arm: Arm, *, theta_ref=(0.0, 0.0), tip_ref=None, theta=None, Q=No
         hint = check_configuration(arm, theta_ref, field_name="theta_ref")[1]
         theta_ref = _tip_target_to_theta(arm, tip_ref, hint if hint != 0 else 1.0)
     th, th_ref, rate = _setup(arm, theta, theta_ref, rate)
-    acts = tuple(actuators) if not isinstance(actuators, str) else (actuators,)
-    if not acts or any(a not in _ACTUATORS for a in acts) or len(set(acts)) != len(acts):
-        raise InputError("actuators", actuators, "must be a non-empty subset of ('tau1', 'tau2')")
-    cols = [_ACTUATORS.index(a) for a in acts]
+    acts, cols = _actuator_columns(actuators)
+    if integral not in (None, "joints", "tip"):
+        raise InputError("integral", integral, "must be None, 'joints' or 'tip'")
     lmc = linearize_matrices(arm, th)
     _check_controllable(lmc.A, lmc.B[:, cols], "actuators", list(acts))
     if Q is None and integral is None:
         Q = _damping_weights(arm, th, cols, R, rate, discrete)
     Qm = _state_weights(arm, Q, th)
     Rm = _weight("R", default_weights(arm, th)[1] if R is None else R, 2, definite=True)[np.ix_(cols, cols)]
-    if integral not in (None, "joints", "tip"):
-        raise InputError("integral", integral, "must be None, 'joints' or 'tip'")
     Qim = None if integral is None else _weight("Qi", Qi, 2, definite=False)
     lm = linearize_matrices(arm, th, dt=1.0 / rate if discrete else None, outputs=("joints", "tip"))
     Kc, S, E = _solve_riccati(lm, cols, Qm, Rm, integral, Qim, 1.0 / rate, discrete)
     Kfull = np.zeros((2, Kc.shape[1]))
     Kfull[cols] = Kc
     name = "dlqr" if discrete else "lqr"
-    info = {"Q": np.diag(Qm).tolist(), "R": np.diag(Rm).tolist(), "discrete": discrete,
-            "integral": integral, "actuators": list(acts)}
+    tr = resolve_transition(arm, th, transition, gain=Kfull, rate=rate)
+    info = {"Q": np.diag(Qm).tolist(), "R": np.diag(Rm).tolist(), "discrete": discrete, "integral": integral,
+            "actuators": list(acts), "transition_s": None if tr is None else tr.total_time}
     if tip_ref is not None:
         info["tip_ref"] = [float(v) for v in np.ravel(tip_ref)]
     if integral is None:
-        tr = resolve_transition(arm, th, transition, gain=Kfull, rate=rate)
-        info["transition_s"] = None if tr is None else tr.total_time
         return _static_design(name, arm, th, th_ref, rate, Kfull, discrete=discrete, info=info, lqr=(Kc, S, E),
                               transition=tr)
-    tr = resolve_transition(arm, th, transition, gain=Kfull, rate=rate)
-    info["transition_s"] = None if tr is None else tr.total_time
     return _integral_design(name, arm, th, th_ref, rate, Kfull, integral=integral, discrete=discrete,
                             info=info, lqr=(Kc, S, E), transition=tr)
+
+
+def _actuator_columns(actuators):
+    acts = tuple(actuators) if not isinstance(actuators, str) else (actuators,)
+    if not acts or any(a not in _ACTUATORS for a in acts) or len(set(acts)) != len(acts):
+        raise InputError("actuators", actuators, "must be a non-empty subset of ('tau1', 'tau2')")
+    return acts, [_ACTUATORS.index(a) for a in acts]
 
 
 def _damping_weights(arm, th, cols, R, rate, discrete):
