@@ -226,8 +226,7 @@ def design_lqr(arm: Arm, *, theta_ref=(0.0, 0.0), tip_ref=None, theta=None, Q=No
     Kc, S, E = _solve_riccati(lm, cols, Qm, Rm, integral, Qim, 1.0 / rate, discrete)
     Kfull = np.zeros((2, Kc.shape[1]))
     Kfull[cols] = Kc
-    name = "dlqr" if discrete else "lqr"
-    tr = resolve_transition(arm, th, transition, gain=Kfull, rate=rate)
+    name, tr = ("dlqr" if discrete else "lqr"), resolve_transition(arm, th, transition, gain=Kfull, rate=rate)
     info = {"Q": np.diag(Qm).tolist(), "R": np.diag(Rm).tolist(), "discrete": discrete, "integral": integral,
             "actuators": list(acts), "transition_s": None if tr is None else tr.total_time}
     if tip_ref is not None:
