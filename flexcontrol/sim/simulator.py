@@ -23,7 +23,8 @@ to the stop (its last row is the last valid state, with the torque applied then)
 ``success=False`` and a status: ``"diverged"`` (non-finite), ``"model-invalid"`` (the model
 broke down: B(q) not positive definite or a deflection out of range; the message names time,
 deflection and smallest eigenvalue of B), ``"step-size"``, ``"max-steps"``, ``"model-error"``,
-``"controller-error"``; no NaN is returned.
+``"controller-error"`` (the torque became non-finite, or the sensor or controller raised: the
+message names the exception and the time; the samples before it are kept); no NaN is returned.
 
 Examples
 --------
@@ -46,6 +47,7 @@ import numpy as np
 
 from flexcontrol.checks import finite_vector, integer, positive
 from flexcontrol.errors import FlexcontrolWarning, InputError
+from flexcontrol.limits import check_samples
 from flexcontrol.model.arm import DEFAULT_MAX_DEFLECTION, Arm
 from flexcontrol.model.plant import state_map
 from flexcontrol.sim.engine import STATUS, engine_for
@@ -57,6 +59,8 @@ __all__ = ["simulate", "METHODS"]
 
 #: Integrators by name.
 METHODS = ("dop853", "rk4", "bdf")
+#: Status code of a run whose sensor or controller raised (beyond the engine's codes).
+RAISED = 100
 
 
 @dataclass(frozen=True)
@@ -140,17 +144,22 @@ def _resolve_loop(plant: Arm, controller, rate, sensor, torque_limit) -> _Loop:
                  design if isinstance(design, Arm) else None)
 
 
-def _grid(plant: Arm, duration: float, dt, loop: _Loop, breaks) -> tuple[np.ndarray, float | None]:
+def _grid(plant: Arm, duration: float, dt, loop: _Loop, breaks, max_memory) -> tuple[np.ndarray, float | None]:
+    nx = 2 * plant.nq
     if loop.controller is None and loop.feedforward is None:
         if loop.rate is not None:
             raise InputError("rate", loop.rate, "needs a controller")
         step = 1e-3 if dt is None else positive("dt", dt)
+        check_samples(duration / step + 1 + len(breaks), nx=nx, max_memory=max_memory,
+                      cause=f" (duration {duration:g} s, output step {step:g} s)")
         grid = np.linspace(0.0, duration, max(1, int(round(duration / step))) + 1)
         extra = [b for b in breaks if 0.0 < b < duration]
         return (np.unique(np.concatenate([grid, extra])) if extra else grid), None
     if dt is not None:
         raise InputError("dt", dt, "is set by the controller rate (give rate instead)")
     rate = 1000.0 if loop.rate is None else positive("rate", loop.rate)
+    check_samples(duration * rate + 1, nx=nx, max_memory=max_memory,
+                  cause=f" (duration {duration:g} s at {rate:g} Hz)")
     n = int(round(duration * rate))
     if n < 1 or abs(n - duration * rate) > 1e-6 * max(1.0, duration * rate):
         raise InputError("duration", duration, f"must be a whole number of controller samples (rate {rate:g} Hz)")
@@ -163,10 +172,10 @@ def _grid(plant: Arm, duration: float, dt, loop: _Loop, breaks) -> tuple[np.ndar
     return np.arange(n + 1) / rate, rate
 
 
-def _open_loop(arm, duration, dt, loop, torque):
+def _open_loop(arm, duration, dt, loop, torque, max_memory):
     """The output grid, the sample rate and the sampled open-loop torque (profile + feedforward)."""
     tfun, breaks = _torque_fn(torque)
-    grid, rate = _grid(arm, duration, dt, loop, breaks)
+    grid, rate = _grid(arm, duration, dt, loop, breaks, max_memory)
     uff = None if tfun is None else _sample(tfun, grid[:-1], "torque")
     if loop.feedforward is not None:
         uff = _sample(loop.feedforward, grid[:-1], "controller.feedforward") + (0.0 if uff is None else uff)
@@ -186,7 +195,8 @@ def simulate(arm: Arm, q0, qd0=None, *, duration: float, torque=None, controller
              rate: float | None = None, dt: float | None = None, sensor: Callable | None = None,
              torque_limit=None, method: str = "dop853", rtol: float = 1e-8, atol: float = 1e-10,
              substeps: int = 4, max_deflection: float = DEFAULT_MAX_DEFLECTION, max_steps: int = 10_000_000,
-             joint_limits: bool = False, progress: Callable[[float], None] | None = None) -> Trajectory:
+             joint_limits: bool = False, progress: Callable[[float], None] | None = None,
+             max_memory: float | None = None) -> Trajectory:
     """Simulate the nonlinear arm (the plant).
 
     Parameters
@@ -225,6 +235,11 @@ def simulate(arm: Arm, q0, qd0=None, *, duration: float, torque=None, controller
         End with status ``"joint-limit"`` when a joint leaves ``limits.theta1/theta2``.
     progress : callable, optional
         Called with the fraction done (0..1) from the sample loop.
+    max_memory : float, optional
+        Memory budget of the run, bytes (default ``$FLEXCONTROL_MAX_MEMORY``, else 2 GiB; see
+        :mod:`flexcontrol.limits`). A request whose output grid would need more (about
+        ``8 (3 nx + 16)`` bytes per sample of ``nx`` states), or more than 2**31 - 2 samples, is
+        refused with an InputError before anything is allocated.
 
     Returns
     -------
@@ -239,7 +254,7 @@ def simulate(arm: Arm, q0, qd0=None, *, duration: float, torque=None, controller
     opts = _options(method, rtol, atol, substeps, max_deflection, max_steps)
     opts["joint_limits"] = bool(joint_limits)
     loop = _resolve_loop(arm, controller, rate, sensor, torque_limit)
-    grid, rate, uff = _open_loop(arm, duration, dt, loop, torque)
+    grid, rate, uff = _open_loop(arm, duration, dt, loop, torque, max_memory)
     started = time.perf_counter()
     if hasattr(loop.controller, "reset"):
         loop.controller.reset()
@@ -289,12 +304,16 @@ def _sample_loop(run, grid, loop: _Loop, progress) -> int:
     ndarray = np.ndarray
     for k in range(n):
         if ctl is not None:
-            y = X[k].copy() if S is None else S @ X[k]
-            if sensor is not None:
-                y = sensor(times[k], y)
-            uc = ctl(times[k], y)
-            if type(uc) is not ndarray or uc.shape != (2,):
-                uc = _two_torques(uc)
+            try:
+                y = X[k].copy() if S is None else S @ X[k]
+                if sensor is not None:
+                    y = sensor(times[k], y)
+                uc = ctl(times[k], y)
+                if type(uc) is not ndarray or uc.shape != (2,):
+                    uc = _two_torques(uc)
+            except Exception as err:  # the run ends here; the samples so far are kept
+                run.raised = (times[k], err)
+                return RAISED
             U[k] = uc
         st = step(k)
         if st:
@@ -349,10 +368,16 @@ def _trajectory(arm, grid, run, status, wall, opts, rate, umax) -> Trajectory:
     # u[j] acts from t[j]; the row of the last state holds the torque applied then
     nU = len(run.U)
     U = np.vstack([run.U[:min(k, nU)], run.U[nU - 1:nU] if k > nU else np.zeros((0, 2))])[:k]
-    if status == 7 or out["partial"]:  # the last state is inside the last interval: its torque
+    if status in (7, RAISED) or out["partial"]:  # the last state is inside the last interval: its torque
         U[-1] = U[-2] if k >= 2 else 0.0
     if status == 0:
         name, msg = "success", f"reached t = {t[-1]:.6g} s"
+    elif status == RAISED:
+        t_err, err = run.raised
+        out["t_last"] = t_err
+        text = " ".join(str(err).split()) or "no message"
+        text = text if len(text) <= 200 else text[:197] + "..."
+        name, msg = "controller-error", f"the controller raised {type(err).__name__} at t = {t_err:.6g} s: {text}"
     else:
         name, msg = _message(arm, status, out, opts)
     q, qd = X[:, :arm.nq], X[:, arm.nq:]
