@@ -112,3 +112,12 @@ def test_pd_left_alone_modes_are_reported(built):
     mc = modal_controllability(built["preset"][0], TARGET)
     np.testing.assert_allclose(d.info["left_alone_hz"], mc.frequencies_hz[~mc.controllable])
     assert len(d.info["left_alone_hz"]) < len(mc.frequencies_hz)   # collocated PD controls some flexible modes
+
+
+@pytest.mark.parametrize("dn", ["pd", "place", "lqr"])
+def test_default_designs_survive_one_more_mode_per_link(built, dn):
+    # designed on 2 + 2 modes, run on the exact model with 3 + 3: the extra elbow mode (105 Hz,
+    # tiny effective inertia) is what a too large elbow rate gain destabilises within 50 ms
+    plant = Arm(_variant("3 modes"), model="exact")
+    tr = simulate(plant, np.zeros(plant.nq), duration=2.0, controller=built["preset"][1][dn])
+    assert tr.success, (dn, tr.message)

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from flexcontrol.checks import positive as _positive
 from flexcontrol.errors import InputError
 from flexcontrol.linear.system import LinearModel, check_arm, check_configuration, linearize_matrices
 from flexcontrol.sim.feedback import LinearStateFeedback
@@ -186,12 +187,6 @@ class ScheduledDesign:
 
 
 # ---------------------------------------------------------------------- validation
-def _positive(name, v):
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-        raise InputError(name, v, "must be a finite number > 0")
-    return float(v)
-
-
 def _gain_pair(name, v):
     try:
         a = np.broadcast_to(np.asarray(v, dtype=float), (2,)).copy()
@@ -308,3 +303,47 @@ def _static_design(name, arm, th, th_ref, rate, K, *, discrete, info, lqr=None, 
     return Design(name=name, controller=ctrl, gain=K, closed_loop=cl, poles=np.linalg.eigvals(Acl),
                   sampled_poles=sampled, theta=th, x_ref=_x_ref(arm, th_ref), rate=rate, lqr=lqr, info=info,
                   arm=arm, loop=loop)
+
+
+# ---------------------------------------------------------------------- truncation robustness
+#: Largest spectral radius accepted on the model with one more mode per link: a growth rate of
+#: 0.1 1/s at 1 kHz, which a structural damping ratio of 4e-4 covers at 40 Hz (the undamped
+#: extra modes sit on the unit circle and any state feedback nudges them).
+SPILLOVER_RADIUS = 1.0 + 1e-4
+
+
+_REFINED: dict = {}
+
+
+def refined_model(arm, theta, rate):
+    """``(A, B, index)`` of the sampled model with one more mode per link, and the positions of
+    the design model's states in its state vector (the clamped-mass modes of a link are the
+    same functions whatever their number, so the first ones are the design model's)."""
+    import dataclasses
+
+    from flexcontrol.model.arm import Arm
+
+    key = (arm.parameters, arm.model, float(theta[0]), float(theta[1]), float(rate))
+    if key in _REFINED:
+        return _REFINED[key]
+    p = arm.parameters
+    links = []
+    for link in (p.link1, p.link2):
+        damping = tuple(link.damping) + ((link.damping[-1],) if link.damping else ())
+        links.append(dataclasses.replace(link, modes=link.modes + 1, damping=damping if link.damping else ()))
+    fine = Arm(dataclasses.replace(p, link1=links[0], link2=links[1]), model=arm.model)
+    lm = linearize_matrices(fine, theta, dt=1.0 / rate)
+    n1, n2 = arm.modes[0].n, arm.modes[1].n
+    q = [0, 1] + [2 + j for j in range(n1)] + [3 + n1 + j for j in range(n2)]
+    if len(_REFINED) > 32:
+        _REFINED.clear()
+    _REFINED[key] = (lm.A, lm.B, np.array(q + [fine.nq + i for i in q]))
+    return _REFINED[key]
+
+
+def spillover_radius(refined, K) -> float:
+    """Spectral radius of the refined model closed by the design gain ``K`` (zero on the extra modes)."""
+    A, B, index = refined
+    Kf = np.zeros((K.shape[0], A.shape[0]))
+    Kf[:, index] = K[:, :len(index)]
+    return float(np.max(np.abs(np.linalg.eigvals(A - B @ Kf))))

@@ -58,13 +58,18 @@ def modal_rates(z, rate, left_alone_hz):
     return float(np.min(-s.real)), float(np.min(zeta))
 
 
-def _admissible(A, B, K, dt):
+def _admissible(A, B, K, dt, refined=None):
+    """Stable, one sample of delay, torque factors 1.5 and 2, and (with ``refined``) no
+    spillover instability on the model with one more mode per link."""
+    from flexcontrol.design.base import SPILLOVER_RADIUS, spillover_radius
     from flexcontrol.design.margins import closed_loop_radius, delayed_loop_radius
 
     loop = LoopModel(A=A, B=B, C=K, dt=dt)
     if closed_loop_radius(loop) >= 1.0 or delayed_loop_radius(loop, 1) >= 1.0:
         return False
-    return all(closed_loop_radius(loop, g) < 1.0 for g in _GAIN_CHECKS)
+    if not all(closed_loop_radius(loop, g) < 1.0 for g in _GAIN_CHECKS):
+        return False
+    return refined is None or spillover_radius(refined, K) < SPILLOVER_RADIUS
 
 
 def _candidates(arm, theta, lm, rate, left, output=None):
@@ -114,12 +119,15 @@ def tune_pd(arm: Arm, theta=(0.0, 0.0), *, rate: float = DEFAULT_RATE, min_phase
     """
     from flexcontrol.design.margins import loop_margins
 
+    from flexcontrol.design.base import refined_model
+
     lm = linearize_matrices(arm, theta, dt=1.0 / rate)
+    refined = refined_model(arm, theta, rate)
     mc = modal_controllability(arm, theta, rate=rate)
     left = mc.frequencies_hz[~mc.controllable]
     for sig, zmin, kp1, kp2, kd1, kd2 in _candidates(arm, theta, lm, rate, left, output):
         K = _pd_gain(arm.nq, (kp1, kp2), (kd1, kd2), output)
-        if not _admissible(lm.A, lm.B, K, 1.0 / rate):
+        if not _admissible(lm.A, lm.B, K, 1.0 / rate, refined):
             continue
         trial = Design(name="pd", controller=None, gain=K, closed_loop=None, poles=np.zeros(0),
                        sampled_poles=np.zeros(0), theta=np.asarray(theta), x_ref=np.zeros(2 * arm.nq), rate=rate,

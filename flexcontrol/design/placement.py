@@ -12,7 +12,8 @@ Two ways:
   frequency is multiplied by a speed-up factor and their damping ratio raised to 0.7; every other
   pole stays exactly where the PD put it. The largest speed-up of (1.5, 1.25, 1.0) whose gains stay
   within three times the default LQR's and that passes the robustness checks (one sample of
-  delay, torque factors 1.5 and 2, phase margins of 30 deg) is kept.
+  delay, torque factors 1.5 and 2, phase margins of 30 deg, no spillover instability on the
+  model with one more mode per link) is kept.
 
 Examples
 --------
@@ -188,14 +189,17 @@ def _rule_placement(arm, th, th_ref, rate, transition):
     move &= np.abs(s) < 2 * math.pi * MOVE_BANDWIDTH * rate
     from flexcontrol.design.lqr import design_lqr
 
+    from flexcontrol.design.base import refined_model
+
     bound = GAIN_BOUND * float(np.max(np.abs(design_lqr(arm, theta_ref=th_ref, theta=th, rate=rate,
                                                            transition=None).gain)))
+    refined = refined_model(arm, th, rate)
     for speed in SPEEDUPS:
         try:
             K = pd.gain + partial_placement(A0, lm.B, move, _moved_targets(s, move, speed, rate))
         except (ValueError, np.linalg.LinAlgError):
             continue
-        if np.max(np.abs(K)) > bound or not _admissible(lm.A, lm.B, K, 1.0 / rate):
+        if np.max(np.abs(K)) > bound or not _admissible(lm.A, lm.B, K, 1.0 / rate, refined):
             continue
         tr = resolve_transition(arm, th, transition, gain=K, rate=rate)
         d = _static_design("place", arm, th, th_ref, rate, K, discrete=True, info={}, transition=tr)
