@@ -123,3 +123,16 @@ def test_ctrl_c_ends_an_nmpc_run_at_once(tmp_path):
     assert words and words[0] == "interrupted", r.stdout + r.stderr
     # one NMPC step takes well under a second here; a swallowed interrupt would run for minutes
     assert float(words[1]) < 5.0
+
+
+@pytest.mark.parametrize("kind", ["lmpc", "nmpc-rti"])
+def test_torque_rate_limit_and_tip_output(arm, kind):
+    rate_lim = np.array([10.0, 5.0])  # N m/s: binds (the unconstrained first step asks for > 40 N m/s)
+    c = build(kind, arm, target=(0.5, 0.5), horizon=15, torque_limit=(1.0, 0.5), torque_rate_limit=rate_lim)
+    tr = simulate(arm, np.zeros(6), duration=0.5, controller=c, rate=RATE)
+    du = np.abs(np.diff(np.vstack([np.zeros(2), tr.u]), axis=0)) * RATE
+    # DAQP meets rows to its primal tolerance 1e-6 N m per sample, i.e. 1e-4 N m/s at 100 Hz
+    assert np.all(du <= rate_lim + 1e-4) and np.allclose(du.max(axis=0), rate_lim, rtol=1e-6)
+    tip = build(kind, arm, target=(0.5, 0.5), horizon=15, output="tip")
+    tr_tip = simulate(arm, np.zeros(6), duration=0.5, controller=tip, rate=RATE)
+    assert tr_tip.success and tip.statistics().summary()["fallbacks"] == 0
