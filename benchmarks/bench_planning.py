@@ -3,7 +3,7 @@
 Design model: the exact model of the De Luca-Siciliano preset (2 + 2 modes). Moves (septic law):
 
 * ``diagonal``: the tip along the 45 deg diagonal from r = 0.4 m to r = 0.8 m in 1.5 s;
-* ``line T``: the 0.41 m line from (0.5, 0.5) to (0.1, 0.6) m in T = 1.0, 1.5, 2.0 s.
+* ``line T``: the 0.41 m line from (0.5, 0.5) to (0.1, 0.6) m in T = 1.0, 1.5, 1.8, 2.0 s.
 
 For each move: planning status, iterations, planning time (median of ``--repeat`` runs after a
 warm-up), largest tip error and peak torque of the plan on its model, the torque's content above
@@ -45,7 +45,7 @@ from _util import machine_info, print_footer, print_header, print_table, section
 C45 = math.cos(math.pi / 4)
 MOVES = {"diagonal": ((0.4 * C45, 0.4 * C45), (0.8 * C45, 0.8 * C45), 1.5),
          "line 1.0 s": ((0.5, 0.5), (0.1, 0.6), 1.0), "line 1.5 s": ((0.5, 0.5), (0.1, 0.6), 1.5),
-         "line 2.0 s": ((0.5, 0.5), (0.1, 0.6), 2.0)}
+         "line 1.8 s": ((0.5, 0.5), (0.1, 0.6), 1.8), "line 2.0 s": ((0.5, 0.5), (0.1, 0.6), 2.0)}
 FRESH = ("import time; t0 = time.perf_counter(); from flexcontrol import Arm; from flexcontrol.planning import line, "
          "plan_inversion; p = plan_inversion(Arm.from_preset(model='exact'), line((0.5, 0.5), (0.1, 0.6), 2.0)); "
          "print(time.perf_counter() - t0, p.status)")

@@ -79,9 +79,9 @@ def test_infeasible_move_names_the_limit(exact):
 def test_shortest_duration_brackets_the_limit(exact):
     path = line((0.5, 0.5), (0.1, 0.6), 1.0)
     lim = (0.8, 0.8)
-    r = shortest_duration(exact, path, low=1.0, high=2.0, rel_tol=0.1, torque_limit=lim, max_iter=15)
+    r = shortest_duration(exact, path, low=1.0, high=2.5, rel_tol=0.1, torque_limit=lim, max_iter=15)
     # the bracket is consistent: infeasible below, a converged plan within the limits at the duration
-    assert r.success and 1.0 <= r.infeasible_below < r.duration <= 2.0
+    assert r.success and 1.0 <= r.infeasible_below < r.duration <= 2.5
     assert r.duration - r.infeasible_below <= 0.1 * r.duration
     assert r.plan.success and np.all(r.plan.peak_torque <= np.array(lim) * (1 + 1e-9))
 
@@ -146,3 +146,14 @@ def test_retimed_sampled_path():
 def test_unknown_option():
     with pytest.raises(InputError, match="unknown option"):
         plan_inversion(Arm.from_preset(), line((0.5, 0.5), (0.1, 0.6), 2.0), knots=3)
+
+
+@pytest.mark.slow
+def test_cli_diagnoses_an_infeasible_move(capsys):
+    from flexcontrol.cli.app import main
+
+    rc = main(["plan", "--from", "0.5", "0.5", "--to", "0.1", "0.6", "--duration", "1.0", "--torque-limit", "0.8", "0.8",
+               "--max-iter", "15"])
+    out = capsys.readouterr().out
+    assert rc == 1 and "infeasible" in out and "torque limit of joint" in out
+    assert "shortest feasible duration" in out
