@@ -11,12 +11,13 @@ ends with one ``error:`` line and exit status 2; the output file is written atom
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Optional
 
 import typer
 
-from flexcontrol.cli.app import ParamsOpt, PresetOpt, fail, info, load_arm
+from flexcontrol.cli.common import ParamsOpt, PresetOpt, fail, info, load_arm, nonblank, output_file
 
 
 def animate_cmd(
@@ -30,18 +31,21 @@ def animate_cmd(
     params: Optional[Path] = ParamsOpt,
 ):
     """Animate a trajectory: the deformed arm, hubs, payload and the tip path."""
-    from flexcontrol.viz.animation import animate
+    from flexcontrol.viz.animation import FORMATS, animate
     from flexcontrol.errors import InputError
     from flexcontrol.sim.trajectory import Trajectory
 
+    nonblank(title=title, preset=preset)
+    output_file("--out", out, tuple(FORMATS))
+    for opt, v in (("--fps", fps), ("--speed", speed)):
+        if not math.isfinite(v) or v <= 0:
+            fail(f"{opt} must be a finite number > 0 (got {v})")
     arm = load_arm(preset, params)
     try:
         tr = Trajectory.load(trajectory)
         animate(arm, tr, out, fps=fps, speed=speed, trace=not no_trace, title=title)
     except InputError as err:
         fail(str(err))
-    except FileNotFoundError:
-        fail(f"trajectory {str(trajectory)!r} does not exist")
     info(f"wrote {out}")
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from pathlib import Path
 from typing import Optional
 
@@ -52,12 +53,47 @@ def load_arm(preset: Optional[str], params: Optional[Path]):
     """The arm selected by --preset / --params (default: the benchmark arm)."""
     from flexcontrol.model.arm import Arm
 
+    nonblank(preset=preset)
     if preset is not None and params is not None:
         fail("--preset and --params are exclusive (give one)")
     if params is not None:
+        input_file("--params", params)
         return Arm.from_file(params)
     return Arm.from_preset(preset or "deluca-siciliano-1991")
 
+
+def nonblank(**options) -> None:
+    """Fail on the first text option (keyword: the option without its dashes, ``_`` for ``-``)
+    given an empty or blank value: an empty value is never read as a default."""
+    for name, value in options.items():
+        if value is not None and not str(value).strip():
+            fail(f"--{name.replace('_', '-')} must not be empty (got {value!r})")
+
+
+def input_file(option: str, path: Optional[Path]) -> None:
+    """Fail unless ``path`` (an input file option) names an existing file (an empty value reaches
+    the command as ``'.'``, a folder)."""
+    if path is None:
+        return
+    if not str(path).strip() or path.is_dir():
+        fail(f"{option} must be a file (got {str(path)!r}, a folder or an empty value)")
+    if not path.exists():
+        fail(f"{option} file {str(path)!r} cannot be read (it does not exist)")
+
+
+def output_file(option: str, path: Optional[Path], suffixes: tuple[str, ...]) -> None:
+    """Check an output path before any computation: its suffix, an existing folder, not a folder."""
+    if path is None:
+        return
+    if path.suffix.lower() not in suffixes:
+        fail(f"{option} must end in {', '.join(suffixes[:-1])} or {suffixes[-1]} (got {str(path)!r})")
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        fail(f"{option} folder {str(folder)!r} does not exist")
+    if path.is_dir():
+        fail(f"{option} {str(path)!r} is a folder")
+    if not os.access(folder, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
+        fail(f"{option} {str(path)!r} is not writable")
 
 
 

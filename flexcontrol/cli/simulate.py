@@ -20,12 +20,15 @@ from typing import Optional, Tuple
 import numpy as np
 import typer
 
-from flexcontrol.cli.common import JsonOpt, ParamsOpt, PresetOpt, fail, floats, info, load_arm, pair, print_rows, to_json
+from flexcontrol.cli.common import (JsonOpt, ParamsOpt, PresetOpt, fail, floats, info, input_file, load_arm, nonblank,
+                                    output_file, pair, print_rows, to_json)
 
 __all__ = ["register", "DEFAULT_PLANT"]
 
 #: The plant every controller is evaluated on unless ``--plant`` says otherwise.
 DEFAULT_PLANT = "exact:3"
+#: Largest ``--horizon`` passed on (a C int; the MPC's own memory budget applies below it).
+MAX_HORIZON = 2 ** 31 - 1
 
 
 def register(app: typer.Typer) -> None:
@@ -34,16 +37,30 @@ def register(app: typer.Typer) -> None:
 
 def _check_paths(out: Optional[Path], plot: Optional[Path]) -> None:
     """Check output paths before any computation: suffix and an existing, writable folder."""
-    for opt, path, suffixes in (("--out", out, (".npz", ".csv")), ("--plot", plot, (".png", ".pdf", ".svg"))):
-        if path is None:
-            continue
-        if path.suffix not in suffixes:
-            fail(f"{opt} must end in {', '.join(suffixes[:-1])} or {suffixes[-1]} (got {str(path)!r})")
-        folder = path.parent if str(path.parent) else Path(".")
-        if not folder.is_dir():
-            fail(f"{opt} folder {str(folder)!r} does not exist")
-        if path.is_dir():
-            fail(f"{opt} {str(path)!r} is a folder")
+    output_file("--out", out, (".npz", ".csv"))
+    output_file("--plot", plot, (".png", ".pdf", ".svg"))
+    if out is not None and plot is not None and out.resolve() == plot.resolve():
+        fail(f"--out and --plot must be different files (got {str(out)!r} twice)")
+
+
+def _check_rate(duration, rate, dt, *, closed_loop: bool) -> None:
+    """Sizes checked before any design: a rate that does not divide the duration into whole
+    samples, or a grid beyond the memory budget (:mod:`flexcontrol.limits`), is an error."""
+    from flexcontrol.limits import check_samples
+
+    for opt, v in (("--rate", rate), ("--dt", dt)):
+        if v is not None and (not math.isfinite(v) or v <= 0):
+            fail(f"{opt} must be a finite number > 0 (got {v})")
+    if duration is None or (closed_loop and rate is None):  # the design's rate: simulate checks it
+        return
+    if rate is not None:
+        n = duration * rate
+        if round(n) < 1 or abs(round(n) - n) > 1e-6 * max(1.0, n):
+            fail(f"--duration must be a whole number of controller samples at --rate {rate:g} Hz (got {duration:g} s, "
+                 f"{n:.6g} samples)")
+    step = 1e-3 if dt is None and rate is None else (dt if dt is not None else 1.0 / rate)
+    # the plant's state size is not known yet: the smallest (2 joints + 2 modes) gives the lower bound
+    check_samples(duration / step + 1, nx=8, cause=f" (duration {duration:g} s, step {step:g} s)")
 
 
 def _refuse(mode: str, **given) -> None:
@@ -64,7 +81,7 @@ def _plant(arm, spec: Optional[str], default: Optional[str]):
 
 def _start_state(plant, q0: Optional[str]) -> np.ndarray:
     q = np.zeros(plant.nq)
-    if q0:
+    if q0 is not None:
         vals = floats(q0, (2, plant.nq), "--q0")
         q[:len(vals)] = vals
     return q
@@ -99,9 +116,12 @@ def simulate_cmd(
     PROFILE terms (N m, s), joined with '+': zero | const:U1,U2 | step:U1,U2,T0 |
     pulse:U1,U2,T[,T0] (bang-bang +U for T then -U for T) | csv:FILE (rows t,u1,u2, held).
     """
+    nonblank(preset=preset, plant=plant_spec, q0=q0, qd0=qd0, torque=torque, method=method, controller=controller)
     _check_paths(out, plot)
+    input_file("--plan", plan)
     if duration is not None and (not math.isfinite(duration) or duration <= 0):
         fail(f"--duration must be a finite number > 0 in s (got {duration})")
+    _check_rate(duration, rate, dt, closed_loop=controller is not None or plan is not None)
     lim = None if torque_limit is None else pair(torque_limit, "--torque-limit", positive=True)
     arm = load_arm(preset, params)
     if plan is not None:
@@ -130,7 +150,7 @@ def _run_open_loop(plant, q0, qd0, torque, *, duration, dt, method, rtol, limit)
     from flexcontrol.sim.simulator import simulate
 
     q = _start_state(plant, q0)
-    qd = floats(qd0, plant.nq, "--qd0") if qd0 else None
+    qd = floats(qd0, plant.nq, "--qd0") if qd0 is not None else None
     if torque is not None and not torque.strip():
         fail(f"--torque must be a torque profile such as 'zero' or 'const:0.1,0' (got {torque!r})")
     prof = TorqueProfile.parse(torque) if torque else None
@@ -144,8 +164,8 @@ def _run_controller(arm, plant, name, target, q_start, *, duration, rate, horizo
     from flexcontrol.design.metrics import Manoeuvre, manoeuvre_metrics
     from flexcontrol.sim.simulator import simulate
 
-    if horizon is not None and horizon < 1:
-        fail(f"--horizon must be a number of samples >= 1 (got {horizon})")
+    if horizon is not None and not 1 <= horizon <= MAX_HORIZON:
+        fail(f"--horizon must be a number of samples between 1 and {MAX_HORIZON} (got {horizon})")
     ctrl = build(name, arm, target=target, rate=rate, horizon=horizon, torque_limit=limit)
     info(f"{name} on {_describe(plant)} (designed on {_describe(arm)}), {ctrl.rate:g} Hz, {duration:g} s ...")
     tr = simulate(plant, q_start, duration=duration, controller=ctrl, method=method, rtol=rtol)
@@ -164,7 +184,7 @@ def _run_plan(arm, plant, path: Path, feedback: str, duration, limit):
 
     if feedback not in ("lqr", "pd", "none"):
         fail(f"--controller with --plan must be 'lqr' or 'pd' (or 'none': open loop) (got {feedback!r})")
-    fp = planning.FeedforwardPlan.load(path)
+    fp = _load_plan(planning, path)
     if fp.x_ref.shape[1] != 2 * arm.nq:
         fail(f"--plan {str(path)!r} has {fp.x_ref.shape[1]} states; the design model has {2 * arm.nq}")
     settle = 0.5 if duration is None else duration - fp.duration
@@ -174,6 +194,21 @@ def _run_plan(arm, plant, path: Path, feedback: str, duration, limit):
     tr, err = planning.replay_plan(arm, fp, plant=plant, feedback=feedback, settle=settle, **opts)
     return tr, {"mode": "plan", "plan": str(path), "feedback": feedback, "plant": _describe(plant),
                 "design_model": err.pop("design_model", _describe(arm)), "tracking": err}
+
+
+def _load_plan(planning, path: Path):
+    """The plan file, with the defects the plan loader does not name as one-line errors (an empty
+    or truncated archive would otherwise surface as an EOFError, which the command-line layer
+    reads as end of input, i.e. an interruption)."""
+    import zipfile
+
+    if path.stat().st_size == 0:
+        fail(f"--plan file {str(path)!r} is empty (got 0 bytes)")
+    try:
+        return planning.FeedforwardPlan.load(path)
+    except (EOFError, zipfile.BadZipFile, IndexError, KeyError) as err:
+        fail(f"--plan file {str(path)!r} is not a complete plan file (got {type(err).__name__}: "
+             f"{' '.join(str(err).split())[:80]})")
 
 
 def _describe(arm) -> str:

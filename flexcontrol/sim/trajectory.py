@@ -115,34 +115,108 @@ class Trajectory:
 
     @classmethod
     def load(cls, path: str | Path) -> "Trajectory":
-        """Read a file written by :meth:`save`."""
+        """Read a file written by :meth:`save`, checked: format, keys, shapes, finite values and
+        increasing time; a defect is an InputError naming the file and the defect (one line)."""
         p = Path(path)
-        if p.suffix == ".npz":
-            try:
-                with np.load(p, allow_pickle=False) as z:
-                    arrays = {k: z[k] for k in _ARRAYS}
-                    meta = json.loads(str(z["meta"])) if "meta" in z else {}
-            except (OSError, ValueError, KeyError) as err:
-                raise InputError("path", str(p), f"is not a trajectory file ({err})") from None
-        elif p.suffix == ".csv":
-            try:
-                text = p.read_text()
-                first, rest = text.split("\n", 1)
-                meta = json.loads(first[2:]) if first.startswith("# ") else {}
-                header, body = rest.split("\n", 1)
-                data = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2)
-            except (OSError, ValueError) as err:
-                raise InputError("path", str(p), f"is not a trajectory file ({err})") from None
-            nq = (data.shape[1] - 6) // 2
-            arrays = dict(t=data[:, 0], q=data[:, 1:1 + nq], qd=data[:, 1 + nq:1 + 2 * nq],
-                          u=data[:, 1 + 2 * nq:3 + 2 * nq], tip=data[:, 3 + 2 * nq:5 + 2 * nq], energy=data[:, -1])
-        else:
-            raise InputError("path", str(p), "must end in .npz or .csv")
-        names = tuple(meta.get("names", ())) or tuple(f"q{i}" for i in range(arrays["q"].shape[1]))
-        return cls(**arrays, success=bool(meta.get("success", True)), status=meta.get("status", "success"),
-                   message=meta.get("message", ""), info=meta.get("info", {}), names=names)
+        if p.suffix not in (".npz", ".csv"):
+            raise InputError("trajectory", str(p), "must end in .npz or .csv")
+        if not p.is_file():
+            raise _bad(p, "must be an existing file", "no such file" if not p.exists() else "a folder")
+        if p.stat().st_size == 0:
+            raise _bad(p, "is empty", "0 bytes")
+        arrays, meta = _read_npz(p) if p.suffix == ".npz" else _read_csv(p)
+        _check_arrays(p, arrays)
+        if not isinstance(meta, dict):
+            raise _bad(p, "must hold its metadata as a JSON object", type(meta).__name__)
+        names = tuple(str(n) for n in meta.get("names", ()) or ()) or tuple(f"q{i}" for i in range(arrays["q"].shape[1]))
+        if len(names) != arrays["q"].shape[1]:
+            raise _bad(p, f"must name the {arrays['q'].shape[1]} coordinates of q", f"{len(names)} names")
+        info = meta.get("info", {})
+        return cls(**arrays, success=bool(meta.get("success", True)), status=str(meta.get("status", "success")),
+                   message=str(meta.get("message", "")), info=info if isinstance(info, dict) else {}, names=names)
 
     def to_dict(self) -> dict[str, Any]:
         """Arrays as lists, for JSON."""
         return {k: getattr(self, k).tolist() for k in _ARRAYS} | {
             "success": self.success, "status": self.status, "message": self.message}
+
+
+class _Evidence(str):
+    """A value shown as is in ``(got ...)`` (no quotes)."""
+
+    def __repr__(self) -> str:
+        return str(self)
+
+
+def _bad(p: Path, defect: str, got) -> InputError:
+    """``trajectory file 'PATH' DEFECT (got EVIDENCE)``, one line."""
+    got = " ".join(str(got).split())
+    return InputError(f"trajectory file {str(p)!r}", _Evidence(got[:57] + "..." if len(got) > 60 else got),
+                      " ".join(defect.split()))
+
+
+def _read_npz(p: Path) -> tuple[dict, dict]:
+    import zipfile
+
+    with open(p, "rb") as fh:
+        head = fh.read(4)
+    if head != b"PK\x03\x04":
+        raise _bad(p, "is not an .npz archive (a zip file)", f"first bytes {head!r}")
+    try:
+        with np.load(p, allow_pickle=False) as z:
+            missing = [k for k in _ARRAYS if k not in z.files]
+            if missing:
+                raise _bad(p, "lacks arrays of a trajectory", f"missing {', '.join(missing)}")
+            arrays = {k: z[k] for k in _ARRAYS}
+            meta = json.loads(str(z["meta"])) if "meta" in z.files else {}
+    except InputError:
+        raise
+    except (zipfile.BadZipFile, EOFError) as err:
+        raise _bad(p, "is not a complete .npz archive (truncated or not a zip file)", f"{type(err).__name__}: {err}") from None
+    except (OSError, ValueError, KeyError, TypeError, zipfile.LargeZipFile) as err:
+        # ValueError covers numpy's pickled or malformed arrays and json's JSONDecodeError
+        raise _bad(p, "cannot be read as a trajectory", f"{type(err).__name__}: {err}") from None
+    return arrays, meta
+
+
+def _read_csv(p: Path) -> tuple[dict, dict]:
+    try:
+        text = p.read_text()
+        first, rest = text.split("\n", 1)
+        meta = json.loads(first[2:]) if first.startswith("# ") else {}
+        header, body = rest.split("\n", 1) if first.startswith("# ") else (first, rest)
+        data = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2)
+    except (OSError, ValueError, UnicodeDecodeError) as err:
+        raise _bad(p, "cannot be read as a trajectory CSV", f"{type(err).__name__}: {err}") from None
+    ncol = data.shape[1]
+    if ncol < 10 or (ncol - 6) % 2 or len(header.split(",")) != ncol:
+        raise _bad(p, "must have columns t, nq coordinates, nq rates, u1, u2, tip_x, tip_y, energy",
+                   f"{ncol} data columns, {len(header.split(','))} header names")
+    nq = (ncol - 6) // 2
+    return dict(t=data[:, 0], q=data[:, 1:1 + nq], qd=data[:, 1 + nq:1 + 2 * nq], u=data[:, 1 + 2 * nq:3 + 2 * nq],
+                tip=data[:, 3 + 2 * nq:5 + 2 * nq], energy=data[:, -1]), meta
+
+
+def _check_arrays(p: Path, a: dict) -> None:
+    """Shapes (t (n,), q and qd (n, nq), u and tip (n, 2), energy (n,)), numeric finite values,
+    at least one sample and strictly increasing time."""
+    for k in _ARRAYS:
+        if a[k].dtype.kind not in "fiu":
+            raise _bad(p, f"array {k} must hold numbers", f"dtype {a[k].dtype}")
+    t = a["t"]
+    n = t.shape[0] if t.ndim == 1 else -1
+    if n < 1:
+        raise _bad(p, "array t must have shape (n,) with n >= 1", f"shape {t.shape}")
+    nq = a["q"].shape[1] if a["q"].ndim == 2 else -1
+    want = dict(q=(n, nq), qd=(n, nq), u=(n, 2), tip=(n, 2), energy=(n,))
+    for k, shape in want.items():
+        if a[k].shape != shape or nq < 2:
+            raise _bad(p, f"array {k} must have shape {shape} ({n} samples, nq >= 2)", f"shape {a[k].shape}")
+    for k in _ARRAYS:
+        bad = ~np.isfinite(a[k].astype(float))
+        if bad.any():
+            i = int(np.argwhere(bad)[0][0])
+            raise _bad(p, f"array {k} must be finite", f"{int(bad.sum())} non-finite values, first at sample {i}")
+    if n > 1 and not np.all(np.diff(t) > 0):
+        i = int(np.argmax(~(np.diff(t) > 0)))
+        raise _bad(p, "time must increase", f"t[{i + 1}] = {t[i + 1]:.6g} s after t[{i}] = {t[i]:.6g} s")
