@@ -347,15 +347,57 @@ def run_study(name: str, arm, out_dir: str | Path, *, quick: bool = False,
 
 
 def load_results(results_dir: str | Path, name: str) -> dict:
-    """The stored ``results.json`` of study ``name`` in ``results_dir``."""
+    """The stored ``results.json`` of study ``name`` in ``results_dir``, checked: a JSON object
+    with the types :meth:`StudyResult.to_dict` writes (strings, lists of figure names, tables of
+    ``title``/``columns``/``rows``, findings with ``text``); a defect is one InputError line naming
+    the file and the field."""
     path = Path(results_dir) / name / RESULTS_FILE
+    if path.is_dir() or (path.exists() and path.stat().st_size == 0):
+        raise InputError(f"results file {str(path)!r}", "a folder" if path.is_dir() else "0 bytes",
+                         "must be a study's results JSON")
     try:
-        return json.loads(path.read_text("utf-8"))
+        data = json.loads(path.read_text("utf-8"))
     except FileNotFoundError:
         raise InputError("results", str(path.parent), f"has no results of study {name!r} "
                          f"(run 'flexcontrol study run {name}')") from None
-    except (OSError, ValueError) as err:
-        raise InputError("results", str(path), f"is not a readable results file ({err})") from None
+    except (OSError, ValueError) as err:  # ValueError: JSONDecodeError and UnicodeDecodeError
+        raise InputError(f"results file {str(path)!r}", f"{type(err).__name__}: {err}",
+                         "is not readable JSON") from None
+    defect = _results_defect(data)
+    if defect:
+        raise InputError(f"results file {str(path)!r}", defect[1], f"is not a study's results: {defect[0]}")
+    return data
+
+
+_RESULT_TYPES = {"name": str, "title": str, "summary": str, "status": str, "message": str, "success": bool,
+                 "quick": bool, "figures": list, "tables": list, "findings": list, "data": list,
+                 "captions": dict, "seeds": dict, "metrics": dict, "arm": dict}
+
+
+def _results_defect(data) -> tuple[str, str] | None:
+    """``(what is wrong, what was found)`` for a results document, or None if it is well formed."""
+    if not isinstance(data, dict):
+        return "the top level must be a JSON object", type(data).__name__
+    for key in ("name", "title", "status"):
+        if key not in data:
+            return f"field {key!r} is missing", "absent"
+    for key, kind in _RESULT_TYPES.items():
+        if key in data and not isinstance(data[key], kind):
+            return f"field {key!r} must be a {kind.__name__}", type(data[key]).__name__
+    for key in ("figures", "data"):
+        bad = [v for v in data.get(key, []) if not isinstance(v, str)]
+        if bad:
+            return f"{key} must be file names", repr(bad[0])[:40]
+    for k, t in enumerate(data.get("tables", [])):
+        if not (isinstance(t, dict) and isinstance(t.get("title"), str) and isinstance(t.get("columns"), list)
+                and isinstance(t.get("rows"), list) and all(isinstance(r, list) for r in t["rows"])):
+            return f"tables[{k}] must have a title, a list of columns and a list of rows", repr(t)[:40]
+        if any(len(r) != len(t["columns"]) for r in t["rows"]):
+            return f"tables[{k}] rows must have {len(t['columns'])} cells", "a row of another length"
+    for k, f in enumerate(data.get("findings", [])):
+        if not (isinstance(f, dict) and isinstance(f.get("text"), str) and isinstance(f.get("refs", []), list)):
+            return f"findings[{k}] must have a text and a list of refs", repr(f)[:40]
+    return None
 
 
 # ---------------------------------------------------------------------------------- files
