@@ -71,9 +71,17 @@ def _prune(out: Path) -> None:
 def _valid(lib: Path) -> bool:
     sig = lib.with_suffix(".sha256")
     try:
-        return sig.read_text().strip() == _file_hash(lib)
-    except OSError:
+        return lib.is_file() and sig.is_file() and sig.read_text().strip() == _file_hash(lib)
+    except (OSError, UnicodeDecodeError):
         return False
+
+
+def _remove(path: Path) -> None:
+    """Remove a cache entry, whatever it has become (file, link or folder)."""
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path)
+    elif path.exists() or path.is_symlink():
+        path.unlink()
 
 
 def _compile(cc: str, src: str, lib: Path, opt: str) -> None:
@@ -92,6 +100,7 @@ def _compile(cc: str, src: str, lib: Path, opt: str) -> None:
         fd, staged_sig = tempfile.mkstemp(dir=out, suffix=".sha.tmp")
         os.close(fd)
         Path(staged_sig).write_text(digest + "\n")
+        _remove(lib.with_suffix(".sha256"))
         os.replace(staged_sig, lib.with_suffix(".sha256"))
         os.replace(staged, lib)
     _prune(out)
@@ -108,10 +117,11 @@ def build_library(name: str, source: str, *, opt: str = "-O3") -> Path | None:
     key = hashlib.sha256((source + opt + cc).encode()).hexdigest()[:24]
     lib = cache_dir() / f"{name}_{key}.so"
     try:
-        if lib.exists() and not _valid(lib):
+        if (lib.exists() or lib.is_symlink()) and not _valid(lib):
             warnings.warn(f"cached library {lib.name} failed its integrity check; rebuilding it",
                           RuntimeWarning, stacklevel=3)
-            lib.unlink()
+            _remove(lib)
+            _remove(lib.with_suffix(".sha256"))
         if not lib.exists():
             _compile(cc, source, lib, opt)
         else:
