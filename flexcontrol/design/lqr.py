@@ -228,14 +228,26 @@ def design_lqr(arm: Arm, *, theta_ref=(0.0, 0.0), tip_ref=None, theta=None, Q=No
     Kfull[cols] = Kc
     name, tr = ("dlqr" if discrete else "lqr"), resolve_transition(arm, th, transition, gain=Kfull, rate=rate)
     info = {"Q": np.diag(Qm).tolist(), "R": np.diag(Rm).tolist(), "discrete": discrete, "integral": integral,
-            "actuators": list(acts), "transition_s": None if tr is None else tr.total_time}
-    if tip_ref is not None:
-        info["tip_ref"] = [float(v) for v in np.ravel(tip_ref)]
+            "actuators": list(acts), "transition_s": None if tr is None else tr.total_time,
+            "tip_ref": None if tip_ref is None else [float(v) for v in np.ravel(tip_ref)],
+            **_modal_report(arm, th, Kfull, rate)}
     if integral is None:
         return _static_design(name, arm, th, th_ref, rate, Kfull, discrete=discrete, info=info, lqr=(Kc, S, E),
                               transition=tr)
     return _integral_design(name, arm, th, th_ref, rate, Kfull, integral=integral, discrete=discrete,
                             info=info, lqr=(Kc, S, E), transition=tr)
+
+
+def _modal_report(arm, th, K, rate):
+    """Left-alone modes (Hz) and the smallest damping of the controlled ones in the sampled loop."""
+    from flexcontrol.design.pd import modal_rates
+    from flexcontrol.linear.modal import modal_controllability
+
+    mc = modal_controllability(arm, th, rate=rate)
+    left = mc.frequencies_hz[~mc.controllable]
+    lmd = linearize_matrices(arm, th, dt=1.0 / rate)
+    zs = np.linalg.eigvals(lmd.A - lmd.B @ K[:, :2 * arm.nq])
+    return {"left_alone_hz": left.tolist(), "min_damping": modal_rates(zs, rate, left)[1]}
 
 
 def _actuator_columns(actuators):
