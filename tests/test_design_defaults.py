@@ -114,7 +114,7 @@ def test_pd_left_alone_modes_are_reported(built):
     assert len(d.info["left_alone_hz"]) < len(mc.frequencies_hz)   # collocated PD controls some flexible modes
 
 
-@pytest.mark.parametrize("dn", ["pd", "place", "lqr"])
+@pytest.mark.parametrize("dn", ["pd", "place", "lqr", "lqg"])
 def test_default_designs_survive_one_more_mode_per_link(built, dn):
     # designed on 2 + 2 modes, run on the exact model with 3 + 3: the extra elbow mode (105 Hz,
     # tiny effective inertia) is what a too large elbow rate gain destabilises within 50 ms

@@ -23,7 +23,7 @@ from flexcontrol.errors import InputError
 from flexcontrol.linear.system import OUTPUT_GROUPS, check_arm, check_configuration, linearize_matrices, root_curvature_matrix
 from flexcontrol.model.arm import Arm
 
-__all__ = ["DEFAULT_NOISE", "Estimator", "LQGController", "measurement_model", "design_lqe", "design_lqg"]
+__all__ = ["DEFAULT_NOISE", "PROCESS_NOISE_LEVELS", "Estimator", "LQGController", "measurement_model", "design_lqe", "design_lqg"]
 
 
 class LQGController:
@@ -294,8 +294,43 @@ def _lqg_matrices(K, M, Ad, Bd, C):
     return Acl, (Ku_x, Ku_p), LoopModel(A=Aloop, B=Bloop, C=Cloop, dt=0.0)
 
 
+#: Process-noise levels (N m) tried by the default LQG, smallest first.
+PROCESS_NOISE_LEVELS = (0.05, 0.15, 0.5, 1.5, 5.0)
+
+
+def _lqg_spillover(refined, K, M, Ad, Bd, C):
+    """Spectral radius of the model with one more mode per link under the LQG controller, whose
+    sensors see the design model's coordinates (the modal projection)."""
+    A, B, index = refined
+    n, nf = Ad.shape[0], A.shape[0]
+    P = np.zeros((n, nf))
+    P[np.arange(n), index] = 1.0
+    MC, MCy = M @ C, M @ C @ P
+    Ku_x, Ku_p = -K @ MCy, -K @ (np.eye(n) - MC)
+    Acl = np.block([[A + B @ Ku_x, B @ Ku_p], [Ad @ MCy + Bd @ Ku_x, Ad @ (np.eye(n) - MC) + Bd @ Ku_p]])
+    return float(np.max(np.abs(np.linalg.eigvals(Acl))))
+
+
+def _robust_estimator(arm, th, K, process_noise, state_noise, noise_std, rate):
+    """The Kalman filter of the given process noise, or by rule the smallest level of
+    :data:`PROCESS_NOISE_LEVELS` whose LQG loop does not destabilise the model with one more mode
+    per link (a larger process noise makes the filter follow the encoders, as in loop-transfer
+    recovery, and keeps the feedback close to the robust full-state LQR)."""
+    from flexcontrol.design.base import SPILLOVER_RADIUS, refined_model
+
+    levels = PROCESS_NOISE_LEVELS if process_noise is None else (process_noise,)
+    refined = refined_model(arm, th, rate) if process_noise is None else None
+    for pn in levels:
+        est = design_lqe(arm, theta=th, process_noise=pn, state_noise=state_noise, noise_std=noise_std,
+                         discrete=True, rate=rate)
+        lm = est.model
+        if refined is None or _lqg_spillover(refined, K, est.current_gain, lm.A, lm.B, lm.C) < SPILLOVER_RADIUS:
+            return est, pn
+    return est, pn
+
+
 def design_lqg(arm: Arm, *, theta_ref=(0.0, 0.0), theta=None, Q=None, R=None,
-               process_noise: float = 0.05, state_noise: float = 1e-6, noise_std=DEFAULT_NOISE,
+               process_noise: float | None = None, state_noise: float = 1e-6, noise_std=DEFAULT_NOISE,
                seed: int = 0, transition="auto", rate: float = DEFAULT_RATE) -> Design:
     """LQG output feedback from joint encoders and root strain gauges, discrete at ``rate``.
 
@@ -303,7 +338,8 @@ def design_lqg(arm: Arm, *, theta_ref=(0.0, 0.0), theta=None, Q=None, R=None,
     discrete Kalman filter (:func:`design_lqe`); the controller consumes
     ``y = (theta1, theta2, kappa1, kappa2)`` from :func:`measurement_model` (returned as
     :attr:`Design.sensor`, with the same noise level and ``seed``). ``transition`` moves the
-    set-point as in :func:`design_lqr`.
+    set-point as in :func:`design_lqr`. ``process_noise`` (N m) defaults to a rule
+    (:data:`PROCESS_NOISE_LEVELS`, the first that survives one more mode per link).
 
     Returns
     -------
@@ -325,8 +361,7 @@ def design_lqg(arm: Arm, *, theta_ref=(0.0, 0.0), theta=None, Q=None, R=None,
     dt = 1.0 / rate
     reg = design_lqr(arm, theta_ref=th_ref, theta=th, Q=Q, R=R, discrete=True, rate=rate)
     K = reg.gain
-    est = design_lqe(arm, theta=th, process_noise=process_noise, state_noise=state_noise,
-                     noise_std=noise_std, discrete=True, rate=rate)
+    est, process_noise = _robust_estimator(arm, th, K, process_noise, state_noise, noise_std, rate)
     lm = est.model
     M = est.current_gain
     nx = lm.A.shape[0]
