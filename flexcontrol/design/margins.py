@@ -259,7 +259,7 @@ def _disk_margin(A, b, c, dt, w):
     L = ct.ss(A, b[:, None], c[None, :], np.zeros((1, 1)), dt)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        dm, dgm, dpm = ct.disk_margins(L, w, skew=0.0)
+        dm, _, dpm = ct.disk_margins(L, w, skew=0.0)
     a = float(dm)
     lo, hi = ((1 - a / 2) / (1 + a / 2), (1 + a / 2) / (1 - a / 2)) if a < 2 else (0.0, math.inf)
     return a, (lo, hi), float(dpm)

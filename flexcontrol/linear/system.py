@@ -168,7 +168,7 @@ def _signal_names(arm: Arm, groups):
 
 def root_curvature_matrix(arm: Arm) -> np.ndarray:
     """Map from q to the root curvatures ``w_i''(0)`` (1/m), shape (2, nq)."""
-    n1, n2 = arm.modes[0].n, arm.modes[1].n
+    n1 = arm.modes[0].n
     Cq = np.zeros((2, arm.nq))
     Cq[0, 2:2 + n1] = np.atleast_1d(arm.modes[0].shape(0.0, 2))
     Cq[1, 2 + n1:] = np.atleast_1d(arm.modes[1].shape(0.0, 2))
