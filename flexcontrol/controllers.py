@@ -186,7 +186,7 @@ def build(name: str, arm, *, target, rate: float | None = None, horizon: int | N
     >>> build("lqr", Arm.from_preset(), target=(0.5, 0.5), horizon=10)
     Traceback (most recent call last):
     ...
-    flexcontrol.errors.InputError: horizon: 10 does not apply to controller 'lqr' (its options: rate)
+    flexcontrol.errors.InputError: horizon does not apply to controller 'lqr' (its options: rate) (got 10)
     """
     entry = _entry(name)
     for opt, val in (("rate", rate), ("horizon", horizon)):

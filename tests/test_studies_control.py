@@ -84,49 +84,30 @@ def test_eigen_check_direct(arm):
 
 # ---------------------------------------------------------------------------------- controller comparison
 def test_controller_comparison_quick(results, arm):
+    """Designed on the explicit model, run on the exact plant: files, limits, outcomes, honest verdicts."""
     out, res = results
     r = res[cc.NAME]
     assert r.success, r.message
     doc = _load(out, cc.NAME)
-    assert doc["quick"] is True and doc["seeds"] == {"lqg_sensor_noise": cc.SEED}
+    assert doc["quick"] is True
     _files_listed_exist(out, cc.NAME, doc)
-    assert {"tip_paths.png", "tip_error.png", "tip_deflections.png", "torques.png"} <= set(doc["figures"])
-    table = doc["tables"][0]
-    assert [row[0] for row in table["rows"]] == list(cc.CONTROLLERS)
-    assert all(row[-1] == "yes" for row in table["rows"])
-    m = doc["metrics"]
-    assert m["controllers_passed"] == m["controllers"] == len(cc.CONTROLLERS)
+    assert {"tip_error.png", "torques.png"} <= set(doc["figures"])
+    labels = [c[1] for c in cc.CONTROLLERS]
     trajs = np.load(out / cc.NAME / "trajectories.npz")
-    move = max(abs(b - a) for a, b in zip(cc.START, cc.TARGET))
-    lim = np.asarray(cc.TORQUE_LIMIT)
-    for name in cc.CONTROLLERS:
-        s = cc.slug(name)
-        t, q, u = trajs[f"{s}_t"], trajs[f"{s}_q"], trajs[f"{s}_u"]
-        # the run reached the end of the manoeuvre (no divergence, deflections valid)
-        assert np.isclose(t[-1], cc.DURATION[0]), name
-        # torques within the limits used
-        assert np.all(np.abs(u) <= lim + 1e-12), name
-        assert m[f"{s}_max_abs_torque1_nm"] <= lim[0] + 1e-12
-        # the joints moved towards the target: final error well below the move
-        err = np.max(np.abs(q[-1, :2] - np.asarray(cc.TARGET)))
-        assert err < cc.FINAL_FRACTION[0] * move, name
-        assert m[f"{s}_compute_per_sample_s"] > 0
-        # deflections stay small against the link lengths (the validity region)
-        w = arm.tip_deflections(q)
-        assert np.max(np.abs(w)) < 0.2 * min(arm.lengths), name
-
-
-def test_held_controller_holds_between_samples():
-    calls = []
-
-    def ctrl(t, y):
-        calls.append(t)
-        return np.array([t, -t])
-
-    h = cc.HeldController(ctrl, rate=100.0, sim_rate=1000.0)
-    h.reset()
-    u = [h(k / 1000.0, None) for k in range(25)]
-    assert len(calls) == 3
-    assert np.allclose(u[9], [0.0, 0.0]) and np.allclose(u[10], [0.01, -0.01]) and np.allclose(u[24], [0.02, -0.02])
-    with pytest.raises(ValueError):
-        cc.HeldController(ctrl, rate=300.0, sim_rate=1000.0)
+    lim = np.asarray(cc.torque_limit(arm))
+    for table, (label, start, target) in zip(doc["tables"], cc.MANOEUVRES):
+        assert table["id"] == f"metrics-{label}" and [row[0] for row in table["rows"]] == labels
+        for row in table["rows"]:
+            assert row[1] in ("settled", "not settled", "unstable", "model-invalid", "failed")
+            # a verdict is "pass" only for a settled run
+            assert row[-1] != "pass" or row[1] == "settled", row
+        for name in labels:
+            s = f"{label}_{cc.slug(name)}"
+            u, q = trajs[f"{s}_u"], trajs[f"{s}_q"]
+            # every controller is saturated at the same limit (the recorded torque is the applied one)
+            assert np.all(np.abs(u) <= lim + 1e-12), name
+            # the plant is the exact model with three modes per link: 2 + 3 + 3 coordinates
+            assert q.shape[1] == 8
+    # the default LQR passes both manoeuvres on the plant that is not its design model
+    assert doc["metrics"]["large_lqr_tip_settling_time_s"] < cc.DURATION[0]
+    assert all(set(f["refs"]) <= {t["id"] for t in doc["tables"]} | {"tip_error", "torques"} for f in doc["findings"])

@@ -58,9 +58,12 @@ def _check_rate(duration, rate, dt, *, closed_loop: bool) -> None:
         if round(n) < 1 or abs(round(n) - n) > 1e-6 * max(1.0, n):
             fail(f"--duration must be a whole number of controller samples at --rate {rate:g} Hz (got {duration:g} s, "
                  f"{n:.6g} samples)")
-    step = 1e-3 if dt is None and rate is None else (dt if dt is not None else 1.0 / rate)
     # the plant's state size is not known yet: the smallest (2 joints + 2 modes) gives the lower bound
-    check_samples(duration / step + 1, nx=8, cause=f" (duration {duration:g} s, step {step:g} s)")
+    if rate is not None:
+        check_samples(duration * rate + 1, nx=8, cause=f" (duration {duration:g} s at {rate:g} Hz)")
+    else:
+        step = 1e-3 if dt is None else dt
+        check_samples(duration / step + 1, nx=8, cause=f" (duration {duration:g} s, output step {step:g} s)")
 
 
 def _refuse(mode: str, **given) -> None:
@@ -192,8 +195,9 @@ def _run_plan(arm, plant, path: Path, feedback: str, duration, limit):
         fail(f"--duration must cover the plan ({fp.duration:.4g} s) (got {duration})")
     opts = {} if limit is None else {"torque_limit": limit}
     tr, err = planning.replay_plan(arm, fp, plant=plant, feedback=feedback, settle=settle, **opts)
+    design = err.pop("design_model", None)
     return tr, {"mode": "plan", "plan": str(path), "feedback": feedback, "plant": _describe(plant),
-                "design_model": err.pop("design_model", _describe(arm)), "tracking": err}
+                "design_model": design or _describe(arm), "tracking": {f"{k}_m": v for k, v in err.items()}}
 
 
 def _load_plan(planning, path: Path):
