@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from flexcontrol import ParameterError
@@ -40,6 +41,39 @@ CLI = [
     (["simulate", "--preset", "x", "--params", "CORPUS/malformed.toml", "--duration", "1", "--out", "OUT.npz"], "exclusive"),
     (["linearize", "--theta", "0", "9"], "theta"),
     (["params", "--preset", "unknown"], "preset is not a known preset"),
+    # sizes refused before any allocation (flexcontrol.limits): 8 B x (3 nx + 16) per sample, nx >= 8
+    (["simulate", "--duration", "1e5", "--out", "OUT.npz"], "simulation needs 32 GB for 100000001 samples"),
+    (["simulate", "--duration", "1", "--dt", "1e-9", "--out", "OUT.npz"], "simulation needs 320 GB for 1000000000 samples"),
+    (["simulate", "--duration", "1", "--dt", "1e-300", "--out", "OUT.npz"], "needs more than 2147483646 output samples"),
+    (["simulate", "--duration", "1", "--controller", "pd", "--target", "0", "0", "--rate", "1e9", "--out", "OUT.npz"],
+     "simulation needs 320 GB for 1000000001 samples"),
+    (["simulate", "--duration", "1", "--controller", "pd", "--target", "0.1", "0.1", "--rate", "0.5", "--out", "OUT.npz"],
+     "--duration must be a whole number of controller samples at --rate 0.5 Hz (got 1 s, 0.5 samples)"),
+    (["simulate", "--duration", "1", "--controller", "pd", "--target", "0", "0", "--rate", "nan", "--out", "OUT.npz"],
+     "--rate must be a finite number > 0"),
+    (["simulate", "--duration", "1", "--controller", "lmpc", "--target", "0", "0", "--horizon", "99999999999999999999",
+      "--out", "OUT.npz"], "--horizon must be a number of samples between 1 and 2147483647 (got 99999999999999999999)"),
+    (["simulate", "--duration", "1", "--controller", "lmpc", "--target", "0", "0", "--horizon", "0", "--out", "OUT.npz"],
+     "--horizon must be a number of samples between 1"),
+    # an empty or blank value is never a default
+    (["simulate", "--duration", "1", "--q0", "", "--out", "OUT.npz"], "--q0 must not be empty (got '')"),
+    (["simulate", "--duration", "1", "--qd0", " ", "--out", "OUT.npz"], "--qd0 must not be empty (got ' ')"),
+    (["simulate", "--duration", "1", "--plant", "", "--out", "OUT.npz"], "--plant must not be empty"),
+    (["simulate", "--duration", "1", "--preset", "", "--out", "OUT.npz"], "--preset must not be empty"),
+    (["simulate", "--duration", "1", "--params", "", "--out", "OUT.npz"], "--params must be a file"),
+    (["simulate", "--duration", "1", "--controller", "", "--target", "0", "0", "--out", "OUT.npz"],
+     "--controller must not be empty"),
+    (["simulate", "--duration", "1", "--torque", "", "--out", "OUT.npz"], "--torque must not be empty"),
+    (["simulate", "--duration", "1", "--torque", " ", "--out", "OUT.npz"], "--torque must not be empty"),
+    (["simulate", "--duration", "1", "--method", "", "--out", "OUT.npz"], "--method must not be empty"),
+    (["simulate", "--duration", "1", "--plan", "", "--out", "OUT.npz"], "--plan must be a file"),
+    (["simulate", "--duration", "1", "--out", ""], "--out must end in .npz or .csv (got '.')"),
+    (["simulate", "--duration", "1", "--out", "OUT.npz", "--plot", "OUTdir/none/p.png"], "--plot folder"),
+    (["simulate", "--duration", "1", "--plan", "OUT.npz"], "is not a plan file"),
+    (["animate", "OUT.npz", "--out", "OUT.gif"], "trajectory file"),
+    (["animate", "OUT.npz", "--out", "OUT.txt"], "--out must end in .gif or .mp4"),
+    (["animate", "OUT.npz", "--out", "OUT.gif", "--title", ""], "--title must not be empty"),
+    (["animate", "OUT.npz", "--out", "OUT.gif", "--fps", "inf"], "--fps must be a finite number > 0"),
 ]
 
 
@@ -58,5 +92,108 @@ def test_cli_corpus(tmp_path, args, message):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["OUT.npz"]
 
 
+RESULTS = json.loads((CORPUS / "results" / "expected.json").read_text())
+
+
+@pytest.mark.parametrize("name", sorted(RESULTS))
+def test_results_file_corpus(tmp_path, name):
+    from flexcontrol.errors import InputError
+    from flexcontrol.studies.framework import load_results
+
+    (tmp_path / "modes").mkdir()
+    (tmp_path / "modes" / "results.json").write_bytes((CORPUS / "results" / name).read_bytes())
+    with pytest.raises(InputError) as exc:
+        load_results(tmp_path, "modes")
+    text = str(exc.value)
+    assert RESULTS[name] in text and "\n" not in text, text
+    assert text.startswith(f"results file {str(tmp_path / 'modes' / 'results.json')!r}")
+
+
+def _good_arrays(n=5):
+    t = np.linspace(0.0, 0.4, n)
+    return dict(t=t, q=np.zeros((n, 6)), qd=np.zeros((n, 6)), u=np.zeros((n, 2)), tip=np.ones((n, 2)),
+                energy=np.zeros(n))
+
+
+def _npz(path, **changes):
+    arrays = {k: v for k, v in (_good_arrays() | changes).items() if v is not None}
+    np.savez(path, **arrays)
+
+
+def _zip_bytes(path, cut):
+    _npz(path)
+    data = path.read_bytes()
+    path.write_bytes(cut(data))
+
+
+#: file builders -> the defect named in the one-line error
+TRAJECTORIES = {
+    "empty.npz": (lambda p: p.write_bytes(b""), "is empty (got 0 bytes)"),
+    "text.npz": (lambda p: p.write_text("t,q\n1,2\n"), "is not an .npz archive (a zip file)"),
+    "npy.npz": (lambda p: np.save(open(p, "wb"), np.zeros(3)), "is not an .npz archive (a zip file)"),
+    "truncated.npz": (lambda p: _zip_bytes(p, lambda b: b[: len(b) // 2]), "is not a complete .npz archive"),
+    "flipped.npz": (lambda p: _zip_bytes(p, lambda b: b[:-30] + bytes(30)), "is not a complete .npz archive"),
+    "no_arrays.npz": (lambda p: np.savez(p), "lacks arrays of a trajectory (got missing t, q, qd, u, tip, energy)"),
+    "no_energy.npz": (lambda p: _npz(p, energy=None), "lacks arrays of a trajectory (got missing energy)"),
+    "zero_samples.npz": (lambda p: _npz(p, **_good_arrays(0)), "array t must have shape (n,) with n >= 1"),
+    "short_u.npz": (lambda p: _npz(p, u=np.zeros((4, 2))), "array u must have shape (5, 2)"),
+    "flat_q.npz": (lambda p: _npz(p, q=np.zeros(5)), "array q must have shape"),
+    "nan_q.npz": (lambda p: _npz(p, q=np.r_[np.zeros((3, 6)), np.full((2, 6), np.nan)]),
+                  "array q must be finite (got 12 non-finite values, first at sample 3)"),
+    "inf_t.npz": (lambda p: _npz(p, t=np.r_[0.0, 0.1, 0.2, 0.3, np.inf]), "array t must be finite"),
+    "reversed_t.npz": (lambda p: _npz(p, t=np.linspace(0.4, 0.0, 5)), "time must increase (got t[1] = 0.3 s after t[0] = 0.4 s)"),
+    "repeated_t.npz": (lambda p: _npz(p, t=np.r_[0.0, 0.1, 0.1, 0.2, 0.3]), "time must increase"),
+    "text_t.npz": (lambda p: _npz(p, t=np.array(list("abcde"))), "array t must hold numbers"),
+    "bad_meta.npz": (lambda p: _npz(p, meta=np.array("{oops")), "cannot be read as a trajectory (got JSONDecodeError"),
+    "list_meta.npz": (lambda p: _npz(p, meta=np.array("[1]")), "must hold its metadata as a JSON object"),
+    "folder.npz": (lambda p: p.mkdir(), "must be an existing file (got a folder)"),
+    "missing.npz": (lambda p: None, "must be an existing file (got no such file)"),
+    "empty.csv": (lambda p: p.write_text(""), "is empty (got 0 bytes)"),
+    "ragged.csv": (lambda p: p.write_text("# {}\nt,a\n1,2\n3\n"), "cannot be read as a trajectory CSV"),
+    "few_columns.csv": (lambda p: p.write_text("# {}\nt,a\n1,2\n3,4\n"), "must have columns t, nq coordinates"),
+    "wrong.txt": (lambda p: p.write_text("x"), "must end in .npz or .csv"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(TRAJECTORIES))
+def test_trajectory_file_corpus(tmp_path, name):
+    from flexcontrol import Trajectory
+    from flexcontrol.errors import InputError
+
+    build, defect = TRAJECTORIES[name]
+    path = tmp_path / name
+    build(path)
+    with pytest.raises(InputError) as exc:
+        Trajectory.load(path)
+    text = str(exc.value)
+    assert defect in text and "\n" not in text, text
+    assert str(path) in text  # the file is named
+
+
+def test_trajectory_csv_reversed_time(arm, tmp_path):
+    from flexcontrol import Trajectory, simulate
+    from flexcontrol.errors import InputError
+
+    path = simulate(arm, np.zeros(6), duration=0.01, dt=5e-3).save(tmp_path / "run.csv")
+    head, names, *rows = path.read_text().splitlines()
+    path.write_text("\n".join([head, names] + rows[::-1]) + "\n")
+    with pytest.raises(InputError, match=r"time must increase \(got t\[1\] = 0.005 s after t\[0\] = 0.01 s\)"):
+        Trajectory.load(path)
+
+
+@pytest.mark.parametrize("name", ["empty.npz", "truncated.npz", "reversed_t.npz"])
+def test_animate_refuses_bad_trajectory_files(tmp_path, name):
+    # an empty archive used to end as "interrupted" with exit 130 (EOFError read as end of input)
+    build, defect = TRAJECTORIES[name]
+    build(tmp_path / name)
+    r = subprocess.run([sys.executable, "-m", "flexcontrol.cli.app", "animate", name, "--out", "a.gif"],
+                       capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.strip() == f"error: trajectory file {name!r} {defect}" or (
+        len(r.stderr.strip().splitlines()) == 1 and defect in r.stderr), r.stderr
+    assert not (tmp_path / "a.gif").exists()
+
+
 def test_corpus_size():
-    assert len(EXPECTED) + len(CLI) >= 40
+    # parameter files, CLI invocations, results files and trajectory files
+    assert len(EXPECTED) + len(CLI) + len(RESULTS) + len(TRAJECTORIES) >= 115

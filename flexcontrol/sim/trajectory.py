@@ -119,7 +119,7 @@ class Trajectory:
         increasing time; a defect is an InputError naming the file and the defect (one line)."""
         p = Path(path)
         if p.suffix not in (".npz", ".csv"):
-            raise InputError("trajectory", str(p), "must end in .npz or .csv")
+            raise _bad(p, "must end in .npz or .csv", f"suffix {p.suffix!r}")
         if not p.is_file():
             raise _bad(p, "must be an existing file", "no such file" if not p.exists() else "a folder")
         if p.stat().st_size == 0:
@@ -160,7 +160,7 @@ def _read_npz(p: Path) -> tuple[dict, dict]:
 
     with open(p, "rb") as fh:
         head = fh.read(4)
-    if head != b"PK\x03\x04":
+    if head not in (b"PK\x03\x04", b"PK\x05\x06"):  # a zip file (the second: an empty one)
         raise _bad(p, "is not an .npz archive (a zip file)", f"first bytes {head!r}")
     try:
         with np.load(p, allow_pickle=False) as z:
