@@ -42,7 +42,8 @@ import numpy as np
 
 from flexcontrol.viz.plotting import pyplot
 from flexcontrol.studies.framework import StudyResult, save_figure_pair, save_npz, save_table_csv
-from flexcontrol.studies.setup import MPC_RATE, PD_GAINS, PLACE_FLEXIBLE, SEED, SIM_RATE, TORQUE_LIMIT, HeldController
+from flexcontrol.studies.setup import (MPC_RATE, PD_GAINS, PLACE_FLEXIBLE, PLANT_SPEC, SEED, SIM_RATE, TORQUE_LIMIT,
+                                      HeldController)
 
 NAME = "tip-tracking"
 TITLE = "Tip tracking of a planned manoeuvre by every controller"
@@ -149,18 +150,33 @@ def build_plans(arm, quick: bool) -> dict:
     """The inversion, computed-torque and joint-path plans on the common time grid, and the DLQR gain."""
     from flexcontrol.planning import computed_torque_plan, feedback_gain, joint_pd_plan, plan_inversion
 
+    from flexcontrol import Arm
+
     path = tip_path()
     dt = 1.0 / SIM_RATE
     t0 = time.perf_counter()
-    inv = plan_inversion(arm, path, dt=dt)
+    # the plan inverts the exact model of the design arm (the planner's default): the explicit model's
+    # truncation costs several mm on this move (model-validity study)
+    inv = plan_inversion(Arm(arm.parameters, model="exact"), path, dt=dt)
     inv_time = time.perf_counter() - t0
     t_pre = inv.t_pre
     duration = t_pre + MOVE + POST[0 if quick else 1]
     plans = {"inversion": delayed(inv, 0.0, duration),
              "computed torque": delayed(computed_torque_plan(arm, path, dt=dt), t_pre, duration),
              "joint path": delayed(joint_pd_plan(arm, path, dt=dt), t_pre, duration)}
+    from flexcontrol.studies.setup import plant_for
+
     return {"plans": plans, "raw_inversion": inv, "inversion_time_s": inv_time, "duration": duration,
-            "t_pre": t_pre, "gain": feedback_gain(arm, plans["joint path"], "lqr")}
+            "t_pre": t_pre, "gain": feedback_gain(arm, plans["joint path"], "lqr"), "plant": plant_for(arm)}
+
+
+def embed(arm, plant, q) -> np.ndarray:
+    """Design-model coordinates ``q`` as plant coordinates at rest (the least-norm state the state map sends to ``q``)."""
+    from flexcontrol.model import state_map
+
+    S = state_map(arm, plant)
+    x = np.linalg.lstsq(S, np.r_[np.asarray(q, dtype=float), np.zeros(arm.nq)], rcond=None)[0]
+    return x[:plant.nq]
 
 
 def _mid_theta(plan):
@@ -233,12 +249,13 @@ def build_controller(arm, name: str, P: dict, quick: bool) -> dict:
     raise ValueError(f"unknown controller {name!r}")
 
 
-def _call_time(controller, sensor, tr, n: int = 200) -> float:
-    """Mean wall time of one call of a (re-settable) controller on recorded states, s."""
+def _call_time(controller, sensor, tr, S, n: int = 200) -> float:
+    """Mean wall time of one call of a (re-settable) controller on recorded states (mapped by ``S``), s."""
     k = min(n, len(tr.t))
     if hasattr(controller, "reset"):
         controller.reset()
-    ys = [tr.x[j] if sensor is None else sensor(float(tr.t[j]), tr.x[j].copy()) for j in range(k)]
+    X = tr.x[:k] @ S.T
+    ys = [X[j] if sensor is None else sensor(float(tr.t[j]), X[j].copy()) for j in range(k)]
     t0 = time.perf_counter()
     for j in range(k):
         controller(float(tr.t[j]), ys[j])
@@ -286,8 +303,12 @@ _NAN_METRICS = dict.fromkeys(("tip_rms_move_m", "tip_max_move_m", "residual_vibr
 
 def run_controller(arm, name: str, P: dict, quick: bool) -> dict:
     """Build and simulate one controller; a failure is returned as data (status and message)."""
-    from flexcontrol import simulate
+    from types import SimpleNamespace
 
+    from flexcontrol import simulate
+    from flexcontrol.model import state_map
+
+    plant = P["plant"]
     r = {"name": name, "trajectory": None, "metrics": dict(_NAN_METRICS), "per_sample_s": math.nan,
          "fallbacks": 0, "rate_hz": math.nan, "info": "", "wall_s": math.nan}
     desired = P["plans"]["inversion"]
@@ -295,17 +316,18 @@ def run_controller(arm, name: str, P: dict, quick: bool) -> dict:
         spec = build_controller(arm, name, P, quick)
         r["rate_hz"], r["info"] = spec["rate"], spec["info"]
         t0 = time.perf_counter()
-        tr = simulate(arm, spec["q0"], duration=P["duration"], controller=spec["controller"], rate=SIM_RATE,
-                      sensor=spec["sensor"], torque_limit=TORQUE_LIMIT)
+        loop = SimpleNamespace(controller=spec["controller"], rate=SIM_RATE, sensor=spec["sensor"], arm=arm,
+                               torque_limit=TORQUE_LIMIT)
+        tr = simulate(plant, embed(arm, plant, spec["q0"]), duration=P["duration"], controller=loop)
         r["wall_s"] = time.perf_counter() - t0
         if "mpc" in spec:
             st = spec["mpc"].statistics()
             r["per_sample_s"] = float(np.mean(st.solve_time)) if len(st) else math.nan
             r["fallbacks"] = int(np.sum(st.fallback))
         else:
-            r["per_sample_s"] = _call_time(spec["controller"], spec["sensor"], tr)
+            r["per_sample_s"] = _call_time(spec["controller"], spec["sensor"], tr, state_map(arm, plant))
         r["trajectory"] = tr
-        r["metrics"] = tip_metrics(arm, tr, spec["plan"], desired)
+        r["metrics"] = tip_metrics(plant, tr, spec["plan"], desired)
         r.update(success=bool(tr.success), status=tr.status, message=tr.message)
     except Exception as err:  # a failing controller is a result, not a crash
         r.update(success=False, status="error", message=f"{type(err).__name__}: {err}")
@@ -440,6 +462,65 @@ def metrics_table(runs) -> dict:
             "rows": rows}
 
 
+def setup_table(P, runs) -> dict:
+    inv = P["raw_inversion"]
+    return {"id": "setup", "title": "Manoeuvre, plans and controllers", "columns": ["item", "value"], "rows": [
+        ["tip path", f"line {tuple(round(v, 4) for v in START_TIP)} -> {tuple(round(v, 4) for v in END_TIP)} m "
+                     f"in {MOVE:g} s (septic)"],
+        ["time origin", f"start of pre-actuation; the tip moves from t = {P['t_pre']:.3g} s to "
+                        f"{P['t_pre'] + MOVE:.3g} s; simulated {P['duration']:.3g} s"],
+        ["inversion plan", f"{inv.status}, {inv.iterations} iterations, model tip residual "
+                           f"{1e6 * inv.residual:.3g} um, t_pre {inv.t_pre:.3g} s, t_post {inv.t_post:.3g} s, "
+                           f"{P['inversion_time_s']:.3g} s to obtain"],
+        ["plant", f"{PLANT_SPEC} (designs and plans on the explicit model)"],
+        ["torque limits (N m)", f"{TORQUE_LIMIT}"], ["simulator", f"dop853, {SIM_RATE:g} Hz zero-order hold"],
+        ["settling band", f"tip error {1e3 * SETTLE_TOL:g} mm, time counted from the end of the move"],
+        *[[r["name"], f"{r['info']}; {r['status']}" + (f" ({r['message']})" if r["status"] == "error" else "")
+           + (f"; {r['fallbacks']} fallbacks" if r["fallbacks"] else "")] for r in runs]]}
+
+
+def run_metrics(P, runs, ratio) -> dict:
+    inv = P["raw_inversion"]
+    failed = [r for r in runs if not r["success"]]
+    metrics: dict = {"duration_s": P["duration"], "t_pre_s": P["t_pre"], "controllers": len(runs),
+                     "controllers_completed": len(runs) - len(failed), "inversion_plan_time_s": P["inversion_time_s"],
+                     "inversion_plan_residual_m": float(inv.residual), "computed_torque_over_inversion_tip_rms": ratio}
+    for r in runs:
+        s, m = _slug(r["name"]), r["metrics"]
+        metrics.update({f"{s}_tip_rms_error_mm": 1e3 * m["tip_rms_move_m"], f"{s}_tip_max_error_mm": 1e3 * m["tip_max_move_m"],
+                        f"{s}_residual_vibration_mm": 1e3 * m["residual_vibration_m"],
+                        f"{s}_settling_time_s": m["settling_time_s"], f"{s}_peak_torque1_nm": m["peak_torque1_nm"],
+                        f"{s}_peak_torque2_nm": m["peak_torque2_nm"], f"{s}_energy_j": m["energy_j"],
+                        f"{s}_compute_per_sample_s": r["per_sample_s"]})
+    return metrics
+
+
+def _text(P, runs, ratio, rms_inv, rms_ct, quick) -> tuple[str, list]:
+    failed = [r["name"] for r in runs if not r["success"]]
+    done = [r for r in runs if r["success"]]
+    best = min(done, key=lambda r: r["metrics"]["tip_rms_move_m"]) if done else None
+    summary = "\n\n".join(p for p in [
+        f"The tip moves {1e3 * math.dist(START_TIP, END_TIP):.0f} mm along a straight line in {MOVE:g} s. All "
+        f"{len(runs)} controllers, designed on the explicit model, run on the {PLANT_SPEC} plant ({SIM_RATE:g} Hz "
+        f"loop, torques saturated at {TORQUE_LIMIT} N m) against the same desired tip(t), with the time origin at "
+        f"the start of the inversion's pre-actuation ({P['t_pre']:.3g} s before the tip moves). "
+        f"{len(runs) - len(failed)} of {len(runs)} runs complete" + (f"; failed: {', '.join(failed)}." if failed else "."),
+        "The trackers around the rigid inverse-kinematics path (joint PD, pole placement, DLQR, scheduled LQR, "
+        "LQG) follow the joint path, not the tip; their tip error is the deflection plus the lag of feedback "
+        f"alone. The MPC controllers track the inversion reference at {MPC_RATE:g} Hz with the reference torques "
+        "averaged over each sample. Computation times are wall times of one controller sample in this process.",
+        "Quick run: shorter window after the move and shorter MPC horizons." if quick else "",
+    ])
+    findings = [{"text": f"Inversion + DLQR tracks the tip with an RMS error {ratio:.3g} times smaller than rigid "
+                         f"computed torque + the same DLQR ({1e3 * rms_inv:.3g} mm against {1e3 * rms_ct:.3g} mm) on "
+                         "the exact plant: the rigid plan ignores the deflections the move itself causes",
+                 "refs": ["metrics", "tip_error"], "headline": True}]
+    if best:
+        findings.append({"text": f"The smallest tip RMS error during the move is {1e3 * best['metrics']['tip_rms_move_m']:.3g}"
+                                 f" mm ({best['name']})", "refs": ["metrics"]})
+    return summary, findings
+
+
 def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
     """Plan the tip manoeuvre, run every controller on it and write figures, tables and data."""
     out_dir = Path(out_dir)
@@ -451,13 +532,12 @@ def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
     for k, name in enumerate(CONTROLLERS):
         progress(k + 1, steps, name)
         runs.append(run_controller(arm, name, P, quick))
-
     progress(len(CONTROLLERS) + 1, steps, "figures")
     figures = [*save_figure_pair(tip_path_figure(runs, desired), out_dir, "tip_paths"),
                *save_figure_pair(tip_error_figure(runs, desired), out_dir, "tip_error"),
-               *save_figure_pair(deflection_figure(arm, runs, desired), out_dir, "tip_deflections"),
+               *save_figure_pair(deflection_figure(P["plant"], runs, desired), out_dir, "tip_deflections"),
                *save_figure_pair(torque_figure(runs, desired), out_dir, "torques")]
-    table = metrics_table(runs)
+    table = dict(metrics_table(runs), id="metrics")
     by = {r["name"]: r for r in runs}
     rms_inv = by["inversion + DLQR"]["metrics"]["tip_rms_move_m"]
     rms_ct = by["computed torque + DLQR"]["metrics"]["tip_rms_move_m"]
@@ -466,20 +546,7 @@ def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
     checks = [["every run completes", not failed, "failed: " + ", ".join(failed) if failed else f"{len(runs)} runs"],
               [f"inversion tip RMS >= {INVERSION_GAIN:g}x smaller than computed torque", bool(ratio >= INVERSION_GAIN),
                f"ratio {ratio:.3g}"]]
-    inv = P["raw_inversion"]
-    setup = {"title": "Manoeuvre, plans and controllers", "columns": ["item", "value"], "rows": [
-        ["tip path", f"line {tuple(round(v, 4) for v in START_TIP)} -> {tuple(round(v, 4) for v in END_TIP)} m "
-                     f"in {MOVE:g} s (septic)"],
-        ["time origin", f"start of pre-actuation; the tip moves from t = {P['t_pre']:.3g} s to "
-                        f"{P['t_pre'] + MOVE:.3g} s; simulated {P['duration']:.3g} s"],
-        ["inversion plan", f"{inv.status}, {inv.iterations} iterations, model tip residual "
-                           f"{1e6 * inv.residual:.3g} um, t_pre {inv.t_pre:.3g} s, t_post {inv.t_post:.3g} s, "
-                           f"{P['inversion_time_s']:.3g} s to obtain"],
-        ["torque limits (N m)", f"{TORQUE_LIMIT}"], ["simulator", f"dop853, {SIM_RATE:g} Hz zero-order hold"],
-        ["settling band", f"tip error {1e3 * SETTLE_TOL:g} mm, time counted from the end of the move"],
-        *[[r["name"], f"{r['info']}; {r['status']}" + (f" ({r['message']})" if r["status"] == "error" else "")
-           + (f"; {r['fallbacks']} fallbacks" if r["fallbacks"] else "")] for r in runs]]}
-    check_table = {"title": "Checks", "columns": ["check", "passed", "detail"],
+    check_table = {"id": "checks", "title": "Checks of the tip-tracking study", "columns": ["check", "passed", "detail"],
                    "rows": [[c, "yes" if ok else "NO", d] for c, ok, d in checks]}
     data = [save_table_csv(table, out_dir / "metrics.csv")]
     arrays = {"desired_t": desired.t, "desired_tip": desired.tip_ref, "inversion_x_ref": desired.x_ref,
@@ -489,49 +556,19 @@ def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
         arrays.update({f"{s}_t": tr.t, f"{s}_q": tr.q, f"{s}_qd": tr.qd, f"{s}_u": tr.u, f"{s}_tip": tr.tip})
     data.append(save_npz(out_dir / "trajectories.npz", **arrays))
     progress(steps, steps, "done")
-
-    metrics: dict = {"duration_s": P["duration"], "t_pre_s": P["t_pre"], "controllers": len(runs),
-                     "controllers_completed": len(runs) - len(failed), "inversion_plan_time_s": P["inversion_time_s"],
-                     "inversion_plan_residual_m": float(inv.residual),
-                     "computed_torque_over_inversion_tip_rms": ratio}
-    for r in runs:
-        s, m = _slug(r["name"]), r["metrics"]
-        metrics[f"{s}_tip_rms_error_mm"] = 1e3 * m["tip_rms_move_m"]
-        metrics[f"{s}_tip_max_error_mm"] = 1e3 * m["tip_max_move_m"]
-        metrics[f"{s}_residual_vibration_mm"] = 1e3 * m["residual_vibration_m"]
-        metrics[f"{s}_settling_time_s"] = m["settling_time_s"]
-        metrics[f"{s}_peak_torque1_nm"] = m["peak_torque1_nm"]
-        metrics[f"{s}_peak_torque2_nm"] = m["peak_torque2_nm"]
-        metrics[f"{s}_energy_j"] = m["energy_j"]
-        metrics[f"{s}_compute_per_sample_s"] = r["per_sample_s"]
     ok = all(c[1] for c in checks)
-    done = [r for r in runs if r["success"]]
-    best = min(done, key=lambda r: r["metrics"]["tip_rms_move_m"]) if done else None
-    summary = "\n\n".join(p for p in [
-        f"The tip moves {1e3 * math.dist(START_TIP, END_TIP):.0f} mm along a straight line in {MOVE:g} s. All "
-        f"{len(runs)} controllers run on the nonlinear simulator ({SIM_RATE:g} Hz loop, torques saturated at "
-        f"{TORQUE_LIMIT} N m) against the same desired tip(t), with the time origin at the start of the "
-        f"inversion's pre-actuation ({P['t_pre']:.3g} s before the tip moves). "
-        f"{len(runs) - len(failed)} of {len(runs)} runs complete" + (f"; failed: {', '.join(failed)}." if failed else "."),
-        (f"The smallest tip RMS error during the move is {1e3 * best['metrics']['tip_rms_move_m']:.3g} mm "
-         f"({best['name']}). " if best else "")
-        + f"Inversion + DLQR tracks the tip with an RMS error {ratio:.3g} times smaller than rigid computed "
-          f"torque + the same DLQR ({1e3 * rms_inv:.3g} mm against {1e3 * rms_ct:.3g} mm): the rigid plan ignores "
-          "the deflections the move itself causes, and feedback around the rigid path cannot remove them.",
-        "The trackers around the rigid inverse-kinematics path (joint PD, pole placement, DLQR, scheduled LQR, "
-        "LQG) follow the joint path, not the tip; their tip error is the deflection plus the lag of feedback "
-        "alone. The MPC controllers track the inversion reference at "
-        f"{MPC_RATE:g} Hz with the reference torques averaged over each sample, so they cannot reproduce the "
-        "1 kHz feedforward exactly. Computation times are wall times of one controller sample in this process.",
-        "Quick run: shorter window after the move and shorter MPC horizons." if quick else "",
-    ])
+    summary, findings = _text(P, runs, ratio, rms_inv, rms_ct, quick)
+    captions = {"tip_paths": "Tip paths of every controller against the planned straight line.",
+                "tip_error": "Tip distance to the desired tip(t) (the move lies between the dotted lines).",
+                "tip_deflections": "Link tip deflections during the manoeuvre.",
+                "torques": f"Joint torques (limits {TORQUE_LIMIT} N m)."}
     return StudyResult(
-        name=NAME, title=TITLE, summary=summary, figures=figures, tables=[table, check_table, setup],
-        metrics=metrics, success=ok, status="success" if ok else "check-failed",
+        name=NAME, title=TITLE, summary=summary, figures=figures, tables=[table, check_table, setup_table(P, runs)],
+        metrics=run_metrics(P, runs, ratio), success=ok, status="success" if ok else "check-failed",
         message=("all runs completed; inversion tip RMS error "
                  f"{ratio:.3g}x smaller than computed torque") if ok else
                 "; ".join(f"{c}: {d}" for c, passed, d in checks if not passed),
-        seeds={"lqg_sensor_noise": SEED}, data=data)
+        seeds={"lqg_sensor_noise": SEED}, data=data, captions=captions, findings=findings)
 
 
 if __name__ == "__main__":

@@ -56,7 +56,7 @@ def test_physical_checks(quick_run, arm):
     assert m["computed_torque_over_inversion_tip_rms"] >= tt.INVERSION_GAIN
     # inversion + feedback: sub-0.1 mm tip tracking and settled at the end of the move
     assert inv < 0.1 and m["inversion_dlqr_settling_time_s"] == 0.0
-    checks = next(t for t in doc["tables"] if t["title"] == "Checks")
+    checks = next(t for t in doc["tables"] if t["id"] == "checks")
     assert all(r[1] == "yes" for r in checks["rows"])
 
     trajs = np.load(out / tt.NAME / "trajectories.npz")
