@@ -1,0 +1,78 @@
+"""A corrupted compiled-library cache never crashes a run: the next run finds the damage by the
+library's SHA-256 (not by loading it), rebuilds it with one warning line and simulates."""
+
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+CMD = [sys.executable, "-m", "flexcontrol.cli.app", "simulate", "--duration", "0.1"]
+
+
+def _run(cache):
+    env = dict(os.environ, FLEXCONTROL_CACHE=str(cache), MPLBACKEND="Agg")
+    env.pop("FLEXCONTROL_NO_COMPILE", None)
+    return subprocess.run(CMD, env=env, capture_output=True, text=True, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def seeded(tmp_path_factory):
+    """A cache holding the model and driver libraries of one open-loop run."""
+    cache = tmp_path_factory.mktemp("cache")
+    r = _run(cache)
+    if "uncompiled path" in r.stderr or not list(cache.glob("fc_model_*.so")):
+        pytest.skip("no C compiler")
+    assert r.returncode == 0, r.stderr
+    return cache
+
+
+def _flip(p):
+    data = bytearray(p.read_bytes())
+    for i in (100, len(data) // 2):
+        data[i] ^= 0xFF
+    p.write_bytes(bytes(data))
+
+
+def _as_folder(p):
+    p.unlink()
+    p.mkdir()
+    (p / "x").write_text("x")
+
+
+DAMAGE = {
+    "truncated": lambda p: p.write_bytes(p.read_bytes()[:1000]),
+    "flipped": _flip,
+    "empty": lambda p: p.write_bytes(b""),
+    "text": lambda p: p.write_text("not a library\n"),
+    "folder": _as_folder,
+    "hash-missing": lambda p: p.with_suffix(".sha256").unlink(),
+    "hash-folder": lambda p: _as_folder(p.with_suffix(".sha256")),
+    "hash-wrong": lambda p: p.with_suffix(".sha256").write_text("0" * 64 + "\n"),
+}
+
+
+#: every kind on the model's library; the driver goes through the same code, two kinds suffice
+CASES = [("fc_model", k) for k in sorted(DAMAGE)] + [("fc_driver", "truncated"), ("fc_driver", "folder")]
+
+
+@pytest.mark.parametrize("library,kind", CASES)
+def test_damaged_library_is_rebuilt_with_one_warning(seeded, tmp_path, library, kind):
+    cache = tmp_path / "cache"
+    shutil.copytree(seeded, cache)
+    (lib,) = cache.glob(f"{library}_*.so")
+    original = (seeded / lib.name).read_bytes()
+    DAMAGE[kind](lib)
+    r = _run(cache)
+    assert r.returncode == 0, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert lines == [f"warning: cached library {lib.name} failed its integrity check; rebuilding it",
+                     "success: reached t = 0.1 s"], r.stderr
+    # rebuilt from the same source: the same bytes, with its hash beside it
+    assert lib.is_file() and lib.read_bytes() == original
+    assert lib.with_suffix(".sha256").read_text().strip() == hashlib.sha256(original).hexdigest()
+    # and the run after that is clean
+    again = _run(cache)
+    assert again.returncode == 0 and again.stderr.strip() == "success: reached t = 0.1 s", again.stderr
