@@ -15,6 +15,10 @@ place       discrete pole placement                              rate
 lqr         LQR (continuous design, sampled)                     rate
 dlqr        discrete LQR at the sample rate                      rate
 lqg         LQG from encoders and root strain gauges             rate
+shaped      input shaping (ZV/ZVD/EI) feedforward on LQR or PD   rate
+redefined-  reflected-tip (redefined output) feedback,           rate
+output      minimum phase by construction
+composite   two-time-scale composite controller                  rate
 lmpc        linear MPC on OSQP                                   rate, horizon
 nmpc        nonlinear MPC, IPOPT to convergence                  rate, horizon
 nmpc-rti    nonlinear MPC, real-time iteration                   rate, horizon
@@ -116,6 +120,9 @@ CONTROLLERS: dict[str, _Entry] = {
     "lqr": _Entry("LQR", ("rate",), _design("design_lqr")),
     "dlqr": _Entry("discrete LQR", ("rate",), _design("design_lqr", discrete=True)),
     "lqg": _Entry("LQG (encoders and strain gauges)", ("rate",), _design("design_lqg")),
+    "shaped": _Entry("input shaping (ZVD) on LQR", ("rate",), _design("design_shaped")),
+    "redefined-output": _Entry("reflected-tip (redefined output) feedback", ("rate",), _design("design_redefined_output")),
+    "composite": _Entry("two-time-scale composite (Siciliano & Book)", ("rate",), _design("design_composite")),
     "lmpc": _Entry("linear MPC (OSQP)", ("rate", "horizon"), _mpc("lmpc")),
     "nmpc": _Entry("nonlinear MPC (IPOPT)", ("rate", "horizon"), _mpc("nmpc")),
     "nmpc-rti": _Entry("nonlinear MPC (real-time iteration)", ("rate", "horizon"), _mpc("nmpc-rti")),

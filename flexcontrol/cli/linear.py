@@ -17,7 +17,7 @@ from flexcontrol.cli.common import JsonOpt, ParamsOpt, PresetOpt, fail, fmt, inf
 __all__ = ["register", "DESIGN_NAMES"]
 
 #: The linear designs of :mod:`flexcontrol.controllers`.
-DESIGN_NAMES = ("pd", "place", "lqr", "dlqr", "lqg")
+DESIGN_NAMES = ("pd", "place", "lqr", "dlqr", "lqg", "shaped", "redefined-output", "composite")
 
 
 def register(app: typer.Typer) -> None:
@@ -65,7 +65,7 @@ def linearize_cmd(
 
 
 def design_cmd(
-    name: str = typer.Argument(..., help="pd, place, lqr, dlqr or lqg."),
+    name: str = typer.Argument(..., help="pd, place, lqr, dlqr, lqg, shaped, redefined-output or composite."),
     target: Tuple[float, float] = typer.Option((0.0, 0.0), "--target", help="Joint set-point theta1 theta2, rad."),
     rate: Optional[float] = typer.Option(None, "--rate", help="Sample rate, Hz (default 1000)."),
     plot: Optional[Path] = typer.Option(None, "--plot", help="Bode/Nyquist of each loop and singular values of S, T (.png/.pdf)."),
@@ -98,8 +98,12 @@ def design_cmd(
     if json_:
         typer.echo(to_json(out))
         return
+    info_ = getattr(d, "info", {}) or {}
     print_rows([("design", d.name, ""), ("rate", d.rate, "Hz"), ("stable (sampled loop)", bool(d.stable), ""),
-                ("spectral radius (max |z|)", f"{d.spectral_radius:.6f}", "")])
+                ("spectral radius (max |z|)", f"{d.spectral_radius:.6f}", ""),
+                ("smallest damping of controlled modes", info_.get("min_damping"), ""),
+                ("modes left alone (not controllable)", info_.get("left_alone_hz") or "none", "Hz"),
+                ("set-point transition", info_.get("transition_s"), "s")])
     names = [*arm.state_names, *(f"d{n}/dt" for n in arm.state_names)][: np.asarray(d.gain).shape[1]]
     typer.echo("gain (rows: tau1, tau2; columns: " + ", ".join(names) + "; N m per rad, m, rad/s, m/s)")
     typer.echo(np.array2string(np.asarray(d.gain), precision=4, max_line_width=160))

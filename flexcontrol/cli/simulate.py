@@ -104,7 +104,8 @@ def simulate_cmd(
     method: str = typer.Option("dop853", "--method", help="Integrator: dop853, rk4 or bdf."),
     rtol: float = typer.Option(1e-8, "--rtol", help="Relative tolerance of the integrator."),
     controller: Optional[str] = typer.Option(
-        None, "--controller", help="pd, place, lqr, dlqr, lqg, lmpc, nmpc or nmpc-rti; with --plan: lqr or pd."),
+        None, "--controller", help="pd, place, lqr, dlqr, lqg, shaped, redefined-output, composite, lmpc, nmpc or "
+                                   "nmpc-rti; with --plan: lqr, pd or none."),
     target: Optional[Tuple[float, float]] = typer.Option(None, "--target", help="Joint set-point theta1 theta2, rad."),
     torque_limit: Optional[Tuple[float, float]] = typer.Option(None, "--torque-limit", help="Saturation |u1| |u2|, N m."),
     rate: Optional[float] = typer.Option(None, "--rate", help="Controller rate, Hz (default: 1 kHz designs, 100 Hz MPC)."),
