@@ -127,6 +127,59 @@ def run(ctrl, arm, rate, duration, limit=LIMIT):
             np.asarray(st.iterations))
 
 
+def generated_c(arm, ocp, rate, duration):
+    """Step time of the generated C code of the condensed LinearMPC (OSQP, fixed rho) beside the
+    Python controller it was generated from, same closed loop; largest torque difference."""
+    import ctypes
+    import glob
+    import shutil
+    import subprocess
+    import tempfile
+
+    from flexcontrol.mpc.codegen import export_lmpc, exportable_lmpc
+
+    section("generated C code (LinearMPC condensed, OSQP embedded, fixed rho)")
+    if shutil.which("cc") is None:
+        print("no C compiler (cc): skipped")
+        return None
+    py = exportable_lmpc(ocp)
+    d = tempfile.mkdtemp()
+    export_lmpc(py, d)
+    srcs = glob.glob(d + "/src/*.c") + [d + "/fc_workspace.c", d + "/fc_mpc.c"]
+    subprocess.run(["cc", "-O2", "-std=c99", "-fPIC", "-shared", "-I" + d, "-I" + d + "/inc/public",
+                    "-I" + d + "/inc/private", *srcs, "-o", d + "/libfcmpc.so", "-lm"], check=True)
+    lib = ctypes.CDLL(d + "/libfcmpc.so")
+    P = ctypes.POINTER(ctypes.c_double)
+    lib.fc_mpc_step.argtypes = [P, P, P]
+    xr = np.ascontiguousarray(ocp.x_ref[-1])
+    times = []
+
+    class CStep:
+        def reset(self):
+            lib.fc_mpc_reset()
+            times.clear()
+
+        def __call__(self, t, x):
+            x = np.ascontiguousarray(x, dtype=float)
+            u = np.zeros(2)
+            t0 = time.perf_counter()
+            lib.fc_mpc_step(x.ctypes.data_as(P), xr.ctypes.data_as(P), u.ctypes.data_as(P))
+            times.append(time.perf_counter() - t0)
+            return u
+
+    tr_c = simulate(arm, np.zeros(6), duration=duration, controller=CStep(), rate=rate, torque_limit=LIMIT)
+    tr_p, st_p, _, _, _ = run(py, arm, rate, duration)
+    st_c = np.asarray(times)
+    du = float(np.max(np.abs(tr_c.u - tr_p.u)))
+    print_table(["controller", "N", "median step", "p99 step", "max |u_C - u_Python| (N m)"],
+                [["generated C", ocp.horizon, fmt_time(float(np.median(st_c))), fmt_time(float(np.percentile(st_c, 99))),
+                  f"{du:.1e}"],
+                 ["Python (same OSQP settings)", ocp.horizon, fmt_time(float(np.median(st_p))),
+                  fmt_time(float(np.percentile(st_p, 99))), "-"]])
+    return {"median": float(np.median(st_c)), "p99": float(np.percentile(st_c, 99)), "python_median": float(np.median(st_p)),
+            "max_du": du}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="short run (< 30 s)")
@@ -236,6 +289,7 @@ def main(argv=None):
             lines.append((f"LinearMPC {nm} (N={r['N']}) vs do-mpc (N={dm['N']}) step time",
                           f"{dm['median'] / r['median']:.1f}x faster", None))
     print_table(["check", "measured", "met"], [[a, b, "-" if c is None else ("yes" if c else "NO")] for a, b, c in lines])
+    results["generated C"] = generated_c(arm, ocp_lin, rate, duration)
     write_json(args.json, {"rate": rate, "duration": duration, "results": results})
     return 0
 

@@ -148,7 +148,9 @@ def c_sources() -> Path:
 def export_lmpc(mpc, out, *, x0=None) -> list[Path]:
     """Write the C project of ``mpc`` (see :func:`exportable_lmpc`) to directory ``out``.
 
-    Returns the top-level files written (OSQP's sources are under ``src/`` and ``inc/``).
+    Returns the top-level files written (OSQP's sources are under ``src/`` and ``inc/``). The
+    OSQP problem of ``mpc`` is set up here (as it is written) and ``mpc`` is reset, so that the
+    Python controller and the generated code start from the same solver state.
     """
     from flexcontrol.mpc.linear import LinearMPC
 
@@ -170,8 +172,11 @@ def export_lmpc(mpc, out, *, x0=None) -> list[Path]:
     qp.solver.codegen(str(out), parameters="vectors", prefix="fc_", force_rewrite=True)
     for extra in ("emosqp.c", "bindings.cpp", "setup.py", "CMakeLists.txt", "Makefile"):
         (out / extra).unlink(missing_ok=True)
-    qp._loaded = False                                       # the Python controller sets up again
-    qp.solver = qp._osqp.OSQP()
+    # the Python controller continues on this set-up (OSQP's cost scaling depends on the q given
+    # at set-up; sharing it keeps the two controllers' iterations identical)
+    qp._loaded = True
+    qp.setup_count = 1
+    mpc.reset()
     (out / "fc_mpc_data.h").write_text(_data_header(mpc, maps, ix, iy))
     src = c_sources()
     for name in ("fc_mpc.c", "fc_mpc.h"):

@@ -43,9 +43,17 @@ int fc_mpc_step(const double *x, const double *x_ref, double *u) {
   affine(fc_u0, fc_U, w, up, FC_NROWS);
   osqp_update_data_vec(&fc_solver, q, l, up);
   if (fc_have_prev) {
-    double xw[FC_NVAR], yw[FC_NROWS];
-    for (int i = 0; i < FC_NVAR; ++i) xw[i] = fc_xs[fc_ix[i]];
-    for (int i = 0; i < FC_NROWS; ++i) yw[i] = fc_ys[fc_iy[i]];
+    /* the previous solution shifted by the samples since it was found (the one-sample shift
+       applied that many times: the last stage is held) */
+    double xw[FC_NVAR], yw[FC_NROWS], tx[FC_NVAR], ty[FC_NROWS];
+    memcpy(xw, fc_xs, sizeof xw);
+    memcpy(yw, fc_ys, sizeof yw);
+    for (int s = 0; s <= fc_plan_age && s < FC_N; ++s) {
+      for (int i = 0; i < FC_NVAR; ++i) tx[i] = xw[fc_ix[i]];
+      for (int i = 0; i < FC_NROWS; ++i) ty[i] = yw[fc_iy[i]];
+      memcpy(xw, tx, sizeof xw);
+      memcpy(yw, ty, sizeof yw);
+    }
     osqp_warm_start(&fc_solver, xw, yw);
   }
   osqp_solve(&fc_solver);
@@ -66,7 +74,7 @@ int fc_mpc_step(const double *x, const double *x_ref, double *u) {
     u[0] = fc_plan[2 * fc_plan_age];
     u[1] = fc_plan[2 * fc_plan_age + 1];
   } else {
-    fc_plan_age = -1;
+    if (fc_plan_age >= 0) fc_plan_age += 1;
     for (int i = 0; i < 2; ++i) {
       double s = 0.0;
       for (int j = 0; j < FC_NX; ++j) s -= fc_K[i * FC_NX + j] * (x[j] - x_ref[j]);
