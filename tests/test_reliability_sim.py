@@ -85,10 +85,22 @@ def test_raising_controller_keeps_the_partial_trajectory(arm, method):
     assert tr.info["t_fail"] == pytest.approx(0.05, abs=1e-15)
 
 
-def test_controller_returning_garbage_is_a_status(arm):
-    tr = simulate(arm, np.zeros(6), duration=0.01, controller=lambda t, y: "no")
-    assert tr.status == "controller-error" and len(tr) == 1
-    assert tr.message.startswith("the controller raised InputError at t = 0 s: controller must return two torques")
+def test_controller_returning_garbage_is_an_interface_error(arm):
+    # not a failure of the run but of the controller's interface: refused, not a status
+    with pytest.raises(InputError, match="controller must return two torques"):
+        simulate(arm, np.zeros(6), duration=0.01, controller=lambda t, y: "no")
+
+
+def test_unusable_inertia_at_rest_is_a_parameter_error():
+    import dataclasses
+
+    from flexcontrol import Arm, ParameterError
+
+    base = Arm.from_preset().parameters
+    # a 1e9 kg payload on 0.1 kg links: B(0) loses positive definiteness to round-off
+    with pytest.warns(UserWarning, match="payload.mass"), pytest.raises(
+            ParameterError, match=r"inertia matrix at rest that is not positive definite to working precision"):
+        Arm(dataclasses.replace(base, payload=dataclasses.replace(base.payload, mass=1e9)))
 
 
 def test_failed_plot_leaves_no_out_file(tmp_path, monkeypatch, capsys):

@@ -79,6 +79,22 @@ class Arm:
             modes.append(clamped_mass_modes(link.length, link.density, link.flexural_rigidity, m, j, link.modes))
         self._modes: tuple[LinkModes, LinkModes] = (modes[0], modes[1])
         self._coefficients = model_coefficients(parameters, self._modes) if self.explicit else None
+        if self.explicit:
+            self._check_rest_inertia()
+
+    def _check_rest_inertia(self) -> None:
+        """Refuse parameters whose inertia matrix at rest (q = 0) is not positive definite to
+        working precision (masses or inertias many orders of magnitude apart): every simulation,
+        linearisation and design of such a model would fail on round-off."""
+        from flexcontrol.errors import ParameterError
+        from flexcontrol.model.validity import PD_TOLERANCE, scaled_smallest_eigenvalue
+
+        with np.errstate(all="ignore"):
+            lam = scaled_smallest_eigenvalue(self.mass_matrix(np.zeros(self.nq)))
+        if not lam > PD_TOLERANCE:
+            raise ParameterError("parameters", f"scaled smallest eigenvalue of B(0) {lam:.3g}",
+                                 f"give an inertia matrix at rest that is not positive definite to working "
+                                 f"precision (needs > {PD_TOLERANCE:g}; masses or inertias too far apart)")
 
     # ------------------------------------------------------------------ construction
     @classmethod

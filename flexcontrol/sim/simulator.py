@@ -309,11 +309,11 @@ def _sample_loop(run, grid, loop: _Loop, progress) -> int:
                 if sensor is not None:
                     y = sensor(times[k], y)
                 uc = ctl(times[k], y)
-                if type(uc) is not ndarray or uc.shape != (2,):
-                    uc = _two_torques(uc)
             except Exception as err:  # the run ends here; the samples so far are kept
                 run.raised = (times[k], err)
                 return RAISED
+            if type(uc) is not ndarray or uc.shape != (2,):
+                uc = _two_torques(uc)  # a wrong answer is an interface error: InputError
             U[k] = uc
         st = step(k)
         if st:
