@@ -12,10 +12,12 @@
 #set table(stroke: 0.4pt + luma(150), inset: 4pt)
 
 // tables: no hyphenation in cells, smaller type for wide tables, an optional note underneath
-#let tbl(t) = [#figure(kind: table, caption: t.title,
-  text(size: if t.columns.len() > 7 { 7.5pt } else { 8.5pt }, hyphenate: false,
+#let tbl(t) = [#figure(kind: table, caption: t.title, {
+    set text(size: if t.columns.len() > 7 { 7.5pt } else { 8.5pt }, hyphenate: false)
+    set par(justify: false)
     table(columns: t.columns.len(), align: (x, y) => if x == 0 { left } else { right },
-      table.header(..t.columns.map(c => strong(c))), ..t.rows.flatten())))#label(t.label)
+      table.header(..t.columns.map(c => strong(c))), ..t.rows.flatten())
+  })#label(t.label)
   #if t.at("note", default: none) != none { text(8pt, fill: luma(60), t.note) }]
 #let fig(f) = [#figure(image(f.path, width: f.width * 100%), caption: f.caption)#label(f.label)]
 #let paragraphs(s) = for p in s.split("\n\n") { par(p); parbreak() }

@@ -91,32 +91,57 @@ def _s(v):
     return "never" if not math.isfinite(v) else f"{v:.3g}"
 
 
+def _short(reason: str) -> str:
+    """The verdict's reason in a few words for the table (the full reason is in the findings)."""
+    for key, short in (("pass", "pass"), ("not settled", "tip not settled"), ("overshoot", "overshoot"),
+                       ("model invalid", "model invalid"), ("gain margin", "gain margin"), ("phase margin", "phase margin"),
+                       ("did not succeed", "run failed")):
+        if key in reason:
+            return short
+    return reason.split(":")[0][:24]
+
+
 def metrics_table(label: str, man, runs) -> dict:
     rows = []
     for r in runs:
-        m, mg = r["metrics"], r["margins"]
-        gm = "-" if mg is None or not mg.success else f"{min(c.gain_margin_upper for c in mg.channels.values()):.3g}"
-        pm = "-" if mg is None or not mg.success else f"{min(c.phase_margin_deg for c in mg.channels.values()):.3g}"
-        st = r["solver"]
-        step = "-" if not st else f"{1e3 * st.get('p99_step_s', math.nan):.3g}"
+        m = r["metrics"]
         rows.append([r["label"], r["outcome"], _s(m["tip_settling_time_s"]), f"{m['tip_overshoot_pct']:.3g}",
                      _mm(m["residual_vibration_m"]), _mm(m["steady_offset_m"]),
                      f"{max(m['peak_torque1_nm'], m['peak_torque2_nm']):.3g}", _mm(m["peak_deflection_m"]),
-                     f"{m['energy_j']:.3g}", gm, pm, step, "pass" if r["passed"] else r["reason"]])
+                     f"{m['energy_j']:.3g}", "pass" if r["passed"] else _short(r["reason"])])
     return {"id": f"metrics-{label}",
             "title": f"{label.capitalize()} manoeuvre, theta {man.start} -> {man.target} rad, {man.duration:g} s, "
                      f"on the {PLANT_SPEC} plant",
             "columns": ["controller", "outcome", "tip settling (s)", "tip overshoot (%)", "residual vibration (mm)",
-                        "steady offset (mm)", "peak torque (N m)", "peak deflection (mm)", "energy (J)",
-                        "min upper GM", "min PM (deg)", "MPC step p99 (ms)", "verdict"],
+                        "offset (mm)", "peak torque (N m)", "peak deflection (mm)", "energy (J)", "verdict"],
             "rows": rows,
-            "note": "GM: gain margin factor, PM: phase margin, per torque channel of the sampled loop (linear designs); "
-                    "MPC step time measured in this run."}
+            "note": "Tip settling: tip within 1 mm of its target and staying; residual vibration: RMS about the final "
+                    "mean over the last second; offset: distance of that mean from the target."}
+
+
+def loop_table(runs_by_man) -> dict:
+    """Margins of the linear designs and step times of the MPCs (large manoeuvre)."""
+    rows = []
+    for r in runs_by_man["large"]:
+        mg, st = r["margins"], r["solver"]
+        ok = mg is not None and mg.success
+        rows.append([r["label"], f"{r['rate_hz']:g}",
+                     f"{min(c.gain_margin_upper for c in mg.channels.values()):.3g}" if ok else "-",
+                     f"{min(c.phase_margin_deg for c in mg.channels.values()):.3g}" if ok else "-",
+                     ("yes" if mg.one_sample_delay_stable else "no") if ok else "-",
+                     f"{1e3 * st.get('median_step_s', math.nan):.3g}" if st else "-",
+                     f"{1e3 * st.get('p99_step_s', math.nan):.3g}" if st else "-",
+                     str(st.get("fallbacks", "-")) if st else "-"])
+    return {"id": "loops", "title": "Loop robustness of the linear designs and computation of the MPCs (large manoeuvre)",
+            "columns": ["controller", "rate (Hz)", "min upper gain margin", "min phase margin (deg)",
+                        "stable with 1 sample delay", "MPC step median (ms)", "MPC step p99 (ms)", "MPC fallbacks"],
+            "rows": rows, "note": "Margins per torque channel of the sampled design loop; gain margins are factors on "
+                                  "that torque. MPC step times measured in this run on this machine."}
 
 
 def _tip_error_figure(arm, runs_by_man):
     plt = pyplot()
-    fig, axes = plt.subplots(1, len(runs_by_man), figsize=(6.7, 3.2), layout="constrained", sharey=True)
+    fig, axes = plt.subplots(1, len(runs_by_man), figsize=(6.7, 4.0), layout="constrained", sharey=True)
     for ax, (label, runs) in zip(np.atleast_1d(axes), runs_by_man.items()):
         for r in runs:
             tr = r["trajectory"]
@@ -128,13 +153,14 @@ def _tip_error_figure(arm, runs_by_man):
         ax.axhline(1.0, color="0.3", ls="--", lw=0.8)
         ax.set(xlabel="time (s)", title=f"{label} manoeuvre")
     np.atleast_1d(axes)[0].set_ylabel("tip distance to target (mm)")
-    np.atleast_1d(axes)[-1].legend(fontsize=6.5, loc="upper right")
+    handles, labels = np.atleast_1d(axes)[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=3, fontsize=6.5)
     return fig
 
 
 def _torque_figure(runs, limit):
     plt = pyplot()
-    fig, ax = plt.subplots(2, 1, figsize=(6.7, 3.8), layout="constrained", sharex=True)
+    fig, ax = plt.subplots(2, 1, figsize=(6.7, 4.6), layout="constrained", sharex=True)
     for r in runs:
         tr = r["trajectory"]
         for i in range(2):
@@ -144,7 +170,8 @@ def _torque_figure(runs, limit):
             ax[i].axhline(s * limit[i], color="0.3", ls="--", lw=0.8)
         ax[i].set(ylabel=f"tau{i + 1} (N m)")
     ax[1].set_xlabel("time (s)")
-    ax[0].legend(fontsize=6.5, ncol=4, loc="upper right")
+    handles, labels = ax[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=3, fontsize=6.5)
     return fig
 
 
@@ -152,25 +179,33 @@ def _findings(tables_by_man: dict, runs_by_man: dict) -> list:
     out = []
     for label, runs in runs_by_man.items():
         tid = f"metrics-{label}"
-        passed = [r for r in runs if r["passed"]]
+        passed = sorted((r for r in runs if r["passed"]), key=lambda r: r["metrics"]["tip_settling_time_s"])
         if passed:
-            best = min(passed, key=lambda r: r["metrics"]["tip_settling_time_s"])
-            out.append({"text": f"On the {label} manoeuvre {len(passed)} of {len(runs)} controllers pass; the fastest to "
-                                f"settle the tip within 1 mm is {best['label']} "
-                                f"({best['metrics']['tip_settling_time_s']:.3g} s, residual vibration "
-                                f"{_mm(best['metrics']['residual_vibration_m'])} mm)",
-                        "refs": [tid, "tip_error"], "headline": label == "large"})
+            calm = min(passed, key=lambda r: r["metrics"]["residual_vibration_m"])
+            ranking = ", ".join(f"{r['label']} ({r['metrics']['tip_settling_time_s']:.3g} s)" for r in passed)
+            out.append({"text": f"For the {label} manoeuvre use {passed[0]['label']}: {len(passed)} of {len(runs)} "
+                                f"controllers pass, fastest first: {ranking}; the least residual vibration among them is "
+                                f"{calm['label']}'s ({_mm(calm['metrics']['residual_vibration_m'])} mm)",
+                        "refs": [tid, "tip_error"], "headline": True})
         else:
-            out.append({"text": f"No controller passes the {label} manoeuvre", "refs": [tid]})
+            out.append({"text": f"No controller passes the {label} manoeuvre", "refs": [tid], "headline": True})
+        groups: dict = {}
         for r in runs:
             if not r["passed"]:
-                out.append({"text": f"{r['label']} fails the {label} manoeuvre: {r['reason']} (outcome {r['outcome']})",
-                            "refs": [tid]})
-        invalid = [r["label"] for r in runs if r["outcome"] == "model-invalid"]
-        if invalid:
-            out.append({"text": f"On the {label} manoeuvre {', '.join(invalid)} drive the plant out of the model's "
-                                "validity region; these runs are counted as model-invalid, not as instability",
-                        "refs": [tid]})
+                groups.setdefault(_short(r["reason"]), []).append(r["label"])
+        for reason, labels in groups.items():
+            out.append({"text": f"On the {label} manoeuvre {', '.join(labels)} fail: {reason}", "refs": [tid]})
+    linear = [r for r in runs_by_man["large"] if r["margins"] is not None and r["margins"].success]
+    if linear:
+        gm = min(min(c.gain_margin_upper for c in r["margins"].channels.values()) for r in linear)
+        pm = min(min(c.phase_margin_deg for c in r["margins"].channels.values()) for r in linear)
+        out.append({"text": f"Every linear design keeps an upper gain margin of at least {gm:.3g} and a phase margin of at "
+                            f"least {pm:.3g} deg on each torque channel of its sampled loop", "refs": ["loops"]})
+    mpc = [r for r in runs_by_man["large"] if r["solver"]]
+    if mpc:
+        out.append({"text": "MPC steps take " + ", ".join(
+            f"{1e3 * r['solver'].get('p99_step_s', math.nan):.3g} ms ({r['label']})" for r in mpc)
+            + " at the 99th percentile on this machine", "refs": ["loops"]})
     return out
 
 
@@ -182,7 +217,7 @@ def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
     for label, runs in runs_by_man.items():
         for r in runs:
             r["man"] = mans[label]
-    tables = [metrics_table(label, mans[label], runs) for label, runs in runs_by_man.items()]
+    tables = [metrics_table(label, mans[label], runs) for label, runs in runs_by_man.items()] + [loop_table(runs_by_man)]
     figures = [*save_figure_pair(_tip_error_figure(plant, runs_by_man), out_dir, "tip_error"),
                *save_figure_pair(_torque_figure(runs_by_man["large"], limit), out_dir, "torques")]
     data = [save_table_csv(t, out_dir / f"{t['id']}.csv") for t in tables]

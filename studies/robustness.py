@@ -215,10 +215,15 @@ def figure(summary: dict):
 def _findings(summary: dict) -> list:
     ranked = sorted(summary.items(), key=lambda kv: -kv[1]["settled"] / kv[1]["runs"])
     best, worst = ranked[0], ranked[-1]
-    out = [{"text": f"{best[0]} settles in {100 * best[1]['settled'] / best[1]['runs']:.3g} % of its {best[1]['runs']} "
-                    f"Monte Carlo runs, the most robust of the controllers; {worst[0]} in "
-                    f"{100 * worst[1]['settled'] / worst[1]['runs']:.3g} %", "refs": ["outcomes", "monte_carlo"],
-            "headline": True}]
+    out = [{"text": f"{best[0]} is the most robust: it settles in {100 * best[1]['settled'] / best[1]['runs']:.3g} % of "
+                    f"its {best[1]['runs']} Monte Carlo runs; settled fractions of all: " + ", ".join(
+                        f"{lb} {100 * s['settled'] / s['runs']:.3g} %" for lb, s in ranked)
+                    + f" (least: {worst[0]})", "refs": ["outcomes", "monte_carlo"], "headline": True}]
+    for label, s in ranked:
+        if s["settling_p"] is not None and s["settled"] >= 0.5 * s["runs"]:
+            p5, p50, p95 = s["settling_p"]
+            out.append({"text": f"{label}'s tip settling time over its settled runs spans {p5:.3g} to {p95:.3g} s "
+                                f"(median {p50:.3g} s)", "refs": ["outcomes", "monte_carlo"]})
     for label, s in summary.items():
         bad = {o: s[o] for o in ("unstable", "model-invalid", "failed") if s[o]}
         if bad:

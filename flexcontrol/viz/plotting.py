@@ -19,7 +19,7 @@ PALETTE = ["#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e
 COLORS = {
     "joint pd": PALETTE[0], "pd": PALETTE[0],
     "pole placement": PALETTE[1], "place": PALETTE[1],
-    "lqr": PALETTE[2], "dlqr": PALETTE[2],
+    "lqr": PALETTE[2], "dlqr": "#8c6d31",
     "lqg": PALETTE[3],
     "scheduled lqr": PALETTE[4],
     "linear mpc": PALETTE[5], "lmpc": PALETTE[5],
