@@ -15,7 +15,8 @@ delay                      one sample of loop delay with p = 0.5
 sensor noise (LQG)         a new noise seed per run
 =========================  =========================================================
 
-A case is one controller on one drawn plant (the plant parameters are the case), with
+The plants are common to all controllers (plant k is the same draw for each: common random
+numbers). A case is one controller on one drawn plant (the plant parameters are the case), with
 ``DRAWS`` loop draws (torque gain, delay, noise seed) inside it; ``runs = cases x DRAWS``.
 Every draw comes from ``numpy.random.SeedSequence(SEED)`` keyed by the case, so results are bit
 for bit the same from run to run, across executors and after a resumed sweep (no wall times are
@@ -44,6 +45,9 @@ TITLE = "Robustness: Monte Carlo over plants and loops"
 START, TARGET = (0.0, 0.3), (0.2, 0.5)
 DURATION = (3.0, 4.0)
 SEED = 20241215
+#: Integrator of the Monte Carlo runs: fixed-step RK4, 4 steps per 1 ms sample (stable up to ~1.8 kHz modes, far
+#: above the plants' 4th modes; the runs compare controllers, not integrators).
+METHOD = "rk4"
 #: Torque limit of the simulator and the MPC constraints, N m.
 TORQUE_LIMIT = (2.0, 1.0)
 #: (registry name, label, family); families set the Monte Carlo size.
@@ -77,10 +81,12 @@ def make_cases(arm, quick: bool) -> list[dict]:
     i = 0 if quick else 1
     nominal = arm.parameters.to_dict()
     cases = []
+    n = max(PLANTS[f][i] for f in PLANTS)
+    # common random numbers: plant k is the same for every controller (fair comparison, one compile per plant)
+    plants = [draw_plant(nominal, np.random.default_rng(np.random.SeedSequence(SEED, spawn_key=(k,)))) for k in range(n)]
     for c, (name, label, family) in enumerate(CONTROLLERS):
         for k in range(PLANTS[family][i]):
-            rng = np.random.default_rng(np.random.SeedSequence(SEED, spawn_key=(c, k)))
-            cases.append({"controller": name, "label": label, "plant": draw_plant(nominal, rng), "plant_index": k,
+            cases.append({"controller": name, "label": label, "plant": plants[k], "plant_index": k,
                           "draws": DRAWS[i], "duration": DURATION[i], "seed": [SEED, c, k],
                           "design_parameters": nominal})
     return cases
@@ -126,7 +132,7 @@ def _one_run(ctrl, plant, man, rng) -> dict:
     loop.reset()
     q0 = np.zeros(plant.nq)
     q0[:2] = START
-    tr = simulate(plant, q0, duration=man.duration, controller=dataclasses.replace(ctrl, controller=loop))
+    tr = simulate(plant, q0, duration=man.duration, controller=dataclasses.replace(ctrl, controller=loop), method=METHOD)
     m = manoeuvre_metrics(plant, tr, man)
     keep = ("tip_settling_time_s", "residual_vibration_m", "tip_rms_error_m", "tip_overshoot_pct", "peak_deflection_m",
             "steady_offset_m", "peak_torque1_nm", "peak_torque2_nm")
