@@ -1,6 +1,9 @@
-"""Linear MPC of the flexible arm on OSQP: a QP built once, updated per sample.
+"""Linear MPC of the flexible arm: a QP built once, updated per sample (DAQP or OSQP).
 
-Two formulations of the same QP (:data:`FORMULATIONS`), both set up once and warm-started:
+Two formulations of the same QP (:data:`FORMULATIONS`), both set up once and warm-started. The
+condensed QP is solved by DAQP's dual active set (:mod:`flexcontrol.mpc.dense`; exact, and with
+the default deflection bounds active OSQP needs hundreds of iterations) or by OSQP
+(:mod:`flexcontrol.mpc.condensed`); the sparse one by OSQP (:mod:`flexcontrol.mpc.sparse`).
 
 **condensed** (default for ``mode="fixed"``). The states are eliminated with the prediction
 ``dX = Phi dx0 + Gamma dU`` of the fixed linearisation; the decision variables are the ``2 N``
@@ -20,9 +23,9 @@ iteration)::
 
 The sparsity pattern is fixed when the controller is built; every sample only ``q, l, u`` (and,
 for time-varying models, the values ``Px``, ``Ax``) are updated. States are scaled by the
-Cholesky factor of the terminal weight (see :class:`_StructuredQP`).
+Cholesky factor of the terminal weight (see :class:`~flexcontrol.mpc.sparse.StructuredQP`).
 
-Why condensed is the default. Measured on the benchmark (``benchmarks/bench_mpc.py``: preset arm,
+Why condensed is the default (figures measured with OSQP, before DAQP). Measured on the benchmark (``benchmarks/bench_mpc.py``: preset arm,
 (0, 0) -> (0.5, 0.5) rad, ``|u| <= (0.3, 0.15)`` N m, N = 50, 100 Hz, OSQP 1.1, 2 cores; best of
 repeated runs): the sparse QP (712 variables, 712 rows, dense 12 x 12 dynamics blocks) takes about
 55 us per OSQP iteration and 65 (median) to 400 (saturated transient) iterations, i.e. a
