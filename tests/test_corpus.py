@@ -197,3 +197,13 @@ def test_animate_refuses_bad_trajectory_files(tmp_path, name):
 def test_corpus_size():
     # parameter files, CLI invocations, results files and trajectory files
     assert len(EXPECTED) + len(CLI) + len(RESULTS) + len(TRAJECTORIES) >= 115
+
+
+def test_oversized_parameter_file_is_refused_unread(tmp_path):
+    # the error line of a huge file used to carry the file's contents
+    big = tmp_path / "big.toml"
+    big.write_text('name = "' + "x" * 1_000_000 + '"\n')
+    with pytest.raises(ParameterError) as exc:
+        ArmParameters.from_file(big)
+    assert str(exc.value) == (f"params is 1000010 bytes, larger than a parameter file can be (1000000 bytes) "
+                              f"(got {str(big)!r})")

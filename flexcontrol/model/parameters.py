@@ -46,6 +46,9 @@ __all__ = [
     "MAX_MODES",
 ]
 
+#: Largest parameter file read, bytes (a parameter file is a few hundred bytes).
+MAX_FILE_BYTES = 1_000_000
+
 #: Relative tolerance for stated masses, centre-of-mass distances and joint inertias against
 #: the uniform-beam values. The published table prints J_o = 0.008333 for 1/120 = 0.0083333...,
 #: a relative difference of 4e-5; 1e-3 accepts such rounding and rejects real inconsistencies.
@@ -353,9 +356,13 @@ class ArmParameters:
 
     @classmethod
     def from_file(cls, path: str | Path) -> "ArmParameters":
-        """Load a TOML parameter file."""
+        """Load a TOML parameter file (at most :data:`MAX_FILE_BYTES`)."""
         p = Path(path)
         try:
+            size = p.stat().st_size
+            if size > MAX_FILE_BYTES:
+                raise ParameterError("params", str(p), f"is {size} bytes, larger than a parameter file can be "
+                                                        f"({MAX_FILE_BYTES} bytes)")
             raw = p.read_bytes()
         except OSError as err:
             raise ParameterError("params", str(p), f"cannot be read ({err.strerror})") from None
