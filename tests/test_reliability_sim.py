@@ -116,3 +116,16 @@ def test_failed_plot_leaves_no_out_file(tmp_path, monkeypatch, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and err == ["error: [Errno 28] No space left on device"], err
     assert sorted(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("method", ["dop853", "rk4", "bdf"])
+def test_overflowing_run_is_a_status_without_messages(arm, method, capfd):
+    # 1e308 N m overflows at once: a status, and no solver or numpy warning on the terminal
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        tr = simulate(arm, np.zeros(6), duration=0.01, torque="const:1e308,0", method=method)
+    assert tr.status in ("diverged", "step-size") and len(tr) == 1
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""

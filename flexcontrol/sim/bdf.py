@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import signal
 import threading
+import warnings
 
 import numpy as np
 
@@ -57,7 +58,8 @@ class BdfRun:
         xs, ps = ca.SX.sym("x", nx), ca.SX.sym("p", 3)  # p = (u1, u2, interval length)
         self._F = ca.integrator("fc_bdf", "cvodes", {"x": xs, "p": ps, "ode": ps[2] * f(xs, ps[:2])}, 0.0, 1.0,
                                 {"abstol": opts["atol"], "reltol": opts["rtol"], "linear_multistep_method": "bdf",
-                                 "max_num_steps": 100000, "disable_internal_warnings": True})
+                                 "max_num_steps": 100000, "disable_internal_warnings": True,
+                                 "show_eval_warnings": False})
         self.lim = opts["max_deflection"] * np.array(arm.lengths)
         self.joint_limits = opts["joint_limits"]
         self.n_done, self.t_last, self.xfail = 1, float(grid[0]), np.array(x0, dtype=float)
@@ -80,8 +82,11 @@ class BdfRun:
 
         f = self.arm.casadi_function("ode")
         t0, t1 = float(self.grid[k]), float(self.grid[k + 1])
-        sol = solve_ivp(lambda t, y: np.asarray(f(y, u)).ravel(), (t0, t1), self.X[k], method="DOP853",
-                        rtol=1e-8, atol=1e-10)
+        # the failed interval overflows on purpose here: its arithmetic warnings are the status
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            sol = solve_ivp(lambda t, y: np.asarray(f(y, u)).ravel(), (t0, t1), self.X[k], method="DOP853",
+                            rtol=1e-8, atol=1e-10)
         x = sol.y[:, -1]
         return (6 if self._check(x) == 6 else 1), x
 
