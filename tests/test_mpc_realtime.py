@@ -76,6 +76,7 @@ def test_rti_feedback_is_a_part_of_the_step(arm):
 def test_daqp_and_osqp_solve_the_same_condensed_qp(arm, soft):
     # A state deep in a transfer, where the deflection bounds bind. DAQP's active-set solution
     # is exact; OSQP at eps 1e-9 agrees to ~1e-5 N m (residuals through cond(H) ~ 1e5).
+    pytest.importorskip("daqp")
     cons = MPCConstraints(torque=(1.0, 0.5), modal_deflection=(0.01, 0.01), soft=soft)
     ocp = MPCProblem.create(arm, target=(0.5, 0.5), horizon=15, rate=RATE, constraints=cons)
     x = np.zeros(12)
