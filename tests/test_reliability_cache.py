@@ -54,8 +54,11 @@ DAMAGE = {
 }
 
 
-#: every kind on the model's library; the driver goes through the same code, two kinds suffice
-CASES = [("fc_model", k) for k in sorted(DAMAGE)] + [("fc_driver", "truncated"), ("fc_driver", "folder")]
+#: every kind on the model's library; the driver goes through the same code, two kinds suffice.
+#: ~1.7 s each (two runs, one compiling): the quick set covers bytes, folders and the hash file.
+QUICK = {("fc_model", "truncated"), ("fc_model", "folder"), ("fc_model", "hash-wrong"), ("fc_driver", "flipped")}
+CASES = [pytest.param(lib, k, marks=() if (lib, k) in QUICK else pytest.mark.slow)
+         for lib, k in [("fc_model", k) for k in sorted(DAMAGE)] + [("fc_driver", "truncated"), ("fc_driver", "flipped")]]
 
 
 @pytest.mark.parametrize("library,kind", CASES)
