@@ -79,3 +79,24 @@ def test_damaged_library_is_rebuilt_with_one_warning(seeded, tmp_path, library, 
     # and the run after that is clean
     again = _run(cache)
     assert again.returncode == 0 and again.stderr.strip() == "success: reached t = 0.1 s", again.stderr
+
+
+def test_concurrent_first_runs_share_one_cache(tmp_path):
+    # three processes compile the same libraries into an empty cache at once: each publishes
+    # atomically, so every run loads a complete library and the cache ends consistent
+    cache = tmp_path / "cache"
+    env = dict(os.environ, FLEXCONTROL_CACHE=str(cache), MPLBACKEND="Agg")
+    env.pop("FLEXCONTROL_NO_COMPILE", None)
+    procs = [subprocess.Popen(CMD, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for _ in range(3)]
+    results = [(p.wait(timeout=300), p.stderr.read()) for p in procs]
+    for p in procs:
+        p.stdout.close()
+        p.stderr.close()
+    assert [rc for rc, _ in results] == [0, 0, 0], results
+    assert all(err.strip() == "success: reached t = 0.1 s" for _, err in results), results
+    libs = sorted(cache.glob("*.so"))
+    assert [p.name.split("_")[1] for p in libs] == ["driver", "model"]
+    for lib in libs:
+        assert lib.with_suffix(".sha256").read_text().strip() == hashlib.sha256(lib.read_bytes()).hexdigest()
+    assert not [p for p in cache.iterdir() if p.suffix == ".tmp"]
