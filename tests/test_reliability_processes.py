@@ -73,12 +73,14 @@ def test_sigterm_ends_the_study_and_its_workers(tmp_path):
     proc.send_signal(signal.SIGTERM)  # the parent only: it must end its workers itself
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 143, err
-    assert "Traceback" not in err
     assert _gone(proc.pid, kids) == []
     # no half-written file: the results file is absent (the study did not finish), no staging files
     sdir = tmp_path / "res" / "robustness"
     assert not (sdir / "results.json").exists()
     assert not [p for p in sdir.rglob("*") if p.name.startswith(".") or p.suffix == ".tmp"]
+    # nothing but one-line messages: the pool's manager thread must not print a traceback when the
+    # pending futures were cancelled before the workers were killed (CPython gh-107219)
+    assert "Traceback" not in err, err
 
 
 def _sigkill(tmp_path, cases: int):
