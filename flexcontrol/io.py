@@ -14,7 +14,8 @@ __all__ = ["atomic_path", "atomic_write_text", "atomic_write_bytes"]
 def atomic_path(path: str | os.PathLike, suffix: str | None = None):
     """Yield a temporary path beside ``path``; on success it is renamed onto ``path``.
 
-    On any exception the temporary file is removed and ``path`` is left untouched.
+    On any exception the temporary file is removed and ``path`` is left untouched; an OSError
+    about the temporary file is re-raised naming ``path``.
     """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
@@ -29,9 +30,12 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None):
         os.umask(mask)
         os.chmod(tmp, 0o666 & ~mask)
         os.replace(tmp, target)
-    except BaseException:
+    except BaseException as err:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
+        if isinstance(err, OSError) and err.filename is not None and str(err.filename) == str(tmp):
+            # name the file the caller asked for, not the internal staging file
+            raise type(err)(err.errno, err.strerror, str(target)) from None
         raise
 
 

@@ -129,3 +129,14 @@ def test_overflowing_run_is_a_status_without_messages(arm, method, capfd):
     assert tr.status in ("diverged", "step-size") and len(tr) == 1
     out, err = capfd.readouterr()
     assert out == "" and err == ""
+
+
+def test_write_errors_name_the_requested_file(tmp_path):
+    from flexcontrol.io import atomic_path
+
+    target = tmp_path / "run.npz"
+    with pytest.raises(OSError) as exc:
+        with atomic_path(target) as tmp:
+            raise OSError(28, "No space left on device", str(tmp))
+    assert str(exc.value) == f"[Errno 28] No space left on device: {str(target)!r}"
+    assert sorted(tmp_path.iterdir()) == []  # neither the staging file nor the target
