@@ -46,8 +46,10 @@ def test_default_bound_is_a_fraction_of_each_link(arm):
 
 
 def test_rti_defaults_stay_valid_on_the_exact_plant(arm, plant):
-    # unlimited torque, the default bound on each mode's peak deflection (2.5 cm here)
-    rti = build("nmpc-rti", arm, target=(0.5, 0.5), horizon=20)
+    # unlimited torque, a bound on each mode's peak deflection of 5 % of the link (2.5 cm here),
+    # which binds on this move (the default, 15 %, is the deflection the set-point transition
+    # is calibrated for)
+    rti = build("nmpc-rti", arm, target=(0.5, 0.5), horizon=20, modal_deflection=(0.025, 0.025))
     tr = _on(plant, rti, 1.5)
     st = rti.statistics().summary()
     assert tr.success and st["fallbacks"] == 0 and st["message"] == "ok"
@@ -59,7 +61,7 @@ def test_rti_defaults_stay_valid_on_the_exact_plant(arm, plant):
     assert peak <= 1.05 * bound
     free = build("nmpc-rti", arm, target=(0.5, 0.5), horizon=20, modal_deflection=None)
     tr_free = _on(plant, free, 1.5)
-    # without the bound the same move deflects the links several times as much
+    # without the bound the same move deflects link 1 about three times as much (15 % of L1)
     assert np.max(np.abs(np.hstack([tr_free.q, tr_free.qd]) @ C.T)) > 2.5 * bound
 
 
@@ -128,8 +130,9 @@ def test_ctrl_c_ends_an_nmpc_run_at_once(tmp_path):
 
 @pytest.mark.parametrize("kind", ["lmpc", "nmpc-rti"])
 def test_torque_rate_limit_and_tip_output(arm, kind):
-    rate_lim = np.array([10.0, 5.0])  # N m/s: binds (the unconstrained first step asks for > 40 N m/s)
-    c = build(kind, arm, target=(0.5, 0.5), horizon=15, torque_limit=(1.0, 0.5), torque_rate_limit=rate_lim)
+    rate_lim = np.array([10.0, 5.0])  # N m/s: binds (on a step reference the unconstrained first step asks for > 40 N m/s)
+    c = build(kind, arm, target=(0.5, 0.5), horizon=15, torque_limit=(1.0, 0.5), torque_rate_limit=rate_lim,
+              transition=None)
     tr = simulate(arm, np.zeros(6), duration=0.5, controller=c, rate=RATE)
     du = np.abs(np.diff(np.vstack([np.zeros(2), tr.u]), axis=0)) * RATE
     # DAQP meets rows to its primal tolerance 1e-6 N m per sample, i.e. 1e-4 N m/s at 100 Hz

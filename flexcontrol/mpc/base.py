@@ -125,6 +125,22 @@ class MPCBase(_StatsMixin):
         self.stats: list[dict] = []
         lim = problem.constraints.torque
         self._umax = None if lim is None else np.asarray(lim, dtype=float)
+        self._zref_all = problem.cost_outputs(problem.x_ref)
+        self._ref_start = None
+
+    def _window(self, k, n, x=None):
+        """Reference states (n + 1), torques (n) and cost outputs (n) from sample ``k``.
+
+        With a set-point transition, the first call with a state ``x`` starts it from ``x``'s
+        joint angles at sample ``k`` (until :meth:`reset`).
+        """
+        p = self.problem
+        if self._ref_start is None and p.transition is not None and x is not None:
+            self._ref_start = p.transition_start(k, x[:2])
+        Xr, Ur = p.reference_window(k, n, self._ref_start)
+        if self._ref_start is None:
+            return Xr, Ur, self._zref_all[np.minimum(np.arange(k, k + n), p.x_ref.shape[0] - 1)]
+        return Xr, Ur, p.cost_outputs(Xr[:n])
 
     # ------------------------------------------------------------------ sampled-controller protocol
     @property
@@ -170,7 +186,7 @@ class MPCBase(_StatsMixin):
                 u = self._plan[j]
                 if np.all(np.isfinite(u)):
                     return self._clip(u.copy()), "shifted-plan"
-        Xr, Ur = self.problem.reference_window(k, 0)
+        Xr, Ur, _ = self._window(k, 0, x)
         u = Ur[0] - self.problem.lqr_gain @ (x - Xr[0]) if len(Ur) else -self.problem.lqr_gain @ (x - Xr[0])
         u = np.where(np.isfinite(u), u, 0.0)
         return self._clip(u), "lqr"

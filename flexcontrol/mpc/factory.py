@@ -12,7 +12,7 @@ KINDS = ("lmpc", "nmpc", "nmpc-rti")
 
 def build(kind: str, arm, *, target, horizon: int = 30, rate: float = 100.0, torque_limit=None,
           torque_rate_limit=None, modal_deflection="model", deflection=None, deflection_rate=None,
-          output: str = "joints", weights=None, qp_solver: str = "auto"):
+          output: str = "joints", weights=None, transition="auto", qp_solver: str = "auto"):
     """Build an MPC controller for a rest-to-rest move to ``target`` with good defaults.
 
     Parameters
@@ -32,11 +32,25 @@ def build(kind: str, arm, *, target, horizon: int = 30, rate: float = 100.0, tor
     torque_rate_limit : (float, float) or None
         |du_i/dt| limits, N m/s.
     modal_deflection, deflection, deflection_rate : see :class:`~flexcontrol.mpc.problem.MPCConstraints`
-        Soft bounds on the predicted states; by default each mode's peak deflection is kept
-        within 5 % of the link length (the design model's validity region).
+        Soft bounds on the predicted states. By default each mode's peak deflection is kept
+        within :data:`~flexcontrol.design.setpoint.ALLOWED_DEFLECTION` (15 %) of the link length
+        with a set-point transition (the deflection that transition is calibrated for: a tighter
+        bound fights the designed move and slows it; on the preset arm the move to (0.5, 0.5)
+        rad deflects link 1 by 15 % of its length, and a 10 % bound leaves 0.03 rad of joint
+        error at 3 s), else within 5 % (:data:`~flexcontrol.mpc.problem.DEFAULT_DEFLECTION_FRACTION`,
+        the small-deflection model's accurate region; the model's mass matrix stays definite to
+        about 30 % on the preset arm).
     output : {"joints", "tip"}
         Tracked output.
     weights : MPCWeights, optional
+        Default: the default discrete LQR's weights at ``rate``
+        (:func:`~flexcontrol.mpc.defaults.lqr_defaults`), so that with no active constraint the
+        MPC applies the DLQR's torques.
+    transition : "auto", SetpointTransition or None
+        Motion of the joint reference from the first sample's joint angles to ``target``;
+        ``"auto"``: the default LQR's set-point transition (a quintic over about two periods
+        of the lowest flexible mode), stretched for moves that would exceed a tighter
+        deflection bound (:func:`~flexcontrol.mpc.defaults.fit_transition`); None: a step.
     qp_solver : {"auto", "daqp", "osqp"}
         QP solver of the condensed QP (``"auto"``: DAQP where installed, else OSQP).
 
@@ -57,10 +71,25 @@ def build(kind: str, arm, *, target, horizon: int = 30, rate: float = 100.0, tor
 
     if kind not in KINDS:
         raise InputError("kind", kind, f"must be one of {', '.join(KINDS)}")
+    auto = isinstance(transition, str)
+    if weights is None or auto:
+        from flexcontrol.mpc.defaults import lqr_defaults
+
+        w, tr = lqr_defaults(arm, target=target, rate=rate, transition=transition)
+        weights = w if weights is None else weights
+        transition = tr
+    if isinstance(modal_deflection, str) and modal_deflection == "model" and transition is not None:
+        from flexcontrol.design.setpoint import ALLOWED_DEFLECTION
+
+        modal_deflection = tuple(ALLOWED_DEFLECTION * float(L) for L in arm.lengths)
+    if auto:
+        from flexcontrol.mpc.defaults import fit_transition
+
+        transition = fit_transition(transition, modal_deflection, deflection)
     cons = MPCConstraints(torque=torque_limit, torque_rate=torque_rate_limit, modal_deflection=modal_deflection,
                           deflection=deflection, deflection_rate=deflection_rate)
     ocp = MPCProblem.create(arm, target=target, horizon=horizon, rate=rate, output=output, weights=weights,
-                            constraints=cons)
+                            constraints=cons, transition=transition)
     if kind == "lmpc":
         from flexcontrol.mpc.linear import LinearMPC
 

@@ -172,7 +172,6 @@ class LinearMPC(MPCBase):
             raise InputError("warm_start", warm_start, "must be True or False")
         self.formulation, self.mode, self.settings, self.warm = formulation, mode, settings, warm_start
         p = problem
-        self._zref_all = p.cost_outputs(p.x_ref)
         cz_mask = self._linearise_fixed(theta) if mode == "fixed" else self._linearise_reference()
         if formulation == "condensed":
             N = p.horizon
@@ -227,6 +226,7 @@ class LinearMPC(MPCBase):
         self._prev_y = None
         self._prev_z = None
         self._u_prev = np.zeros(2)
+        self._ref_start = None
 
     def __call__(self, t: float, x) -> np.ndarray:
         t0 = time.perf_counter()
@@ -234,8 +234,7 @@ class LinearMPC(MPCBase):
         k = self._sample(t)
         x = self._state(x)
         N = p.horizon
-        Xr, Ur = p.reference_window(k, N)
-        zref = self._zref_all[np.minimum(np.arange(k, k + N), p.x_ref.shape[0] - 1)]
+        Xr, Ur, zref = self._window(k, N, x)
         start_issue = self._start_violation(x) if not self.stats else None
         if self.formulation == "condensed":
             ok, res, U = self._step_condensed(k, x, Xr, Ur, zref)

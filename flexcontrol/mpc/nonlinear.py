@@ -141,8 +141,10 @@ class NonlinearMPC(MPCBase):
         self._plan_k = 0
         self._u_prev = np.zeros(2)
         self._w = self._lam_g = self._lam_x = None
+        self._ref_start = None
         if self._rti is not None:
             self._rti.reset()
+            self._rti.window = self._window
 
     @property
     def setup_count(self) -> int:
@@ -154,6 +156,7 @@ class NonlinearMPC(MPCBase):
         k = self._sample(t)
         x = self._state(x)
         start_issue = self._start_violation(x) if not self.stats else None
+        self._window(k, 0, x)      # starts the set-point transition at the first sample
         if self.mode == "rti":
             return self._step_rti(t, k, x, start_issue, t0)
         ok, status, iters, solver_time, obj, X, U = self._ipopt(k, x)
@@ -219,13 +222,13 @@ class NonlinearMPC(MPCBase):
             s = k - self._plan_k
             return (self._plan_X[np.minimum(np.arange(s, s + N + 1), N)].copy(),
                     self._plan[np.minimum(np.arange(s, s + N), N - 1)].copy())
-        _, Ur = self.problem.reference_window(k, N)
+        _, Ur, _ = self._window(k, N, x)
         return np.repeat(x[None], N + 1, axis=0), Ur.copy()
 
     def _ipopt(self, k, x):
         p, nlp = self.problem, self._nlp
         N, nx = p.horizon, p.nx
-        Xr, Ur = p.reference_window(k, N)
+        Xr, Ur, _ = self._window(k, N, x)
         par = np.concatenate([x, self._u_prev, Xr.ravel(), Ur.ravel()])
         Xg, Ug = self._guess(k, x)
         w0 = self._w.copy() if self._w is not None else np.zeros(nlp.nw)

@@ -85,6 +85,7 @@ def __getattr__(name: str):
 
 from flexcontrol.mpc._checks import _matrix, _pair_or_none, _positive, _range_or_none  # noqa: E402
 from flexcontrol.mpc.settings import OSQPSettings  # noqa: E402,F401 (re-exported)
+from flexcontrol.mpc._reference import _reference, _terminal_weight  # noqa: E402
 
 
 # ---------------------------------------------------------------------- value objects
@@ -104,6 +105,10 @@ class MPCWeights:
         Torque weight R, 1/((N m)^2 s); positive definite.
     torque_rate : float, 2 values or 2 x 2 matrix
         Torque-rate weight S, s/(N m)^2 (applied to ``(u_k - u_(k-1)) / dt``).
+    state : 2 nq x 2 nq matrix, optional
+        Full weight W of the cost outputs ``z = (y, delta, qd)`` (symmetric PSD, units of the
+        three groups above); when given it replaces ``output``, ``deflection`` and ``rates``
+        (e.g. an LQR state weight, :func:`lqr_weights`).
 
     Examples
     --------
@@ -116,8 +121,16 @@ class MPCWeights:
     rates: Any = 1.0
     torque: Any = 1.0
     torque_rate: Any = 1e-5
+    state: Any = None
 
     def __post_init__(self):
+        if self.state is not None:
+            n = np.shape(self.state)[0] if np.ndim(self.state) == 2 else -1
+            if n < 4:
+                raise InputError("weights.state", np.shape(self.state), "must be a square 2 nq x 2 nq matrix")
+            W = _matrix("weights.state", self.state, n, definite=False)
+            W.setflags(write=False)
+            object.__setattr__(self, "state", W)
         object.__setattr__(self, "output", _matrix("weights.output", self.output, 2, definite=False))
         for nm in ("deflection", "rates"):
             v = getattr(self, nm)
@@ -289,6 +302,10 @@ class MPCProblem:
         Terminal weight P (discrete Riccati solution), 1/rad^2, 1/m^2, ...
     lqr_gain : ndarray, shape (2, 2 nq)
         The matching discrete LQR gain (used as the saturated fallback).
+    transition : SetpointTransition or None
+        Set-point motion (:mod:`flexcontrol.design.setpoint`): the joint reference moves from
+        where the arm is at the controller's first sample to the target (see
+        :meth:`reference_window`); None: the target from the start.
     """
 
     arm: Arm
@@ -302,12 +319,13 @@ class MPCProblem:
     terminal: np.ndarray
     lqr_gain: np.ndarray
     terminal_time_constant: float | None = None
+    transition: Any = None
 
     @classmethod
     def create(cls, arm: Arm, *, target=None, x_ref=None, u_ref=None, horizon: int = 30,
                rate: float = 100.0, output: str = "joints", weights: MPCWeights | None = None,
                constraints: MPCConstraints | None = None,
-               terminal_time_constant: float | None = None) -> "MPCProblem":
+               terminal_time_constant: float | None = None, transition=None) -> "MPCProblem":
         """Validate and build an OCP.
 
         Parameters
@@ -337,6 +355,9 @@ class MPCProblem:
             (condition numbers ~1e8) and slows first-order QP solvers by orders of magnitude,
             while a discount over a few tenths of a second keeps the closed loop unchanged in
             practice.
+        transition : SetpointTransition, optional
+            Move the joint reference from the first sample's joint angles to ``target`` along
+            this profile (with ``target`` only), as the linear designs do.
 
         Returns
         -------
@@ -369,10 +390,17 @@ class MPCProblem:
         X, Ur = _reference(arm, target, x_ref, u_ref, constraints.torque)
         if terminal_time_constant is not None:
             terminal_time_constant = _positive("terminal_time_constant", terminal_time_constant)
+        if transition is not None:
+            from flexcontrol.design.setpoint import SetpointTransition
+
+            if not isinstance(transition, SetpointTransition):
+                raise InputError("transition", type(transition).__name__, "must be a SetpointTransition or None")
+            if x_ref is not None or u_ref is not None:
+                raise InputError("transition", "given", "applies to a target only (not with x_ref or u_ref)")
         P, K = _terminal_weight(arm, X[-1], Ur[-1], rate, output, weights, terminal_time_constant)
         return cls(arm=arm, horizon=horizon, rate=rate, output=output, weights=weights, constraints=constraints,
                    x_ref=_ro(X), u_ref=_ro(Ur), terminal=_ro(P), lqr_gain=_ro(K),
-                   terminal_time_constant=terminal_time_constant)
+                   terminal_time_constant=terminal_time_constant, transition=transition)
 
     # ------------------------------------------------------------------ derived quantities
     @property
@@ -387,13 +415,31 @@ class MPCProblem:
     @property
     def cost_weight(self) -> np.ndarray:
         """W = blkdiag(Q_output, diag(Q_deflection), diag(Q_rates)) of the cost outputs z."""
-        from scipy.linalg import block_diag
+        return _stage_weight(self.weights)
 
-        w = self.weights
-        return block_diag(w.output, np.diag(w.deflection), np.diag(w.rates))
+    def transition_start(self, k: int, theta) -> tuple | None:
+        """Start ``(k0, theta0, duration)`` of the transition from joint angles ``theta`` (rad) at
+        sample ``k`` (None without a transition); pass it to :meth:`reference_window`."""
+        if self.transition is None:
+            return None
+        th0 = np.array(theta, dtype=float)[:2]
+        return int(k), th0, float(self.transition.duration_for(self.x_ref[-1, :2] - th0))
 
-    def reference_window(self, k: int, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """Reference states (n + 1) and torques (n) from sample ``k`` on, the last one held."""
+    def reference_window(self, k: int, n: int, start: tuple | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Reference states (n + 1) and torques (n) from sample ``k`` on, the last one held.
+
+        With a transition ``start`` (:meth:`transition_start`) the joint angles of the reference
+        follow ``theta0 + (theta_target - theta0) f((j - k0) dt)`` at samples ``j``, ``f`` the
+        transition's fraction (rates and deflections as in the target).
+        """
+        if start is not None and self.transition is not None:
+            k0, th0, T = start
+            tr = self.transition
+            f = tr.fraction((np.arange(k, k + n + 1) - k0) * self.dt, T,
+                            None if tr.delay_table is None else float(th0[1]))
+            X = np.repeat(self.x_ref[-1:], n + 1, axis=0)
+            X[:, :2] = th0 + np.outer(f, self.x_ref[-1, :2] - th0)
+            return X, np.repeat(self.u_ref[-1:], n, axis=0)
         M = self.x_ref.shape[0]
         ix = np.minimum(np.arange(k, k + n + 1), M - 1)
         return self.x_ref[ix], self.u_ref[np.minimum(ix[:-1], M - 1)]
@@ -497,11 +543,22 @@ class MPCProblem:
                                      f"must lie in the hard {what} range [{lo[i]:g}, {hi[i]:g}] {units[name]}")
 
 
+def _stage_weight(w: MPCWeights) -> np.ndarray:
+    """W of the cost outputs: ``w.state``, else blkdiag(output, diag(deflection), diag(rates))."""
+    from scipy.linalg import block_diag
+
+    if w.state is not None:
+        return np.array(w.state)
+    return block_diag(w.output, np.diag(w.deflection), np.diag(w.rates))
+
+
 def _check_weights(weights, nq) -> MPCWeights:
     """The weights with scalar deflection and rate weights expanded to the arm's coordinates."""
     weights = MPCWeights() if weights is None else weights
     if not isinstance(weights, MPCWeights):
         raise InputError("weights", type(weights).__name__, "must be an MPCWeights")
+    if weights.state is not None and weights.state.shape != (2 * nq, 2 * nq):
+        raise InputError("weights.state", weights.state.shape, f"must be a {2 * nq} x {2 * nq} matrix for this arm")
     for nm, n in (("deflection", nq - 2), ("rates", nq)):
         v = getattr(weights, nm)
         if v.shape == (1,):
@@ -509,63 +566,3 @@ def _check_weights(weights, nq) -> MPCWeights:
         elif v.shape != (n,):
             raise InputError(f"weights.{nm}", v.tolist(), f"must be one or {n} weights")
     return weights
-
-
-def _reference(arm, target, x_ref, u_ref, lim):
-    """Reference states (M, 2 nq) and torques (M, 2) from a target or explicit arrays."""
-    from flexcontrol.linear.system import equilibrium_state
-
-    nx = 2 * arm.nq
-    if x_ref is not None and target is not None:
-        raise InputError("target", target, "must not be given together with x_ref")
-    if x_ref is None:
-        X = equilibrium_state(arm, (0.0, 0.0) if target is None else target)[None, :]
-    else:
-        try:
-            X = np.atleast_2d(np.array(x_ref, dtype=float))
-        except (TypeError, ValueError):
-            raise InputError("x_ref", x_ref, f"must be an (M, {nx}) array") from None
-        if X.ndim != 2 or X.shape[1] != nx or not np.all(np.isfinite(X)):
-            raise InputError("x_ref", X.shape, f"must be a finite (M, {nx}) array")
-    M = X.shape[0]
-    if u_ref is None:
-        return X, np.zeros((M, 2))
-    try:
-        Ur = np.atleast_2d(np.array(u_ref, dtype=float))
-    except (TypeError, ValueError):
-        raise InputError("u_ref", u_ref, "must be an (M, 2) array in N m") from None
-    if Ur.shape == (1, 2):
-        Ur = np.repeat(Ur, M, axis=0)
-    if Ur.shape != (M, 2) or not np.all(np.isfinite(Ur)):
-        raise InputError("u_ref", Ur.shape, f"must be a finite ({M}, 2) array in N m")
-    if lim is not None and np.any(np.abs(Ur) > np.asarray(lim) + 1e-12):
-        k = int(np.argmax(np.max(np.abs(Ur) / np.asarray(lim), axis=1)))
-        raise InputError(f"u_ref[{k}]", Ur[k].tolist(), f"exceeds the torque limit {list(lim)} N m")
-    return X, Ur
-
-
-def _terminal_weight(arm, x, u, rate, output, weights, tau):
-    """Discrete (discounted) LQR (P, K) at (x, u) for the stage cost, sampled at ``rate``."""
-    import scipy.linalg as sla
-    from scipy.linalg import block_diag
-
-    from flexcontrol.linear.system import linearize_matrices
-
-    dt = 1.0 / rate
-    lm = linearize_matrices(arm, x=x, u=u, dt=dt, outputs=(output,))
-    nx = 2 * arm.nq
-    Cz = np.vstack([lm.C, np.eye(nx)[2:]])
-    W = block_diag(weights.output, np.diag(weights.deflection), np.diag(weights.rates))
-    Q = Cz.T @ W @ Cz * dt + 1e-9 * np.eye(nx)
-    R = weights.torque * dt
-    g = 1.0 if tau is None else math.exp(-dt / tau)
-    Ad, Bd = math.sqrt(g) * lm.A, math.sqrt(g) * lm.B
-    try:
-        P = sla.solve_discrete_are(Ad, Bd, Q, R)
-    except (ValueError, np.linalg.LinAlgError) as err:
-        raise InputError("weights", "stage weights", f"give no stabilising Riccati solution ({err})") from None
-    P = 0.5 * (P + P.T)
-    K = np.linalg.solve(R + Bd.T @ P @ Bd, Bd.T @ P @ Ad)
-    if not np.all(np.isfinite(P)) or np.max(np.abs(np.linalg.eigvals(lm.A - lm.B @ K))) >= 1.0:
-        raise InputError("weights", "stage weights", "give no stabilising Riccati solution")
-    return P, K

@@ -50,8 +50,16 @@ class RealTimeIteration:
         self.Fmap = self.F.map(p.horizon)
         self.qp = condensed_qp(p, qp_solver=qp_solver, settings=settings, regularisation=regularisation)
         self._tipjac = p.arm.casadi_function("tip_jacobian").map(p.horizon) if p.output == "tip" else None
+        #: ``window(k, n) -> (Xr, Ur, zref)``: the reference from sample ``k`` (the controller's,
+        #: which may move a set-point; default the problem's fixed reference).
+        self.window = self._fixed_window
         self._zref_all = p.cost_outputs(p.x_ref)
         self.reset()
+
+    def _fixed_window(self, k, n):
+        p = self.problem
+        Xr, Ur = p.reference_window(k, n)
+        return Xr, Ur, self._zref_all[np.minimum(np.arange(k, k + n), p.x_ref.shape[0] - 1)]
 
     def reset(self) -> None:
         """Forget the linearisation trajectory and the warm start."""
@@ -64,7 +72,7 @@ class RealTimeIteration:
     def initial_guess(self, k, x) -> None:
         """The linearisation trajectory of a cold start: the state held, the reference torques."""
         N = self.problem.horizon
-        _, Ur = self.problem.reference_window(k, N)
+        _, Ur, _ = self.window(k, N)
         self.Xg = np.repeat(np.asarray(x, float)[None], N + 1, axis=0)
         self.Ug = np.array(Ur, dtype=float)
         self._warm = (None, None)
@@ -100,8 +108,7 @@ class RealTimeIteration:
             Cz[:, :2, :] = 0.0
             Cz[:, :2, :nq] = np.asarray(self._tipjac(Xg[:-1, :nq].T)).reshape(2, N, nq).transpose(1, 0, 2)
         self.qp.set_model(A, B, Cz, Xg, Ug, p.cost_outputs(Xg[:-1]), r)
-        Xr, Ur = p.reference_window(k, N)
-        zref = self._zref_all[np.minimum(np.arange(k, k + N), p.x_ref.shape[0] - 1)]
+        Xr, Ur, zref = self.window(k, N)
         self.qp.prepare(u_prev, zref, Xr, Ur)
         self.k_prepared = k
         return True

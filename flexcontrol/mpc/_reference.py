@@ -1,0 +1,71 @@
+"""Parts of :meth:`~flexcontrol.mpc.problem.MPCProblem.create`: the reference arrays and the
+terminal weight (discrete Riccati solution of the sampled linearisation)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from flexcontrol.errors import InputError
+
+
+def _reference(arm, target, x_ref, u_ref, lim):
+    """Reference states (M, 2 nq) and torques (M, 2) from a target or explicit arrays."""
+    from flexcontrol.linear.system import equilibrium_state
+
+    nx = 2 * arm.nq
+    if x_ref is not None and target is not None:
+        raise InputError("target", target, "must not be given together with x_ref")
+    if x_ref is None:
+        X = equilibrium_state(arm, (0.0, 0.0) if target is None else target)[None, :]
+    else:
+        try:
+            X = np.atleast_2d(np.array(x_ref, dtype=float))
+        except (TypeError, ValueError):
+            raise InputError("x_ref", x_ref, f"must be an (M, {nx}) array") from None
+        if X.ndim != 2 or X.shape[1] != nx or not np.all(np.isfinite(X)):
+            raise InputError("x_ref", X.shape, f"must be a finite (M, {nx}) array")
+    M = X.shape[0]
+    if u_ref is None:
+        return X, np.zeros((M, 2))
+    try:
+        Ur = np.atleast_2d(np.array(u_ref, dtype=float))
+    except (TypeError, ValueError):
+        raise InputError("u_ref", u_ref, "must be an (M, 2) array in N m") from None
+    if Ur.shape == (1, 2):
+        Ur = np.repeat(Ur, M, axis=0)
+    if Ur.shape != (M, 2) or not np.all(np.isfinite(Ur)):
+        raise InputError("u_ref", Ur.shape, f"must be a finite ({M}, 2) array in N m")
+    if lim is not None and np.any(np.abs(Ur) > np.asarray(lim) + 1e-12):
+        k = int(np.argmax(np.max(np.abs(Ur) / np.asarray(lim), axis=1)))
+        raise InputError(f"u_ref[{k}]", Ur[k].tolist(), f"exceeds the torque limit {list(lim)} N m")
+    return X, Ur
+
+
+def _terminal_weight(arm, x, u, rate, output, weights, tau):
+    """Discrete (discounted) LQR (P, K) at (x, u) for the stage cost, sampled at ``rate``."""
+    import scipy.linalg as sla
+
+    from flexcontrol.linear.system import linearize_matrices
+
+    dt = 1.0 / rate
+    lm = linearize_matrices(arm, x=x, u=u, dt=dt, outputs=(output,))
+    nx = 2 * arm.nq
+    Cz = np.vstack([lm.C, np.eye(nx)[2:]])
+    from flexcontrol.mpc.problem import _stage_weight
+
+    W = _stage_weight(weights)
+    Q = Cz.T @ W @ Cz * dt + 1e-9 * np.eye(nx)
+    R = weights.torque * dt
+    g = 1.0 if tau is None else math.exp(-dt / tau)
+    Ad, Bd = math.sqrt(g) * lm.A, math.sqrt(g) * lm.B
+    try:
+        P = sla.solve_discrete_are(Ad, Bd, Q, R)
+    except (ValueError, np.linalg.LinAlgError) as err:
+        raise InputError("weights", "stage weights", f"give no stabilising Riccati solution ({err})") from None
+    P = 0.5 * (P + P.T)
+    K = np.linalg.solve(R + Bd.T @ P @ Bd, Bd.T @ P @ Ad)
+    if not np.all(np.isfinite(P)) or np.max(np.abs(np.linalg.eigvals(lm.A - lm.B @ K))) >= 1.0:
+        raise InputError("weights", "stage weights", "give no stabilising Riccati solution")
+    return P, K
