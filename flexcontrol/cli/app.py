@@ -45,6 +45,20 @@ COMMAND_MODULES = ("flexcontrol.cli.model", "flexcontrol.cli.simulate", "flexcon
                    "flexcontrol.cli.study", "flexcontrol.cli.animate", "flexcontrol.cli.export")
 
 
+def _eof_safe(fn):
+    """Run a command so that an ``EOFError`` (a truncated input file) becomes a one-line error, before
+    the command-line layer would turn it into an abort."""
+    import functools
+
+    @functools.wraps(fn)
+    def wrapped(*args, **kwargs):
+        try:
+            return fn(*args, **kwargs)
+        except EOFError as err:
+            raise ValueError(f"an input file ended early ({err or 'truncated'})") from None
+    return wrapped
+
+
 def _register_extensions() -> None:
     """Add the command groups of the design, planning and study modules."""
     import importlib
@@ -57,6 +71,9 @@ def _register_extensions() -> None:
                 continue
             raise
         m.register(app)
+    for group in [app, *(g.typer_instance for g in app.registered_groups)]:
+        for cmd in group.registered_commands:
+            cmd.callback = _eof_safe(cmd.callback)
 
 
 def _terminate(signum, frame):
@@ -97,6 +114,9 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, _terminate)
     warnings.formatwarning = _warning_line
+    from flexcontrol.errors import FlexcontrolWarning
+
+    warnings.simplefilter("once", FlexcontrolWarning)  # a warning about the same arm says it once
     try:
         rc = app(args=args, standalone_mode=False)
     except Exception as err:

@@ -56,10 +56,8 @@ def _local(fn, pending, scheduler, on_done):
             for f in cf.as_completed(futs):
                 on_done(futs[f], f.result())
                 recorded.add(f)
-        except SystemExit:  # SIGTERM: end every worker now, keep what is on disk
-            for f in futs:
-                f.cancel()
-            _kill_workers(pool)
+        except SystemExit:  # SIGTERM: end every worker now, keep what is on disk (no cancel first: the pool's
+            _kill_workers(pool)  # manager thread would print an InvalidStateError traceback, CPython gh-107219)
             raise
         except BaseException:
             for f in futs:
