@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flexcontrol import ParameterError
+from flexcontrol import InputError, ParameterError
 from flexcontrol.model.parameters import ArmParameters
 
 CORPUS = Path(__file__).parent / "corpus"
@@ -128,7 +128,7 @@ def _zip_bytes(path, cut):
 
 #: file builders -> the defect named in the one-line error
 TRAJECTORIES = {
-    "empty.npz": (lambda p: p.write_bytes(b""), "is empty (got 0 bytes)"),
+    "empty.npz": (lambda p: p.write_bytes(b""), "is empty (got '0 bytes')"),
     "text.npz": (lambda p: p.write_text("t,q\n1,2\n"), "is not an .npz archive (a zip file)"),
     "npy.npz": (lambda p: np.save(open(p, "wb"), np.zeros(3)), "is not an .npz archive (a zip file)"),
     "truncated.npz": (lambda p: _zip_bytes(p, lambda b: b[: len(b) // 2]), "is not a complete .npz archive"),
@@ -194,9 +194,42 @@ def test_animate_refuses_bad_trajectory_files(tmp_path, name):
     assert not (tmp_path / "a.gif").exists()
 
 
+def _plan_npz(path, **override):
+    import json
+
+    a = {"t": np.arange(4) * 1e-3, "u_ff": np.zeros((4, 2)), "x_ref": np.zeros((4, 12)), "tip_ref": np.zeros((4, 2)),
+         "meta": np.array(json.dumps({}))}
+    a.update(override)
+    np.savez(path, **{k: v for k, v in a.items() if v is not None})
+
+
+#: Damaged plan files and the defect each one-line error names.
+PLANS = {
+    "empty.npz": (lambda p: p.write_bytes(b""), "is empty (got '0 bytes')"),
+    "text.npz": (lambda p: p.write_text("t,u\n"), "is not an .npz archive (a zip file)"),
+    "truncated.npz": (lambda p: (_plan_npz(p), p.write_bytes(p.read_bytes()[:80])), "is not a complete .npz archive"),
+    "no_meta.npz": (lambda p: _plan_npz(p, meta=None), "lacks the arrays of a plan (got 'missing meta')"),
+    "nan_torque.npz": (lambda p: _plan_npz(p, u_ff=np.full((4, 2), np.nan)), "array u_ff must be finite"),
+    "reversed_t.npz": (lambda p: _plan_npz(p, t=np.array([0.0, 2e-3, 1e-3, 3e-3])), "time must increase"),
+    "bad_shape.npz": (lambda p: _plan_npz(p, x_ref=np.zeros((3, 12))), "array x_ref must have shape (4, 12)"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(PLANS))
+def test_plan_file_corpus(tmp_path, name):
+    from flexcontrol.planning import FeedforwardPlan
+
+    build, defect = PLANS[name]
+    build(tmp_path / name)
+    with pytest.raises(InputError) as err:
+        FeedforwardPlan.load(tmp_path / name)
+    msg = str(err.value)
+    assert msg.startswith(f"plan file {str(tmp_path / name)!r}") and defect in msg and "\n" not in msg, msg
+
+
 def test_corpus_size():
     # parameter files, CLI invocations, results files and trajectory files
-    assert len(EXPECTED) + len(CLI) + len(RESULTS) + len(TRAJECTORIES) >= 115
+    assert len(EXPECTED) + len(CLI) + len(RESULTS) + len(TRAJECTORIES) + len(PLANS) >= 122
 
 
 def test_oversized_parameter_file_is_refused_unread(tmp_path):

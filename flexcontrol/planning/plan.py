@@ -170,13 +170,63 @@ class FeedforwardPlan:
 
     @classmethod
     def load(cls, path: str | Path) -> "FeedforwardPlan":
-        """Read a plan written by :meth:`save`."""
+        """Read a plan written by :meth:`save`; a damaged file is a one-line :class:`InputError`
+        naming the file and the defect (format, arrays, shapes, finiteness, time order)."""
         import json
+        import zipfile
+
+        p = Path(path)
+
+        def bad(defect, got):
+            got = " ".join(str(got).split())
+            return InputError(f"plan file {str(p)!r}", got[:60], defect)
 
         try:
-            with np.load(Path(path), allow_pickle=False) as z:
+            with open(p, "rb") as fh:
+                head = fh.read(4)
+        except OSError as err:
+            raise bad("cannot be read", err.strerror or err) from None
+        if not head:
+            raise bad("is empty", "0 bytes")
+        if head not in (b"PK\x03\x04", b"PK\x05\x06"):
+            raise bad("is not an .npz archive (a zip file)", f"first bytes {head!r}")
+        try:
+            with np.load(p, allow_pickle=False) as z:
+                missing = [k for k in (*_ARRAYS, "meta") if k not in z.files]
+                if missing:
+                    raise bad("lacks the arrays of a plan", f"missing {', '.join(missing)}")
                 arrays = {k: z[k] for k in _ARRAYS}
                 meta = json.loads(str(z["meta"]))
-        except (OSError, ValueError, KeyError) as err:
-            raise InputError("plan", str(path), f"is not a plan file ({err})") from None
-        return cls(**arrays, **meta)
+        except InputError:
+            raise
+        except (zipfile.BadZipFile, EOFError) as err:
+            raise bad("is not a complete .npz archive (truncated)", f"{type(err).__name__}: {err}") from None
+        except (OSError, ValueError, KeyError, TypeError) as err:
+            raise bad("cannot be read as a plan", f"{type(err).__name__}: {err}") from None
+        _check_plan_arrays(arrays, bad)
+        try:
+            return cls(**arrays, **meta)
+        except TypeError as err:
+            raise bad("has unknown plan metadata", err) from None
+
+
+def _check_plan_arrays(a: dict, bad) -> None:
+    """Numbers, shapes (t (n,), u_ff (n, 2), x_ref (n, nx), tip_ref (n, 2)), finiteness and increasing time."""
+    for k in _ARRAYS:
+        if a[k].dtype.kind not in "fiu":
+            raise bad(f"array {k} must hold numbers", f"dtype {a[k].dtype}")
+    t = a["t"]
+    n = t.shape[0] if t.ndim == 1 else -1
+    if n < 2:
+        raise bad("array t must have shape (n,) with n >= 2", f"shape {t.shape}")
+    nx = a["x_ref"].shape[1] if a["x_ref"].ndim == 2 else -1
+    for k, shape in (("u_ff", (n, 2)), ("x_ref", (n, nx)), ("tip_ref", (n, 2))):
+        if a[k].shape != shape or nx < 4:
+            raise bad(f"array {k} must have shape {shape}", f"shape {a[k].shape}")
+    for k in _ARRAYS:
+        nonfinite = ~np.isfinite(a[k].astype(float))
+        if nonfinite.any():
+            raise bad(f"array {k} must be finite", f"{int(nonfinite.sum())} non-finite values")
+    if not np.all(np.diff(t) > 0):
+        i = int(np.argmax(~(np.diff(t) > 0)))
+        raise bad("time must increase", f"t[{i + 1}] = {t[i + 1]:.6g} s after t[{i}] = {t[i]:.6g} s")
