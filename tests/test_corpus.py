@@ -128,7 +128,7 @@ def _zip_bytes(path, cut):
 
 #: file builders -> the defect named in the one-line error
 TRAJECTORIES = {
-    "empty.npz": (lambda p: p.write_bytes(b""), "is empty (got '0 bytes')"),
+    "empty.npz": (lambda p: p.write_bytes(b""), "is empty (got 0 bytes)"),
     "text.npz": (lambda p: p.write_text("t,q\n1,2\n"), "is not an .npz archive (a zip file)"),
     "npy.npz": (lambda p: np.save(open(p, "wb"), np.zeros(3)), "is not an .npz archive (a zip file)"),
     "truncated.npz": (lambda p: _zip_bytes(p, lambda b: b[: len(b) // 2]), "is not a complete .npz archive"),
