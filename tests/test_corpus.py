@@ -69,7 +69,7 @@ CLI = [
     (["simulate", "--duration", "1", "--plan", "", "--out", "OUT.npz"], "--plan must be a file"),
     (["simulate", "--duration", "1", "--out", ""], "--out must end in .npz or .csv (got '.')"),
     (["simulate", "--duration", "1", "--out", "OUT.npz", "--plot", "OUTdir/none/p.png"], "--plot folder"),
-    (["simulate", "--duration", "1", "--plan", "OUT.npz"], "is not a plan file"),
+    (["simulate", "--duration", "1", "--plan", "OUT.npz"], "is not an .npz archive (a zip file)"),
     (["animate", "OUT.npz", "--out", "OUT.gif"], "trajectory file"),
     (["animate", "OUT.npz", "--out", "OUT.txt"], "--out must end in .gif or .mp4"),
     (["animate", "OUT.npz", "--out", "OUT.gif", "--title", ""], "--title must not be empty"),
