@@ -21,6 +21,13 @@ Usage::
 
     python benchmarks/bench_mpc.py            # full run (several minutes: IPOPT and do-mpc)
     python benchmarks/bench_mpc.py --quick    # short horizons and run, < 30 s
+    python benchmarks/bench_mpc.py --defaults # build() defaults over horizons and rates (~2 min)
+
+``--defaults``: the controllers of :func:`flexcontrol.mpc.build` with their defaults (the default
+DLQR's weights, its set-point transition, the deflection bound) on the command line's default
+manoeuvre and plant (``exact:3``, 3 s), for horizons 10-50 at 100 Hz and rates 50-200 Hz at
+N = 20, unlimited and with ``|u| <= (1, 0.5)`` N m: final joint error at 3 s, peak torques,
+fallbacks and step times, with the default LQR (1 kHz) on the same run as the baseline.
 """
 
 from __future__ import annotations
@@ -180,14 +187,68 @@ def generated_c(arm, ocp, rate, duration):
             "max_du": du}
 
 
+def defaults_sweep(quick: bool = False) -> int:
+    """The ``--defaults`` table (see the module docstring)."""
+    from flexcontrol.design.lqr import design_lqr
+    from flexcontrol.model import plant_from_spec
+    from flexcontrol.mpc import build
+
+    arm = Arm.from_preset()
+    plant = plant_from_spec(arm, "exact:3")
+    print_header("MPC defaults: theta (0, 0) -> (0.5, 0.5) rad on exact:3, 3 s", machine_info(),
+                 "quick" if quick else "full")
+    cases = [(n, 100.0) for n in ((10, 20) if quick else (10, 20, 30, 50))]
+    cases += [(20, r) for r in ((50.0,) if quick else (50.0, 200.0))]
+    rows = []
+
+    def row(name, n, rate, lim, ctrl, stats):
+        t0 = time.perf_counter()
+        tr = simulate(plant, np.zeros(plant.nq), duration=3.0, controller=ctrl)
+        wall = time.perf_counter() - t0
+        err = float(np.max(np.abs(tr.q[-1, :2] - TARGET)))
+        umax = np.max(np.abs(tr.u), axis=0)
+        if stats:
+            st = ctrl.statistics()
+            step = np.asarray(st.solve_time)
+            fb = int(st.summary()["fallbacks"])
+            t_med, t_99 = fmt_time(float(np.median(step))), fmt_time(float(np.percentile(step, 99)))
+        else:
+            fb, t_med, t_99 = 0, "-", "-"
+        rows.append([name, n, f"{rate:g}", "none" if lim is None else f"{lim[0]:g}, {lim[1]:g}", tr.status,
+                     f"{err:.2g}", f"{umax[0]:.3f}, {umax[1]:.3f}", fb, t_med, t_99, f"{wall:.1f} s"])
+
+    for lim in (None, (1.0, 0.5)):
+        d = design_lqr(arm, theta_ref=TARGET)
+        d = d if lim is None else types_ns(d, lim)
+        row("LQR (baseline)", "-", d.rate, lim, d, False)
+        for kind in ("lmpc", "nmpc-rti"):
+            for n, rate in cases:
+                row(kind, n, rate, lim, build(kind, arm, target=TARGET, horizon=n, rate=rate, torque_limit=lim), True)
+    print_table(["controller", "N", "rate (Hz)", "|u| limit (N m)", "status", "err at 3 s (rad)", "peak |u| (N m)",
+                 "fallbacks", "median step", "p99 step", "run wall"], rows)
+    print("err: max_i |theta_i - 0.5| at t = 3 s (target < 0.01 rad)")
+    return 0
+
+
+def types_ns(design, lim):
+    """``design`` seen by the simulator with the torque limit ``lim`` (N m)."""
+    import types
+
+    return types.SimpleNamespace(controller=design.controller, rate=design.rate, sensor=design.sensor,
+                                 arm=design.arm, torque_limit=lim)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="short run (< 30 s)")
     ap.add_argument("--rate", type=float, default=100.0, help="controller rate, Hz")
     ap.add_argument("--json", default=None, help="write results to this file")
     ap.add_argument("--repeat", type=int, default=3, help="runs of each LinearMPC (best median and p99 kept)")
+    ap.add_argument("--defaults", action="store_true", help="sweep the build() defaults over horizons and rates")
     args = ap.parse_args(argv)
     quick = args.quick
+    if args.defaults:
+        return defaults_sweep(quick)
     rate = args.rate
     arm = Arm.from_preset()
     print_header("MPC benchmark: theta (0, 0) -> (0.5, 0.5) rad, |u| <= (0.3, 0.15) N m", machine_info(),

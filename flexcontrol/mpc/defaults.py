@@ -64,8 +64,9 @@ def lqr_defaults(arm, *, target, rate: float, transition="auto"):
     return MPCWeights(state=Q, torque=R, torque_rate=0.0), tr
 
 
-def fit_transition(transition, modal_deflection=None, deflection=None):
-    """The calibrated ``transition`` with its deflection allowance lowered to the bounds (m).
+def fit_transition(transition, modal_deflection=None, deflection=None, *, margin: float = 1.0):
+    """The calibrated ``transition`` with its deflection allowance lowered to the bounds (m)
+    divided by ``margin`` (>= 1).
 
     A transition calibrated with ``deflection_per_rad`` stretches a move whose predicted peak
     tip deflection exceeds its allowance (:class:`~flexcontrol.design.setpoint.SetpointTransition`).
@@ -94,5 +95,5 @@ def fit_transition(transition, modal_deflection=None, deflection=None):
         b = np.broadcast_to(np.asarray(b, dtype=float), (2,))
         if not np.all(np.isfinite(b) & (b > 0)):
             raise InputError(name, b.tolist(), "must be two bounds > 0 in m")
-        allowed = np.minimum(allowed, b)
+        allowed = np.minimum(allowed, b / float(margin))
     return replace(transition, allowed_deflection=tuple(float(v) for v in allowed))

@@ -4,10 +4,16 @@ from __future__ import annotations
 
 from flexcontrol.errors import InputError
 
-__all__ = ["KINDS", "build"]
+__all__ = ["KINDS", "BOUND_MARGIN", "build"]
 
 #: Controller kinds of :func:`build`.
 KINDS = ("lmpc", "nmpc", "nmpc-rti")
+#: Default deflection bound over the deflection a set-point transition is calibrated for: the
+#: bound is a safety net that stays inactive on the designed move. An active soft bound on the
+#: first mode makes a short horizon fight it with the modes it cannot see (preset arm on the
+#: exact plant: N = 10 at 100 Hz, or 200 Hz, or 50 Hz diverge with the bound at the calibrated
+#: 15 %, and all run at 20 %).
+BOUND_MARGIN = 4.0 / 3.0
 
 
 def build(kind: str, arm, *, target, horizon: int = 30, rate: float = 100.0, torque_limit=None,
@@ -32,14 +38,16 @@ def build(kind: str, arm, *, target, horizon: int = 30, rate: float = 100.0, tor
     torque_rate_limit : (float, float) or None
         |du_i/dt| limits, N m/s.
     modal_deflection, deflection, deflection_rate : see :class:`~flexcontrol.mpc.problem.MPCConstraints`
-        Soft bounds on the predicted states. By default each mode's peak deflection is kept
-        within :data:`~flexcontrol.design.setpoint.ALLOWED_DEFLECTION` (15 %) of the link length
-        with a set-point transition (the deflection that transition is calibrated for: a tighter
-        bound fights the designed move and slows it; on the preset arm the move to (0.5, 0.5)
-        rad deflects link 1 by 15 % of its length, and a 10 % bound leaves 0.03 rad of joint
-        error at 3 s), else within 5 % (:data:`~flexcontrol.mpc.problem.DEFAULT_DEFLECTION_FRACTION`,
-        the small-deflection model's accurate region; the model's mass matrix stays definite to
-        about 30 % on the preset arm).
+        Soft bounds on the predicted states. By default, with a set-point transition, each
+        mode's peak deflection is kept within :data:`BOUND_MARGIN` times the deflection the
+        transition is calibrated for (:data:`~flexcontrol.design.setpoint.ALLOWED_DEFLECTION`,
+        15 % of the link length), i.e. 20 %: a bound that binds fights the designed move (on the
+        preset arm the move to (0.5, 0.5) rad deflects link 1 by 15 % of its length; a 10 %
+        bound leaves 0.03 rad of joint error at 3 s, and 15 % destabilises short horizons).
+        Without a transition, 5 % (:data:`~flexcontrol.mpc.problem.DEFAULT_DEFLECTION_FRACTION`).
+        The explicit model's mass matrix stays definite to about 30 % on the preset arm. A
+        bound given here tighter than the calibration stretches an ``"auto"`` transition
+        (:func:`~flexcontrol.mpc.defaults.fit_transition`).
     output : {"joints", "tip"}
         Tracked output.
     weights : MPCWeights, optional
@@ -81,11 +89,11 @@ def build(kind: str, arm, *, target, horizon: int = 30, rate: float = 100.0, tor
     if isinstance(modal_deflection, str) and modal_deflection == "model" and transition is not None:
         from flexcontrol.design.setpoint import ALLOWED_DEFLECTION
 
-        modal_deflection = tuple(ALLOWED_DEFLECTION * float(L) for L in arm.lengths)
+        modal_deflection = tuple(BOUND_MARGIN * ALLOWED_DEFLECTION * float(L) for L in arm.lengths)
     if auto:
         from flexcontrol.mpc.defaults import fit_transition
 
-        transition = fit_transition(transition, modal_deflection, deflection)
+        transition = fit_transition(transition, modal_deflection, deflection, margin=BOUND_MARGIN)
     cons = MPCConstraints(torque=torque_limit, torque_rate=torque_rate_limit, modal_deflection=modal_deflection,
                           deflection=deflection, deflection_rate=deflection_rate)
     ocp = MPCProblem.create(arm, target=target, horizon=horizon, rate=rate, output=output, weights=weights,
