@@ -129,6 +129,25 @@ CONTROLLERS: dict[str, _Entry] = {
 }
 
 
+#: Longest MPC horizon (samples); longer ones are refused before anything is built.
+MAX_HORIZON = 2000
+#: Longest horizon of the nonlinear MPCs: their NLP (IPOPT) or condensed QP (RTI) is built symbolically,
+#: and the build time grows quickly with the horizon (minutes beyond this).
+MAX_NLP_HORIZON = 400
+
+
+def _check_horizon(name: str, arm, horizon) -> None:
+    """Range and memory of an MPC horizon, before the MPC is built."""
+    from flexcontrol.checks import integer
+    from flexcontrol.limits import check_bytes
+
+    high = MAX_NLP_HORIZON if name in ("nmpc", "nmpc-rti") else MAX_HORIZON
+    n = integer("horizon", horizon, low=1, high=high)
+    nx, nu = 2 * arm.nq, 2
+    # the condensed QP: Hessian (N nu)^2 and the state prediction matrix (N nx) x (N nu), float64
+    check_bytes(8.0 * ((n * nu) ** 2 + n * nx * n * nu), what="horizon", detail=f"a horizon of {n} samples", value=n)
+
+
 def options_for(name: str) -> tuple[str, ...]:
     """The options (besides target and torque limit) that apply to controller ``name``."""
     return _entry(name).options
@@ -205,6 +224,8 @@ def build(name: str, arm, *, target, rate: float | None = None, horizon: int | N
     if rate is not None and (not math.isfinite(rate) or rate <= 0):
         raise InputError("rate", rate, "must be a rate > 0 in Hz")
     lim = _check_limit(torque_limit)
+    if horizon is not None:
+        _check_horizon(name, arm, horizon)
     try:
         obj, info = entry.factory(arm, target=tgt, rate=rate, torque_limit=lim, horizon=horizon, options=options)
     except TypeError as err:

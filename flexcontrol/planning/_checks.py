@@ -18,12 +18,31 @@ def integer_at_least(name: str, val, low: int) -> int:
     return integer(name, val, low=low)
 
 
+#: Memory of a plan per sample relative to a simulation's: the shooting problem keeps states,
+#: sensitivities and the solver's factors (an estimate on the safe side).
+PLAN_MEMORY_FACTOR = 8
+
+
+def check_plan_size(arm, duration: float, dt: float) -> None:
+    """Refuse, before any allocation, a plan whose samples (``duration / min(dt, 1 ms)``) exceed the
+    memory budget of :mod:`flexcontrol.limits` (a one-line InputError naming the duration)."""
+    from flexcontrol.limits import check_bytes, simulation_bytes
+
+    n = float(duration) / min(float(dt), 1e-3) + 1.0
+    nx = 2 * arm.nq
+    if not n < 2 ** 31:
+        raise InputError("duration", duration, f"needs {n:.3g} plan samples at {min(dt, 1e-3):g} s, more than 2**31")
+    check_bytes(PLAN_MEMORY_FACTOR * simulation_bytes(int(n), nx), what="duration", value=duration,
+                detail=f"a plan of {int(n)} samples of {nx} states")
+
+
 def check_path(arm, path, elbow: str, dt) -> None:
     """Refuse a path that is not a :class:`TipPath`, leaves the workspace or the joint ranges, or
     comes near a singularity (checked on a 1 ms grid), and a bad sample period."""
     if not isinstance(path, TipPath):
         raise InputError("path", type(path).__name__, "must be a TipPath (see flexcontrol.planning.paths)")
     positive("dt", dt)
+    check_plan_size(arm, path.duration, dt)
     tt = np.linspace(0.0, path.duration, max(201, int(path.duration / 1e-3) + 1))
     th, _, _ = rigid_joint_path(arm.lengths, path, tt, elbow=elbow)
     lim = arm.parameters.limits
