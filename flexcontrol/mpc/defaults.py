@@ -51,7 +51,9 @@ def lqr_defaults(arm, *, target, rate: float, transition="auto"):
     from flexcontrol.design.lqr import KINETIC_WEIGHTS, default_weights, design_lqr
     from flexcontrol.design.setpoint import resolve_transition
 
-    th = tuple(float(v) for v in target)
+    from flexcontrol.linear.system import check_configuration
+
+    th = tuple(float(v) for v in check_configuration(arm, target, field_name="target"))
     d = design_lqr(arm, theta_ref=th, discrete=True, rate=rate, transition=None)
     chosen = np.asarray(d.info["Q"], dtype=float)
     Q, R = default_weights(arm, th, kinetic_weight=KINETIC_WEIGHTS[-1])

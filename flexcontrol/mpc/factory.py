@@ -79,6 +79,25 @@ def build(kind: str, arm, *, target, horizon: int = 30, rate: float = 100.0, tor
 
     if kind not in KINDS:
         raise InputError("kind", kind, f"must be one of {', '.join(KINDS)}")
+    weights, transition, modal_deflection = _defaults(arm, target, rate, weights, transition, modal_deflection,
+                                                      deflection)
+    cons = MPCConstraints(torque=torque_limit, torque_rate=torque_rate_limit, modal_deflection=modal_deflection,
+                          deflection=deflection, deflection_rate=deflection_rate)
+    ocp = MPCProblem.create(arm, target=target, horizon=horizon, rate=rate, output=output, weights=weights,
+                            constraints=cons, transition=transition)
+    if kind == "lmpc":
+        from flexcontrol.mpc.linear import LinearMPC
+
+        return LinearMPC(ocp, qp_solver=qp_solver)
+    from flexcontrol.mpc.nonlinear import NonlinearMPC
+
+    if kind == "nmpc":
+        return NonlinearMPC(ocp, mode="ipopt")
+    return NonlinearMPC(ocp, mode="rti", qp_solver=qp_solver)
+
+
+def _defaults(arm, target, rate, weights, transition, modal_deflection, deflection):
+    """Weights, transition and modal bound of :func:`build` with the LQR-consistent defaults filled in."""
     auto = isinstance(transition, str)
     if weights is None or auto:
         from flexcontrol.mpc.defaults import lqr_defaults
@@ -94,16 +113,4 @@ def build(kind: str, arm, *, target, horizon: int = 30, rate: float = 100.0, tor
         from flexcontrol.mpc.defaults import fit_transition
 
         transition = fit_transition(transition, modal_deflection, deflection, margin=BOUND_MARGIN)
-    cons = MPCConstraints(torque=torque_limit, torque_rate=torque_rate_limit, modal_deflection=modal_deflection,
-                          deflection=deflection, deflection_rate=deflection_rate)
-    ocp = MPCProblem.create(arm, target=target, horizon=horizon, rate=rate, output=output, weights=weights,
-                            constraints=cons, transition=transition)
-    if kind == "lmpc":
-        from flexcontrol.mpc.linear import LinearMPC
-
-        return LinearMPC(ocp, qp_solver=qp_solver)
-    from flexcontrol.mpc.nonlinear import NonlinearMPC
-
-    if kind == "nmpc":
-        return NonlinearMPC(ocp, mode="ipopt")
-    return NonlinearMPC(ocp, mode="rti", qp_solver=qp_solver)
+    return weights, transition, modal_deflection
