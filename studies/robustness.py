@@ -37,7 +37,7 @@ import numpy as np
 
 from flexcontrol.studies.framework import StudyResult, run_cases, save_figure_pair, save_table_csv
 from flexcontrol.studies.setup import OUTCOMES, classify, slug
-from flexcontrol.viz.plotting import color_for, pyplot
+from flexcontrol.viz.plotting import pyplot
 
 NAME = "robustness"
 TITLE = "Robustness: Monte Carlo over plants and loops"
@@ -209,10 +209,10 @@ def figure(summary: dict):
     data = [summary[lb]["settling_all"] for lb in labels]
     keep = [i for i, d in enumerate(data) if len(d)]
     if keep:
-        bp = a1.boxplot([data[i] for i in keep], positions=[y[i] for i in keep], vert=False, widths=0.6,
-                        patch_artist=True, showfliers=True)
-        for patch, i in zip(bp["boxes"], keep):
-            patch.set_facecolor(color_for(labels[i]))
+        bp = a1.boxplot([data[i] for i in keep], positions=[y[i] for i in keep], orientation="horizontal",
+                        widths=0.6, patch_artist=True, showfliers=True)
+        for patch in bp["boxes"]:  # neutral boxes: the left panel's colours are the outcomes
+            patch.set_facecolor("0.85")
     a1.set(yticks=y, yticklabels=labels, xlabel="tip settling time of settled runs (s)", title="settling time")
     a1.invert_yaxis()
     return fig
