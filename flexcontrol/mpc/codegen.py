@@ -161,6 +161,8 @@ def export_lmpc(mpc, out, *, x0=None) -> list[Path]:
     p = mpc.problem
     if p.output != "joints" or p.x_ref.shape[0] != 1 or np.any(p.u_ref):
         raise InputError("problem", "reference", "must be a rest target with joint output for export")
+    if p.transition is not None:
+        raise InputError("problem.transition", "set", "must be None for export (the C step holds one x_ref over the horizon)")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     maps = _affine_maps(mpc)
