@@ -21,7 +21,7 @@ from flexcontrol.sim.native import compiler_available  # noqa: E402
 
 pytestmark = pytest.mark.skipif(compiler_available() is None, reason="building an FMU needs a C compiler")
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PULSE = "pulse:0.2,0,0.5"  # +0.2 N m on joint 1 for 0.5 s, then -0.2 N m for 0.5 s, then zero
 # The same pulse as an fmpy input table (repeated times mark the jumps).
 PULSE_ROWS = [(0.0, 0.2, 0.0), (0.5, 0.2, 0.0), (0.5, -0.2, 0.0), (1.0, -0.2, 0.0), (1.0, 0.0, 0.0), (2.0, 0.0, 0.0)]

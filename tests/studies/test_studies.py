@@ -17,7 +17,7 @@ from flexcontrol.studies.framework import (RESULTS_FILE, STUDIES, TIMING_FILE, c
                                  run_study)
 from flexcontrol.studies.builtin import model_validation as mv
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 TESTS = Path(__file__).resolve().parent
 
 
