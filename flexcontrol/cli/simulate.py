@@ -8,7 +8,9 @@
 * a plan from ``flexcontrol plan`` as feedforward plus feedback (``--plan FILE``).
 
 One set of options; an option that does not apply to the chosen mode or controller is an error
-(exit 2), never ignored. ``--torque-limit`` saturates every controller.
+(exit 2), never ignored. ``--torque-limit`` saturates every controller. The arm's declared joint
+ranges are enforced: a run that leaves them ends with status ``joint-limit`` (exit 1), keeping
+everything up to that point.
 """
 
 from __future__ import annotations
@@ -159,7 +161,7 @@ def _run_open_loop(plant, q0, qd0, torque, *, duration, dt, method, rtol, limit)
         fail(f"--torque must be a torque profile such as 'zero' or 'const:0.1,0' (got {torque!r})")
     prof = TorqueProfile.parse(torque) if torque else None
     tr = simulate(plant, q, qd, duration=duration, torque=prof, dt=dt, method=method, rtol=rtol,
-                  torque_limit=limit if limit is not None else None)
+                  torque_limit=limit if limit is not None else None, joint_limits=True)
     return tr, {"mode": "open loop", "plant": _describe(plant)}
 
 
@@ -172,7 +174,7 @@ def _run_controller(arm, plant, name, target, q_start, *, duration, rate, horizo
         fail(f"--horizon must be a number of samples between 1 and {MAX_HORIZON} (got {horizon})")
     ctrl = build(name, arm, target=target, rate=rate, horizon=horizon, torque_limit=limit)
     info(f"{name} on {_describe(plant)} (designed on {_describe(arm)}), {ctrl.rate:g} Hz, {duration:g} s ...")
-    tr = simulate(plant, q_start, duration=duration, controller=ctrl, method=method, rtol=rtol)
+    tr = simulate(plant, q_start, duration=duration, controller=ctrl, method=method, rtol=rtol, joint_limits=True)
     man = Manoeuvre(start=tuple(q_start[:2]), target=target, duration=duration, window=min(1.0, duration / 2))
     summary = {"mode": "closed loop", "controller": name, "plant": _describe(plant), "design_model": _describe(arm),
                "rate_hz": ctrl.rate, "torque_limit": None if limit is None else list(limit), **ctrl.info,
