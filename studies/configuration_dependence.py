@@ -31,7 +31,7 @@ NAME = "configuration-dependence"
 TITLE = "Configuration dependence of modes and tip zeros"
 
 #: Joint PD gains of the "pd" joint condition (N m/rad, N m s/rad), equal on both joints
-#: (those of :func:`flexcontrol.design.laws.design_pd` on joint 1).
+#: (those of :func:`flexcontrol.design.design_pd` on joint 1).
 KP, KD = 2.0, 0.3
 #: Relative agreement of the clamped frequencies and the deflection-block eigenvalues.
 EIG_TOL = 1e-9

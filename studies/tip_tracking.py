@@ -2,25 +2,25 @@
 
 The tip moves along the straight line ``START_TIP -> END_TIP`` (0.4 m at 45 degrees, septic timing
 law) in ``MOVE`` s. All runs share one time origin, the start of the pre-actuation interval
-``t_pre`` of the nonlinear stable inversion (:func:`flexcontrol.planning.inversion.plan_inversion`); the
+``t_pre`` of the nonlinear stable inversion (:func:`flexcontrol.planning.plan_inversion`); the
 desired tip rests at ``START_TIP`` until ``t_pre``, moves, and rests at ``END_TIP`` after
 ``t_pre + MOVE``. Every controller runs on the same nonlinear simulator (1 kHz zero-order-hold
 loop, dop853) with the same torque saturation ``TORQUE_LIMIT`` (that of controller-comparison):
 
 * joint PD, pole placement, discrete LQR and gain-scheduled LQR (gains interpolated in the
   measured elbow angle), each as state feedback ``u = -K (x - x_ref(t))`` around the rigid
-  inverse-kinematics joint path (:func:`flexcontrol.planning.inversion.joint_pd_plan`, no feedforward);
+  inverse-kinematics joint path (:func:`flexcontrol.planning.joint_pd_plan`, no feedforward);
 * LQG from noisy joint encoders and root strain gauges around the same path: the design's
   Kalman filter and regulator, with the regulator acting on ``xhat - x_ref(t)``;
-* rigid computed torque (:func:`flexcontrol.planning.inversion.computed_torque_plan`) + DLQR feedback;
-* inversion (:func:`flexcontrol.planning.inversion.plan_inversion`) + DLQR feedback, started from the
+* rigid computed torque (:func:`flexcontrol.planning.computed_torque_plan`) + DLQR feedback;
+* inversion (:func:`flexcontrol.planning.plan_inversion`) + DLQR feedback, started from the
   plan's initial state;
 * linear MPC (LTV, linearised along the inversion reference) and NMPC by real-time iteration
   at ``MPC_RATE``, both tracking the inversion plan's reference (states and 10 ms block means of
   its torques), with the torque limits as constraints.
 
 The feedback gain ``K`` of the trackers is the discrete LQR at the middle of the path
-(:func:`flexcontrol.planning.inversion.feedback_gain`) unless the design family defines its own (PD, pole
+(:func:`flexcontrol.planning.feedback_gain`) unless the design family defines its own (PD, pole
 placement, scheduled LQR, LQG). Rigid-path runs start at rest at the start of the path with no
 deflection, the inversion and MPC runs at rest at the plan's initial coordinates.
 
@@ -81,7 +81,7 @@ def tip_path():
 class ScheduledTracker:
     """``u = u_ff(t) - K(theta2) (x - x_ref(t))`` with the gain of a scheduled controller.
 
-    ``scheduled`` is a :class:`flexcontrol.design.laws.ScheduledFeedback` (its ``gain_at`` gives the
+    ``scheduled`` is a :class:`flexcontrol.design.ScheduledFeedback` (its ``gain_at`` gives the
     gain interpolated in the measured elbow angle); ``plan`` a :class:`FeedforwardPlan`.
     """
 
@@ -101,7 +101,7 @@ class LQGTracker:
 
     ``xhat = xpred + M (y - y_lin - C xpred)``, ``u = u_ff(t) - K (xhat - (x_ref(t) - x_lin))``,
     ``xpred = Ad xhat + Bd (u - u_lin)`` with the matrices of ``lqg`` (a
-    :class:`flexcontrol.design.laws.LQGController`, linearised at rest, so ``u_lin = 0``). On the
+    :class:`flexcontrol.design.LQGController`, linearised at rest, so ``u_lin = 0``). On the
     first call after :meth:`reset` the joint-angle estimates start from the encoder readings.
     """
 

@@ -61,16 +61,9 @@ def _eof_safe(fn):
 
 def _register_extensions() -> None:
     """Add the command groups of the design, planning and study modules."""
-    import importlib
+    from flexcontrol.cli.common import register_modules
 
-    for mod in COMMAND_MODULES:
-        try:
-            m = importlib.import_module(mod)
-        except ModuleNotFoundError as err:
-            if err.name == mod:
-                continue
-            raise
-        m.register(app)
+    register_modules(app, COMMAND_MODULES)
     for group in [app, *(g.typer_instance for g in app.registered_groups)]:
         for cmd in group.registered_commands:
             cmd.callback = _eof_safe(cmd.callback)

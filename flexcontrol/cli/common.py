@@ -156,3 +156,18 @@ def print_rows(rows, *, title: str | None = None) -> None:
 PresetOpt = typer.Option(None, "--preset", help="Built-in arm (default deluca-siciliano-1991).")
 ParamsOpt = typer.Option(None, "--params", help="TOML parameter file (see 'flexcontrol params').")
 JsonOpt = typer.Option(False, "--json", help="Print the result as strict JSON.")
+
+
+def register_modules(target: typer.Typer, modules) -> None:
+    """Let each command module in ``modules`` add its commands to ``target`` (``module.register(target)``);
+    a module that is not installed is skipped."""
+    import importlib
+
+    for mod in modules:
+        try:
+            m = importlib.import_module(mod)
+        except ModuleNotFoundError as err:
+            if err.name == mod:
+                continue
+            raise
+        m.register(target)

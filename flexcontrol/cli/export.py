@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import importlib
-
 import typer
 
 export_app = typer.Typer(help="Export the arm (FMU) or a controller (C code) for other tools.", no_args_is_help=True,
@@ -14,12 +12,7 @@ _COMMANDS = ("flexcontrol.cli.export_fmu", "flexcontrol.cli.export_mpc")
 
 
 def register(app: typer.Typer) -> None:
-    for mod in _COMMANDS:
-        try:
-            m = importlib.import_module(mod)
-        except ModuleNotFoundError as err:
-            if err.name == mod:
-                continue
-            raise
-        m.register(export_app)
+    from flexcontrol.cli.common import register_modules
+
+    register_modules(export_app, _COMMANDS)
     app.add_typer(export_app, name="export")

@@ -36,9 +36,9 @@ def _summary(plan) -> dict:
 
 
 def _plot_plan(plan, path: Path) -> None:
-    from flexcontrol.viz.plotting import _plt, save_figure
+    from flexcontrol.viz.plotting import pyplot, save_figure
 
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
     t = plan.t - plan.t_pre
     ax[0].plot(t, plan.tip_ref[:, 0], label="x")

@@ -28,7 +28,7 @@ Metrics (keys of ``MetricsResult.metrics``):
 Examples
 --------
 >>> from flexcontrol import Arm
->>> from flexcontrol.design.laws import design_lqr
+>>> from flexcontrol.design import design_lqr
 >>> from flexcontrol.design.metrics import Manoeuvre, evaluate
 >>> arm = Arm.from_preset()
 >>> m = Manoeuvre(start=(0.0, 0.3), target=(0.2, 0.5), duration=3.0)
@@ -306,7 +306,7 @@ def evaluate(arm: Arm, controller, manoeuvre: Manoeuvre, *, name: str | None = N
     arm : Arm
         The arm.
     controller : callable or Design
-        ``u = controller(t, y)``, or a design result from :mod:`flexcontrol.design.laws` (its
+        ``u = controller(t, y)``, or a design result from :mod:`flexcontrol.design` (its
         controller, sensor model and rate are used).
     manoeuvre : Manoeuvre
         Start, target and duration.

@@ -368,18 +368,3 @@ def plan_inversion(arm, path: TipPath, *, initial: FeedforwardPlan | None = None
 
         plan = continuation(arm, path, o, started) or plan
     return plan
-
-
-#: Names that lived here before the planner was split into modules, and where they are now.
-_MOVED = {"FeedforwardPlan": "plan", "plan_linear": "linear_inversion", "zero_dynamics": "linear_inversion",
-          "computed_torque_plan": "baselines", "joint_pd_plan": "baselines", "PlanTracker": "tracking",
-          "feedback_gain": "tracking", "track_plan": "tracking", "tracking_errors": "tracking",
-          "PLANNERS": "registry"}
-
-
-def __getattr__(name):
-    if name in _MOVED:
-        import importlib
-
-        return getattr(importlib.import_module(f"flexcontrol.planning.{_MOVED[name]}"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

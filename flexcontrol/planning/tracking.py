@@ -204,7 +204,7 @@ def feedback_gain(arm, plan: FeedforwardPlan, controller: str = "lqr") -> np.nda
     -------
     ndarray, shape (n, 2, 2 nq) or (2, 2 nq)
     """
-    from flexcontrol.design.laws import design_lqr, design_pd
+    from flexcontrol.design import design_lqr, design_pd
 
     if controller == "tvlqr":
         return plan_lqr(arm, plan)

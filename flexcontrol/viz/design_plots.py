@@ -46,9 +46,9 @@ def plot_loops(arm, design, *, title: str | None = None):
     The gain and phase margins of :func:`~flexcontrol.design.margins.loop_margins` are marked.
     """
     from flexcontrol.design.margins import loop_margins
-    from flexcontrol.viz.plotting import _plt
+    from flexcontrol.viz.plotting import pyplot
 
-    plt = _plt()
+    plt = pyplot()
     w, L, sS, sT = loop_responses(design)
     m = loop_margins(arm, design, disk=False, peaks=False)
     f = w / (2 * np.pi)

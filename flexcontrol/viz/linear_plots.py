@@ -26,9 +26,9 @@ def plot_modal(result: ModalResult, *, title: str | None = None):
     >>> [a.get_xlabel() for a in fig.axes]
     ['elbow angle theta2 (rad)', 'elbow angle theta2 (rad)']
     """
-    from flexcontrol.viz.plotting import _plt
+    from flexcontrol.viz.plotting import pyplot
 
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(1, 2, figsize=(9, 3.8), layout="constrained")
     for j in range(result.frequencies_hz.shape[1]):
         ax[0].plot(result.theta2, result.frequencies_hz[:, j], "o-", ms=3, label=f"mode {j + 1}")
@@ -53,9 +53,9 @@ def plot_pole_zero(result: ZerosResult, *, title: str | None = None):
     >>> fig.axes[0].get_xlabel()
     'real part (1/s)'
     """
-    from flexcontrol.viz.plotting import _plt
+    from flexcontrol.viz.plotting import pyplot
 
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 5), layout="constrained")
     p, z = np.asarray(result.poles), np.asarray(result.zeros, dtype=complex)
     ax.plot(p.real, p.imag, "x", ms=8, label="poles")

@@ -119,5 +119,3 @@ def save_figure(fig, path: str | Path) -> Path:
     pyplot().close(fig)
     return p
 
-
-_plt = pyplot  # transitional alias for modules not yet moved to pyplot()

@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 
 from flexcontrol import Arm
 from flexcontrol.model.derivation import LagrangianModel
-from flexcontrol.model.parameters import ArmParameters, Hub, Link, Payload
+from flexcontrol.model.parameters import HEAVY_PAYLOAD_RATIO, ArmParameters, Hub, Link, Payload
 
 pos = lambda lo, hi: st.floats(lo, hi, allow_nan=False, allow_infinity=False)
 
@@ -19,7 +19,10 @@ def arms(draw):
     return ArmParameters(link1=links[0], link2=links[1],
                          hub1=Hub(mass=0.0, inertia=draw(pos(0.0, 0.5))),
                          hub2=Hub(mass=draw(pos(0.0, 3.0)), inertia=draw(pos(0.0, 0.5))),
-                         payload=Payload(mass=draw(st.one_of(st.just(0.0), pos(0.0, 1.0))),
+                         # payloads up to the heavy-payload bound of the parameters (beyond it they warn that the
+                         # assumed-mode model may be poor, which the test configuration turns into an error)
+                         payload=Payload(mass=draw(st.one_of(st.just(0.0), pos(0.0, 1.0))) * min(
+                             1.0, 0.99 * HEAVY_PAYLOAD_RATIO * sum(lk.length * lk.density for lk in links)),
                                          inertia=draw(st.one_of(st.just(0.0), pos(0.0, 0.01)))),
                          name="random")
 

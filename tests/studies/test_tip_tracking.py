@@ -92,7 +92,7 @@ def test_failure_is_data(arm, monkeypatch):
 
 
 def test_delayed_plan_keeps_the_path(arm):
-    from flexcontrol.planning.inversion import computed_torque_plan
+    from flexcontrol.planning import computed_torque_plan
 
     p = computed_torque_plan(arm, tt.tip_path(), dt=1e-3)
     d = tt.delayed(p, 0.1, 2.0)
