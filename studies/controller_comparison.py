@@ -95,7 +95,7 @@ def _short(reason: str) -> str:
     """The verdict's reason in a few words for the table (the full reason is in the findings)."""
     for key, short in (("pass", "pass"), ("not settled", "tip not settled"), ("overshoot", "overshoot"),
                        ("model invalid", "model invalid"), ("gain margin", "gain margin"), ("phase margin", "phase margin"),
-                       ("did not succeed", "run failed")):
+                       ("did not succeed", "run failed"), ("design failed", "design failed")):
         if key in reason:
             return short
     return reason.split(":")[0][:24]
@@ -125,7 +125,7 @@ def loop_table(runs_by_man) -> dict:
     for r in runs_by_man["large"]:
         mg, st = r["margins"], r["solver"]
         ok = mg is not None and mg.success
-        rows.append([r["label"], f"{r['rate_hz']:g}",
+        rows.append([r["label"], "-" if math.isnan(r["rate_hz"]) else f"{r['rate_hz']:g}",
                      f"{min(c.gain_margin_upper for c in mg.channels.values()):.3g}" if ok else "-",
                      f"{min(c.phase_margin_deg for c in mg.channels.values()):.3g}" if ok else "-",
                      ("yes" if mg.one_sample_delay_stable else "no") if ok else "-",
@@ -145,6 +145,8 @@ def _tip_error_figure(arm, runs_by_man):
     for ax, (label, runs) in zip(np.atleast_1d(axes), runs_by_man.items()):
         for r in runs:
             tr = r["trajectory"]
+            if tr is None:
+                continue
             goal = arm.tip_position(np.r_[r["man"].target, np.zeros(arm.nq - 2)])
             e = np.hypot(*(tr.tip - goal).T)
             ax.semilogy(tr.t, np.maximum(1e3 * e, 1e-4), color=color_for(r["label"]), lw=0.9, label=r["label"])
@@ -163,6 +165,8 @@ def _torque_figure(runs, limit):
     fig, ax = plt.subplots(2, 1, figsize=(6.7, 4.6), layout="constrained", sharex=True)
     for r in runs:
         tr = r["trajectory"]
+        if tr is None:
+            continue
         for i in range(2):
             ax[i].step(tr.t, tr.u[:, i], where="post", color=color_for(r["label"]), lw=0.8, label=r["label"])
     for i in range(2):
@@ -223,7 +227,7 @@ def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
     data = [save_table_csv(t, out_dir / f"{t['id']}.csv") for t in tables]
     arrays = {}
     for label, runs in runs_by_man.items():
-        for r in runs:
+        for r in (r for r in runs if r["trajectory"] is not None):
             tr, s = r["trajectory"], f"{label}_{slug(r['label'])}"
             arrays.update({f"{s}_t": tr.t, f"{s}_q": tr.q, f"{s}_u": tr.u, f"{s}_tip": tr.tip})
     data.append(save_npz(out_dir / "trajectories.npz", **arrays))

@@ -146,7 +146,14 @@ def evaluate_case(case: dict) -> dict:
 
     import warnings
 
-    ctrl = _design(json.dumps(case["design_parameters"], sort_keys=True), case["controller"])
+    from flexcontrol.errors import FlexcontrolError
+
+    try:
+        ctrl = _design(json.dumps(case["design_parameters"], sort_keys=True), case["controller"])
+    except FlexcontrolError:  # no design meets its rule on this arm: every run of it is a failure, by cause
+        return {"controller": case["label"], "modes": case["plant"]["link1"]["modes"],
+                "payload_kg": case["plant"]["payload"]["mass"],
+                "runs": [{"outcome": "failed", "status": "design-failed"} for _ in range(case["draws"])]}
     plant = Arm(ArmParameters.from_dict(case["plant"]), model="exact")
     man = Manoeuvre(start=START, target=TARGET, duration=case["duration"], window=min(1.0, case["duration"] / 2))
     rng = np.random.default_rng(np.random.SeedSequence(case["seed"][0], spawn_key=tuple(case["seed"][1:]) + (1,)))

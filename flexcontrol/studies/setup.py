@@ -194,7 +194,17 @@ def run_closed_loop(arm, plant, name: str, man, *, torque_limit, label: str | No
     from flexcontrol.design import Design, loop_margins, manoeuvre_metrics
     from flexcontrol.design.metrics import verdict
 
-    ctrl = build_controller(name, arm, target=man.target, torque_limit=torque_limit, **options)
+    from flexcontrol.design.metrics import METRIC_KEYS
+    from flexcontrol.errors import FlexcontrolError
+
+    try:
+        ctrl = build_controller(name, arm, target=man.target, torque_limit=torque_limit, **options)
+    except FlexcontrolError as err:  # no design meets its rule on this arm: a result, classified as such
+        msg = " ".join(str(err).split())
+        return {"name": name, "label": label or name, "trajectory": None, "status": "design-failed", "message": msg,
+                "metrics": dict.fromkeys(METRIC_KEYS, float("nan")) | {"tip_settling_time_s": float("inf")},
+                "outcome": "failed", "passed": False, "reason": f"design failed: {msg}", "margins": None,
+                "solver": None, "rate_hz": float("nan")}
     q0 = np.zeros(plant.nq)
     q0[:2] = man.start
     tr = simulate(plant, q0, duration=man.duration, controller=ctrl)

@@ -111,3 +111,19 @@ def test_controller_comparison_quick(results, arm):
     # the default LQR passes both manoeuvres on the plant that is not its design model
     assert doc["metrics"]["large_lqr_tip_settling_time_s"] < cc.DURATION[0]
     assert all(set(f["refs"]) <= {t["id"] for t in doc["tables"]} | {"tip_error", "torques"} for f in doc["findings"])
+
+
+def test_a_design_that_fails_its_rule_is_a_classified_result(arm, monkeypatch):
+    """On an arm where a design rule finds no gains, the study records 'design failed', it does not stop."""
+    import flexcontrol
+    from flexcontrol.errors import InputError
+    from flexcontrol.studies import setup
+
+    def no_design(*args, **kwargs):
+        raise InputError("arm", "test", "no joint PD on the search grid meets the robustness rule")
+
+    monkeypatch.setattr(flexcontrol, "build_controller", no_design, raising=False)
+    man = cc.manoeuvres(True)["small"]
+    r = setup.run_closed_loop(arm, arm, "pd", man, torque_limit=(2.0, 1.0))
+    assert r["outcome"] == "failed" and r["status"] == "design-failed" and not r["passed"]
+    assert r["trajectory"] is None and "robustness rule" in r["reason"]
