@@ -3,7 +3,9 @@
 Design model: the exact model of the De Luca-Siciliano preset (2 + 2 modes). Moves (septic law):
 
 * ``diagonal``: the tip along the 45 deg diagonal from r = 0.4 m to r = 0.8 m in 1.5 s;
-* ``line T``: the 0.41 m line from (0.5, 0.5) to (0.1, 0.6) m in T = 1.0, 1.5, 1.8, 2.0 s.
+* ``line T``: the 0.41 m line from (0.5, 0.5) to (0.1, 0.6) m in T = 1.0, 1.5, 1.8, 2.0 s;
+* ``line 1.5 s, fixed timing``: the same in 1.5 s with the septic law kept exactly (the others
+  let the planner shift the timing along the path).
 
 For each move: planning status, iterations, planning time (median of ``--repeat`` runs after a
 warm-up), largest tip error and peak torque of the plan on its model, the torque's content above
@@ -45,7 +47,10 @@ from _util import machine_info, print_footer, print_header, print_table, section
 C45 = math.cos(math.pi / 4)
 MOVES = {"diagonal": ((0.4 * C45, 0.4 * C45), (0.8 * C45, 0.8 * C45), 1.5),
          "line 1.0 s": ((0.5, 0.5), (0.1, 0.6), 1.0), "line 1.5 s": ((0.5, 0.5), (0.1, 0.6), 1.5),
+         "line 1.5 s, fixed timing": ((0.5, 0.5), (0.1, 0.6), 1.5),
          "line 1.8 s": ((0.5, 0.5), (0.1, 0.6), 1.8), "line 2.0 s": ((0.5, 0.5), (0.1, 0.6), 2.0)}
+#: Moves planned with the timing law kept exactly (the others let the planner retime along the path).
+FIXED_TIMING = ("line 1.5 s, fixed timing",)
 FRESH = ("import time; t0 = time.perf_counter(); from flexcontrol import Arm; from flexcontrol.planning import line, "
          "plan_inversion; p = plan_inversion(Arm.from_preset(model='exact'), line((0.5, 0.5), (0.1, 0.6), 2.0)); "
          "print(time.perf_counter() - t0, p.status)")
@@ -71,12 +76,13 @@ def run_move(arm, name, repeat, plant_set):
     from flexcontrol.planning import computed_torque_plan, evaluate_plan, line, plan_inversion, shortest_duration
 
     a, b, T = MOVES[name]
+    opts = {"retime": name not in FIXED_TIMING}
     path = line(a, b, T)
-    plan_inversion(arm, path, max_iter=2)  # warm-up
+    plan_inversion(arm, path, max_iter=2, **opts)  # warm-up
     ts = []
     for _ in range(repeat):
         t0 = time.perf_counter()
-        plan = plan_inversion(arm, path)
+        plan = plan_inversion(arm, path, **opts)
         ts.append(time.perf_counter() - t0)
     row = {"status": plan.status, "iterations": plan.iterations, "planning_time_s": statistics.median(ts),
            "tip_max_model_m": plan.residual, "peak_torque_Nm": [float(v) for v in plan.peak_torque],
@@ -85,7 +91,7 @@ def run_move(arm, name, repeat, plant_set):
         row["replay"] = evaluate_plan(arm, plan, plant_set, baseline=computed_torque_plan(arm, path, dt=plan.dt))
         row["open_loop_model"] = evaluate_plan(arm, plan, {"model": arm}, gain=[[0.0] * 2 * arm.nq] * 2)["model"]["plan"]
     else:
-        r = shortest_duration(arm, path, low=0.5 * T, high=T)
+        r = shortest_duration(arm, path, low=0.5 * T, high=T, **opts)
         row["shortest_duration_s"] = r.duration
         row["shortest_message"] = r.message
     return row

@@ -24,6 +24,17 @@ stored). Outcomes (:func:`flexcontrol.studies.setup.classify`): settled (tip wit
 target and staying, before the end), not settled, unstable (diverging on a valid model),
 model-invalid (the plant left its model's validity region: never counted as instability) and
 failed (solver or integrator failure).
+
+Plans on perturbed plants (:func:`plan_comparison`, deterministic): a planned tip move (the 45
+degree diagonal over 0.4 to 0.8 of the arm's reach in ``PLAN_MOVE`` s) on five plant corners,
+each the exact model with 3 modes per link: nominal, payload -0.1 / +0.1 kg, EI of both links
+-10 / +10 %. Three ways to make the move: the nonlinear stable inversion (fixed timing, so both
+plans share one desired tip(t)) and rigid computed torque, each replayed with the time-varying
+LQR designed along it (:func:`flexcontrol.planning.plan_lqr`), and input shaping (ZVD on the
+default LQR, the registry's ``shaped``) moving the joints to the end point's configuration.
+Metrics: tip RMS along the path during the move (the plans only), the time from the move start
+after which the tip stays within ``PLAN_BAND`` of the end point, and the largest distance from
+it after the move.
 """
 
 from __future__ import annotations
@@ -245,6 +256,195 @@ def _findings(summary: dict) -> list:
     return out
 
 
+# ---------------------------------------------------------------------- planned moves on perturbed plants
+#: Planned tip move: the 45 degree diagonal from PLAN_RADII[0] to PLAN_RADII[1] of the arm's reach in PLAN_MOVE s
+#: (the tip-tracking study's move on the benchmark arm), and the time simulated after the move, s (quick, full).
+PLAN_RADII = (0.4, 0.8)
+PLAN_MOVE = 1.5
+PLAN_SETTLE = (1.5, 2.5)
+#: Settling band of the tip about the end point, m.
+PLAN_BAND = 1e-3
+#: The plan comparison's methods and its plant corners (each the exact model with 3 modes per link).
+PLAN_METHODS = ("inversion + TVLQR", "computed torque + TVLQR", "input shaping (ZVD) + LQR")
+PLAN_PLANTS = ("nominal", "payload -0.1 kg", "payload +0.1 kg", "EI -10 %", "EI +10 %")
+
+
+def plan_path(arm):
+    """The planned move (a :class:`flexcontrol.planning.TipPath`) scaled to ``arm``'s reach."""
+    from flexcontrol.planning import line
+
+    c = 0.5 ** 0.5 * sum(arm.lengths)
+    return line((PLAN_RADII[0] * c, PLAN_RADII[0] * c), (PLAN_RADII[1] * c, PLAN_RADII[1] * c), PLAN_MOVE)
+
+
+def plan_plants(arm) -> dict:
+    """``{name: plant}`` for :data:`PLAN_PLANTS` (payload mass at least 0)."""
+    from flexcontrol import Arm
+    from flexcontrol.model.plant import plant_from_spec
+
+    p = arm.parameters
+
+    def links(f):
+        return {f"link{i}": dataclasses.replace(getattr(p, f"link{i}"),
+                                                flexural_rigidity=getattr(p, f"link{i}").flexural_rigidity * f)
+                for i in (1, 2)}
+
+    def payload(dm):
+        return {"payload": dataclasses.replace(p.payload, mass=max(0.0, p.payload.mass + dm))}
+
+    variants = [{}, payload(-0.1), payload(0.1), links(0.9), links(1.1)]
+    return {name: plant_from_spec(Arm(dataclasses.replace(p, **v)), "exact:3") for name, v in zip(PLAN_PLANTS, variants)}
+
+
+def arrival(t, tip, end, t_end: float) -> dict:
+    """``settling_s``: the time from which the tip stays within :data:`PLAN_BAND` of ``end`` (nan if it
+    never does); ``residual_m``: its largest distance from ``end`` from ``t_end`` on (m)."""
+    t = np.asarray(t, dtype=float)
+    d = np.linalg.norm(np.asarray(tip, dtype=float) - np.asarray(end, dtype=float), axis=1)
+    out = np.flatnonzero(d > PLAN_BAND)
+    if not len(out):
+        settle = float(t[0])
+    else:
+        settle = float(t[out[-1] + 1]) if out[-1] + 1 < len(t) else float("nan")
+    after = t >= t_end
+    return {"settling_s": settle, "residual_m": float(np.max(d[after])) if np.any(after) else float("nan")}
+
+
+def _plan_run(design, plan, plant, settle, path) -> tuple:
+    from flexcontrol.planning import plan_lqr, track_plan
+
+    tr, err = track_plan(design, plan, plan_lqr(design, plan), settle=settle, plant=plant)
+    row = {"status": tr.status}
+    t = np.asarray(tr.t) - plan.t_pre
+    if err:
+        row.update(rms_m=err["tip_rms_move"], **arrival(t, tr.tip, path.end, plan.move_duration))
+    return row, (t, np.asarray(tr.tip))
+
+
+def plan_comparison(arm, quick: bool) -> dict:
+    """Each of :data:`PLAN_METHODS` on each of :data:`PLAN_PLANTS`.
+
+    Returns ``{"rows": {(method, plant): {"status", "rms_m", "settling_s", "residual_m"}}, "traces":
+    {(method, plant): (t from the move start, tip)}, "plan": the inversion plan, "path"}``; the tip
+    RMS is along the path during the move (not for shaping, whose tip does not follow the line),
+    settling and residual vibration are measured from the move's start and end.
+    """
+    from flexcontrol import Arm, build_controller, simulate
+    from flexcontrol.planning import computed_torque_plan, plan_inversion
+    from flexcontrol.planning.paths import inverse_kinematics
+
+    path = plan_path(arm)
+    design = Arm(arm.parameters, model="exact")
+    settle = PLAN_SETTLE[0 if quick else 1]
+    inv = plan_inversion(design, path, retime=False)  # one desired tip(t) for both plans
+    ct = computed_torque_plan(design, path, dt=inv.dt)
+    th0, th1 = inverse_kinematics(arm.lengths, np.array([path.start, path.end]))
+    shaped = build_controller("shaped", Arm(arm.parameters), target=tuple(th1), torque_limit=TORQUE_LIMIT)
+    t_shaped = float(shaped.design.info["transition_s"])
+    rows, traces = {}, {}
+    for name, plant in plan_plants(arm).items():
+        for method, plan in zip(PLAN_METHODS[:2], (inv, ct)):
+            if plan.success:
+                rows[(method, name)], traces[(method, name)] = _plan_run(design, plan, plant, settle, path)
+            else:
+                rows[(method, name)] = {"status": f"plan {plan.status}"}
+        q0 = np.zeros(plant.nq)
+        q0[:2] = th0
+        n = int(np.ceil((t_shaped + settle) * shaped.rate))
+        tr = simulate(plant, q0, duration=n / shaped.rate, controller=shaped)
+        row = {"status": tr.status, "transition_s": t_shaped}
+        if tr.success:
+            row.update(arrival(tr.t, tr.tip, path.end, t_shaped))
+            traces[(PLAN_METHODS[2], name)] = (np.asarray(tr.t), np.asarray(tr.tip))
+        rows[(PLAN_METHODS[2], name)] = row
+    return {"rows": rows, "traces": traces, "plan": inv, "path": path, "shaped_transition_s": t_shaped}
+
+
+def plan_table(comp: dict) -> dict:
+    def mm(v):
+        return "-" if v is None or not np.isfinite(v) else f"{1e3 * v:.3g}"
+
+    rows = []
+    for (method, plant), r in comp["rows"].items():
+        rms = None if method == PLAN_METHODS[2] else r.get("rms_m")
+        st = r.get("settling_s")
+        rows.append([method, plant, r["status"], "n/a (joint move)" if method == PLAN_METHODS[2] else mm(rms),
+                     "-" if st is None or not np.isfinite(st) else f"{st:.3g}", mm(r.get("residual_m"))])
+    return {"id": "plans", "title": "Planned tip move on perturbed plants (exact model, 3 modes per link)",
+            "columns": ["method", "plant", "status", "tip RMS along the path (mm)", "settled after (s)",
+                        "largest distance from the end after the move (mm)"],
+            "rows": rows,
+            "note": (f"Settling: tip within {1e3 * PLAN_BAND:g} mm of the end point from then on, counted from the move "
+                     f"start; input shaping moves in joint space (transition {comp['shaped_transition_s']:.3g} s, "
+                     f"after which its distance is measured; the plans' after {PLAN_MOVE:g} s).")}
+
+
+def plan_figure(comp: dict):
+    plt = pyplot()
+    from flexcontrol.viz.plotting import color_for
+
+    fig, axes = plt.subplots(1, 2, figsize=(6.7, 2.9), layout="constrained", sharey=True)
+    end = comp["path"].end
+    for ax, plant in zip(axes, ("nominal", "payload +0.1 kg")):
+        for method in PLAN_METHODS:
+            tr = comp["traces"].get((method, plant))
+            if tr is None:
+                continue
+            d = np.maximum(np.linalg.norm(tr[1] - end, axis=1), 1e-7)
+            ax.semilogy(tr[0], d, lw=1.0, label=method, color=color_for(method))
+        ax.axhline(PLAN_BAND, color="0.5", lw=0.7, ls="--")
+        ax.axvline(PLAN_MOVE, color="0.7", lw=0.7)
+        ax.set(xlabel="time from the move start (s)", title=plant)
+    axes[0].set_ylabel("tip distance from the end point (m)")
+    axes[0].legend(fontsize=6.5, loc="lower left")
+    return fig
+
+
+def _plan_findings(comp: dict) -> list:
+    rows = comp["rows"]
+
+    def span(method, key, plants):
+        v = [rows[(method, p)].get(key) for p in plants]
+        v = [x for x in v if x is not None and np.isfinite(x)]
+        return (min(v), max(v), len(v)) if v else None
+
+    out = []
+    inv, ct, sh = PLAN_METHODS
+    nom, pays, eis = ["nominal"], PLAN_PLANTS[1:3], PLAN_PLANTS[3:]
+    a, b = span(inv, "rms_m", nom), span(ct, "rms_m", nom)
+    if a and b:
+        out.append({"text": f"On the nominal plant with an unmodelled third mode per link, the inversion plan with "
+                            f"feedback tracks the path within {1e3 * a[0]:.3g} mm RMS, rigid computed torque with the same "
+                            f"feedback design within {1e3 * b[0]:.3g} mm", "refs": ["plans"], "headline": True})
+    parts = []
+    for label, plants in (("nominal", nom), ("payload +-0.1 kg", pays), ("EI +-10 %", eis)):
+        ratios = [rows[(ct, p)].get("rms_m", np.nan) / rows[(inv, p)].get("rms_m", np.nan) for p in plants]
+        ratios = [r for r in ratios if np.isfinite(r)]
+        a = span(inv, "rms_m", plants)
+        if ratios and a:
+            parts.append(f"{label}: inversion {1e3 * a[0]:.3g} to {1e3 * a[1]:.3g} mm, computed torque "
+                         f"{min(ratios):.3g} to {max(ratios):.3g} times that")
+    if parts:
+        worse = None
+        a, b = span(inv, "rms_m", pays), span(inv, "rms_m", eis)
+        if a and b:
+            worse = "payload" if a[1] > b[1] else "EI"
+        out.append({"text": "Tip RMS along the path, plan with feedback, by plant: " + "; ".join(parts)
+                            + ("" if worse is None else f" (of the two model errors tried, the {worse} error costs the "
+                                                        "inversion plan more)"),
+                    "refs": ["plans"]})
+    spans = {m: span(m, "settling_s", PLAN_PLANTS) for m in PLAN_METHODS}
+    if all(spans.values()):
+        out.append({"text": "Arrival within 1 mm of the end point, from the move start, over the five plants: "
+                            + ", ".join(f"{m} {s[0]:.3g} to {s[1]:.3g} s" for m, s in spans.items())
+                            + f" (the shaped joint move lasts {comp['shaped_transition_s']:.3g} s)",
+                    "refs": ["plans", "plans_tip"]})
+    failed = [f"{m} on {p}: {r['status']}" for (m, p), r in rows.items() if r["status"] != "success"]
+    if failed:
+        out.append({"text": "Runs that did not complete: " + "; ".join(failed), "refs": ["plans"]})
+    return out
+
+
 def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
     """The Monte Carlo (see the module docstring); case files go to ``out_dir/cases``."""
     out_dir = Path(out_dir)
@@ -252,8 +452,11 @@ def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
     results = run_cases(cases, evaluate_case, out_dir=out_dir / "cases", progress=progress, label="Monte Carlo")
     summary = summarise(results)
     table = outcome_table(summary)
-    figures = [*save_figure_pair(figure(summary), out_dir, "monte_carlo")]
-    data = [save_table_csv(table, out_dir / "outcomes.csv")]
+    comp = plan_comparison(arm, quick)
+    ptable = plan_table(comp)
+    figures = [*save_figure_pair(figure(summary), out_dir, "monte_carlo"),
+               *save_figure_pair(plan_figure(comp), out_dir, "plans_tip")]
+    data = [save_table_csv(table, out_dir / "outcomes.csv"), save_table_csv(ptable, out_dir / "plans.csv")]
     metrics = {f"{slug(lb)}_{slug(o)}_runs": s[o] for lb, s in summary.items() for o in OUTCOMES}
     metrics.update({f"{slug(lb)}_runs": s["runs"] for lb, s in summary.items()})
     n = sum(s["runs"] for s in summary.values())
@@ -261,12 +464,21 @@ def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
                     f"the arm from {START} to {TARGET} rad on plants drawn at random (payload, EI per link, hub "
                     "inertias, modal damping, 3 or 4 modes per link of the exact model) with random torque-gain errors, "
                     f"one sample of delay in half the runs and fresh sensor noise; torques saturated at {TORQUE_LIMIT} N m. "
-                    f"Seed {SEED}; every run is reproducible from its case.")
+                    f"Seed {SEED}; every run is reproducible from its case. Then a planned tip move "
+                    f"({comp['path'].length:.3g} m in {PLAN_MOVE:g} s) on five plant corners (nominal, payload +-0.1 kg, "
+                    "EI +-10 %, all with 3 modes per link): the nonlinear stable inversion and rigid computed torque, each "
+                    "with the LQR designed along it, against input shaping on the LQR.")
     captions = {"monte_carlo": "Left: outcome of the Monte Carlo runs per controller; right: distribution of the tip "
-                               "settling time (1 mm band) over the settled runs."}
-    return StudyResult(name=NAME, title=TITLE, summary=summary_text, figures=figures, tables=[table], metrics=metrics,
+                               "settling time (1 mm band) over the settled runs.",
+                "plans_tip": "Tip distance from the end point of the planned move (log scale, floored at 0.1 um; dashed: "
+                             "the 1 mm band; grey: the move's end) on the nominal plant and with 0.1 kg more payload."}
+    for (method, plant), r in comp["rows"].items():
+        for key in ("rms_m", "settling_s"):
+            if key in r and np.isfinite(r[key]):
+                metrics[f"plan_{slug(method)}_{slug(plant)}_{key}"] = float(r[key])
+    return StudyResult(name=NAME, title=TITLE, summary=summary_text, figures=figures, tables=[table, ptable], metrics=metrics,
                        success=True, status="success", message=f"{n} runs", seeds={"monte_carlo": SEED}, data=data,
-                       captions=captions, findings=_findings(summary))
+                       captions=captions, findings=_findings(summary) + _plan_findings(comp))
 
 
 if __name__ == "__main__":

@@ -157,7 +157,8 @@ def build_plans(arm, quick: bool) -> dict:
     t0 = time.perf_counter()
     # the plan inverts the exact model of the design arm (the planner's default): the explicit model's
     # truncation costs several mm on this move (model-validity study)
-    inv = plan_inversion(Arm(arm.parameters, model="exact"), path, dt=dt)
+    # fixed timing: every controller is measured against the same desired tip(t)
+    inv = plan_inversion(Arm(arm.parameters, model="exact"), path, dt=dt, retime=False)
     inv_time = time.perf_counter() - t0
     t_pre = inv.t_pre
     duration = t_pre + MOVE + POST[0 if quick else 1]

@@ -32,7 +32,9 @@ def _summary(plan) -> dict:
             "duration_s": plan.duration, "samples": len(plan.t), "model": plan.info.get("model"),
             "tip_rms_m": plan.info.get("tip_rms_m"), "binding": plan.info.get("binding", []),
             "max_torque_Nm": [float(v) for v in np.max(np.abs(plan.u_ff), axis=0)],
-            "high_frequency_fraction": plan.info.get("high_frequency_fraction")}
+            "high_frequency_fraction": plan.info.get("high_frequency_fraction"),
+            "retimed": plan.info.get("retimed", False), "max_time_shift_s": plan.info.get("max_time_shift_s"),
+            "max_path_shift_m": plan.info.get("max_path_shift_m")}
 
 
 def _plot_plan(plan, path: Path) -> None:
@@ -67,6 +69,9 @@ def _print_plan(plan, summary) -> None:
                f"planning time {plan.solve_time:.3f} s")
     typer.echo(f"  pre-actuation {plan.t_pre:.3f} s, move {plan.move_duration:.3f} s, "
                f"post-actuation {plan.t_post:.3f} s; max |u| = {[round(v, 4) for v in summary['max_torque_Nm']]} N m")
+    if summary.get("retimed"):
+        typer.echo(f"  timing along the line shifted by up to {1e3 * summary['max_time_shift_s']:.2f} ms "
+                   f"({1e3 * summary['max_path_shift_m']:.2f} mm along the path); --fixed-timing keeps the timing law")
 
 
 def _min_time_text(arm, path, settings) -> tuple[str, dict]:
@@ -101,6 +106,9 @@ def register(app: typer.Typer) -> None:
         defect_tol: float = typer.Option(1e-5, "--defect-tol", help="Largest accepted shooting mismatch."),
         torque_limit: Optional[Tuple[float, float]] = typer.Option(
             None, "--torque-limit", help="Torque limits u1 u2, N m (default: the arm's)."),
+        fixed_timing: bool = typer.Option(
+            False, "--fixed-timing", help="Keep the timing law exactly (default: the planner may shift the timing "
+                                          "along the line, same start and end times, to reach the tip tolerance)."),
         min_time: bool = typer.Option(False, "--min-time",
                                       help="Also find the shortest feasible duration (bisection on the move time)."),
         out: Optional[Path] = typer.Option(None, "--out", help="Write the plan (.npz)."),
@@ -127,7 +135,7 @@ def register(app: typer.Typer) -> None:
         path = line(_pair(start, "--from"), _pair(end, "--to"), duration, law=law)
         settings = {}
         if method == "inversion":
-            settings = dict(max_iter=max_iter, tip_tol=tip_tol, defect_tol=defect_tol,
+            settings = dict(max_iter=max_iter, tip_tol=tip_tol, defect_tol=defect_tol, retime=not fixed_timing,
                             torque_limit=None if torque_limit is None else tuple(torque_limit))
         plan = PLANNERS[method](arm, path, dt=dt, elbow=elbow, **settings)
         summary = _summary(plan)

@@ -25,6 +25,18 @@ solution. The zero dynamics also has an undamped pair (about +-118j rad/s on the
 which a move excites; the end condition asks for rest and the high-pass penalty removes the
 residual ripple, at a tip cost of microns that the plan reports.
 
+Why the timing is free by default (``retime=True``). Along a fast move the smaller singular
+value of the tip's decoupling matrix ``J B^-1 Q`` is proportional to the first link's
+deflection (about 0.03 per 0.07 m on the benchmark arm, zero at rest): each time the deflection
+passes through zero the tip loses a direction it can be accelerated in, and tracking a *fixed*
+timing law through it asks for torque spikes (on the benchmark's 0.41 m line in 1.5 s the best
+smooth torque misses the septic law by 0.56 mm; without the smoothness penalty it reaches
+0.04 mm with 1100 N m). Shifting the timing along the same trace by a few milliseconds
+(:mod:`flexcontrol.planning.retiming`: same start and end times, at rest, velocity to jerk zero
+at both ends) removes the conflict: the same move converges to 8 um with 0.83 N m. The plan's
+``tip_ref`` is the retimed reference and ``info["max_time_shift_s"]`` the largest shift;
+``retime=False`` keeps the timing law exactly (for comparisons against one desired tip(t)).
+
 Starting points: the linear stable inversion and rigid computed torque (the one with the lower
 cost), or a given plan retimed to the new duration. A fast move whose direct solve fails is
 reached by continuation from a slower one. An infeasible move ends with a diagnosis naming the
@@ -84,10 +96,12 @@ class InversionOptions:
     max_deflection: float | None = None
     continuation: bool = False
     solver: str = "sqp"
+    retime: bool = True
+    retime_spacing: float = 0.1
 
     def __post_init__(self):
         for name in ("dt", "knot_spacing", "segment", "tip_tol", "defect_tol", "constraint_weight",
-                     "limit_weight", "max_prepost", "hf_cutoff"):
+                     "limit_weight", "max_prepost", "hf_cutoff", "retime_spacing"):
             positive(name, getattr(self, name))
         if isinstance(self.tol, bool) or not isinstance(self.tol, (int, float)) or not 0 < self.tol < 1:
             raise InputError("tol", self.tol, "must lie in (0, 1)")
@@ -173,9 +187,14 @@ def _setup(arm, path: TipPath, o: InversionOptions) -> _Setup:
     ulim = o.torque_limit if o.torque_limit is not None else arm.parameters.limits.torque
     frac = DEFAULT_MAX_DEFLECTION if o.max_deflection is None else o.max_deflection
     wmax = frac * np.asarray(arm.lengths)
+    warp = None
+    if o.retime:
+        from flexcontrol.planning.retiming import TimeWarp
+
+        warp = TimeWarp(path, t - t_pre, spacing=o.retime_spacing)
     problem = ShootingProblem(discrete_model(arm, dt, substeps), p, L, Bm, xs, xe, np.eye(2 * nq),
                               end_rows, deflection_matrix(arm), ulim, wmax, o.constraint_weight, o.smoothing,
-                              o.limit_weight, o.hf_cutoff)
+                              o.limit_weight, o.hf_cutoff, warp=warp)
     th_path = rigid_joint_path(arm.lengths, path, t - t_pre, elbow=o.elbow)[0]
     return _Setup(problem, t, t_pre, float(t[-1] - t_pre - T), v, th_path, Le, (z_start, z_end), substeps,
                   ulim, wmax)
@@ -197,7 +216,7 @@ def _guess(s: _Setup, plan: FeedforwardPlan, move: float):
     from scipy.sparse.linalg import spsolve
 
     C = spsolve((Bm.T @ Bm + 1e-12 * sp.eye(pb.nc)).tocsc(), Bm.T @ U)
-    return np.concatenate([np.hstack([q, qd])[pb.nodes].ravel(), np.asarray(C).ravel()])
+    return np.concatenate([np.hstack([q, qd])[pb.nodes].ravel(), np.asarray(C).ravel(), np.zeros(pb.nw)])
 
 
 def _solve(arm, s: _Setup, path, o: InversionOptions, initial):
@@ -248,6 +267,8 @@ def _binding(s: _Setup, ev) -> list[str]:
             k = int(np.argmax(d))
             out.append(f"deflection bound of link {i + 1} ({s.deflection_limit[i]:.4g} m, reached at "
                        f"t = {s.t[k] - s.t_pre:.3f} s)")
+    if ev.rate_excess > 1e-3:
+        out.append(f"the retiming's slowest rate ({s.problem.warp.min_rate:g} of the timing law's)")
     return out
 
 
@@ -257,7 +278,7 @@ def _singularity(s: _Setup, ev) -> str:
     pb = s.problem
     nq = pb.nq
     X = np.nan_to_num(ev.X)
-    k = int(np.argmax(np.linalg.norm(pb.dm.tip(X[:, :nq])[0] - pb.p, axis=1)))
+    k = int(np.argmax(np.linalg.norm(pb.dm.tip(X[:, :nq])[0] - ev.p, axis=1)))
     B, _, _, _ = pb.dm.ev.idj(X[k:k + 1, :nq], X[k:k + 1, nq:], np.zeros((1, nq)))
     J = pb.dm.tip(X[k:k + 1, :nq])[1][0]
     sv = np.linalg.svd(J @ np.linalg.solve(B[0], pb.dm.Q), compute_uv=False)
@@ -301,9 +322,11 @@ def _make_plan(arm, path, s: _Setup, o: InversionOptions, res, started: float) -
             "torque_limit": None if s.torque_limit is None else [float(v) for v in s.torque_limit],
             "deflection_limit_m": [float(v) for v in s.deflection_limit],
             "peak_deflection_m": [float(v) for v in np.max(np.abs(ev.defl), axis=0)],
-            "tip_rms_m": float(np.sqrt(np.mean(np.sum((s.problem.p - s.problem.dm.tip(X[:, :arm.nq])[0]) ** 2, 1)))),
+            "tip_rms_m": float(np.sqrt(np.mean(np.sum((ev.p - s.problem.dm.tip(X[:, :arm.nq])[0]) ** 2, 1)))),
+            "retimed": bool(s.problem.nw), "max_time_shift_s": float(np.max(np.abs(ev.shift))),
+            "max_path_shift_m": float(np.max(np.linalg.norm(ev.p - s.problem.p, axis=1))),
             "model": str(getattr(arm, "model", "explicit")), "modes": [int(m.n) for m in arm.modes]}
-    plan = FeedforwardPlan(t=s.t, u_ff=u_ff, x_ref=X, tip_ref=s.problem.p, t_pre=s.t_pre, t_post=s.t_post,
+    plan = FeedforwardPlan(t=s.t, u_ff=u_ff, x_ref=X, tip_ref=ev.p, t_pre=s.t_pre, t_post=s.t_post,
                            move_duration=path.duration, method="inversion", success=ok, status=status, message=msg,
                            iterations=res.iterations, residual=ev.tip_error,
                            solve_time=time.perf_counter() - started, info=info)
@@ -330,7 +353,9 @@ def plan_inversion(arm, path: TipPath, *, initial: FeedforwardPlan | None = None
         ``elbow``, ``knot_spacing`` (torque spline, s), ``segment`` (shooting segment, s),
         ``max_iter``, ``tip_tol`` (m), ``defect_tol``, ``smoothing`` (weight of the torque's
         content above ``hf_cutoff`` Hz, m^2 / (N m)^2), ``constraint_weight``, ``limit_weight``,
-        ``end_rest``, ``substeps`` (RK4 steps per hold period), ``max_prepost`` (s), ``solver``
+        ``end_rest``, ``substeps`` (RK4 steps per hold period), ``max_prepost`` (s), ``retime``
+        (let the planner shift the timing along the path, default True; ``retime_spacing``: knot
+        spacing of the shift, s), ``solver``
         (``"sqp"``: segment joins and boundary conditions as constraints; ``"gauss-newton"``:
         as weighted residuals),
         ``torque_limit`` ((2,) N m; default the arm's ``limits.torque``), ``max_deflection``
@@ -342,7 +367,9 @@ def plan_inversion(arm, path: TipPath, *, initial: FeedforwardPlan | None = None
         ``method="inversion"``; ``success`` and ``status``: ``"converged"``, ``"infeasible"``
         (a limit binds; ``info["binding"]`` names it), ``"not-converged"``, ``"stalled"`` or
         ``"diverged"``; ``residual`` (largest tip error on the model at the samples, m);
-        ``info["residual_history"]``, ``info["tip_rms_m"]``, ``info["peak_deflection_m"]``.
+        ``info["residual_history"]``, ``info["tip_rms_m"]``, ``info["peak_deflection_m"]``,
+        ``info["max_time_shift_s"]`` and ``info["max_path_shift_m"]`` (the retiming, s and m along
+        the path; ``tip_ref`` is the retimed reference).
 
     Raises
     ------

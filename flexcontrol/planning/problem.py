@@ -22,7 +22,14 @@ smoothing      the torque's content above ``hf_cutoff`` Hz (rows of a factor   `
 torque limit   ``max(0, |u_k| - u_max)``, every held sample (N m)               ``w_lim``
 deflection     ``max(0, |w_i(q_k)| - w_max)``, each link's tip deflection,      ``w_lim``
                every sample (m)
+timing rate    with retiming: ``max(0, min_rate - tau'(t_k))``, every sample    ``w_lim``
+timing shift   with retiming: the shift coefficients ``c`` (s), a light          ``warp_weight``
+               regularisation that keeps the timing law where it suffices
 =============  ===============================================================  ===============
+
+With retiming (:class:`flexcontrol.planning.retiming.TimeWarp`) the unknowns end with the
+shift coefficients ``c`` and the tip rows compare with ``path(t + Delta(t; c))``; their
+Jacobian columns are ``-path'(tau) b_j(t)``.
 
 The limit rows are exact penalties of inequality constraints: they vanish inside the limits, and
 a solution of the least-squares problem that meets the tip tolerance with them at zero solves
@@ -100,6 +107,10 @@ class Evaluation:
     Jt: np.ndarray
     w: np.ndarray
     defl: np.ndarray
+    p: np.ndarray = None
+    v: np.ndarray = None
+    shift: np.ndarray = None
+    rate_excess: float = 0.0
 
     @property
     def cost(self) -> float:
@@ -133,11 +144,18 @@ class ShootingProblem:
         Weights (see the module docstring).
     hf_cutoff : float
         Lowest penalised torque frequency, Hz.
+    warp : TimeWarp, optional
+        Retiming of the path (``p`` is then the reference at zero shift).
+    warp_weight : float
+        Weight of the shift coefficients, m/s (1e-2: a 10 ms shift costs as much as 0.1 mm of tip
+        error at one sample, so the timing moves only where the tip needs it).
     """
 
     def __init__(self, dm, p, L, Bm, xs, xe, start_rows, end_rows, phi, torque_limit, deflection_limit,
-                 w_con, smooth, w_lim, hf_cutoff=10.0):
+                 w_con, smooth, w_lim, hf_cutoff=10.0, warp=None, warp_weight=1e-2):
         self.dm, self.p, self.L, self.Bm = dm, p, L, Bm.tocsr()
+        self.warp, self.w_warp = warp, float(warp_weight)
+        self.nw = 0 if warp is None else warp.n
         self.xs, self.xe, self.start_rows, self.end_rows, self.phi = xs, xe, start_rows, end_rows, phi
         self.umax = None if torque_limit is None else np.asarray(torque_limit, dtype=float)
         self.wmax = np.asarray(deflection_limit, dtype=float)
@@ -149,7 +167,7 @@ class ShootingProblem:
         self.nodes = np.arange(M + 1) * L
         self.nc = nc = Bm.shape[1]
         self.ncx = nx * (M + 1)
-        self.n_var = self.ncx + 2 * nc
+        self.n_var = self.ncx + 2 * nc + self.nw
         self.Hf = sp.kron(sp.csr_matrix(high_pass_rows(self.Bm, dm.dt, hf_cutoff)), sp.eye(2)).tocoo()
         self._pattern()
 
@@ -173,7 +191,9 @@ class ShootingProblem:
         self.r_reg = self.r_end + ne
         self.r_tq = self.r_reg + self.Hf.shape[0]
         self.r_df = self.r_tq + 2 * (n - 1)
-        self.n_rows = self.r_df + 2 * (n - 1)
+        self.r_wp = self.r_df + 2 * (n - 1)
+        self.r_wr = self.r_wp + (n if self.nw else 0)
+        self.n_rows = self.r_wr + self.nw
         seg_rep = np.repeat(seg_cols[:, None, :], L, axis=1)
         Bc = self.Bm.tocoo()
         blocks = [_grid(np.array(0), np.arange(nq), 2), _grid(r_tip, seg_rep, 2),
@@ -184,6 +204,13 @@ class ShootingProblem:
                   (np.concatenate([self.r_tq + 2 * Bc.row, self.r_tq + 2 * Bc.row + 1]),
                    np.concatenate([self.ncx + 2 * Bc.col, self.ncx + 2 * Bc.col + 1])),
                   _grid(self.r_df - 2 + r_tip, seg_rep, 2)]
+        if self.nw:
+            cw = self.ncx + 2 * self.nc
+            Wb, Wr = self.warp.basis.tocoo(), self.warp.rate_basis.tocoo()
+            self._wb, self._wr = Wb, Wr
+            blocks += [(np.concatenate([2 * Wb.row, 2 * Wb.row + 1]), cw + np.concatenate([Wb.col, Wb.col])),
+                       (self.r_wp + Wr.row, cw + Wr.col),
+                       (self.r_wr + np.arange(self.nw), cw + np.arange(self.nw))]
         self.rows = np.concatenate([b[0] for b in blocks])
         self.cols = np.concatenate([b[1] for b in blocks])
         self._bc = Bc
@@ -194,7 +221,19 @@ class ShootingProblem:
 
     # ------------------------------------------------------------------ evaluation
     def split(self, w):
-        return w[:self.ncx].reshape(self.M + 1, self.nx), w[self.ncx:].reshape(self.nc, 2)
+        """Node states (M + 1, nx) and torque spline coefficients (nc, 2) of ``w``."""
+        return w[:self.ncx].reshape(self.M + 1, self.nx), w[self.ncx:self.ncx + 2 * self.nc].reshape(self.nc, 2)
+
+    def warp_coefficients(self, w) -> np.ndarray:
+        """The retiming coefficients of ``w`` (empty without retiming)."""
+        return w[self.ncx + 2 * self.nc:]
+
+    def reference(self, w):
+        """Tip reference at the samples (n, 2) m, its path velocity there (n, 2) m/s or None, and
+        the time shift (n,) s, for the unknowns ``w``."""
+        if not self.nw:
+            return self.p, None, np.zeros(self.n)
+        return self.warp.reference(self.warp_coefficients(w))
 
     def evaluate(self, w) -> Evaluation:
         """Residuals at ``w`` (non-finite entries if a rollout diverged)."""
@@ -207,7 +246,8 @@ class ShootingProblem:
         finite = bool(np.all(np.isfinite(X)))
         Xsafe = X if finite else np.nan_to_num(X, nan=0.0, posinf=0.0, neginf=0.0)
         tip, Jt = self.dm.tip(Xsafe[:, :nq])
-        e_tip = tip - self.p
+        p_ref, v_ref, shift = self.reference(w)
+        e_tip = tip - p_ref
         defect = Xs[:, -1] - Xn[1:]
         defl = Xsafe[:, 2:nq] @ self.phi
         d_ex = np.maximum(np.abs(defl[1:]) - self.wmax, 0.0)
@@ -216,11 +256,17 @@ class ShootingProblem:
         r = np.concatenate([e_tip.ravel(), wc * (self.start_rows @ (Xn[0] - self.xs)), wc * defect.ravel(),
                             wc * (self.end_rows @ (Xn[-1] - self.xe)), self.reg * (self.Hf @ C.ravel()),
                             self.w_lim * u_ex.ravel(), self.w_lim * d_ex.ravel()])
+        rate_ex = np.zeros(0)
+        if self.nw:
+            cw = self.warp_coefficients(w)
+            rate_ex = np.maximum(self.warp.min_rate - self.warp.rate(cw), 0.0)
+            r = np.concatenate([r, self.w_lim * rate_ex, self.w_warp * cw])
         if not finite:
             r = np.full_like(r, np.nan)
         return Evaluation(r=r, tip_error=float(np.max(np.abs(e_tip))), defect=float(np.max(np.abs(defect))),
                           torque_excess=float(np.max(u_ex)), deflection_excess=float(np.max(d_ex)),
-                          X=X, U=U, stages=S, Jt=Jt, w=w, defl=defl)
+                          X=X, U=U, stages=S, Jt=Jt, w=w, defl=defl, p=p_ref, v=v_ref, shift=shift,
+                          rate_excess=float(np.max(rate_ex, initial=0.0)))
 
     def jacobian(self, ev: Evaluation):
         """Sparse Jacobian of the residuals at ``ev`` (exact sensitivities), without the rows of the
@@ -249,4 +295,9 @@ class ShootingProblem:
         vals = np.concatenate([ev.Jt[0].ravel(), v_tip.ravel(), (wc * self.start_rows).ravel(), (wc * S).ravel(),
                                np.broadcast_to(-wc * np.eye(nx), (M, nx, nx)).ravel(), (wc * self.end_rows).ravel(),
                                v_tq, self.w_lim * v_df.ravel()])
+        if self.nw:
+            Wb, Wr = self._wb, self._wr
+            act = (self.warp.rate(self.warp_coefficients(ev.w)) < self.warp.min_rate).astype(float)
+            vals = np.concatenate([vals, -ev.v[Wb.row, 0] * Wb.data, -ev.v[Wb.row, 1] * Wb.data,
+                                   -self.w_lim * act[Wr.row] * Wr.data, np.full(self.nw, self.w_warp)])
         return sp.csr_matrix((vals, (self.rows, self.cols)), shape=(self.n_rows, self.n_var))

@@ -40,7 +40,7 @@ class SolverResult:
 
 def _converged(ev, tip_tol, defect_tol, limit_tol) -> bool:
     return (ev.tip_error <= tip_tol and ev.defect <= defect_tol and ev.torque_excess <= limit_tol
-            and ev.deflection_excess <= limit_tol * 1e-2)
+            and ev.deflection_excess <= limit_tol * 1e-2 and ev.rate_excess <= 1e-3)
 
 
 def _step(problem, ev, mu):

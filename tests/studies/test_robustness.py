@@ -71,3 +71,42 @@ def test_results_are_bit_identical_serial_and_pool(study, arm, tmp_path):
     a = run_cases(cases, rb.evaluate_case, out_dir=tmp_path / "a", executor="serial")
     b = run_cases(cases, rb.evaluate_case, out_dir=tmp_path / "b", executor="local")
     assert json.dumps(a) == json.dumps(b)
+
+
+def test_plan_plants_are_the_stated_corners(arm):
+    plants = rb.plan_plants(arm)
+    assert tuple(plants) == rb.PLAN_PLANTS
+    p0 = arm.parameters
+    for name, plant in plants.items():
+        q = plant.parameters
+        assert plant.model == "exact" and [m.n for m in plant.modes] == [3, 3]
+        dm = {"payload -0.1 kg": -0.1, "payload +0.1 kg": 0.1}.get(name, 0.0)
+        assert q.payload.mass == pytest.approx(max(0.0, p0.payload.mass + dm), abs=1e-15)
+        f = {"EI -10 %": 0.9, "EI +10 %": 1.1}.get(name, 1.0)
+        for k in ("link1", "link2"):
+            assert getattr(q, k).flexural_rigidity == pytest.approx(f * getattr(p0, k).flexural_rigidity, rel=1e-15)
+
+
+def test_arrival_is_the_last_entry_into_the_band():
+    t = np.linspace(0.0, 3.0, 3001)
+    end = np.array([0.5, 0.5])
+    # distance 10 mm decaying as exp(-2 t): inside 1 mm after ln(10) / 2 = 1.1513 s
+    tip = end + 1e-2 * np.exp(-2.0 * t)[:, None] * np.array([1.0, 0.0])
+    r = rb.arrival(t, tip, end, 1.5)
+    assert r["settling_s"] == pytest.approx(np.log(10.0) / 2.0, abs=1e-3)  # the 1 ms grid
+    assert r["residual_m"] == pytest.approx(1e-2 * np.exp(-3.0), rel=1e-12)
+    # a run that leaves the band again at the end never settled
+    tip[-1] = end + [2e-3, 0.0]
+    assert np.isnan(rb.arrival(t, tip, end, 1.5)["settling_s"])
+
+
+def test_plan_comparison_table(study):
+    out, res = study
+    table = next(t for t in res.tables if t["id"] == "plans")
+    assert len(table["rows"]) == len(rb.PLAN_METHODS) * len(rb.PLAN_PLANTS)
+    assert (out / rb.NAME / "plans.csv").exists()
+    rows = {(r[0], r[1]): r for r in table["rows"]}
+    # on the nominal plant (3 modes per link against the plan's 2) the inversion plan beats rigid
+    # computed torque with the same feedback design by far: 1 mm RMS is the bar for the former
+    inv, ct = rows[(rb.PLAN_METHODS[0], "nominal")], rows[(rb.PLAN_METHODS[1], "nominal")]
+    assert inv[2] == "success" and float(inv[3]) < 1.0 and float(inv[3]) * 10 < float(ct[3])
