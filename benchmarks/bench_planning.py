@@ -11,7 +11,7 @@ For each move: planning status, iterations, planning time (median of ``--repeat`
 warm-up), largest tip error and peak torque of the plan on its model, the torque's content above
 10 Hz (fraction of its RMS), and for a converged plan the tip RMS during the move when it is
 replayed with the time-varying LQR along it (same feedback design for the baseline) on: the design
-model, the exact plant with 3 modes per link, payload +-0.1 kg and EI +-10 %; the same for rigid
+model, the exact plant with 3 and 4 modes per link, payload +-0.1 kg and EI +-10 %; the same for rigid
 computed torque + the same feedback design. A move that does not converge gets the shortest
 feasible duration by bisection on the move time. The first plan of a fresh process (compilation
 included, empty cache) is timed in a subprocess.
@@ -66,7 +66,7 @@ def plants(arm):
     mk = lambda q: Arm(q, model="exact")
     from flexcontrol.model.plant import plant_from_spec
 
-    return {"model": arm, "exact 3+3": plant_from_spec(arm, "exact:3"),
+    return {"model": arm, "exact 3+3": plant_from_spec(arm, "exact:3"), "exact 4+4": plant_from_spec(arm, "exact:4"),
             "payload -0.1": mk(dataclasses.replace(p, payload=dataclasses.replace(pay, mass=pay.mass - 0.1))),
             "payload +0.1": mk(dataclasses.replace(p, payload=dataclasses.replace(pay, mass=pay.mass + 0.1))),
             "EI -10%": mk(ei(0.9)), "EI +10%": mk(ei(1.1))}

@@ -74,16 +74,38 @@ def _print_plan(plan, summary) -> None:
                    f"({1e3 * summary['max_path_shift_m']:.2f} mm along the path); --fixed-timing keeps the timing law")
 
 
-def _min_time_text(arm, path, settings) -> tuple[str, dict]:
+def _min_time_text(arm, path, settings) -> tuple[str, dict, object]:
+    import math as _math
+
     from flexcontrol.planning.min_time import shortest_duration
 
     r = shortest_duration(arm, path, low=0.5 * path.duration, high=path.duration, **settings)
     if not r.success:
-        return f"  shortest feasible duration: none found ({r.message})", {"success": False, "message": r.message}
-    return (f"  shortest feasible duration {r.duration:.3f} s (infeasible at {r.infeasible_below:.3f} s; "
-            f"{len(r.trials)} plans by bisection on the move time)",
-            {"success": True, "duration_s": r.duration, "infeasible_below_s": r.infeasible_below,
-             "trials": [[d, s] for d, s in r.trials]})
+        return (f"  shortest feasible duration: none found ({r.message})", {"success": False, "message": r.message}, r)
+    below = None if _math.isnan(r.infeasible_below) else r.infeasible_below
+    bracket = (f"infeasible at {below:.3f} s" if below is not None else "no infeasible duration found")
+    return (f"  shortest feasible duration {r.duration:.3f} s ({bracket}; {len(r.trials)} plans by bisection on the "
+            "move time)",
+            {"success": True, "duration_s": r.duration, "infeasible_below_s": below,
+             "trials": [[d, s] for d, s in r.trials]}, r)
+
+
+def _run(arm, path, method, settings, fastest, min_time):
+    """The plan (at the shortest feasible duration with ``fastest``), the shortest-duration line and
+    its summary (or None)."""
+    from flexcontrol.planning.registry import PLANNERS
+
+    extra, shortest = None, None
+    if fastest:
+        extra, shortest, r = _min_time_text(arm, path, settings)
+        if not r.success:
+            typer.echo(f"inversion: no feasible move ({r.message})")
+            raise typer.Exit(1)
+        return r.plan, extra, shortest
+    plan = PLANNERS[method](arm, path, **settings)
+    if method == "inversion" and (min_time or not plan.success):
+        extra, shortest, _ = _min_time_text(arm, path, settings)
+    return plan, extra, shortest
 
 
 def register(app: typer.Typer) -> None:
@@ -109,6 +131,9 @@ def register(app: typer.Typer) -> None:
         fixed_timing: bool = typer.Option(
             False, "--fixed-timing", help="Keep the timing law exactly (default: the planner may shift the timing "
                                           "along the line, same start and end times, to reach the tip tolerance)."),
+        fastest: bool = typer.Option(
+            False, "--fastest", help="Plan the fastest feasible move instead: bisection on the move time from "
+                                     "--duration, and that plan is the result (and the --out file)."),
         min_time: bool = typer.Option(False, "--min-time",
                                       help="Also find the shortest feasible duration (bisection on the move time)."),
         out: Optional[Path] = typer.Option(None, "--out", help="Write the plan (.npz)."),
@@ -120,7 +145,8 @@ def register(app: typer.Typer) -> None:
         """Plan torques that move the tip along a straight line, by nonlinear stable inversion.
 
         A move that does not converge is diagnosed (the binding limit) together with the
-        shortest feasible duration; --min-time prints that duration for any move.
+        shortest feasible duration; --min-time prints that duration for any move, and --fastest
+        plans the move at it.
         """
         from flexcontrol.planning.paths import line
         from flexcontrol.planning.registry import PLANNERS
@@ -137,12 +163,12 @@ def register(app: typer.Typer) -> None:
         if method == "inversion":
             settings = dict(max_iter=max_iter, tip_tol=tip_tol, defect_tol=defect_tol, retime=not fixed_timing,
                             torque_limit=None if torque_limit is None else tuple(torque_limit))
-        plan = PLANNERS[method](arm, path, dt=dt, elbow=elbow, **settings)
+        if fastest and method != "inversion":
+            fail(f"--fastest applies to --method inversion only (got {method!r})")
+        plan, extra, shortest = _run(arm, path, method, dict(settings, dt=dt, elbow=elbow), fastest, min_time)
         summary = _summary(plan)
-        extra = None
-        if method == "inversion" and (min_time or not plan.success):
-            text, summary["shortest_duration"] = _min_time_text(arm, path, dict(settings, dt=dt, elbow=elbow))
-            extra = text
+        if shortest is not None:
+            summary["shortest_duration"] = shortest
         if out is not None and plan.success:
             plan.save(out)
         if plot is not None and plan.success:

@@ -70,7 +70,12 @@ from flexcontrol.planning.problem import ShootingProblem, spline_basis
 from flexcontrol.planning.shooting import discrete_model
 from flexcontrol.planning.solver import SOLVERS
 
-__all__ = ["InversionOptions", "plan_inversion", "deflection_matrix"]
+__all__ = ["InversionOptions", "plan_inversion", "deflection_matrix", "DEFLECTION_MARGIN"]
+
+#: Default deflection bound of a plan as a fraction of the simulator's validity bound
+#: (:data:`flexcontrol.model.arm.DEFAULT_MAX_DEFLECTION` x link length): a plan at the validity
+#: bound itself is stopped by the first micron of tracking error on any plant.
+DEFLECTION_MARGIN = 0.9
 
 
 @dataclass(frozen=True)
@@ -185,7 +190,7 @@ def _setup(arm, path: TipPath, o: InversionOptions) -> _Setup:
     end_rows = np.vstack([Le, np.eye(2 * nq) * o.end_rest]) if o.end_rest > 0 else Le
     Bm = spline_basis(t[:-1] + 0.5 * dt, float(t[-1]), o.knot_spacing)
     ulim = o.torque_limit if o.torque_limit is not None else arm.parameters.limits.torque
-    frac = DEFAULT_MAX_DEFLECTION if o.max_deflection is None else o.max_deflection
+    frac = DEFLECTION_MARGIN * DEFAULT_MAX_DEFLECTION if o.max_deflection is None else o.max_deflection
     wmax = frac * np.asarray(arm.lengths)
     warp = None
     if o.retime:
@@ -359,7 +364,9 @@ def plan_inversion(arm, path: TipPath, *, initial: FeedforwardPlan | None = None
         (``"sqp"``: segment joins and boundary conditions as constraints; ``"gauss-newton"``:
         as weighted residuals),
         ``torque_limit`` ((2,) N m; default the arm's ``limits.torque``), ``max_deflection``
-        (fraction of link length; default the model's validity bound), ``continuation``.
+        (fraction of link length; default :data:`DEFLECTION_MARGIN` times the validity bound the
+        simulator enforces, so that a replay on a plant that is not the design model has room for
+        its tracking error before it is stopped ``model-invalid``), ``continuation``.
 
     Returns
     -------

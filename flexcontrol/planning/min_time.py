@@ -73,7 +73,8 @@ class MinTimeResult:
     duration : float
         Shortest move time found feasible, s (nan without success).
     infeasible_below : float
-        Longest move time found infeasible, s (the true shortest lies between the two).
+        Longest move time found infeasible, s (the true shortest lies between the two; nan if
+        ``max_trials`` ran out before an infeasible one was found).
     plan : FeedforwardPlan or None
         The plan at ``duration``.
     trials : list of (float, str)
@@ -89,10 +90,27 @@ class MinTimeResult:
     message: str = ""
 
 
+def _trial(arm, path, o, near):
+    """A plan of ``path`` from two starts, the second only if the first fails: ``near`` (a
+    neighbouring duration's plan, retimed) and the default starting points. The problem is not
+    convex, and either can end at a local optimum above the tolerance where the other does not.
+    With retiming the default start comes first (a neighbour's states carry its own timing shift,
+    which the retimed guess does not)."""
+    starts = [None, near] if o.retime else [near, None]
+    p = None
+    for s in starts if near is not None else [None]:
+        p = _plan(arm, path, o, s)
+        if p.success:
+            return p
+    return p
+
+
 def shortest_duration(arm, path: TipPath, *, low: float | None = None, high: float | None = None,
                       rel_tol: float = 0.03, max_trials: int = 12, **settings) -> MinTimeResult:
     """Shortest move time of ``path``'s geometry and timing law for which the inversion converges
-    within the limits, by bisection (each trial starts from the nearest feasible plan).
+    within the limits, by bisection (each trial starts from the nearest feasible plan, and from the
+    default starting points if that fails). The problem is not convex: "infeasible" means that
+    neither start converged, so the result is the shortest duration the planner reaches.
 
     Parameters
     ----------
@@ -101,7 +119,8 @@ def shortest_duration(arm, path: TipPath, *, low: float | None = None, high: flo
         The geometry; its duration is the first feasible candidate unless ``high`` is given.
     low, high : float, optional
         Bracket, s (default: ``path.duration / 2`` and ``path.duration``; ``high`` is increased
-        by factors of 1.5 until feasible).
+        by factors of 1.5 until feasible, ``low`` is planned too and lowered by factors of 1.5
+        until infeasible: neither end is assumed).
     rel_tol : float
         Relative width of the final bracket.
     max_trials : int
@@ -116,20 +135,30 @@ def shortest_duration(arm, path: TipPath, *, low: float | None = None, high: flo
     lo = positive("low", low if low is not None else 0.5 * hi)
     if lo >= hi:
         raise InputError("low", lo, f"must be below high ({hi:g} s)")
-    trials, best = [], None
+    trials, best, lo_known = [], None, False
     while len(trials) < max_trials:
         p = _plan(arm, path.retimed(hi), o, None)
         trials.append((hi, p.status))
         if p.success:
             best = p
             break
-        lo, hi = hi, hi * 1.5
+        lo, hi, lo_known = hi, hi * 1.5, True
     if best is None:
         return MinTimeResult(False, float("nan"), hi, None, trials,
                              f"no feasible duration up to {hi:.4g} s in {len(trials)} trials")
+    while not lo_known and len(trials) < max_trials:  # the lower end must be shown infeasible, not assumed
+        p = _trial(arm, path.retimed(lo), o, best)
+        trials.append((lo, p.status))
+        if not p.success:
+            lo_known = True
+            break
+        hi, best, lo = lo, p, lo / 1.5
+    if not lo_known:
+        return MinTimeResult(True, hi, float("nan"), best, trials,
+                             f"feasible down to {hi:.4g} s; no infeasible duration found in {len(trials)} trials")
     while hi - lo > rel_tol * hi and len(trials) < max_trials:
         mid = 0.5 * (lo + hi)
-        p = _plan(arm, path.retimed(mid), o, best)
+        p = _trial(arm, path.retimed(mid), o, best)
         trials.append((mid, p.status))
         if p.success:
             hi, best = mid, p

@@ -125,10 +125,13 @@ def _merit(problem, ev, rho):
 
 
 def _stalled(res, ev, defect_tol) -> bool:
-    """The constraints hold and the largest tip error has changed by less than 1 % over the last
-    five iterations (the constrained problem's optimum is above the tip tolerance)."""
-    h = res.tip_history
-    return ev.defect <= defect_tol and len(h) >= 8 and max(h[-5:]) - min(h[-5:]) < 0.01 * h[-1]
+    """The largest tip error has changed by less than 1 % over the last five iterations, and the
+    constraints hold or their violation has stalled too (by 1 %): the constrained problem's optimum
+    is above the tip tolerance, or a limit's exact penalty holds the joins open (the limit binds)."""
+    h, d = res.tip_history, res.defect_history
+    if len(h) < 8 or max(h[-5:]) - min(h[-5:]) >= 0.01 * h[-1]:
+        return False
+    return ev.defect <= defect_tol or max(d[-5:]) - min(d[-5:]) < 0.01 * d[-1]
 
 
 def solve_constrained(problem, w0, *, max_iter: int, tip_tol: float, defect_tol: float,

@@ -5,7 +5,9 @@
 and a backward Riccati recursion from the infinite-horizon solution at the final rest state. The
 feedback acts on the error of the plan's full state (joint angles, deflections and rates), so on
 the design model, where the plan is exact, it stays at the size of the integration error and
-cannot worsen the open-loop tracking.
+cannot worsen the open-loop tracking. The gains are then checked on the exact model with two
+more modes per link (frozen-time sampled closed loops along the plan) and made gentler until
+the unmodelled modes stay stable: sampled joint-rate feedback is what destabilises them.
 
 :class:`PlanTracker` follows the sampled-controller protocol of :func:`flexcontrol.simulate`
 (attributes ``controller``, ``rate``, ``sensor``, ``arm``, ``feedforward``, ``torque_limit``), so
@@ -45,10 +47,19 @@ __all__ = ["PlanTracker", "PlanLoop", "FEEDBACKS", "plan_lqr", "feedback_gain", 
 #: tip-position error 1/m^2. The tip error is what a plan is for; joints are weighted lightly and
 #: deflections not at all (their feedback spills over into unmodelled modes), and the input
 #: weights are ten times those of the regulator design so that the 1 kHz loop stays stable on a
-#: plant with three modes per link (the benchmark checks it).
+#: plant with three modes per link; the spillover check of :func:`plan_lqr` raises them further
+#: where a plant with two more modes per link needs it.
 PLAN_LQR_Q = (10.0, 0.0, 0.1, 0.0)
 PLAN_LQR_R = (10.0, 100.0)
 PLAN_LQR_TIP = 1e4
+#: Spillover check of :func:`plan_lqr`: modes per link added to the design model's, and how many
+#: threefold raises of the input weights it may make.
+PLAN_LQR_EXTRA_MODES = 2
+PLAN_LQR_MAX_RAISES = 5
+#: Damping ratio the spillover check grants the check plant's highest mode (a growth rate below
+#: ``zeta * omega_max`` is what any real structure's damping removes; 1e-3 is at the low end of
+#: measured structural damping of metal beams).
+PLAN_LQR_MIN_DAMPING = 1e-3
 
 
 def _weights(arm, Q, R, dt):
@@ -64,9 +75,52 @@ def _weights(arm, Q, R, dt):
     return Qm * dt, Rm * dt
 
 
+def spillover_growth(arm, plan: FeedforwardPlan, K, plant) -> tuple[float, float]:
+    """Growth rate of the frozen-time sampled closed loop ``Phi - Gamma K_k S`` of ``plant`` (its
+    exact linearisation at rest at the plan's configurations at five samples, zero-order hold at
+    the plan's rate; ``S`` the state map onto ``arm``'s coordinates), and the plant's highest
+    mode there.
+
+    Returns
+    -------
+    (float, float)
+        ``ln(spectral radius) / dt`` (1/s; above 0 the loop is unstable) and the highest modal
+        angular frequency (rad/s).
+    """
+    from scipy.linalg import expm
+
+    from flexcontrol.linear.system import linearize
+    from flexcontrol.model.plant import state_map
+
+    S = state_map(arm, plant)
+    n = len(K)
+    growth, w_max = -np.inf, 0.0
+    for k in sorted({0, n // 4, n // 2, (3 * n) // 4, n - 1}):
+        lin = linearize(plant, theta=tuple(float(v) for v in plan.x_ref[k, :2]))
+        A, B = np.asarray(lin.A), np.asarray(lin.B)
+        m = A.shape[0]
+        E = expm(np.block([[A, B], [np.zeros((2, m + 2))]]) * plan.dt)
+        rho = float(np.max(np.abs(np.linalg.eigvals(E[:m, :m] - E[:m, m:] @ K[k] @ S))))
+        growth = max(growth, math.log(rho) / plan.dt)
+        w_max = max(w_max, float(np.max(np.abs(np.linalg.eigvals(A)))))
+    return growth, w_max
+
+
 def plan_lqr(arm, plan: FeedforwardPlan, *, Q=None, R=None, tip_weight: float = PLAN_LQR_TIP,
-             substeps: int | None = None) -> np.ndarray:
-    """Time-varying discrete LQR gains along ``plan`` on its design model ``arm``.
+             substeps: int | None = None, extra_modes: int | None = PLAN_LQR_EXTRA_MODES,
+             return_info: bool = False):
+    """Time-varying discrete LQR gains along ``plan`` on its design model ``arm``, checked against
+    spillover into unmodelled modes.
+
+    The gains are designed on ``arm``; then the frozen-time sampled closed loop is formed with the
+    exact model of the same arm with ``extra_modes`` more modes per link
+    (:func:`spillover_growth`). If a mode grows faster than structural damping of
+    :data:`PLAN_LQR_MIN_DAMPING` at the plant's highest mode would remove (the check plant is
+    undamped: the modes the feedback does not see stay on the unit circle to round-off), the input
+    weights are raised threefold and the gains designed again, up to :data:`PLAN_LQR_MAX_RAISES`
+    times.
+    Collocated joint-rate feedback sampled at the plan's rate is what destabilises the higher
+    modes (on the benchmark arm the 4th mode of each link, up to 231 Hz, at 1 kHz).
 
     Parameters
     ----------
@@ -81,12 +135,46 @@ def plan_lqr(arm, plan: FeedforwardPlan, *, Q=None, R=None, tip_weight: float = 
         Jacobian along the plan.
     substeps : int, optional
         RK4 steps per period of the linearisation (default the plan's own).
+    extra_modes : int or None
+        Modes per link added for the spillover check (None: no check).
+    return_info : bool
+        Also return ``{"input_weight_scale", "spillover_growth" (1/s), "check_plant"}``.
 
     Returns
     -------
     ndarray, shape (n, 2, 2 nq)
-        Gain ``K_k`` on ``x - x_ref[k]`` at each plan sample (the last one holds after the plan).
+        Gain ``K_k`` on ``x - x_ref[k]`` at each plan sample (the last one holds after the plan);
+        with ``return_info``, ``(K, info)``. A check that no raise passes is reported in
+        ``info`` and with a warning.
     """
+    Qd, Rd = _weights(arm, Q, R, plan.dt)
+    K = _tvlqr(arm, plan, Qd, Rd, tip_weight, substeps)
+    info = {"input_weight_scale": 1.0, "spillover_growth": None, "check_plant": None}
+    from flexcontrol.model.plant import MAX_MODES, plant_from_spec
+
+    n = min(MAX_MODES, max(m.n for m in arm.modes) + int(extra_modes or 0))
+    if extra_modes is not None and n > max(m.n for m in arm.modes):
+        spec = f"exact:{n}"
+        plant = plant_from_spec(arm, spec)
+        growth, w_max = spillover_growth(arm, plan, K, plant)
+        scale = 1.0
+        for _ in range(PLAN_LQR_MAX_RAISES):
+            if growth <= PLAN_LQR_MIN_DAMPING * w_max:
+                break
+            scale *= 3.0
+            K = _tvlqr(arm, plan, Qd, Rd * scale, tip_weight, substeps)
+            growth, w_max = spillover_growth(arm, plan, K, plant)
+        info.update(input_weight_scale=scale, spillover_growth=growth, check_plant=spec)
+        if growth > PLAN_LQR_MIN_DAMPING * w_max:
+            import warnings
+
+            warnings.warn(f"plan_lqr: the feedback destabilises the {spec} plant (growth rate {growth:.4g} 1/s) "
+                          f"even with {scale:g} times the input weights", RuntimeWarning, stacklevel=2)
+    return (K, info) if return_info else K
+
+
+def _tvlqr(arm, plan, Qd, Rd, tip_weight, substeps):
+    """The backward Riccati recursion of :func:`plan_lqr` for given weights (already per sample)."""
     from scipy.linalg import solve_discrete_are
 
     from flexcontrol.planning.shooting import discrete_model
@@ -99,7 +187,6 @@ def plan_lqr(arm, plan: FeedforwardPlan, *, Q=None, R=None, tip_weight: float = 
     X, U = np.asarray(plan.x_ref), np.asarray(plan.u_ff)
     _, S = dm.rollout(X, U[:, None, :])
     A, B = dm.jacobians(S[:, 0], U)
-    Qd, Rd = _weights(arm, Q, R, plan.dt)
     Jt = dm.tip(X[:, :arm.nq])[1]
     Ct = np.concatenate([Jt, np.zeros_like(Jt)], axis=2)  # tip error from the state error
     Qk = Qd + tip_weight * plan.dt * np.einsum("kai,kaj->kij", Ct, Ct)

@@ -157,3 +157,56 @@ def test_cli_diagnoses_an_infeasible_move(capsys):
     out = capsys.readouterr().out
     assert rc == 1 and "infeasible" in out and "torque limit of joint" in out
     assert "shortest feasible duration" in out
+
+
+@pytest.mark.slow
+def test_shortest_duration_checks_its_lower_end(exact, diagonal):
+    # both given ends are feasible here: the lower one must be planned, not assumed infeasible
+    r = shortest_duration(exact, diagonal, low=2.2, high=2.5, rel_tol=0.1, torque_limit=(0.3, 1.0))
+    assert (2.2, "converged") in r.trials
+    assert r.success and r.infeasible_below < r.duration < 2.2
+    assert any(d == r.infeasible_below and s != "converged" for d, s in r.trials)
+
+
+def test_cli_fastest_is_for_the_inversion_only(capsys):
+    from flexcontrol.cli.app import main
+
+    rc = main(["plan", "--from", "0.5", "0.5", "--to", "0.1", "0.6", "--duration", "2.0", "--fastest",
+               "--method", "rigid-computed-torque"])
+    assert rc == 2 and "--fastest applies to --method inversion only" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_cli_fastest_writes_the_plan_at_the_shortest_duration(tmp_path, capsys):
+    from flexcontrol.cli.app import main
+    from flexcontrol.planning import FeedforwardPlan
+
+    out = tmp_path / "p.npz"
+    rc = main(["plan", "--from", "0.5", "0.5", "--to", "0.1", "0.6", "--duration", "2.0", "--fastest", "--json",
+               "--out", str(out)])
+    import json
+
+    summary = json.loads(capsys.readouterr().out)
+    assert rc == 0 and summary["success"]
+    plan = FeedforwardPlan.load(out)
+    assert plan.move_duration == pytest.approx(summary["shortest_duration"]["duration_s"], abs=1e-12)
+    assert summary["shortest_duration"]["infeasible_below_s"] < plan.move_duration < 2.0
+
+
+def test_spillover_check_keeps_a_plant_with_more_modes_stable(exact, plan):
+    from flexcontrol.model.plant import plant_from_spec
+    from flexcontrol.planning.tracking import PLAN_LQR_MIN_DAMPING, spillover_growth
+
+    four = plant_from_spec(exact, "exact:4")
+    raw = plan_lqr(exact, plan, extra_modes=None)
+    K, info = plan_lqr(exact, plan, return_info=True)
+    assert info["check_plant"] == "exact:4" and info["input_weight_scale"] > 1.0
+    # the unchecked gain destabilises the 4th modes (growth far above what damping 1e-3 removes) ...
+    g_raw, w_max = spillover_growth(exact, plan, raw, four)
+    assert g_raw > 100 * PLAN_LQR_MIN_DAMPING * w_max
+    assert info["spillover_growth"] <= PLAN_LQR_MIN_DAMPING * w_max
+    # ... and the simulation agrees: the raw gain ends the replay, the checked one tracks within 0.1 mm
+    tr_raw, _ = track_plan(exact, plan, raw, plant=four)
+    tr, err = track_plan(exact, plan, K, plant=four)
+    assert not tr_raw.success
+    assert tr.success and err["tip_rms_move"] < 1e-4
