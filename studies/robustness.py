@@ -51,7 +51,7 @@ from flexcontrol.studies.setup import OUTCOMES, classify, slug
 from flexcontrol.viz.plotting import pyplot
 
 NAME = "robustness"
-TITLE = "Robustness: Monte Carlo over plants and loops"
+TITLE = "Robustness: Monte Carlo over plants and loops, and planned moves on plant corners"
 
 START, TARGET = (0.0, 0.3), (0.2, 0.5)
 DURATION = (3.0, 4.0)
@@ -376,7 +376,7 @@ def plan_table(comp: dict) -> dict:
             "rows": rows,
             "note": (f"Settling: tip within {1e3 * PLAN_BAND:g} mm of the end point from then on, counted from the move "
                      f"start; input shaping moves in joint space (transition {comp['shaped_transition_s']:.3g} s, "
-                     f"after which its distance is measured; the plans' after {PLAN_MOVE:g} s).")}
+                     f"after which its distance is measured; the plans' from {PLAN_MOVE:g} s on).")}
 
 
 def plan_figure(comp: dict):
@@ -398,6 +398,10 @@ def plan_figure(comp: dict):
     axes[0].set_ylabel("tip distance from the end point (m)")
     axes[0].legend(fontsize=6.5, loc="lower left")
     return fig
+
+
+def _range(lo: float, hi: float) -> str:
+    return f"{lo:.3g}" if f"{lo:.3g}" == f"{hi:.3g}" else f"{lo:.3g} to {hi:.3g}"
 
 
 def _plan_findings(comp: dict) -> list:
@@ -422,8 +426,8 @@ def _plan_findings(comp: dict) -> list:
         ratios = [r for r in ratios if np.isfinite(r)]
         a = span(inv, "rms_m", plants)
         if ratios and a:
-            parts.append(f"{label}: inversion {1e3 * a[0]:.3g} to {1e3 * a[1]:.3g} mm, computed torque "
-                         f"{min(ratios):.3g} to {max(ratios):.3g} times that")
+            parts.append(f"{label}: inversion {_range(1e3 * a[0], 1e3 * a[1])} mm, computed torque "
+                         f"{_range(min(ratios), max(ratios))} times that")
     if parts:
         worse = None
         a, b = span(inv, "rms_m", pays), span(inv, "rms_m", eis)
@@ -436,7 +440,7 @@ def _plan_findings(comp: dict) -> list:
     spans = {m: span(m, "settling_s", PLAN_PLANTS) for m in PLAN_METHODS}
     if all(spans.values()):
         out.append({"text": "Arrival within 1 mm of the end point, from the move start, over the five plants: "
-                            + ", ".join(f"{m} {s[0]:.3g} to {s[1]:.3g} s" for m, s in spans.items())
+                            + ", ".join(f"{m} {_range(s[0], s[1])} s" for m, s in spans.items())
                             + f" (the shaped joint move lasts {comp['shaped_transition_s']:.3g} s)",
                     "refs": ["plans", "plans_tip"]})
     failed = [f"{m} on {p}: {r['status']}" for (m, p), r in rows.items() if r["status"] != "success"]
