@@ -67,7 +67,7 @@ def plants(arm):
     from flexcontrol.model.plant import plant_from_spec
 
     return {"model": arm, "exact 3+3": plant_from_spec(arm, "exact:3"), "exact 4+4": plant_from_spec(arm, "exact:4"),
-            "payload -0.1": mk(dataclasses.replace(p, payload=dataclasses.replace(pay, mass=pay.mass - 0.1))),
+            "payload -0.1": mk(dataclasses.replace(p, payload=dataclasses.replace(pay, mass=max(0.0, pay.mass - 0.1)))),
             "payload +0.1": mk(dataclasses.replace(p, payload=dataclasses.replace(pay, mass=pay.mass + 0.1))),
             "EI -10%": mk(ei(0.9)), "EI +10%": mk(ei(1.1))}
 

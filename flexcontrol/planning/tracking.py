@@ -5,9 +5,12 @@
 and a backward Riccati recursion from the infinite-horizon solution at the final rest state. The
 feedback acts on the error of the plan's full state (joint angles, deflections and rates), so on
 the design model, where the plan is exact, it stays at the size of the integration error and
-cannot worsen the open-loop tracking. The gains are then checked on the exact model with two
-more modes per link (frozen-time sampled closed loops along the plan) and made gentler until
-the unmodelled modes stay stable: sampled joint-rate feedback is what destabilises them.
+cannot worsen the open-loop tracking. The feedback torque integrates its own increments, which
+are weighted (:data:`PLAN_LQR_RATE`), so its gain rolls off above the loop's bandwidth: a
+static-gain LQR sampled at 1 kHz destabilises the benchmark arm's 4th modes (231 Hz), and a
+short stiff arm's (626 Hz, above the Nyquist frequency) even with 243 times its input
+weights. The gains are then checked on the exact model with two more modes per link
+(frozen-time sampled closed loops along the plan) and made gentler if a mode still grows.
 
 :class:`PlanTracker` follows the sampled-controller protocol of :func:`flexcontrol.simulate`
 (attributes ``controller``, ``rate``, ``sensor``, ``arm``, ``feedforward``, ``torque_limit``), so
@@ -52,6 +55,11 @@ __all__ = ["PlanTracker", "PlanLoop", "FEEDBACKS", "plan_lqr", "feedback_gain", 
 PLAN_LQR_Q = (10.0, 0.0, 0.1, 0.0)
 PLAN_LQR_R = (10.0, 100.0)
 PLAN_LQR_TIP = 1e4
+#: Weight of the feedback torque's increments per sample, as a multiple of the input weights: the
+#: feedback integrates its increments, so its gain rolls off above the loop's bandwidth and the
+#: sampled loop leaves modes the design model does not have (and those above the Nyquist
+#: frequency) alone. None: a static-gain LQR.
+PLAN_LQR_RATE = 10.0
 #: Spillover check of :func:`plan_lqr`: modes per link added to the design model's, and how many
 #: threefold raises of the input weights it may make.
 PLAN_LQR_EXTRA_MODES = 2
@@ -93,22 +101,29 @@ def spillover_growth(arm, plan: FeedforwardPlan, K, plant) -> tuple[float, float
     from flexcontrol.model.plant import state_map
 
     S = state_map(arm, plant)
-    n = len(K)
+    n, nx = len(K), S.shape[0]
     growth, w_max = -np.inf, 0.0
     for k in sorted({0, n // 4, n // 2, (3 * n) // 4, n - 1}):
         lin = linearize(plant, theta=tuple(float(v) for v in plan.x_ref[k, :2]))
         A, B = np.asarray(lin.A), np.asarray(lin.B)
         m = A.shape[0]
         E = expm(np.block([[A, B], [np.zeros((2, m + 2))]]) * plan.dt)
-        rho = float(np.max(np.abs(np.linalg.eigvals(E[:m, :m] - E[:m, m:] @ K[k] @ S))))
+        Phi, Gam = E[:m, :m], E[:m, m:]
+        Kx = K[k][:, :nx] @ S
+        if K.shape[2] == nx:
+            M = Phi - Gam @ Kx
+        else:  # u_k = (I - Ku) u_(k-1) - Kx x_k: the feedback's own state u_(k-1)
+            Iu = np.eye(2) - K[k][:, nx:]
+            M = np.block([[Phi - Gam @ Kx, Gam @ Iu], [-Kx, Iu]])
+        rho = float(np.max(np.abs(np.linalg.eigvals(M))))
         growth = max(growth, math.log(rho) / plan.dt)
         w_max = max(w_max, float(np.max(np.abs(np.linalg.eigvals(A)))))
     return growth, w_max
 
 
 def plan_lqr(arm, plan: FeedforwardPlan, *, Q=None, R=None, tip_weight: float = PLAN_LQR_TIP,
-             substeps: int | None = None, extra_modes: int | None = PLAN_LQR_EXTRA_MODES,
-             return_info: bool = False):
+             substeps: int | None = None, input_rate: float | None = PLAN_LQR_RATE,
+             extra_modes: int | None = PLAN_LQR_EXTRA_MODES, return_info: bool = False):
     """Time-varying discrete LQR gains along ``plan`` on its design model ``arm``, checked against
     spillover into unmodelled modes.
 
@@ -135,6 +150,9 @@ def plan_lqr(arm, plan: FeedforwardPlan, *, Q=None, R=None, tip_weight: float = 
         Jacobian along the plan.
     substeps : int, optional
         RK4 steps per period of the linearisation (default the plan's own).
+    input_rate : float or None
+        Weight of the per-sample increments of the feedback torque, as a multiple of ``R``
+        (default :data:`PLAN_LQR_RATE`); None designs a static-gain LQR on the state alone.
     extra_modes : int or None
         Modes per link added for the spillover check (None: no check).
     return_info : bool
@@ -142,13 +160,14 @@ def plan_lqr(arm, plan: FeedforwardPlan, *, Q=None, R=None, tip_weight: float = 
 
     Returns
     -------
-    ndarray, shape (n, 2, 2 nq)
-        Gain ``K_k`` on ``x - x_ref[k]`` at each plan sample (the last one holds after the plan);
-        with ``return_info``, ``(K, info)``. A check that no raise passes is reported in
+    ndarray, shape (n, 2, 2 nq + 2) (or (n, 2, 2 nq) with ``input_rate=None``)
+        Gain ``K_k`` at each plan sample (the last one holds after the plan) on
+        ``(x - x_ref[k], du_(k-1))``: the feedback torque is ``du_k = du_(k-1) - K_k (...)``
+        (:class:`PlanTracker`); with ``return_info``, ``(K, info)``. A check that no raise passes is reported in
         ``info`` and with a warning.
     """
     Qd, Rd = _weights(arm, Q, R, plan.dt)
-    K = _tvlqr(arm, plan, Qd, Rd, tip_weight, substeps)
+    K = _tvlqr(arm, plan, Qd, Rd, tip_weight, substeps, input_rate)
     info = {"input_weight_scale": 1.0, "spillover_growth": None, "check_plant": None}
     from flexcontrol.model.plant import MAX_MODES, plant_from_spec
 
@@ -162,7 +181,7 @@ def plan_lqr(arm, plan: FeedforwardPlan, *, Q=None, R=None, tip_weight: float = 
             if growth <= PLAN_LQR_MIN_DAMPING * w_max:
                 break
             scale *= 3.0
-            K = _tvlqr(arm, plan, Qd, Rd * scale, tip_weight, substeps)
+            K = _tvlqr(arm, plan, Qd, Rd * scale, tip_weight, substeps, input_rate)
             growth, w_max = spillover_growth(arm, plan, K, plant)
         info.update(input_weight_scale=scale, spillover_growth=growth, check_plant=spec)
         if growth > PLAN_LQR_MIN_DAMPING * w_max:
@@ -173,8 +192,10 @@ def plan_lqr(arm, plan: FeedforwardPlan, *, Q=None, R=None, tip_weight: float = 
     return (K, info) if return_info else K
 
 
-def _tvlqr(arm, plan, Qd, Rd, tip_weight, substeps):
-    """The backward Riccati recursion of :func:`plan_lqr` for given weights (already per sample)."""
+def _tvlqr(arm, plan, Qd, Rd, tip_weight, substeps, input_rate=None):
+    """The backward Riccati recursion of :func:`plan_lqr` for given weights (already per sample);
+    with ``input_rate`` on the state ``(dx, du_(k-1))`` with input the increment ``du_k - du_(k-1)``
+    (weighted ``input_rate * Rd``; ``du_(k-1)`` weighted ``Rd``)."""
     from scipy.linalg import solve_discrete_are
 
     from flexcontrol.planning.shooting import discrete_model
@@ -190,6 +211,14 @@ def _tvlqr(arm, plan, Qd, Rd, tip_weight, substeps):
     Jt = dm.tip(X[:, :arm.nq])[1]
     Ct = np.concatenate([Jt, np.zeros_like(Jt)], axis=2)  # tip error from the state error
     Qk = Qd + tip_weight * plan.dt * np.einsum("kai,kaj->kij", Ct, Ct)
+    if input_rate is not None:
+        n = len(X)
+        Aa = np.zeros((n, nx + 2, nx + 2))
+        Aa[:, :nx, :nx], Aa[:, :nx, nx:], Aa[:, nx:, nx:] = A, B, np.eye(2)
+        Ba = np.concatenate([B, np.broadcast_to(np.eye(2), (n, 2, 2))], axis=1)
+        Qa = np.zeros((n, nx + 2, nx + 2))
+        Qa[:, :nx, :nx], Qa[:, nx:, nx:] = Qk, Rd
+        A, B, Qk, Rd, nx = Aa, Ba, Qa, float(input_rate) * Rd, nx + 2
     P = solve_discrete_are(A[-1], B[-1], Qk[-1], Rd)
     K = np.empty((len(X), 2, nx))
     K[-1] = np.linalg.solve(Rd + B[-1].T @ P @ B[-1], B[-1].T @ P @ A[-1])
@@ -205,7 +234,9 @@ def _tvlqr(arm, plan, Qd, Rd, tip_weight, substeps):
 
 
 class PlanTracker:
-    """Feedforward plus state feedback around a plan: ``u = u_ff(t) - K_k (x - x_ref[k])``.
+    """Feedforward plus state feedback around a plan: ``u = u_ff(t) - K_k (x - x_ref[k])``, or with
+    an input-rate gain (:func:`plan_lqr`'s default) ``u = u_ff(t) + du_k``,
+    ``du_k = du_(k-1) - K_k (x - x_ref[k], du_(k-1))``.
 
     Follows the sampled-controller protocol (see the module docstring).
 
@@ -228,9 +259,10 @@ class PlanTracker:
         n = len(plan.t)
         if K.shape == (2, nx):
             K = np.broadcast_to(K, (n, 2, nx))
-        if K.shape != (n, 2, nx) or not np.all(np.isfinite(K)):
-            raise InputError("gain", K.shape, f"must be a finite (2, {nx}) or ({n}, 2, {nx}) gain")
+        if K.shape not in ((n, 2, nx), (n, 2, nx + 2)) or not np.all(np.isfinite(K)):
+            raise InputError("gain", K.shape, f"must be a finite (2, {nx}), ({n}, 2, {nx}) or ({n}, 2, {nx + 2}) gain")
         self.plan, self.gain, self.arm, self.torque_limit = plan, K, arm, torque_limit
+        self._nx, self._du = nx, np.zeros(2)
         self.rate = plan.rate
         self._u = np.vstack([plan.u_ff[:-1], np.zeros((1, 2)) if plan.method != "joint-pd" else plan.u_ff[-1:]])
 
@@ -238,9 +270,15 @@ class PlanTracker:
         return min(max(int(round(float(t) * self.rate)), 0), len(self.plan.t) - 1)
 
     def controller(self, t: float, y) -> np.ndarray:
-        """The feedback part at sample time ``t`` for the design-model state ``y``, N m."""
+        """The feedback part at sample time ``t`` for the design-model state ``y``, N m. With a
+        gain on the feedback's previous torque (:func:`plan_lqr`'s default) the tracker has a
+        state: call it once per sample, after :meth:`reset`."""
         k = self._index(t)
-        return -self.gain[k] @ (np.asarray(y, dtype=float) - self.plan.x_ref[k])
+        dx = np.asarray(y, dtype=float) - self.plan.x_ref[k]
+        if self.gain.shape[2] == self._nx:
+            return -self.gain[k] @ dx
+        self._du = self._du - self.gain[k] @ np.concatenate([dx, self._du])
+        return self._du.copy()
 
     def feedforward(self, t):
         """The plan's held torque at time(s) ``t``, N m (zero after the plan)."""
@@ -260,7 +298,21 @@ class PlanTracker:
         return PlanLoop(self)
 
     def reset(self) -> None:
-        """Stateless."""
+        """Forget the feedback's previous torque (before a run)."""
+        self._du = np.zeros(2)
+
+
+class _Feedback:
+    """The tracker's feedback as the simulator's controller (callable, with ``reset``)."""
+
+    def __init__(self, tracker):
+        self._tracker = tracker
+
+    def __call__(self, t, y):
+        return self._tracker.controller(t, y)
+
+    def reset(self) -> None:
+        self._tracker.reset()
 
 
 class PlanLoop:
@@ -270,11 +322,12 @@ class PlanLoop:
 
     def __init__(self, tracker: PlanTracker):
         self.tracker = tracker
-        self.controller, self.feedforward = tracker.controller, tracker.feedforward
+        self.controller, self.feedforward = _Feedback(tracker), tracker.feedforward
         self.rate, self.sensor, self.arm, self.torque_limit = tracker.rate, None, tracker.arm, tracker.torque_limit
 
     def reset(self) -> None:
-        """Stateless."""
+        """Forget the tracker's state."""
+        self.tracker.reset()
 
 
 #: Feedback designs around a plan, by name (see :func:`feedback_gain`).

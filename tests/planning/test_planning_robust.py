@@ -198,15 +198,36 @@ def test_spillover_check_keeps_a_plant_with_more_modes_stable(exact, plan):
     from flexcontrol.planning.tracking import PLAN_LQR_MIN_DAMPING, spillover_growth
 
     four = plant_from_spec(exact, "exact:4")
-    raw = plan_lqr(exact, plan, extra_modes=None)
-    K, info = plan_lqr(exact, plan, return_info=True)
-    assert info["check_plant"] == "exact:4" and info["input_weight_scale"] > 1.0
-    # the unchecked gain destabilises the 4th modes (growth far above what damping 1e-3 removes) ...
+    raw = plan_lqr(exact, plan, input_rate=None, extra_modes=None)
+    # the static-gain LQR destabilises the 4th modes (growth far above what damping 1e-3 removes) ...
     g_raw, w_max = spillover_growth(exact, plan, raw, four)
     assert g_raw > 100 * PLAN_LQR_MIN_DAMPING * w_max
-    assert info["spillover_growth"] <= PLAN_LQR_MIN_DAMPING * w_max
-    # ... and the simulation agrees: the raw gain ends the replay, the checked one tracks within 0.1 mm
     tr_raw, _ = track_plan(exact, plan, raw, plant=four)
-    tr, err = track_plan(exact, plan, K, plant=four)
     assert not tr_raw.success
-    assert tr.success and err["tip_rms_move"] < 1e-4
+    # ... the check makes it gentler until they are stable ...
+    K_static, info = plan_lqr(exact, plan, input_rate=None, return_info=True)
+    assert info["check_plant"] == "exact:4" and info["input_weight_scale"] > 1.0
+    assert info["spillover_growth"] <= PLAN_LQR_MIN_DAMPING * w_max
+    # ... and the default, which penalises the feedback's increments, is stable as designed
+    K, info = plan_lqr(exact, plan, return_info=True)
+    assert K.shape == (len(plan.t), 2, 14) and info["input_weight_scale"] == 1.0
+    assert info["spillover_growth"] <= PLAN_LQR_MIN_DAMPING * w_max
+    for gain in (K_static, K):
+        tr, err = track_plan(exact, plan, gain, plant=four)
+        assert tr.success and err["tip_rms_move"] < 1e-4
+
+
+def test_tracker_with_input_rate_state(exact, plan):
+    from flexcontrol.planning import PlanTracker
+
+    K = plan_lqr(exact, plan, extra_modes=None)
+    t = PlanTracker(plan, K, arm=exact)
+    dx = np.zeros(12)
+    dx[0] = 1e-3
+    du, out = np.zeros(2), []
+    for k in range(3):
+        du = du - K[k] @ np.concatenate([dx, du])
+        out.append(t.controller(k / plan.rate, plan.x_ref[k] + dx))
+    assert np.allclose(out[-1], du, rtol=0, atol=1e-15)
+    t.reset()
+    assert np.allclose(t.controller(0.0, plan.x_ref[0] + dx), -K[0] @ np.concatenate([dx, np.zeros(2)]), rtol=0, atol=1e-15)
