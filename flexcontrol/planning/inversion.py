@@ -115,6 +115,9 @@ class InversionOptions:
         integer_at_least("max_iter", self.max_iter, 1)
         if self.substeps is not None:
             integer_at_least("substeps", self.substeps, 1)
+        for name in ("retime", "continuation"):
+            if not isinstance(getattr(self, name), bool):
+                raise InputError(name, getattr(self, name), "must be True or False")
         if self.solver not in SOLVERS:
             raise InputError("solver", self.solver, f"is not a solver (known: {', '.join(SOLVERS)})")
         if self.elbow not in ("positive", "negative"):
