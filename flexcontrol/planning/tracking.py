@@ -83,42 +83,54 @@ def _weights(arm, Q, R, dt):
     return Qm * dt, Rm * dt
 
 
-def spillover_growth(arm, plan: FeedforwardPlan, K, plant) -> tuple[float, float]:
-    """Growth rate of the frozen-time sampled closed loop ``Phi - Gamma K_k S`` of ``plant`` (its
-    exact linearisation at rest at the plan's configurations at five samples, zero-order hold at
-    the plan's rate; ``S`` the state map onto ``arm``'s coordinates), and the plant's highest
-    mode there.
-
-    Returns
-    -------
-    (float, float)
-        ``ln(spectral radius) / dt`` (1/s; above 0 the loop is unstable) and the highest modal
-        angular frequency (rad/s).
-    """
+def _frozen_plant(arm, plan: FeedforwardPlan, plant):
+    """``plant`` sampled at rest at the plan's configurations at five samples: ``[(k, Phi, Gamma)]``
+    (zero-order hold at the plan's rate), the state map onto ``arm`` and the highest modal angular
+    frequency (rad/s)."""
     from scipy.linalg import expm
 
     from flexcontrol.linear.system import linearize
     from flexcontrol.model.plant import state_map
 
-    S = state_map(arm, plant)
-    n, nx = len(K), S.shape[0]
-    growth, w_max = -np.inf, 0.0
+    n, out, w_max = len(plan.t), [], 0.0
     for k in sorted({0, n // 4, n // 2, (3 * n) // 4, n - 1}):
         lin = linearize(plant, theta=tuple(float(v) for v in plan.x_ref[k, :2]))
         A, B = np.asarray(lin.A), np.asarray(lin.B)
         m = A.shape[0]
         E = expm(np.block([[A, B], [np.zeros((2, m + 2))]]) * plan.dt)
-        Phi, Gam = E[:m, :m], E[:m, m:]
+        out.append((k, E[:m, :m], E[:m, m:]))
+        w_max = max(w_max, float(np.max(np.abs(np.linalg.eigvals(A)))))
+    return out, state_map(arm, plant), w_max
+
+
+def _growth(frozen, S, K) -> float:
+    """Largest ``ln(spectral radius) / dt`` of the frozen closed loops (see :func:`spillover_growth`)."""
+    nx, growth = S.shape[0], -np.inf
+    for k, Phi, Gam in frozen:
         Kx = K[k][:, :nx] @ S
         if K.shape[2] == nx:
             M = Phi - Gam @ Kx
         else:  # u_k = (I - Ku) u_(k-1) - Kx x_k: the feedback's own state u_(k-1)
             Iu = np.eye(2) - K[k][:, nx:]
             M = np.block([[Phi - Gam @ Kx, Gam @ Iu], [-Kx, Iu]])
-        rho = float(np.max(np.abs(np.linalg.eigvals(M))))
-        growth = max(growth, math.log(rho) / plan.dt)
-        w_max = max(w_max, float(np.max(np.abs(np.linalg.eigvals(A)))))
-    return growth, w_max
+        growth = max(growth, float(np.log(np.max(np.abs(np.linalg.eigvals(M))))))
+    return growth
+
+
+def spillover_growth(arm, plan: FeedforwardPlan, K, plant) -> tuple[float, float]:
+    """Growth rate of the frozen-time sampled closed loop of ``plant`` under the gains ``K`` of a
+    tracker of ``plan`` (``Phi - Gamma K_k S``, or with the feedback's own state for an input-rate
+    gain): ``plant`` linearised at rest at the plan's configurations at five samples, zero-order
+    hold at the plan's rate, ``S`` the state map onto ``arm``'s coordinates.
+
+    Returns
+    -------
+    (float, float)
+        ``ln(spectral radius) / dt`` (1/s; above 0 the loop is unstable) and the plant's highest
+        modal angular frequency (rad/s).
+    """
+    frozen, S, w_max = _frozen_plant(arm, plan, plant)
+    return _growth(frozen, S, K) / plan.dt, w_max
 
 
 def plan_lqr(arm, plan: FeedforwardPlan, *, Q=None, R=None, tip_weight: float = PLAN_LQR_TIP,
@@ -134,8 +146,6 @@ def plan_lqr(arm, plan: FeedforwardPlan, *, Q=None, R=None, tip_weight: float = 
     undamped: the modes the feedback does not see stay on the unit circle to round-off), the input
     weights are raised threefold and the gains designed again, up to :data:`PLAN_LQR_MAX_RAISES`
     times.
-    Collocated joint-rate feedback sampled at the plan's rate is what destabilises the higher
-    modes (on the benchmark arm the 4th mode of each link, up to 231 Hz, at 1 kHz).
 
     Parameters
     ----------
@@ -163,41 +173,41 @@ def plan_lqr(arm, plan: FeedforwardPlan, *, Q=None, R=None, tip_weight: float = 
     ndarray, shape (n, 2, 2 nq + 2) (or (n, 2, 2 nq) with ``input_rate=None``)
         Gain ``K_k`` at each plan sample (the last one holds after the plan) on
         ``(x - x_ref[k], du_(k-1))``: the feedback torque is ``du_k = du_(k-1) - K_k (...)``
-        (:class:`PlanTracker`); with ``return_info``, ``(K, info)``. A check that no raise passes is reported in
-        ``info`` and with a warning.
+        (:class:`PlanTracker`); with ``return_info``, ``(K, info)``. A check that no raise
+        passes is reported in ``info`` and with a warning.
     """
-    Qd, Rd = _weights(arm, Q, R, plan.dt)
-    K = _tvlqr(arm, plan, Qd, Rd, tip_weight, substeps, input_rate)
-    info = {"input_weight_scale": 1.0, "spillover_growth": None, "check_plant": None}
     from flexcontrol.model.plant import MAX_MODES, plant_from_spec
 
-    n = min(MAX_MODES, max(m.n for m in arm.modes) + int(extra_modes or 0))
-    if extra_modes is not None and n > max(m.n for m in arm.modes):
-        spec = f"exact:{n}"
-        plant = plant_from_spec(arm, spec)
-        growth, w_max = spillover_growth(arm, plan, K, plant)
-        scale = 1.0
-        for _ in range(PLAN_LQR_MAX_RAISES):
-            if growth <= PLAN_LQR_MIN_DAMPING * w_max:
-                break
-            scale *= 3.0
-            K = _tvlqr(arm, plan, Qd, Rd * scale, tip_weight, substeps, input_rate)
-            growth, w_max = spillover_growth(arm, plan, K, plant)
-        info.update(input_weight_scale=scale, spillover_growth=growth, check_plant=spec)
-        if growth > PLAN_LQR_MIN_DAMPING * w_max:
-            import warnings
+    Qd, Rd = _weights(arm, Q, R, plan.dt)
+    lin = _linearisation(arm, plan, Qd, tip_weight, substeps)
+    K = _riccati(*lin, Rd, input_rate, plan)
+    info = {"input_weight_scale": 1.0, "spillover_growth": None, "check_plant": None}
+    modes = max(m.n for m in arm.modes)
+    n_check = None if extra_modes is None else min(MAX_MODES, modes + int(extra_modes))
+    if n_check is None or n_check <= modes:
+        return (K, info) if return_info else K
+    spec = f"exact:{n_check}"
+    frozen, S, w_max = _frozen_plant(arm, plan, plant_from_spec(arm, spec))
+    limit = PLAN_LQR_MIN_DAMPING * w_max * plan.dt  # per sample
+    growth, scale = _growth(frozen, S, K), 1.0
+    for _ in range(PLAN_LQR_MAX_RAISES):
+        if growth <= limit:
+            break
+        scale *= 3.0
+        K = _riccati(*lin, Rd * scale, input_rate, plan)
+        growth = _growth(frozen, S, K)
+    info.update(input_weight_scale=scale, spillover_growth=growth / plan.dt, check_plant=spec)
+    if growth > limit:
+        import warnings
 
-            warnings.warn(f"plan_lqr: the feedback destabilises the {spec} plant (growth rate {growth:.4g} 1/s) "
-                          f"even with {scale:g} times the input weights", RuntimeWarning, stacklevel=2)
+        warnings.warn(f"plan_lqr: the feedback destabilises the {spec} plant (growth rate {growth / plan.dt:.4g} 1/s) "
+                      f"even with {scale:g} times the input weights", RuntimeWarning, stacklevel=2)
     return (K, info) if return_info else K
 
 
-def _tvlqr(arm, plan, Qd, Rd, tip_weight, substeps, input_rate=None):
-    """The backward Riccati recursion of :func:`plan_lqr` for given weights (already per sample);
-    with ``input_rate`` on the state ``(dx, du_(k-1))`` with input the increment ``du_k - du_(k-1)``
-    (weighted ``input_rate * Rd``; ``du_(k-1)`` weighted ``Rd``)."""
-    from scipy.linalg import solve_discrete_are
-
+def _linearisation(arm, plan, Qd, tip_weight, substeps):
+    """Step Jacobians ``A_k``, ``B_k`` of the design model along the plan and the state weights
+    ``Q_k`` with the tip error (per sample)."""
     from flexcontrol.planning.shooting import discrete_model
 
     nx = 2 * arm.nq
@@ -210,9 +220,17 @@ def _tvlqr(arm, plan, Qd, Rd, tip_weight, substeps, input_rate=None):
     A, B = dm.jacobians(S[:, 0], U)
     Jt = dm.tip(X[:, :arm.nq])[1]
     Ct = np.concatenate([Jt, np.zeros_like(Jt)], axis=2)  # tip error from the state error
-    Qk = Qd + tip_weight * plan.dt * np.einsum("kai,kaj->kij", Ct, Ct)
+    return A, B, Qd + tip_weight * plan.dt * np.einsum("kai,kaj->kij", Ct, Ct)
+
+
+def _riccati(A, B, Qk, Rd, input_rate, plan):
+    """The backward Riccati recursion of :func:`plan_lqr` (weights per sample); with ``input_rate``
+    on the state ``(dx, du_(k-1))`` with input the increment ``du_k - du_(k-1)`` (weighted
+    ``input_rate * Rd``; ``du_(k-1)`` weighted ``Rd``)."""
+    from scipy.linalg import solve_discrete_are
+
+    n, nx = A.shape[0], A.shape[1]
     if input_rate is not None:
-        n = len(X)
         Aa = np.zeros((n, nx + 2, nx + 2))
         Aa[:, :nx, :nx], Aa[:, :nx, nx:], Aa[:, nx:, nx:] = A, B, np.eye(2)
         Ba = np.concatenate([B, np.broadcast_to(np.eye(2), (n, 2, 2))], axis=1)
@@ -220,9 +238,9 @@ def _tvlqr(arm, plan, Qd, Rd, tip_weight, substeps, input_rate=None):
         Qa[:, :nx, :nx], Qa[:, nx:, nx:] = Qk, Rd
         A, B, Qk, Rd, nx = Aa, Ba, Qa, float(input_rate) * Rd, nx + 2
     P = solve_discrete_are(A[-1], B[-1], Qk[-1], Rd)
-    K = np.empty((len(X), 2, nx))
+    K = np.empty((n, 2, nx))
     K[-1] = np.linalg.solve(Rd + B[-1].T @ P @ B[-1], B[-1].T @ P @ A[-1])
-    for k in range(len(X) - 2, -1, -1):
+    for k in range(n - 2, -1, -1):
         Ak, Bk = A[k], B[k]
         BP = Bk.T @ P
         K[k] = np.linalg.solve(Rd + BP @ Bk, BP @ Ak)
