@@ -75,14 +75,12 @@ def _print_plan(plan, summary) -> None:
 
 
 def _min_time_text(arm, path, settings) -> tuple[str, dict, object]:
-    import math as _math
-
     from flexcontrol.planning.min_time import shortest_duration
 
     r = shortest_duration(arm, path, low=0.5 * path.duration, high=path.duration, **settings)
     if not r.success:
         return (f"  shortest feasible duration: none found ({r.message})", {"success": False, "message": r.message}, r)
-    below = None if _math.isnan(r.infeasible_below) else r.infeasible_below
+    below = None if math.isnan(r.infeasible_below) else r.infeasible_below
     bracket = (f"infeasible at {below:.3f} s" if below is not None else "no infeasible duration found")
     return (f"  shortest feasible duration {r.duration:.3f} s ({bracket}; {len(r.trials)} plans by bisection on the "
             "move time)",

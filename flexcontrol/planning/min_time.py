@@ -91,25 +91,23 @@ class MinTimeResult:
 
 
 def _trial(arm, path, o, near):
-    """A plan of ``path`` from two starts, the second only if the first fails: ``near`` (a
-    neighbouring duration's plan, retimed) and the default starting points. The problem is not
-    convex, and either can end at a local optimum above the tolerance where the other does not.
-    With retiming the default start comes first (a neighbour's states carry its own timing shift,
-    which the retimed guess does not)."""
-    starts = [None, near] if o.retime else [near, None]
-    p = None
-    for s in starts if near is not None else [None]:
-        p = _plan(arm, path, o, s)
-        if p.success:
-            return p
+    """A plan of ``path`` from the default starting points and, if that fails, from ``near`` (a
+    neighbouring duration's plan, retimed): the problem is not convex, and either can end at a
+    local optimum above the tolerance where the other does not. The default start comes first:
+    a neighbour's plan, scaled to a faster move, starts far outside the limits it was riding."""
+    p = _plan(arm, path, o, None)
+    if not p.success and near is not None:
+        warm = _plan(arm, path, o, near)
+        if warm.success:
+            return warm
     return p
 
 
 def shortest_duration(arm, path: TipPath, *, low: float | None = None, high: float | None = None,
                       rel_tol: float = 0.03, max_trials: int = 12, **settings) -> MinTimeResult:
     """Shortest move time of ``path``'s geometry and timing law for which the inversion converges
-    within the limits, by bisection (each trial starts from the nearest feasible plan, and from the
-    default starting points if that fails). The problem is not convex: "infeasible" means that
+    within the limits, by bisection (each trial starts from the default starting points, and from
+    the nearest feasible plan if that fails). The problem is not convex: "infeasible" means that
     neither start converged, so the result is the shortest duration the planner reaches.
 
     Parameters
