@@ -297,17 +297,15 @@ def plan_plants(arm) -> dict:
 
 
 def arrival(t, tip, end, t_end: float) -> dict:
-    """``settling_s``: the time from which the tip stays within :data:`PLAN_BAND` of ``end`` (nan if it
-    never does); ``residual_m``: its largest distance from ``end`` from ``t_end`` on (m)."""
+    """``settling_s``: the time from which the tip stays within :data:`PLAN_BAND` of ``end`` (inf if
+    it ends outside); ``residual_m``: its largest distance from ``end`` from ``t_end`` on (m)."""
+    from flexcontrol.design.metrics import settling_time
+
     t = np.asarray(t, dtype=float)
     d = np.linalg.norm(np.asarray(tip, dtype=float) - np.asarray(end, dtype=float), axis=1)
-    out = np.flatnonzero(d > PLAN_BAND)
-    if not len(out):
-        settle = float(t[0])
-    else:
-        settle = float(t[out[-1] + 1]) if out[-1] + 1 < len(t) else float("nan")
     after = t >= t_end
-    return {"settling_s": settle, "residual_m": float(np.max(d[after])) if np.any(after) else float("nan")}
+    return {"settling_s": float(t[0]) + settling_time(t, d, PLAN_BAND),
+            "residual_m": float(np.max(d[after])) if np.any(after) else float("nan")}
 
 
 def _plan_run(design, plan, plant, settle, path) -> tuple:

@@ -50,7 +50,7 @@ from flexcontrol.errors import InputError
 from flexcontrol.linear.system import check_configuration
 from flexcontrol.model.arm import Arm
 
-__all__ = ["Manoeuvre", "MetricsResult", "evaluate", "manoeuvre_metrics", "verdict", "METRIC_KEYS"]
+__all__ = ["Manoeuvre", "MetricsResult", "evaluate", "manoeuvre_metrics", "verdict", "settling_time", "METRIC_KEYS"]
 
 METRIC_KEYS = ("settling_time_s", "tip_settling_time_s", "overshoot_pct", "tip_overshoot_pct",
                "joint_overshoot_pct", "steady_offset_m", "peak_torque1_nm", "peak_torque2_nm", "rms_torque_nm",
@@ -156,8 +156,9 @@ class MetricsResult:
     margins: Any = None
 
 
-def _settling(t, err, tol) -> float:
-    """Time after which ``err`` stays within ``tol`` (0 if always, inf if it ends outside)."""
+def settling_time(t, err, tol) -> float:
+    """Time after which ``err`` stays within ``tol``, from ``t[0]`` (s; 0 if always, inf if it ends
+    outside)."""
     outside = np.nonzero(err > tol)[0]
     if len(outside) == 0:
         return 0.0
@@ -224,8 +225,8 @@ def manoeuvre_metrics(arm: Arm, trajectory, manoeuvre: Manoeuvre, *, controller_
     steps = max(len(t) - 1, 1)
     wall = float(trajectory.info.get("wall_time_s", math.nan)) if isinstance(trajectory.info, dict) else math.nan
     return {
-        "settling_time_s": _settling(t, err, tol),
-        "tip_settling_time_s": _settling(t, tip_err, manoeuvre.tip_band),
+        "settling_time_s": settling_time(t, err, tol),
+        "tip_settling_time_s": settling_time(t, tip_err, manoeuvre.tip_band),
         "overshoot_pct": 100.0 * (joint_o if manoeuvre.kind == "joint" else tip_o),
         "tip_overshoot_pct": 100.0 * tip_o,
         "joint_overshoot_pct": 100.0 * joint_o,

@@ -97,7 +97,7 @@ def test_arrival_is_the_last_entry_into_the_band():
     assert r["residual_m"] == pytest.approx(1e-2 * np.exp(-3.0), rel=1e-12)
     # a run that leaves the band again at the end never settled
     tip[-1] = end + [2e-3, 0.0]
-    assert np.isnan(rb.arrival(t, tip, end, 1.5)["settling_s"])
+    assert rb.arrival(t, tip, end, 1.5)["settling_s"] == np.inf
 
 
 def test_plan_comparison_table(study):
