@@ -13,6 +13,7 @@ __all__ = [
     "ModelValidityError",
     "InputError",
     "FlexcontrolWarning",
+    "StabilityWarning",
 ]
 
 
@@ -50,6 +51,12 @@ class ModelValidityError(FlexcontrolError, ValueError):
 
 class FlexcontrolWarning(UserWarning):
     """A value is accepted but physically unusual (e.g. a very heavy payload)."""
+
+
+class StabilityWarning(FlexcontrolWarning):
+    """A designed loop is predicted unstable on its check plant (e.g. a tracker that destabilises
+    the model with more modes than its design model): the result is returned, but it is not a
+    controller to put on an arm."""
 
 
 def _short(value: object, limit: int = 60) -> str:

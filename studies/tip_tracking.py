@@ -27,9 +27,19 @@ deflection, the inversion and MPC runs at rest at the plan's initial coordinates
 Metrics per controller: tip RMS and largest tip error during the move, residual vibration
 (largest tip error after the move), settling time after the move (tip error inside
 ``SETTLE_TOL``), peak torques, actuator energy ``int |tau . theta_dot| dt`` and the wall time of
-one controller sample. Checks: every run completes (a failure is recorded with its status, not
-raised) and inversion + feedback has a tip RMS error at least ``INVERSION_GAIN`` times smaller
-than rigid computed torque + feedback.
+one controller sample. Each run has a status (did it complete) and a separate verdict (did it
+perform: :func:`rules`, tracking and residual errors within ``TRACKING_FRACTION`` of the path
+length, no chattering between the torque limits, energy, step time against the sample period;
+:mod:`flexcontrol.design.verdicts`). Checks: every run completes (a failure is recorded with its
+status, not raised), inversion + feedback has a tip RMS error at least ``INVERSION_GAIN`` times
+smaller than rigid computed torque + feedback, and every tracker of the tip plan
+(``TIP_TRACKERS``) meets the rules other than the step time (a measurement of the machine's load,
+reported in the verdict).
+
+The MPCs use the default MPC weights (the default DLQR's, at the MPC rate, at mid-path): the
+generic ``MPCWeights()`` make a high-gain loop that destabilises the plant's third modes (32 and
+40 Hz, above the design model) at 100 Hz, so that NMPC-RTI left the model's validity region or
+ended 0.3 m off target on the full run.
 """
 
 from __future__ import annotations
@@ -53,17 +63,25 @@ _C = math.cos(math.pi / 4)
 START_TIP = (0.4 * _C, 0.4 * _C)
 END_TIP = (0.8 * _C, 0.8 * _C)
 MOVE = 1.5
-#: Time simulated after the move, s: (quick, full).
-POST = (0.5, 3.0)
-#: Horizons (samples at MPC_RATE) of linear MPC and NMPC-RTI: (quick, full).
-LMPC_HORIZON = (10, 20)
-NMPC_HORIZON = (5, 10)
+#: Time simulated after the move, s: (quick, full). The quick window is long enough for a loop
+#: that destabilises a mode or chatters to show it in the verdict.
+POST = (1.0, 3.0)
+#: Horizons (samples at MPC_RATE) of linear MPC and NMPC-RTI: (quick, full). The same in both, so
+#: that the quick run checks the controllers the full run reports.
+LMPC_HORIZON = (20, 20)
+NMPC_HORIZON = (10, 10)
 #: Elbow angles of the gain-scheduled LQR, rad (the path runs from theta2 = 2.32 to 1.29 rad).
 SCHEDULE_GRID = (1.2, 1.5, 1.8, 2.1, 2.4)
 #: Settling band on the tip error after the move, m.
 SETTLE_TOL = 1e-3
 #: Required ratio of the tip RMS errors of rigid computed torque and of inversion (both + DLQR).
 INVERSION_GAIN = 20.0
+#: Performance rules of a tracking run (tip errors as a fraction of the path length: 2.5 % of the
+#: 0.4 m line is 10 mm, a tip tracker's usable accuracy for a pick-and-place at this scale).
+TRACKING_FRACTION = 0.025
+#: Controllers that track the planned tip motion (the others track the rigid joint path); the
+#: study's check asks each of them to meet the performance rules.
+TIP_TRACKERS = ("inversion + DLQR", "linear MPC", "NMPC-RTI")
 
 #: Controllers in the order of tables and legends.
 CONTROLLERS = ("joint PD", "pole placement", "DLQR", "scheduled LQR", "LQG", "computed torque + DLQR",
@@ -237,33 +255,40 @@ def build_controller(arm, name: str, P: dict, quick: bool) -> dict:
         from flexcontrol.mpc import LinearMPC
         from flexcontrol.mpc import NonlinearMPC
 
+        from flexcontrol.mpc.defaults import lqr_defaults
+
         p = plans["inversion"]
         X, U = mpc_reference(p, MPC_RATE, P["duration"])
         N = (LMPC_HORIZON if name == "linear MPC" else NMPC_HORIZON)[i]
-        ocp = MPCProblem.create(arm, x_ref=X, u_ref=U, horizon=N, rate=MPC_RATE,
+        # the default MPC's weights (the default DLQR's at the MPC rate, here at mid-path): the
+        # generic MPCWeights() are a high-gain loop whose unconstrained gain leaves the sampled loop
+        # on the model with one more mode per link at spectral radius 1.034 (0.99997 with these)
+        weights, _ = lqr_defaults(arm, target=th_mid, rate=MPC_RATE, transition=None)
+        ocp = MPCProblem.create(arm, x_ref=X, u_ref=U, horizon=N, rate=MPC_RATE, weights=weights,
                                 constraints=MPCConstraints(torque=TORQUE_LIMIT))
         mpc = LinearMPC(ocp, mode="ltv") if name == "linear MPC" else NonlinearMPC(ocp, mode="rti")
         kind = "LTV along the reference" if name == "linear MPC" else "real-time iteration"
         return {"controller": HeldController(mpc, rate=MPC_RATE, sim_rate=SIM_RATE), "mpc": mpc, "sensor": None,
                 "rate": MPC_RATE, "plan": p, "q0": p.q0,
-                "info": f"inversion reference, {kind}, N = {N}, {MPC_RATE:g} Hz, OSQP"}
+                "info": f"inversion reference, {kind}, N = {N}, {MPC_RATE:g} Hz, default (DLQR) weights at mid-path"}
     raise ValueError(f"unknown controller {name!r}")
 
 
-def _call_time(controller, sensor, tr, S, n: int = 200) -> float:
-    """Mean wall time of one call of a (re-settable) controller on recorded states (mapped by ``S``), s."""
+def _call_times(controller, sensor, tr, S, n: int = 200) -> np.ndarray:
+    """Wall times of single calls of a (re-settable) controller on recorded states (mapped by ``S``), s."""
     k = min(n, len(tr.t))
     if hasattr(controller, "reset"):
         controller.reset()
     X = tr.x[:k] @ S.T
     ys = [X[j] if sensor is None else sensor(float(tr.t[j]), X[j].copy()) for j in range(k)]
-    t0 = time.perf_counter()
+    out = np.empty(k)
     for j in range(k):
+        t0 = time.perf_counter()
         controller(float(tr.t[j]), ys[j])
-    dt = (time.perf_counter() - t0) / max(k, 1)
+        out[j] = time.perf_counter() - t0
     if hasattr(controller, "reset"):
         controller.reset()
-    return dt
+    return out
 
 
 def tip_metrics(arm, tr, plan, desired) -> dict:
@@ -311,7 +336,7 @@ def run_controller(arm, name: str, P: dict, quick: bool) -> dict:
 
     plant = P["plant"]
     r = {"name": name, "trajectory": None, "metrics": dict(_NAN_METRICS), "per_sample_s": math.nan,
-         "fallbacks": 0, "rate_hz": math.nan, "info": "", "wall_s": math.nan}
+         "p99_sample_s": math.nan, "fallbacks": 0, "rate_hz": math.nan, "info": "", "wall_s": math.nan}
     desired = P["plans"]["inversion"]
     try:
         spec = build_controller(arm, name, P, quick)
@@ -323,16 +348,52 @@ def run_controller(arm, name: str, P: dict, quick: bool) -> dict:
         r["wall_s"] = time.perf_counter() - t0
         if "mpc" in spec:
             st = spec["mpc"].statistics()
-            r["per_sample_s"] = float(np.mean(st.solve_time)) if len(st) else math.nan
+            times = np.asarray(st.solve_time, dtype=float)
             r["fallbacks"] = int(np.sum(st.fallback))
         else:
-            r["per_sample_s"] = _call_time(spec["controller"], spec["sensor"], tr, state_map(arm, plant))
+            times = _call_times(spec["controller"], spec["sensor"], tr, state_map(arm, plant))
+        if len(times):
+            r["per_sample_s"], r["p99_sample_s"] = float(np.median(times)), float(np.percentile(times, 99))
         r["trajectory"] = tr
         r["metrics"] = tip_metrics(plant, tr, spec["plan"], desired)
         r.update(success=bool(tr.success), status=tr.status, message=tr.message)
     except Exception as err:  # a failing controller is a result, not a crash
         r.update(success=False, status="error", message=f"{type(err).__name__}: {err}")
+    r["passed"], r["reasons"] = judge(r, P)
+    r["performs"] = judge(r, P, realtime=False)[0]
     return r
+
+
+def rules() -> "PerformanceRules":
+    """The performance rules of this study's runs (:class:`flexcontrol.design.PerformanceRules`)."""
+    from flexcontrol.design import PerformanceRules
+
+    size = TRACKING_FRACTION * math.dist(START_TIP, END_TIP)
+    return PerformanceRules(max_tip_rms_m=size, max_residual_m=size)
+
+
+def plan_energy(plan) -> float:
+    """Actuator work of a plan's own feedforward along its reference, ``int |u_ff . theta_dot_ref| dt``, J."""
+    nq = plan.x_ref.shape[1] // 2
+    return float(np.sum(np.abs(np.sum(plan.u_ff[:-1] * plan.x_ref[:-1, nq:nq + 2], axis=1))) * plan.dt)
+
+
+def judge(r: dict, P: dict, *, realtime: bool = True) -> tuple[bool, list]:
+    """The verdict of one run: completed, and performed by :func:`rules` (every failed rule listed;
+    ``realtime=False`` leaves out the step-time rule, a measurement of this machine's load)."""
+    from dataclasses import replace
+
+    from flexcontrol.design import performance_verdict, torque_chatter
+
+    if not r.get("success", False):
+        return False, [f"did not complete ({r['status']})"]
+    tr, desired = r["trajectory"], P["plans"]["inversion"]
+    end = desired.t_pre + desired.move_duration
+    m = dict(r["metrics"], **torque_chatter(tr.t, tr.u, TORQUE_LIMIT, after=end),
+             energy_reference_j=plan_energy(desired), step_time_p99_s=r["p99_sample_s"], period_s=1.0 / r["rate_hz"])
+    r["metrics"].update(at_limit_fraction_after=m["at_limit_fraction_after"],
+                        limit_switches_per_s=m["limit_switches_per_s"])
+    return performance_verdict(m, replace(rules(), realtime=realtime))
 
 
 # ---------------------------------------------------------------------- figures
@@ -455,23 +516,36 @@ def metrics_table(runs) -> dict:
         rows.append([r["name"], _g(1e3 * m["tip_rms_move_m"]), _g(1e3 * m["tip_max_move_m"]),
                      _g(1e3 * m["residual_vibration_m"]), _g(m["settling_time_s"], "{:.3g}"),
                      _g(m["peak_torque1_nm"], "{:.3g}"), _g(m["peak_torque2_nm"], "{:.3g}"), _g(m["energy_j"]),
-                     _g(1e6 * r["per_sample_s"], "{:.3g}"), _g(r["rate_hz"], "{:g}"), r["status"]])
+                     _g(1e3 * r["per_sample_s"], "{:.3g}"), _g(1e3 * r["p99_sample_s"], "{:.3g}"),
+                     _g(1e3 / r["rate_hz"], "{:g}"), r["status"], "pass" if r["passed"] else "FAIL"])
     return {"title": "Tip tracking metrics per controller (same desired tip(t), simulator and torque limits)",
             "columns": ["controller", "tip RMS error (mm)", "max tip error (mm)", "residual vibration (mm)",
-                        "settling time after the move (s)", "peak tau1 (N m)", "peak tau2 (N m)", "energy (J)",
-                        "compute per sample (us)", "rate (Hz)", "status"],
-            "rows": rows}
+                        "settling time after the move (s)", "peak τ1 (N m)", "peak τ2 (N m)", "energy (J)",
+                        "median step (ms)", "p99 step (ms)", "period (ms)", "status", "verdict"],
+            "rows": rows,
+            "note": "Status: whether the run completed; verdict: whether it performed, by the rules of the "
+                    "verdict table. Step times: wall time of one controller step in this process."}
+
+
+def verdict_tables(runs) -> list[dict]:
+    """The rules (thresholds) and every run's failed rules."""
+    rule_rows = rules().table_rows()
+    rows = [[r["name"], "pass" if r["passed"] else "; ".join(r["reasons"])] for r in runs]
+    return [{"id": "rules", "title": "Performance rules of a run (a run passes when it completed and meets every rule)",
+             "columns": ["rule", "threshold"], "rows": rule_rows},
+            {"id": "verdicts", "title": "Verdict per controller, with every failed rule",
+             "columns": ["controller", "verdict"], "rows": rows}]
 
 
 def setup_table(P, runs) -> dict:
     inv = P["raw_inversion"]
     return {"id": "setup", "title": "Manoeuvre, plans and controllers", "columns": ["item", "value"], "rows": [
-        ["tip path", f"line {tuple(round(v, 4) for v in START_TIP)} -> {tuple(round(v, 4) for v in END_TIP)} m "
+        ["tip path", f"line {tuple(round(v, 4) for v in START_TIP)} → {tuple(round(v, 4) for v in END_TIP)} m "
                      f"in {MOVE:g} s (septic)"],
         ["time origin", f"start of pre-actuation; the tip moves from t = {P['t_pre']:.3g} s to "
                         f"{P['t_pre'] + MOVE:.3g} s; simulated {P['duration']:.3g} s"],
         ["inversion plan", f"{inv.status}, {inv.iterations} iterations, model tip residual "
-                           f"{1e6 * inv.residual:.3g} um, t_pre {inv.t_pre:.3g} s, t_post {inv.t_post:.3g} s, "
+                           f"{1e6 * inv.residual:.3g} µm, t_pre {inv.t_pre:.3g} s, t_post {inv.t_post:.3g} s, "
                            f"{P['inversion_time_s']:.3g} s to obtain"],
         ["plant", f"{PLANT_SPEC} (designs and plans on the explicit model)"],
         ["torque limits (N m)", f"{TORQUE_LIMIT}"], ["simulator", f"dop853, {SIM_RATE:g} Hz zero-order hold"],
@@ -492,25 +566,30 @@ def run_metrics(P, runs, ratio) -> dict:
                         f"{s}_residual_vibration_mm": 1e3 * m["residual_vibration_m"],
                         f"{s}_settling_time_s": m["settling_time_s"], f"{s}_peak_torque1_nm": m["peak_torque1_nm"],
                         f"{s}_peak_torque2_nm": m["peak_torque2_nm"], f"{s}_energy_j": m["energy_j"],
-                        f"{s}_compute_per_sample_s": r["per_sample_s"]})
+                        f"{s}_compute_per_sample_s": r["per_sample_s"], f"{s}_passed": bool(r["passed"])})
     return metrics
 
 
-def _text(P, runs, ratio, rms_inv, rms_ct, quick) -> tuple[str, list]:
+def _text(P, runs, ratio, rms_inv, rms_ct, quick, checks) -> tuple[str, list]:
     failed = [r["name"] for r in runs if not r["success"]]
     done = [r for r in runs if r["success"]]
+    passed = [r["name"] for r in runs if r["passed"]]
     best = min(done, key=lambda r: r["metrics"]["tip_rms_move_m"]) if done else None
+    bad_checks = [f"{c}: {d}" for c, ok, d in checks if not ok]
     summary = "\n\n".join(p for p in [
+        ("Failed check: " + "; ".join(bad_checks) + ".") if bad_checks else "",
         f"The tip moves {1e3 * math.dist(START_TIP, END_TIP):.0f} mm along a straight line in {MOVE:g} s. All "
         f"{len(runs)} controllers, designed on the explicit model, run on the {PLANT_SPEC} plant ({SIM_RATE:g} Hz "
         f"loop, torques saturated at {TORQUE_LIMIT} N m) against the same desired tip(t), with the time origin at "
         f"the start of the inversion's pre-actuation ({P['t_pre']:.3g} s before the tip moves). "
-        f"{len(runs) - len(failed)} of {len(runs)} runs complete" + (f"; failed: {', '.join(failed)}." if failed else "."),
+        f"{len(runs) - len(failed)} of {len(runs)} runs complete" + (f"; failed: {', '.join(failed)}." if failed else ".")
+        + f" {len(passed)} of {len(runs)} also perform by the rules of the verdict table"
+        + (f" ({', '.join(passed)})." if passed else "."),
         "The trackers around the rigid inverse-kinematics path (joint PD, pole placement, DLQR, scheduled LQR, "
         "LQG) follow the joint path, not the tip; their tip error is the deflection plus the lag of feedback "
         f"alone. The MPC controllers track the inversion reference at {MPC_RATE:g} Hz with the reference torques "
         "averaged over each sample. Computation times are wall times of one controller sample in this process.",
-        "Quick run: shorter window after the move and shorter MPC horizons." if quick else "",
+        "Quick run: shorter window after the move (the same controllers and horizons)." if quick else "",
     ])
     findings = [{"text": f"Inversion + DLQR tracks the tip with an RMS error {ratio:.3g} times smaller than rigid "
                          f"computed torque + the same DLQR ({1e3 * rms_inv:.3g} mm against {1e3 * rms_ct:.3g} mm) on "
@@ -519,6 +598,10 @@ def _text(P, runs, ratio, rms_inv, rms_ct, quick) -> tuple[str, list]:
     if best:
         findings.append({"text": f"The smallest tip RMS error during the move is {1e3 * best['metrics']['tip_rms_move_m']:.3g}"
                                  f" mm ({best['name']})", "refs": ["metrics"]})
+    failing = [r for r in runs if r["success"] and not r["passed"]]
+    if failing:
+        findings.append({"text": f"{len(failing)} of the runs that complete do not perform: " + "; ".join(
+            f"{r['name']} ({r['reasons'][0]})" for r in failing), "refs": ["verdicts", "rules"]})
     return summary, findings
 
 
@@ -544,9 +627,13 @@ def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
     rms_ct = by["computed torque + DLQR"]["metrics"]["tip_rms_move_m"]
     ratio = rms_ct / rms_inv if rms_inv > 0 else math.nan
     failed = [r["name"] for r in runs if not r["success"]]
+    # the step-time rule is reported in the verdicts, not checked: it measures this machine's load
+    weak = [f"{n} ({by[n]['reasons'][0]})" for n in TIP_TRACKERS if not by[n]["performs"]]
     checks = [["every run completes", not failed, "failed: " + ", ".join(failed) if failed else f"{len(runs)} runs"],
               [f"inversion tip RMS >= {INVERSION_GAIN:g}x smaller than computed torque", bool(ratio >= INVERSION_GAIN),
-               f"ratio {ratio:.3g}"]]
+               f"ratio {ratio:.3g}"],
+              ["every tracker of the tip plan performs (step time aside)", not weak,
+               "; ".join(weak) if weak else ", ".join(TIP_TRACKERS) + " pass"]]
     check_table = {"id": "checks", "title": "Checks of the tip-tracking study", "columns": ["check", "passed", "detail"],
                    "rows": [[c, "yes" if ok else "NO", d] for c, ok, d in checks]}
     data = [save_table_csv(table, out_dir / "metrics.csv")]
@@ -558,16 +645,17 @@ def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
     data.append(save_npz(out_dir / "trajectories.npz", **arrays))
     progress(steps, steps, "done")
     ok = all(c[1] for c in checks)
-    summary, findings = _text(P, runs, ratio, rms_inv, rms_ct, quick)
+    summary, findings = _text(P, runs, ratio, rms_inv, rms_ct, quick, checks)
     captions = {"tip_paths": "Tip paths of every controller against the planned straight line.",
                 "tip_error": "Tip distance to the desired tip(t) (the move lies between the dotted lines).",
                 "tip_deflections": "Link tip deflections during the manoeuvre.",
                 "torques": f"Joint torques (limits {TORQUE_LIMIT} N m)."}
     return StudyResult(
-        name=NAME, title=TITLE, summary=summary, figures=figures, tables=[table, check_table, setup_table(P, runs)],
+        name=NAME, title=TITLE, summary=summary, figures=figures,
+        tables=[table, *verdict_tables(runs), check_table, setup_table(P, runs)],
         metrics=run_metrics(P, runs, ratio), success=ok, status="success" if ok else "check-failed",
-        message=("all runs completed; inversion tip RMS error "
-                 f"{ratio:.3g}x smaller than computed torque") if ok else
+        message=(f"all runs completed, {sum(r['passed'] for r in runs)} of {len(runs)} perform; inversion tip RMS "
+                 f"error {ratio:.3g}x smaller than computed torque") if ok else
                 "; ".join(f"{c}: {d}" for c, passed, d in checks if not passed),
         seeds={"lqg_sensor_noise": SEED}, data=data, captions=captions, findings=findings)
 

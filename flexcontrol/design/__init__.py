@@ -40,4 +40,7 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "MetricsResult": ".metrics",
     "evaluate": ".metrics",
     "manoeuvre_metrics": ".metrics",
+    "PerformanceRules": ".verdicts",
+    "performance_verdict": ".verdicts",
+    "torque_chatter": ".verdicts",
 })

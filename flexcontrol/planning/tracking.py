@@ -200,8 +200,10 @@ def plan_lqr(arm, plan: FeedforwardPlan, *, Q=None, R=None, tip_weight: float = 
     if growth > limit:
         import warnings
 
+        from flexcontrol.errors import StabilityWarning
+
         warnings.warn(f"plan_lqr: the feedback destabilises the {spec} plant (growth rate {growth / plan.dt:.4g} 1/s) "
-                      f"even with {scale:g} times the input weights", RuntimeWarning, stacklevel=2)
+                      f"even with {scale:g} times the input weights", StabilityWarning, stacklevel=2)
     return (K, info) if return_info else K
 
 

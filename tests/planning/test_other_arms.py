@@ -3,7 +3,6 @@ replays on a plant with a third mode per link, or ends infeasible naming the bin
 
 import dataclasses
 import math
-import warnings
 
 import pytest
 
@@ -43,9 +42,9 @@ def check(arm, path):
         assert plan.status == "infeasible" and plan.info["binding"], plan.message
         return plan
     assert plan.residual <= 1e-4
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # the spillover check's warning is not the subject here
-        tr, err = replay_plan(arm, plan, plant=plant_from_spec(arm, "exact:3"))
+    # the tracker's spillover check warns (StabilityWarning, an error under the test settings) if it
+    # still destabilises its check plant
+    tr, err = replay_plan(arm, plan, plant=plant_from_spec(arm, "exact:3"))
     # an unmodelled third mode per link: within the 1 mm RMS bar
     assert tr.success and err["tip_rms_move"] < 1e-3, tr.message
     return plan

@@ -117,22 +117,40 @@ def test_bad_input_before_solving(arm):
 
 
 def test_tracking_beats_rigid_baseline(arm, path, plan):
-    # the same feedback design (time-varying LQR along each plan) around both feedforwards
-    _, inv = track_plan(arm, plan, feedback_gain(arm, plan, "tvlqr"))
+    # the same feedback design (the DLQR at the middle of the move) around both feedforwards. The
+    # time-varying LQR along the rigid computed-torque plan is not used: that plan is no trajectory
+    # of the flexible model (zero deflections under torques that deflect it), and the LQR along it
+    # fails its spillover check on exact:4 (a real eigenvalue growing at 1.9 1/s mid-move), which
+    # plan_lqr reports with a StabilityWarning (an error under the test settings)
+    _, inv = track_plan(arm, plan, feedback_gain(arm, plan, "lqr"))
     ctp = computed_torque_plan(arm, path)
-    _, ct = track_plan(arm, ctp, feedback_gain(arm, ctp, "tvlqr"))
+    _, ct = track_plan(arm, ctp, feedback_gain(arm, ctp, "lqr"))
     assert inv["tip_rms_move"] * 20 <= ct["tip_rms_move"]
     assert inv["residual_vibration"] <= 1e-3
     assert inv["tip_max_before"] < 1e-3
+
+
+def test_lqr_along_the_plan_passes_its_spillover_check(arm, plan):
+    # the tracker of the inversion plan is stable on its check plant (two more modes per link)
+    # without raising its weights, and tracks on the design model within 1 mm after the move
+    from flexcontrol.planning.tracking import plan_lqr
+
+    K, info = plan_lqr(arm, plan, return_info=True)
+    assert info["check_plant"] == "exact:4" and info["input_weight_scale"] == 1.0
+    # 1/s: measured 1.4e-3; 0.1 1/s is what a damping ratio of 4e-4 removes at 40 Hz (the design
+    # layer's SPILLOVER_RADIUS), far inside the check's own allowance (1e-3 damping at 231 Hz: 1.45 1/s)
+    assert info["spillover_growth"] < 0.1
+    _, inv = track_plan(arm, plan, K)
+    assert inv["residual_vibration"] <= 1e-3
 
 
 @pytest.mark.slow
 def test_tracking_near_stretched_arm(arm):
     path = radial(0.55, 0.95)
     plan = plan_inversion(arm, path)
-    _, inv = track_plan(arm, plan, feedback_gain(arm, plan, "tvlqr"))
+    _, inv = track_plan(arm, plan, feedback_gain(arm, plan, "lqr"))
     ctp = computed_torque_plan(arm, path)
-    _, ct = track_plan(arm, ctp, feedback_gain(arm, ctp, "tvlqr"))
+    _, ct = track_plan(arm, ctp, feedback_gain(arm, ctp, "lqr"))
     assert plan.success and inv["tip_rms_move"] * 20 <= ct["tip_rms_move"] and inv["residual_vibration"] <= 1e-3
 
 
