@@ -1,11 +1,16 @@
-"""Helpers every command module shares: one-line errors, messages, strict JSON, arm loading,
-number parsing and human-readable tables (4 significant figures, units in the headers)."""
+"""Helpers every command module shares: one-line errors, messages, a heartbeat for long work,
+strict JSON, arm loading, number parsing and human-readable tables (4 significant figures, units
+in the headers)."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
+import sys
+import threading
+import time
 from pathlib import Path
 from typing import Optional
 
@@ -28,6 +33,82 @@ def info(message: str) -> None:
 
 def quiet() -> bool:
     return _STATE["quiet"]
+
+
+#: Environment variable: seconds between heartbeat lines (0: none).
+HEARTBEAT_ENV = "FLEXCONTROL_HEARTBEAT"
+#: Seconds between heartbeat lines unless :data:`HEARTBEAT_ENV` says otherwise.
+HEARTBEAT_INTERVAL = 10.0
+
+
+def heartbeat_interval() -> float:
+    """Seconds between heartbeat lines: :data:`HEARTBEAT_ENV` if set (0 disables), else
+    :data:`HEARTBEAT_INTERVAL`; a value that is not a finite number >= 0 is an error."""
+    text = os.environ.get(HEARTBEAT_ENV)
+    if text is None or not text.strip():
+        return HEARTBEAT_INTERVAL
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value) or value < 0:
+        fail(f"{HEARTBEAT_ENV} must be a number of seconds >= 0 (0: no heartbeat) (got {text!r})")
+    return value
+
+
+def _is_terminal(stream) -> bool:
+    try:
+        return bool(stream.isatty())
+    except (AttributeError, ValueError, OSError):
+        return False
+
+
+@contextlib.contextmanager
+def heartbeat(label: str):
+    """Print ``LABEL: still working (N s elapsed)`` on stderr every :func:`heartbeat_interval`
+    seconds while the block runs, when stderr is not a terminal (a pipe or a log file, where no
+    progress bar is drawn) and not with --quiet.
+
+    The lines come from a daemon thread that waits on an event: leaving the block (normally, on
+    an error, Ctrl-C or SIGTERM, which are raised in the main thread as before) sets the event
+    and waits for a line being written, so no heartbeat follows the block's end and the
+    command's result. Nested blocks keep the outer heartbeat only.
+
+    Examples
+    --------
+    >>> with heartbeat("plan"):
+    ...     pass
+    """
+    interval = heartbeat_interval()
+    if interval == 0 or quiet() or _STATE.get("heartbeat") or _is_terminal(sys.stderr):
+        yield
+        return
+    stop, lock = threading.Event(), threading.Lock()
+    start = time.monotonic()
+
+    def beat() -> None:
+        k = 1
+        while not stop.wait(max(0.0, start + k * interval - time.monotonic())):
+            with lock:
+                if stop.is_set():
+                    return
+                try:
+                    sys.stderr.write(f"{label}: still working ({time.monotonic() - start:.0f} s elapsed)\n")
+                    sys.stderr.flush()
+                except (OSError, ValueError):  # stderr closed: nothing more to say
+                    return
+            k = max(k + 1, math.floor((time.monotonic() - start) / interval) + 1)
+
+    thread = threading.Thread(target=beat, name=f"flexcontrol-heartbeat-{label}", daemon=True)
+    _STATE["heartbeat"] = True
+    thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        _STATE["heartbeat"] = False
+        with lock:  # a line being written ends before the block does
+            pass
 
 
 def _plain(obj):

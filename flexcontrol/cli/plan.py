@@ -89,16 +89,15 @@ def _min_time_text(arm, path, settings) -> tuple[str, dict, object]:
 
 
 def _run(arm, path, method, settings, fastest, min_time):
-    """The plan (at the shortest feasible duration with ``fastest``), the shortest-duration line and
-    its summary (or None)."""
+    """The plan (at the shortest feasible duration with ``fastest``; None if there is none), the
+    shortest-duration line and its summary (or None)."""
     from flexcontrol.planning.registry import PLANNERS
 
     extra, shortest = None, None
     if fastest:
         extra, shortest, r = _min_time_text(arm, path, settings)
         if not r.success:
-            typer.echo(f"inversion: no feasible move ({r.message})")
-            raise typer.Exit(1)
+            return None, r.message, shortest
         return r.plan, extra, shortest
     plan = PLANNERS[method](arm, path, **settings)
     if method == "inversion" and (min_time or not plan.success):
@@ -108,7 +107,7 @@ def _run(arm, path, method, settings, fastest, min_time):
 
 def register(app: typer.Typer) -> None:
     """Add the ``plan`` command to ``app``."""
-    from flexcontrol.cli.common import fail, info, to_json
+    from flexcontrol.cli.common import fail, heartbeat, info, to_json
 
     @app.command("plan")
     def plan_cmd(
@@ -163,7 +162,11 @@ def register(app: typer.Typer) -> None:
                             torque_limit=None if torque_limit is None else tuple(torque_limit))
         if fastest and method != "inversion":
             fail(f"--fastest applies to --method inversion only (got {method!r})")
-        plan, extra, shortest = _run(arm, path, method, dict(settings, dt=dt, elbow=elbow), fastest, min_time)
+        with heartbeat("plan"):
+            plan, extra, shortest = _run(arm, path, method, dict(settings, dt=dt, elbow=elbow), fastest, min_time)
+        if plan is None:
+            typer.echo(f"inversion: no feasible move ({extra})")
+            raise typer.Exit(1)
         summary = _summary(plan)
         if shortest is not None:
             summary["shortest_duration"] = shortest

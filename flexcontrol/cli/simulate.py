@@ -22,8 +22,8 @@ from typing import Optional, Tuple
 import numpy as np
 import typer
 
-from flexcontrol.cli.common import (JsonOpt, ParamsOpt, PresetOpt, fail, floats, info, input_file, load_arm, nonblank,
-                                    output_file, pair, print_rows, to_json)
+from flexcontrol.cli.common import (JsonOpt, ParamsOpt, PresetOpt, fail, floats, heartbeat, info, input_file, load_arm,
+                                    nonblank, output_file, pair, print_rows, to_json)
 
 __all__ = ["register", "DEFAULT_PLANT"]
 
@@ -130,24 +130,26 @@ def simulate_cmd(
     _check_rate(duration, rate, dt, closed_loop=controller is not None or plan is not None)
     lim = None if torque_limit is None else pair(torque_limit, "--torque-limit", positive=True)
     arm = load_arm(preset, params)
-    if plan is not None:
-        _refuse("--plan", target=target, horizon=horizon, rate=rate, torque=torque, qd0=qd0, dt=dt, q0=q0)
-        plant = _plant(arm, plant_spec, DEFAULT_PLANT)
-        tr, summary = _run_plan(arm, plant, plan, controller or "lqr", duration, lim)
-    elif controller is not None:
-        _refuse(f"--controller {controller}", torque=torque, qd0=qd0, dt=dt)
-        if duration is None or target is None:
-            fail("--duration and --target are required with --controller")
-        plant = _plant(arm, plant_spec, DEFAULT_PLANT)
-        tr, summary = _run_controller(arm, plant, controller, pair(target, "--target"), _start_state(plant, q0),
-                                      duration=duration, rate=rate, horizon=horizon, limit=lim, method=method, rtol=rtol)
-    else:
-        _refuse("open loop (no --controller)", target=target, horizon=horizon, rate=rate)
-        if duration is None:
-            fail("--duration is required")
-        plant = _plant(arm, plant_spec, None)
-        tr, summary = _run_open_loop(plant, q0, qd0, torque, duration=duration, dt=dt, method=method, rtol=rtol,
-                                     limit=lim)
+    with heartbeat("simulate"):
+        if plan is not None:
+            _refuse("--plan", target=target, horizon=horizon, rate=rate, torque=torque, qd0=qd0, dt=dt, q0=q0)
+            plant = _plant(arm, plant_spec, DEFAULT_PLANT)
+            tr, summary = _run_plan(arm, plant, plan, controller or "lqr", duration, lim)
+        elif controller is not None:
+            _refuse(f"--controller {controller}", torque=torque, qd0=qd0, dt=dt)
+            if duration is None or target is None:
+                fail("--duration and --target are required with --controller")
+            plant = _plant(arm, plant_spec, DEFAULT_PLANT)
+            tr, summary = _run_controller(arm, plant, controller, pair(target, "--target"), _start_state(plant, q0),
+                                          duration=duration, rate=rate, horizon=horizon, limit=lim, method=method,
+                                          rtol=rtol)
+        else:
+            _refuse("open loop (no --controller)", target=target, horizon=horizon, rate=rate)
+            if duration is None:
+                fail("--duration is required")
+            plant = _plant(arm, plant_spec, None)
+            tr, summary = _run_open_loop(plant, q0, qd0, torque, duration=duration, dt=dt, method=method, rtol=rtol,
+                                         limit=lim)
     _finish(plant, tr, summary, out=out, plot=plot, json_=json_)
 
 

@@ -5,7 +5,8 @@
 
     flexcontrol study all && flexcontrol report      # writes reports/report.pdf
 
-Progress bars go to stderr (not with ``--quiet``); bad input ends with one ``error:`` line and
+Progress bars go to stderr on a terminal, a ``still working`` line every few seconds otherwise
+(``FLEXCONTROL_HEARTBEAT``; neither with ``--quiet``); bad input ends with one ``error:`` line and
 exit status 2; a study whose checks fail ends with status 1.
 """
 
@@ -19,6 +20,7 @@ from typing import List, Optional
 import typer
 
 from flexcontrol.cli.app import ParamsOpt, PresetOpt, fail, info, load_arm, quiet, to_json
+from flexcontrol.cli.common import heartbeat
 
 DEFAULT_RESULTS = Path("results")
 
@@ -34,7 +36,8 @@ SchedulerOpt = typer.Option(None, "--scheduler", help="Dask scheduler address (w
 @contextlib.contextmanager
 def _progress():
     """A progress callback ``(done, total, label)``: rich bars with elapsed and remaining time on a
-    terminal; nothing per step otherwise (each study then ends with one summary line)."""
+    terminal; nothing per step otherwise (each study then ends with one summary line, and
+    :func:`~flexcontrol.cli.common.heartbeat` says it is still working)."""
     import sys
 
     if quiet() or not sys.stderr.isatty():
@@ -75,7 +78,9 @@ def _run(names: list[str], preset, params, out: Path, quick: bool, executor: str
     with _progress() as bar:
         for name in names:
             started = time.perf_counter()
-            res = run_study(name, arm, out, quick=quick, progress=bar(name), executor=executor, scheduler=scheduler)
+            with heartbeat(f"study {name}"):
+                res = run_study(name, arm, out, quick=quick, progress=bar(name), executor=executor,
+                                scheduler=scheduler)
             typer.echo(f"{name}\t{res.status}\t{out / name}")
             info(f"{name}: {res.status}: {res.message} ({time.perf_counter() - started:.1f} s)")
             if not res.success:
