@@ -16,6 +16,34 @@ import typer
 from flexcontrol.cli.common import (  # noqa: F401  (re-exported for the command modules)
     _STATE, JsonOpt, ParamsOpt, PresetOpt, fail, floats, fmt, info, load_arm, pair, print_rows, quiet, to_json)
 
+
+def _flags_without_value_type() -> None:
+    """Show a flag (a boolean option: ``--json``, ``--quick``, ``--help``) without a value type.
+
+    Every boolean option is a flag, which takes no value; typer's rich help (0.29) nevertheless
+    prints the type of its parameter (``<bool>``) beside it as though it took one. Its plain help
+    and earlier versions show none, and neither does this: the help of a flag gets no type
+    column. Other options keep theirs.
+    """
+    try:
+        from typer.core import TyperOption
+    except ImportError:  # pragma: no cover - a typer without the class
+        return
+    shown = getattr(TyperOption, "display_type_rich", None)
+    if shown is None or getattr(shown, "flags_without_type", False):
+        return
+
+    def display_type_rich(self, ctx):
+        if getattr(self, "is_flag", False) and not getattr(self, "count", False):
+            return None
+        return shown(self, ctx)
+
+    display_type_rich.flags_without_type = True
+    TyperOption.display_type_rich = display_type_rich
+
+
+_flags_without_value_type()
+
 app = typer.Typer(
     name="flexcontrol",
     help="Model, simulate and control planar two-link flexible arms (SI units throughout).",
