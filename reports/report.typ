@@ -7,21 +7,41 @@
 #set text(size: 10pt)
 #set par(justify: true)
 #set heading(numbering: "1.1")
-#show figure.where(kind: table): set block(breakable: true)
 #show figure.where(kind: table): set figure.caption(position: top)
+#show figure: set block(breakable: false)
 #set table(stroke: 0.4pt + luma(150), inset: 4pt)
+#set place(clearance: 1.2em)
+
+// Layout: a table or figure is one unbreakable block with its caption, so a caption is never
+// stranded at a page foot. Tables stay in the text, next to what they support; figures float to
+// the top or bottom of a page (placement: auto), so text fills the space a large figure would
+// leave; the floats of a study are placed before the next study begins (place.flush). Only a table
+// too long for a page (more than LONG rows) breaks across pages, its header repeated.
+#let LONG = 40
 
 // tables: no hyphenation in cells, smaller type for wide tables, an optional note underneath
-#let tbl(t) = [#figure(kind: table, caption: t.title, {
-    set text(size: if t.columns.len() > 7 { 7.5pt } else { 8.5pt }, hyphenate: false)
-    set par(justify: false)
-    table(columns: t.columns.len(), align: (x, y) => if x == 0 { left } else { right },
-      table.header(..t.columns.map(c => strong(c))), ..t.rows.flatten())
+#let tbl-body(t) = {
+  set text(size: if t.columns.len() > 7 { 7.5pt } else { 8.5pt }, hyphenate: false)
+  set par(justify: false)
+  table(columns: t.columns.len(), align: (x, y) => if x == 0 { left } else { right },
+    table.header(..t.columns.map(c => strong(c))), ..t.rows.flatten())
+}
+#let tbl-note(t) = if t.at("note", default: none) != none {
+  block(above: 0.5em, width: 100%, align(left, text(8pt, fill: luma(60), t.note)))
+}
+#let tbl(t) = [
+  #show figure: set block(breakable: t.rows.len() > LONG)
+  #figure(kind: table, caption: t.title, {
+    tbl-body(t)
+    tbl-note(t)
   })#label(t.label)
-  #if t.at("note", default: none) != none { text(8pt, fill: luma(60), t.note) }]
-#let fig(f) = [#figure(image(f.path, width: f.width * 100%), caption: f.caption)#label(f.label)]
+]
+#let fig(f) = [#figure(image(f.path, width: f.width * 100%), caption: f.caption, placement: top)#label(f.label)]
 #let paragraphs(s) = for p in s.split("\n\n") { par(p); parbreak() }
-#let finding(f) = [#f.text (#f.refs.map(r => ref(label(r))).join(", ")).]
+#let cite-refs(refs) = if refs.len() > 0 [ (#refs.map(r => ref(label(r))).join(", "))]
+#let finding(f) = [#f.text#cite-refs(f.refs).]
+#let failure(f) = block(fill: rgb("#fbe9e7"), inset: 6pt, radius: 2pt, width: 100%,
+  [#text(weight: "bold", fill: rgb("#b71c1c"))[Failed check.] #f.text#cite-refs(f.refs).])
 
 // ---------------------------------------------------------------- title page
 #align(center + horizon)[
@@ -42,13 +62,13 @@
 
 // ---------------------------------------------------------------- executive summary
 = Executive summary
+#for f in data.failures { failure(f) }
 #paragraphs(data.executive_intro)
 #for f in data.headlines [ - #finding(f) ]
 
 // ---------------------------------------------------------------- the arm
 = The arm and its model
-#tbl(data.parameters)
-#tbl(data.modal)
+#grid(columns: (1fr, 1fr), column-gutter: 1em, align: top, tbl(data.parameters), tbl(data.modal))
 
 The explicit model of De Luca and Siciliano (1991), with assumed clamped-mass modes, reads
 
@@ -58,33 +78,39 @@ with $q = (theta_1, theta_2, delta_(1 1), ..., delta_(2 n_2))$ (joint angles in 
 deflections in m), the inertia matrix $B(q)$, the Coriolis and centrifugal forces $h(q, dot(q))$,
 $K = "diag"(0, 0, omega_(i j)^2 m_i)$, $D = "diag"(0, 0, 2 zeta_(i j) omega_(i j) m_i)$ and
 $Q = mat(I_2; 0)$ mapping the joint torques $u$ (N m) to the joints.
-
-#tbl(data.errata)
+#if data.errata_ref != none [
+  The published coefficient list has errors, found against an independent derivation; the corrected
+  coefficients, as published and as corrected with their values on this arm, are in #ref(label(data.errata_ref)).
+] else [
+  #tbl(data.errata)
+]
+#place.flush()
 
 // ---------------------------------------------------------------- studies
 #for s in data.studies [
-  #pagebreak(weak: true)
   = #s.title
   #text(9pt, fill: luma(70), s.status_line)
 
+  #if s.failure != none { failure(s.failure) }
   #paragraphs(s.summary)
   #for t in s.tables { tbl(t) }
   #for f in s.figures { fig(f) }
+  #place.flush()
 ]
 
 // ---------------------------------------------------------------- conclusions
-#pagebreak(weak: true)
 = Conclusions
 Every statement below is computed from the results of this run and cites the table or figure
 that supports it.
+#for f in data.failures { failure(f) }
 #for s in data.studies [
-  #if s.findings.len() > 0 [
+  #if s.findings.len() > 0 or s.failure != none [
     == #s.title
+    #if s.failure != none [ - #finding(s.failure) ]
     #for f in s.findings [ - #finding(f) ]
   ]
 ]
 
 // ---------------------------------------------------------------- reproducibility
-#pagebreak(weak: true)
 = Reproducibility
 #tbl(data.reproducibility)

@@ -3,8 +3,14 @@
 :func:`build_report` reads ``RESULTS/NAME/results.json`` of each study, writes a Typst document
 and its data into a temporary directory and compiles it to PDF: a title page, the arm's
 parameters and modal table, the model equation, the coefficient errata, one section per study
-(summary, metrics, tables, figures) and a reproducibility section (package versions, parameter
-SHA-256, date).
+(summary, metrics, tables, figures), the conclusions and a reproducibility section (package
+versions, git commit, machine, wall time of each study, parameter SHA-256, date). A study whose
+status is not ``success`` opens the executive summary and the conclusions, with the detail of its
+failed checks.
+
+Study text reaches the page through :func:`typeset`: numbers in fixed notation where sensible
+(``4.5e+03`` -> 4500; scientific only below 1e-3 or from 1e5 in magnitude, as ``3.3 × 10⁻⁵``),
+units and signs typeset (``kg m^2`` -> kg m², ``um`` -> µm, ``+-`` -> ±).
 
 All text that comes from users or results (arm name and description, titles, summaries, table
 cells) reaches Typst only as strings of a JSON data file read by the document with ``json()``;
@@ -18,6 +24,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
+import re
 import shutil
 import tempfile
 from importlib.metadata import PackageNotFoundError, version
@@ -28,7 +35,8 @@ from flexcontrol.errors import FlexcontrolError, InputError
 from flexcontrol.io import atomic_write_bytes
 from flexcontrol.studies.framework import RESULTS_FILE, STUDIES, load_results
 
-__all__ = ["build_report", "find_results", "ReportError", "template"]
+__all__ = ["build_report", "find_results", "ReportError", "template", "typeset", "format_number", "git_commit",
+           "machine"]
 
 
 class ReportError(FlexcontrolError, RuntimeError):
@@ -49,18 +57,81 @@ def _pkg_version(name: str) -> str:
         return "not installed"
 
 
+_SUPERSCRIPT = str.maketrans("0123456789-+", "⁰¹²³⁴⁵⁶⁷⁸⁹⁻⁺")
+_SUBSCRIPT = str.maketrans("0123456789", "₀₁₂₃₄₅₆₇₈₉")
+#: A number in e-notation standing alone (not inside a word or a hex digest), optionally followed by "x".
+_ENOTATION = re.compile(r"(?<![\w.])([-+]?\d+(?:\.\d*)?)[eE]([-+]?\d+)(x?)(?!\w|\.\d)")
+#: Magnitudes printed in fixed notation; outside, scientific notation (the house rule for numbers).
+FIXED_RANGE = (1e-3, 1e5)
+
+
+def format_number(mantissa: str, exponent: int) -> str:
+    """``mantissa x 10^exponent`` in fixed notation within :data:`FIXED_RANGE`, else typeset scientific.
+
+    The significant digits of the mantissa are kept; none are invented.
+
+    Examples
+    --------
+    >>> format_number("4.5", 3), format_number("2.5", -3), format_number("3.31", -5), format_number("1", -10)
+    ('4500', '0.0025', '3.31 × 10⁻⁵', '10⁻¹⁰')
+    """
+    from decimal import Decimal
+
+    d = Decimal(mantissa).scaleb(int(exponent))
+    if d == 0 or FIXED_RANGE[0] <= abs(d) < FIXED_RANGE[1]:
+        text = format(d, "f")
+        return text if d != 0 else "0"
+    m = Decimal(mantissa)
+    shift = m.adjusted()  # normalise the mantissa to one digit before the point
+    m, e = m.scaleb(-shift), int(exponent) + shift
+    power = "10" + str(e).translate(_SUPERSCRIPT)
+    mtext = format(m, "f")
+    return power if mtext in ("1", "1.") else (f"-{power}" if mtext in ("-1", "-1.") else f"{mtext} × {power}")
+
+
+_TEXT_RULES = (
+    (re.compile(r"(?<=[A-Za-z])\^(-?\d+)"), lambda m: m.group(1).translate(_SUPERSCRIPT)),  # m^2 -> m²
+    (re.compile(r"(?<![\w.])um(?![\w])"), lambda m: "µm"),
+    (re.compile(r"\+-"), lambda m: "±"),
+    (re.compile(r"(?<=\s)->(?=\s)"), lambda m: "→"),
+    (re.compile(r"(?<=\s)>=(?=\s)"), lambda m: "≥"),
+    (re.compile(r"(?<=\s)<=(?=\s)"), lambda m: "≤"),
+    (re.compile(r"\btheta([12])?\b"), lambda m: "θ" + (m.group(1) or "").translate(_SUBSCRIPT)),
+    (re.compile(r"\bzeta\b"), lambda m: "ζ"),
+)
+
+
+def typeset(text: str) -> str:
+    """Study text as printed: numbers by :func:`format_number`, units and signs typeset.
+
+    Examples
+    --------
+    >>> typeset("ran in 4.5e+03 s; J = 0.0001 kg m^2; 1.91e+03x smaller; +-0.1 kg; 0.1 um; theta2 >= 0")
+    'ran in 4500 s; J = 0.0001 kg m²; 1910× smaller; ±0.1 kg; 0.1 µm; θ₂ ≥ 0'
+    >>> typeset("digest 9a94f026e3f3, rtol 1e-10, to 6.0e-14.")
+    'digest 9a94f026e3f3, rtol 10⁻¹⁰, to 6.0 × 10⁻¹⁴.'
+    """
+    def number(m):
+        return format_number(m.group(1), int(m.group(2))) + ("×" if m.group(3) else "")
+
+    text = _ENOTATION.sub(number, str(text))
+    for pattern, repl in _TEXT_RULES:
+        text = pattern.sub(repl, text)
+    return text
+
+
 def _cell(v) -> str:
     if isinstance(v, bool):
         return "yes" if v else "no"
     if isinstance(v, float):
-        return f"{v:.4g}"
+        return typeset(f"{v:.4g}")
     if v is None:
         return "-"
-    return str(v)
+    return typeset(str(v))
 
 
 def _table(title: str, columns, rows, label: str = "tab:report:other") -> dict:
-    return {"title": str(title), "columns": [str(c) for c in columns],
+    return {"title": typeset(title), "columns": [typeset(c) for c in columns],
             "rows": [[_cell(c) for c in r] for r in rows], "label": label}
 
 
@@ -77,18 +148,19 @@ def find_results(results_dir: str | Path) -> list[str]:
 def _parameter_table(p) -> dict:
     rows = []
     for i, lk in enumerate(p.links, start=1):
-        rows += [[f"l{i}", f"length of link {i}", lk.length, "m"],
-                 [f"rho{i}", f"linear density of link {i}", lk.density, "kg/m"],
-                 [f"m{i}", f"mass of link {i}", lk.mass, "kg"],
-                 [f"EI{i}", f"flexural rigidity of link {i}", lk.flexural_rigidity, "N m^2"],
-                 [f"Jo{i}", f"inertia of link {i} about its joint", lk.joint_inertia, "kg m^2"],
-                 [f"n{i}", f"assumed modes of link {i}", lk.modes, "-"],
-                 [f"zeta{i}", f"modal damping ratios of link {i}", ", ".join(f"{z:g}" for z in lk.damping) or "-", "-"]]
-    rows += [["Jh1", "inertia of hub 1", p.hub1.inertia, "kg m^2"],
-             ["mh2", "mass of hub 2", p.hub2.mass, "kg"],
-             ["Jh2", "inertia of hub 2", p.hub2.inertia, "kg m^2"],
-             ["mp", "payload mass", p.payload.mass, "kg"],
-             ["Jp", "payload inertia", p.payload.inertia, "kg m^2"]]
+        k = str(i).translate(_SUBSCRIPT)
+        rows += [[f"l{k}", f"length of link {i}", lk.length, "m"],
+                 [f"ρ{k}", f"linear density of link {i}", lk.density, "kg/m"],
+                 [f"m{k}", f"mass of link {i}", lk.mass, "kg"],
+                 [f"EI{k}", f"flexural rigidity of link {i}", lk.flexural_rigidity, "N m²"],
+                 [f"J₀{k}", f"inertia of link {i} about its joint", lk.joint_inertia, "kg m²"],
+                 [f"n{k}", f"assumed modes of link {i}", lk.modes, "-"],
+                 [f"ζ{k}", f"modal damping ratios of link {i}", ", ".join(f"{z:g}" for z in lk.damping) or "-", "-"]]
+    rows += [["Jh₁", "inertia of hub 1", p.hub1.inertia, "kg m²"],
+             ["mh₂", "mass of hub 2", p.hub2.mass, "kg"],
+             ["Jh₂", "inertia of hub 2", p.hub2.inertia, "kg m²"],
+             ["mₚ", "payload mass", p.payload.mass, "kg"],
+             ["Jₚ", "payload inertia", p.payload.inertia, "kg m²"]]
     if p.limits.torque is not None:
         rows.append(["u_max", "torque limits", ", ".join(f"{u:g}" for u in p.limits.torque), "N m"])
     return _table("Arm parameters (SI)", ["symbol", "meaning", "value", "unit"], rows, "tab:report:parameters")
@@ -100,7 +172,7 @@ def _modal_table(arm) -> dict:
         for j in range(m.n):
             rows.append([i, j + 1, f"{m.frequency_hz[j]:.4f}", f"{m.omega[j]:.4f}", f"{m.phi_e[j]:.4f}",
                          f"{m.dphi_e[j]:.4f}", f"{m.v[j]:.5f}", f"{m.w[j]:.5f}"])
-    return _table("Clamped-mass modes", ["link", "mode", "f (Hz)", "omega (rad/s)", "phi_e (-)", "phi'_e (1/m)",
+    return _table("Clamped-mass modes", ["link", "mode", "f (Hz)", "ω (rad/s)", "φₑ (-)", "φ′ₑ (1/m)",
                                          "v (kg)", "w (kg m)"], rows, "tab:report:modes")
 
 
@@ -144,16 +216,42 @@ def _study_section(name: str, res: dict, results_dir: Path, build: Path, timing:
     tables = []
     for k, t in enumerate(res.get("tables", [])):
         entry = _table(t["title"], t["columns"], t["rows"])
-        entry["label"] = _label(name, "tab", str(t.get("id", f"table-{k + 1}")))
+        entry["id"] = str(t.get("id", f"table-{k + 1}"))
+        entry["label"] = _label(name, "tab", entry["id"])
         if t.get("note"):
-            entry["note"] = str(t["note"])
+            entry["note"] = typeset(t["note"])
         tables.append(entry)
-    ids = {str(t.get("id", f"table-{k + 1}")): "tab" for k, t in enumerate(res.get("tables", []))}
-    findings = [{"text": str(f["text"]), "headline": bool(f.get("headline")),
+    ids = {t["id"]: "tab" for t in tables}
+    findings = [{"text": typeset(f["text"]), "headline": bool(f.get("headline")),
                  "refs": [_label(name, ids.get(r, "fig"), r) for r in f.get("refs", [])]}
                 for f in res.get("findings", [])]
-    return {"name": str(name), "title": str(res.get("title", name)), "summary": str(res.get("summary", "")),
-            "status_line": status, "tables": tables, "figures": figures, "findings": findings}
+    failure = _failure(res, tables)
+    return {"name": str(name), "title": typeset(res.get("title", name)), "summary": typeset(res.get("summary", "")),
+            "status_line": typeset(status), "tables": tables, "figures": figures, "findings": findings,
+            "failure": failure}
+
+
+def _failure(res: dict, tables: list) -> dict | None:
+    """A study whose status is not success: ``{"text", "refs"}`` naming the study and its failed checks.
+
+    The detail comes from the rows of the study's checks table (a table with "passed" and "detail"
+    columns) whose "passed" cell is "no"; without such rows, from the study's message.
+    """
+    status = str(res.get("status", "?"))
+    if status == "success":
+        return None
+    details, refs = [], []
+    for t in tables:
+        cols = [c.lower() for c in t["columns"]]
+        if "passed" not in cols:
+            continue
+        ip, idt = cols.index("passed"), cols.index("detail") if "detail" in cols else None
+        bad = [r for r in t["rows"] if str(r[ip]).strip().lower() in ("no", "false")]
+        details += [f"{r[0]}: {r[idt]}" if idt is not None else str(r[0]) for r in bad]
+        refs += [t["label"]] if bad else []
+    detail = "; ".join(details) if details else typeset(res.get("message", "")) or "no detail recorded"
+    return {"text": f"{typeset(res.get('title', res.get('name', '?')))} did not succeed ({status}): {detail}",
+            "refs": refs}
 
 
 def _timing(results_dir: Path, name: str) -> dict | None:
@@ -173,24 +271,96 @@ def _executive_intro(names, results: dict) -> str:
             "section lists all of them.")
 
 
-def _reproducibility(names, results: dict, params, today: str) -> list:
-    """Rows of the reproducibility table: package versions, parameter digest, date, run kinds, seeds."""
+def git_commit(directory: str | Path | None = None) -> str:
+    """Short hash of the checkout ``directory`` (default: the one holding this package), with
+    "+ local changes" when its tree differs from the commit; "unknown" outside a git checkout.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> git_commit(tempfile.gettempdir())
+    'unknown'
+    """
+    import subprocess
+
+    here = Path(__file__).resolve()
+    d = Path(directory) if directory is not None else here.parents[2]
+
+    def git(*args) -> str | None:
+        try:
+            r = subprocess.run(["git", *args], cwd=d, capture_output=True, text=True, timeout=20)
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return r.stdout.strip() if r.returncode == 0 else None
+
+    top = git("rev-parse", "--show-toplevel")
+    if not top or (directory is None and not (Path(top) / "flexcontrol" / "report" / here.name).resolve() == here):
+        return "unknown"  # not a checkout, or this package is an installed copy inside some other checkout
+    head, changes = git("rev-parse", "--short", "HEAD"), git("status", "--porcelain")
+    if not head:
+        return "unknown"
+    return head + (" + local changes" if changes else "") + ("" if changes is not None else " (status unknown)")
+
+
+def machine() -> str:
+    """Platform, CPU count and Python version of this machine, in one line."""
+    import os
+    import platform
+
+    return (f"{platform.system()} {platform.release()} ({platform.machine()}), {os.cpu_count() or '?'} CPUs, "
+            f"Python {platform.python_version()}")
+
+
+def _reproducibility(names, results: dict, params, today: str, timings: dict) -> list:
+    """Rows of the reproducibility table: package versions, commit, machine, parameter digest, date,
+    and per study its run kind, wall time and seeds."""
     from flexcontrol import __version__
 
     first = results[names[0]]
     digests = sorted({r.get("arm", {}).get("digest", "?") for r in results.values()})
     versions = [["flexcontrol", first.get("flexcontrol_version", __version__)]] + [
         [pkg, _pkg_version(pkg)] for pkg in ("numpy", "scipy", "casadi", "control", "matplotlib", "typst")]
-    repro = versions + [["parameter file SHA-256", params.digest()], ["report date", today]]
+    repro = versions + [["git commit (when the report was built)", git_commit()],
+                        ["machine (that built the report)", machine()],
+                        ["parameter file SHA-256", params.digest()], ["report date", today]]
     if len(digests) > 1:
         repro.append(["note", "the studies used different arms: " + ", ".join(d[:12] for d in digests)])
     for n in names:
-        r = results[n]
+        r, t = results[n], timings.get(n) or {}
+        wall = t.get("wall_time_s")
+        when = str(t.get("finished", ""))[:16].replace("T", " ")
         repro.append([f"{n}", f"{'quick' if r.get('quick') else 'full'} run, flexcontrol "
                                f"{r.get('flexcontrol_version', '?')}"
+                      + (f", wall time {float(wall):.3g} s" if wall is not None else ", wall time not recorded")
+                      + (f", finished {when}" if when else "")
                       + (", seeds " + ", ".join(f"{k} = {v}" for k, v in sorted(r["seeds"].items()))
                          if r.get("seeds") else "")])
     return repro
+
+
+def _document(names, results: dict, params, arm, sections: list, today: str, title, repro: list) -> dict:
+    """The content of ``data.json``: everything the template prints."""
+    from flexcontrol import __version__
+
+    # the model-validation study tabulates the errata with their values: the arm section then cites it
+    errata_ref = next((t["label"] for s in sections for t in s["tables"] if t["id"] == "errata"), None)
+    return {
+        "title": str(title) if title else f"flexcontrol report: {params.name}",
+        "subtitle": "Planar two-link flexible arm: studies and model checks",
+        "date": today,
+        "arm": {"name": params.name, "description": params.description},
+        "study_titles": [s["title"] for s in sections],
+        "parameters": _parameter_table(params),
+        "modal": _modal_table(arm),
+        "errata": None if errata_ref else _errata_table(),
+        "errata_ref": errata_ref,
+        "studies": sections,
+        "executive_intro": _executive_intro(names, results),
+        "failures": [s["failure"] for s in sections if s["failure"]],
+        "headlines": [f for s in sections for f in s["findings"] if f["headline"]],
+        "reproducibility": _table("Software, machine and data", ["item", "value"], repro, "tab:report:software"),
+        "footer": f"flexcontrol {__version__}  |  {params.name}  |  parameters SHA-256 {params.digest()[:16]}...",
+    }
 
 
 def build_report(study_names: Sequence[str] | None, results_dir: str | Path, out_pdf: str | Path, *,
@@ -222,7 +392,6 @@ def build_report(study_names: Sequence[str] | None, results_dir: str | Path, out
     """
     import typst
 
-    from flexcontrol import __version__
     from flexcontrol.model.arm import Arm
     from flexcontrol.model.parameters import ArmParameters
 
@@ -239,25 +408,12 @@ def build_report(study_names: Sequence[str] | None, results_dir: str | Path, out
         raise InputError("results", str(results_dir / names[0] / RESULTS_FILE), f"has no arm parameters ({err})") from None
     arm = Arm(params)
     today = _dt.date.today().isoformat()
-    repro = _reproducibility(names, results, params, today)
+    timings = {n: _timing(results_dir, n) for n in names}
+    repro = _reproducibility(names, results, params, today, timings)
     with tempfile.TemporaryDirectory(prefix="flexcontrol-report-") as tmp:
         build = Path(tmp)
-        sections = [_study_section(n, results[n], results_dir, build, _timing(results_dir, n)) for n in names]
-        data = {
-            "title": str(title) if title else f"flexcontrol report: {params.name}",
-            "subtitle": "Planar two-link flexible arm: studies and model checks",
-            "date": today,
-            "arm": {"name": params.name, "description": params.description},
-            "study_titles": [str(results[n].get("title", n)) for n in names],
-            "parameters": _parameter_table(params),
-            "modal": _modal_table(arm),
-            "errata": _errata_table(),
-            "studies": sections,
-            "executive_intro": _executive_intro(names, results),
-            "headlines": [f for s in sections for f in s["findings"] if f["headline"]],
-            "reproducibility": _table("Software and data", ["item", "value"], repro, "tab:report:software"),
-            "footer": f"flexcontrol {__version__}  |  {params.name}  |  parameters SHA-256 {params.digest()[:16]}...",
-        }
+        sections = [_study_section(n, results[n], results_dir, build, timings[n]) for n in names]
+        data = _document(names, results, params, arm, sections, today, title, repro)
         (build / "data.json").write_text(json.dumps(data, ensure_ascii=False), "utf-8")
         (build / "report.typ").write_text(template(), "utf-8")
         try:

@@ -110,3 +110,50 @@ def test_report_accepts_several_names_after_one_study_option(tmp_path):
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "r.pdf").stat().st_size > 1000
+
+
+def test_numbers_and_units_are_typeset(results, tmp_path):
+    from flexcontrol.report.build import typeset
+
+    _, text = _text(build_report(None, results[0], tmp_path / "r.pdf"))
+    assert not re.search(r"(?<![\w.])\d+(\.\d+)?[eE][+-]\d", text)  # no 4.5e+03 anywhere (digests aside)
+    assert "kg m²" in text and "kg m^2" not in text and "+-" not in text
+    assert typeset("4.5e+03 s, 3.31e-05 mm, 1.2e+06 J, 0.0") == "4500 s, 3.31 × 10⁻⁵ mm, 1.2 × 10⁶ J, 0.0"
+
+
+def test_errata_once_and_reproducibility_names_commit_machine_and_wall_times(results, tmp_path):
+    import platform
+
+    _, text = _text(build_report(None, results[0], tmp_path / "r.pdf"))
+    assert text.count("h107") == 1  # the coefficient list is printed by the model-validation study only
+    for needle in ("git commit", "machine", f"Python {platform.python_version()}", "CPUs", "wall time"):
+        assert needle in text, needle
+
+
+def test_git_commit_fails_gracefully(tmp_path):
+    from flexcontrol.report.build import git_commit
+
+    assert git_commit(tmp_path) == "unknown"
+    here = git_commit()
+    assert here == "unknown" or re.fullmatch(r"[0-9a-f]{4,40}( \+ local changes)?", here), here
+
+
+def test_a_failed_check_opens_the_summary_and_the_conclusions(results, tmp_path):
+    import json
+    import shutil
+
+    src, _ = results
+    out = tmp_path / "res"
+    shutil.copytree(src, out)
+    path = out / "model-validation" / "results.json"
+    doc = json.loads(path.read_text())
+    doc.update(status="check-failed", success=False, message="failed: free undamped motion conserves energy")
+    checks = next(t for t in doc["tables"] if t["id"] == "checks")
+    checks["rows"][3] = [checks["rows"][3][0], "NO", "max |E - E0|/E0 = 3.1e-05 > 1e-07 over 3 s"]
+    path.write_text(json.dumps(doc))
+    _, text = _text(build_report(None, out, tmp_path / "r.pdf"))
+    summary = text.split("Executive summary", 2)[2]  # after the outline's entry and the heading
+    assert summary.lstrip().startswith("Failed check. Model validation did not succeed (check-failed): free "
+                                       "undamped motion conserves energy: max |E - E0|/E0 = 3.1 × 10⁻⁵ > 10⁻⁷"), summary[:200]
+    conclusions = text.split("Conclusions")[-1]
+    assert "Failed check. Model validation did not succeed" in conclusions
