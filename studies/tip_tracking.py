@@ -36,10 +36,8 @@ smaller than rigid computed torque + feedback, and every tracker of the tip plan
 (``TIP_TRACKERS``) meets the rules other than the step time (a measurement of the machine's load,
 reported in the verdict).
 
-The MPCs use the default MPC weights (the default DLQR's, at the MPC rate, at mid-path): the
-generic ``MPCWeights()`` make a high-gain loop that destabilises the plant's third modes (32 and
-40 Hz, above the design model) at 100 Hz, so that NMPC-RTI left the model's validity region or
-ended 0.3 m off target on the full run.
+The MPCs use the default MPC weights (the default DLQR's at the MPC rate): the generic
+``MPCWeights()`` destabilise the plant's third modes (32 and 40 Hz) at 100 Hz.
 """
 
 from __future__ import annotations
@@ -255,22 +253,17 @@ def build_controller(arm, name: str, P: dict, quick: bool) -> dict:
         from flexcontrol.mpc import LinearMPC
         from flexcontrol.mpc import NonlinearMPC
 
-        from flexcontrol.mpc.defaults import lqr_defaults
-
         p = plans["inversion"]
         X, U = mpc_reference(p, MPC_RATE, P["duration"])
         N = (LMPC_HORIZON if name == "linear MPC" else NMPC_HORIZON)[i]
-        # the default MPC's weights (the default DLQR's at the MPC rate, here at mid-path): the
-        # generic MPCWeights() are a high-gain loop whose unconstrained gain leaves the sampled loop
-        # on the model with one more mode per link at spectral radius 1.034 (0.99997 with these)
-        weights, _ = lqr_defaults(arm, target=th_mid, rate=MPC_RATE, transition=None)
-        ocp = MPCProblem.create(arm, x_ref=X, u_ref=U, horizon=N, rate=MPC_RATE, weights=weights,
+        # default weights: the default DLQR's at the MPC rate (see the module docstring)
+        ocp = MPCProblem.create(arm, x_ref=X, u_ref=U, horizon=N, rate=MPC_RATE,
                                 constraints=MPCConstraints(torque=TORQUE_LIMIT))
         mpc = LinearMPC(ocp, mode="ltv") if name == "linear MPC" else NonlinearMPC(ocp, mode="rti")
         kind = "LTV along the reference" if name == "linear MPC" else "real-time iteration"
         return {"controller": HeldController(mpc, rate=MPC_RATE, sim_rate=SIM_RATE), "mpc": mpc, "sensor": None,
                 "rate": MPC_RATE, "plan": p, "q0": p.q0,
-                "info": f"inversion reference, {kind}, N = {N}, {MPC_RATE:g} Hz, default (DLQR) weights at mid-path"}
+                "info": f"inversion reference, {kind}, N = {N}, {MPC_RATE:g} Hz, default (DLQR) weights"}
     raise ValueError(f"unknown controller {name!r}")
 
 
@@ -372,12 +365,6 @@ def rules() -> "PerformanceRules":
     return PerformanceRules(max_tip_rms_m=size, max_residual_m=size)
 
 
-def plan_energy(plan) -> float:
-    """Actuator work of a plan's own feedforward along its reference, ``int |u_ff . theta_dot_ref| dt``, J."""
-    nq = plan.x_ref.shape[1] // 2
-    return float(np.sum(np.abs(np.sum(plan.u_ff[:-1] * plan.x_ref[:-1, nq:nq + 2], axis=1))) * plan.dt)
-
-
 def judge(r: dict, P: dict, *, realtime: bool = True) -> tuple[bool, list]:
     """The verdict of one run: completed, and performed by :func:`rules` (every failed rule listed;
     ``realtime=False`` leaves out the step-time rule, a measurement of this machine's load)."""
@@ -390,7 +377,7 @@ def judge(r: dict, P: dict, *, realtime: bool = True) -> tuple[bool, list]:
     tr, desired = r["trajectory"], P["plans"]["inversion"]
     end = desired.t_pre + desired.move_duration
     m = dict(r["metrics"], **torque_chatter(tr.t, tr.u, TORQUE_LIMIT, after=end),
-             energy_reference_j=plan_energy(desired), step_time_p99_s=r["p99_sample_s"], period_s=1.0 / r["rate_hz"])
+             energy_reference_j=desired.work, step_time_p99_s=r["p99_sample_s"], period_s=1.0 / r["rate_hz"])
     r["metrics"].update(at_limit_fraction_after=m["at_limit_fraction_after"],
                         limit_switches_per_s=m["limit_switches_per_s"])
     return performance_verdict(m, replace(rules(), realtime=realtime))
@@ -457,42 +444,37 @@ def tip_error_figure(runs, desired):
     return fig
 
 
-def deflection_figure(arm, runs, desired):
+def _channel_figure(runs, desired, values, ylabels, *, step=False, title=None):
+    """Two stacked panels (one per link or joint) of ``values(trajectory) -> (n, 2)`` per run."""
     from flexcontrol.viz.plotting import color_for
 
     plt = pyplot()
     fig, ax = plt.subplots(2, 1, figsize=(9, 5.2), layout="constrained", sharex=True)
     for r in _done(runs):
-        tr = r["trajectory"]
-        w = 1e3 * arm.tip_deflections(tr.q)
+        tr, v = r["trajectory"], values(r["trajectory"])
         for i in range(2):
-            ax[i].plot(tr.t, w[:, i], color=color_for(r["name"]), lw=0.9, label=r["name"])
+            draw = ax[i].step if step else ax[i].plot
+            draw(tr.t[:len(v)], v[:, i], color=color_for(r["name"]), lw=0.9, label=r["name"],
+                 **({"where": "post"} if step else {}))
     for i in range(2):
         _move_lines(ax[i], desired)
-        ax[i].set(ylabel=f"tip deflection of link {i + 1} (mm)")
+        ax[i].set(ylabel=ylabels[i])
         ax[i].grid(True, alpha=0.3)
     ax[1].set_xlabel("time (s)")
     ax[0].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    if title:
+        fig.suptitle(title)
     return fig
+
+
+def deflection_figure(arm, runs, desired):
+    return _channel_figure(runs, desired, lambda tr: 1e3 * arm.tip_deflections(tr.q),
+                           [f"tip deflection of link {i} (mm)" for i in (1, 2)])
 
 
 def torque_figure(runs, desired):
-    from flexcontrol.viz.plotting import color_for
-
-    plt = pyplot()
-    fig, ax = plt.subplots(2, 1, figsize=(9, 5.2), layout="constrained", sharex=True)
-    for r in _done(runs):
-        tr = r["trajectory"]
-        for i in range(2):
-            ax[i].step(tr.t, tr.u[:, i], where="post", color=color_for(r["name"]), lw=0.9, label=r["name"])
-    for i in range(2):
-        _move_lines(ax[i], desired)
-        ax[i].set(ylabel=rf"$\tau_{i + 1}$ (N m)")
-        ax[i].grid(True, alpha=0.3)
-    ax[1].set_xlabel("time (s)")
-    ax[0].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-    fig.suptitle(f"joint torques (limits {TORQUE_LIMIT} N m)")
-    return fig
+    return _channel_figure(runs, desired, lambda tr: tr.u, [rf"$\tau_{i}$ (N m)" for i in (1, 2)], step=True,
+                           title=f"joint torques (limits {TORQUE_LIMIT} N m)")
 
 
 # ---------------------------------------------------------------------- tables and run

@@ -346,6 +346,10 @@ class MPCProblem:
         output : {"joints", "tip"}
             Output whose error is weighted.
         weights : MPCWeights, optional
+            Default (``output="joints"``): the default DLQR's weights at ``rate`` at the target or
+            the middle of ``x_ref`` (:func:`~flexcontrol.mpc.defaults.lqr_defaults`). The generic
+            ``MPCWeights()`` (``output="tip"``'s default) are a high-gain loop: at 100 Hz on the
+            benchmark arm it leaves the model with one more mode per link at spectral radius 1.034.
         constraints : MPCConstraints, optional
         terminal_time_constant : float or None
             The terminal weight is the Riccati solution of the LQR problem discounted by
@@ -382,12 +386,17 @@ class MPCProblem:
         rate = _positive("rate", rate)
         if output not in OUTPUTS:
             raise InputError("output", output, f"must be one of {', '.join(OUTPUTS)}")
-        weights = _check_weights(weights, arm.nq)
         constraints = MPCConstraints() if constraints is None else constraints
         if not isinstance(constraints, MPCConstraints):
             raise InputError("constraints", type(constraints).__name__, "must be an MPCConstraints")
         constraints = constraints.resolved(arm)
         X, Ur = _reference(arm, target, x_ref, u_ref, constraints.torque)
+        if weights is None and output == "joints":
+            from flexcontrol.mpc.defaults import lqr_defaults
+
+            theta = tuple(float(v) for v in X[X.shape[0] // 2, :2])
+            weights, _ = lqr_defaults(arm, target=theta, rate=rate, transition=None)
+        weights = _check_weights(weights, arm.nq)
         if terminal_time_constant is not None:
             terminal_time_constant = _positive("terminal_time_constant", terminal_time_constant)
         if transition is not None:

@@ -121,6 +121,13 @@ class FeedforwardPlan:
         """Largest ``|u_ff|`` of each joint, N m."""
         return np.max(np.abs(self.u_ff), axis=0)
 
+    @property
+    def work(self) -> float:
+        """Actuator work of the feedforward along the reference, ``int |u_ff . theta_dot_ref| dt``, J
+        (the same integral as the ``energy_j`` of :func:`flexcontrol.design.manoeuvre_metrics`)."""
+        nq = self.x_ref.shape[1] // 2
+        return float(np.sum(np.abs(np.sum(self.u_ff[:-1] * self.x_ref[:-1, nq:nq + 2], axis=1))) * self.dt)
+
     def high_frequency_fraction(self, cutoff: float = 10.0) -> float:
         """RMS of the torque's content above ``cutoff`` Hz over the torque's RMS (the larger of the
         two joints), from the discrete Fourier transform of the held torque over the plan."""

@@ -9,9 +9,9 @@ e.g. ``"model-validation"``), ``TITLE`` and a function::
 (CSV, NPZ) and figures (PNG and vector PDF, :func:`save_figure_pair`) there, and
 :func:`run_study` writes ``results.json`` (everything in the :class:`StudyResult`, the arm's
 parameters and digest) and ``timing.json`` (wall times; the only file that changes from run to
-run). Every file is written atomically. Adding a study means adding one module to
-``flexcontrol/study_defs`` (it is discovered by name) and, optionally, a thin script in
-``studies/`` that calls :func:`main`.
+run). Every file is written atomically. A built-in study is one script in the top-level ``studies/``
+folder (installed as ``flexcontrol.studies.builtin``, discovered by name); any other script runs
+with ``flexcontrol study run PATH.py``.
 
 Sweeps over independent cases use :func:`run_cases`: each finished case is stored as its own
 JSON file keyed by a hash of the case, so an interrupted sweep resumes where it stopped.

@@ -8,34 +8,18 @@ from __future__ import annotations
 
 import numpy as np
 
-#: Joint configurations at rest, rad.
-START = (0.0, 0.3)
-TARGET = (0.2, 0.5)
 #: Torque saturation of the simulator and torque constraints of the MPC problems, N m.
 TORQUE_LIMIT = (2.0, 1.0)
 #: Simulator (and linear controllers') sample rate, Hz.
 SIM_RATE = 1000.0
 #: MPC rate, Hz (torque held in between).
 MPC_RATE = 100.0
-#: Horizons (samples) of linear MPC and NMPC-RTI: (quick, full).
-LMPC_HORIZON = (10, 20)
-NMPC_HORIZON = (10, 15)
-#: Durations (s) and final windows for the residual vibration (s): (quick, full).
-DURATION = (2.0, 6.0)
-WINDOW = (0.5, 1.0)
-#: Pass threshold on the final joint error, as a fraction of the joint move: (quick, full).
-FINAL_FRACTION = (0.5, 0.1)
 #: Joint PD gains (N m/rad, N m s/rad).
 PD_GAINS = ((4.0, 2.0), (1.2, 0.15))
 #: Pole placement: damping ratios asked of the flexible modes (at their pinned frequencies).
 PLACE_FLEXIBLE = (0.1, 0.05, 0.01, 0.01)
-#: Elbow angles of the gain-scheduled LQR, rad.
-SCHEDULE_GRID = (0.2, 0.3, 0.4, 0.5, 0.6)
 #: Seed of the LQG sensor noise.
 SEED = 20240611
-
-#: Controllers in the order of tables and legends.
-CONTROLLERS = ("joint PD", "pole placement", "DLQR", "LQG", "scheduled LQR", "linear MPC", "NMPC-RTI")
 
 
 class HeldController:
@@ -71,56 +55,6 @@ class HeldController:
             self._u = np.array(self.controller(t, y), dtype=float).reshape(2)
         return self._u.copy()
 
-
-def manoeuvre(quick: bool):
-    from flexcontrol.design import Manoeuvre
-
-    i = 0 if quick else 1
-    return Manoeuvre(start=START, target=TARGET, duration=DURATION[i], kind="joint", window=WINDOW[i])
-
-
-def build_controllers(arm, quick: bool, names=CONTROLLERS) -> dict:
-    """``name -> dict(controller, sensor, rate, stable, info)`` for the requested controllers."""
-    from flexcontrol.design import design_lqg, design_lqr, design_pd, design_place, design_scheduled
-    from flexcontrol.mpc import MPCConstraints, MPCProblem
-    from flexcontrol.mpc import LinearMPC
-    from flexcontrol.mpc import NonlinearMPC
-
-    i = 0 if quick else 1
-    out = {}
-    for name in names:
-        if name == "joint PD":
-            d = design_pd(arm, kp=PD_GAINS[0], kd=PD_GAINS[1], theta_ref=TARGET)
-            out[name] = {"controller": d.controller, "sensor": None, "rate": d.rate, "stable": d.stable,
-                         "info": f"kp = {PD_GAINS[0]}, kd = {PD_GAINS[1]}"}
-        elif name == "pole placement":
-            d = design_place(arm, theta_ref=TARGET, flexible=PLACE_FLEXIBLE)
-            out[name] = {"controller": d.controller, "sensor": None, "rate": d.rate, "stable": d.stable,
-                         "info": f"discrete placement, flexible damping {PLACE_FLEXIBLE}"}
-        elif name == "DLQR":
-            d = design_lqr(arm, theta_ref=TARGET, discrete=True, rate=SIM_RATE)
-            out[name] = {"controller": d.controller, "sensor": None, "rate": d.rate, "stable": d.stable,
-                         "info": "default weights"}
-        elif name == "LQG":
-            d = design_lqg(arm, theta_ref=TARGET, seed=SEED, rate=SIM_RATE)
-            out[name] = {"controller": d.controller, "sensor": d.sensor, "rate": d.rate, "stable": d.stable,
-                         "info": "encoders + strain gauges, noise std "
-                             + ", ".join(f"{float(v):g}" for v in d.info["noise_std"]) + f" (rad, 1/m), seed {SEED}"}
-        elif name == "scheduled LQR":
-            s = design_scheduled(arm, SCHEDULE_GRID, theta_ref=TARGET, discrete=True, rate=SIM_RATE)
-            out[name] = {"controller": s.controller, "sensor": None, "rate": s.rate, "stable": s.stable,
-                         "info": f"theta2 grid {list(SCHEDULE_GRID)} rad"}
-        elif name in ("linear MPC", "NMPC-RTI"):
-            N = (LMPC_HORIZON if name == "linear MPC" else NMPC_HORIZON)[i]
-            ocp = MPCProblem.create(arm, target=TARGET, horizon=N, rate=MPC_RATE,
-                                    constraints=MPCConstraints(torque=TORQUE_LIMIT))
-            mpc = LinearMPC(ocp) if name == "linear MPC" else NonlinearMPC(ocp, mode="rti")
-            out[name] = {"controller": HeldController(mpc, rate=MPC_RATE, sim_rate=SIM_RATE), "mpc": mpc,
-                         "sensor": None, "rate": MPC_RATE, "stable": None,
-                         "info": f"N = {N}, {MPC_RATE:g} Hz, OSQP"}
-        else:
-            raise ValueError(f"unknown controller {name!r}")
-    return out
 
 
 

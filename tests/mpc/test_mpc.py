@@ -130,7 +130,8 @@ def test_condensed_matches_sparse(arm, cons, eps, atol, steps):
     # same first torque. With eps 1e-9 the residuals are ~1e-9 in OSQP's scaled units; through the
     # Hessian's condition number (~1e6) that leaves differences of order 1e-5 N m. With the exact
     # (linear) slack penalty ADMM converges slowly: at eps 1e-7 the torques agree to ~1e-4 N m.
-    ocp = _ocp(arm, horizon=20, constraints=cons)
+    # the generic weights: the tolerances above follow from this Hessian's condition number
+    ocp = _ocp(arm, horizon=20, constraints=cons, weights=MPCWeights())
     tight = OSQPSettings(eps_abs=eps, eps_rel=eps, max_iter=200000)
     rng = np.random.default_rng(3)
     states = [np.zeros(12), np.r_[0.15, 0.05, 1e-3 * rng.standard_normal(4), 0.3, -0.2, 1e-2 * rng.standard_normal(4)]]

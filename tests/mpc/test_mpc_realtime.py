@@ -13,7 +13,7 @@ from flexcontrol import Arm, simulate
 from flexcontrol.mpc import build
 from flexcontrol.mpc.linear import LinearMPC
 from flexcontrol.mpc.nonlinear import NonlinearMPC
-from flexcontrol.mpc.problem import DEFAULT_DEFLECTION_FRACTION, MPCConstraints, MPCProblem, OSQPSettings
+from flexcontrol.mpc.problem import DEFAULT_DEFLECTION_FRACTION, MPCConstraints, MPCProblem, MPCWeights, OSQPSettings
 
 RATE = 100.0
 
@@ -80,7 +80,8 @@ def test_daqp_and_osqp_solve_the_same_condensed_qp(arm, soft):
     # is exact; OSQP at eps 1e-9 agrees to ~1e-5 N m (residuals through cond(H) ~ 1e5).
     pytest.importorskip("daqp")
     cons = MPCConstraints(torque=(1.0, 0.5), modal_deflection=(0.01, 0.01), soft=soft)
-    ocp = MPCProblem.create(arm, target=(0.5, 0.5), horizon=15, rate=RATE, constraints=cons)
+    # the generic weights: the tolerance above follows from this Hessian's condition number
+    ocp = MPCProblem.create(arm, target=(0.5, 0.5), horizon=15, rate=RATE, constraints=cons, weights=MPCWeights())
     x = np.zeros(12)
     x[6:8] = (0.3, 0.2)
     tight = OSQPSettings(eps_abs=1e-9, eps_rel=1e-9, max_iter=400000)
