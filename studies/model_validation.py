@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from flexcontrol.studies.setup import undamped
-from flexcontrol.viz.plotting import pyplot
+from flexcontrol.viz.plotting import STYLES, figure_legend, pyplot, style_at
 from flexcontrol.studies.framework import StudyResult, run_cases, save_figure_pair, save_npz, save_table_csv
 
 NAME = "model-validation"
@@ -48,7 +48,7 @@ PUBLISHED = {
     (2, 1): {"f": "2.18", "phi_e": "0.883", "dphi_e": "2.641", "v": "0.033", "w": "0.012"},
     (2, 2): {"f": "15.91", "phi_e": "-0.069", "dphi_e": "-10.853", "v": "0.054", "w": "0.016"},
 }
-QUANTITIES = (("f", "f (Hz)"), ("phi_e", "phi_e (-)"), ("dphi_e", "phi'_e (1/m)"), ("v", "v (kg)"),
+QUANTITIES = (("f", "f (Hz)"), ("phi_e", "φₑ (-)"), ("dphi_e", "φ′ₑ (1/m)"), ("v", "v (kg)"),
               ("w", "w (kg m)"))
 
 
@@ -216,55 +216,61 @@ def convergence_table(results: list[dict], n_show: int = 4) -> dict:
 
 
 def mode_shape_figure(arm):
+    """Clamped-mass mode shapes of both links (dashed: modes beyond the model's count); one legend below."""
     from flexcontrol.model.modes import clamped_mass_modes
 
     plt = pyplot()
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.6), layout="constrained")
+    fig, axes = plt.subplots(1, 2, figsize=(6.7, 3.1), layout="constrained", sharey=True)
     p = arm.parameters
+    freqs = []
     for i, (ax, link) in enumerate(zip(axes, p.links), start=1):
         m, j = p.tip_loads(i)
         modes = clamped_mass_modes(link.length, link.density, link.flexural_rigidity, m, j, max(4, link.modes))
         x = np.linspace(0.0, link.length, 201)
         shapes = modes.shape(x)
-        for k in range(modes.n):
-            style = "-" if k < link.modes else "--"
-            ax.plot(x, shapes[k], style, label=f"mode {k + 1} ({modes.frequency_hz[k]:.3g} Hz)")
+        freqs.append(modes.frequency_hz)
+        for k in range(modes.n):  # marker and colour: the mode; solid: modelled, dotted: not
+            ax.plot(x, shapes[k], **(style_at(k) | {"linestyle": "-" if k < link.modes else ":"}), label=f"mode {k + 1}")
         ax.axhline(0.0, color="0.6", lw=0.8)
-        ax.set(xlabel="position along the link x (m)", ylabel=r"mode shape $\phi_{%dj}(x)$ (-)" % i,
-               title=f"link {i} (tip mass {m:.3g} kg, tip inertia {j:.3g} kg m$^2$)")
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8, loc="best")
+        ax.set(xlabel=f"position along link {i}, x (m)",
+               title=f"link {i}: tip mass {m:.3g} kg, tip inertia {j:.3g} kg m$^2$")
+    axes[0].set_ylabel(r"mode shape $\phi_{ij}(x)$ (-)")
+    leg = figure_legend(fig, axes[:1], ncol=2)
+    n = min(len(f) for f in freqs)
+    for k, text in enumerate(leg.get_texts()[:n]):
+        text.set_text(f"mode {k + 1}: " + ", ".join(f"{f[k]:.3g} Hz (link {i + 1})" for i, f in enumerate(freqs)))
     return fig
 
 
 def energy_figure(free, forced, work):
     plt = pyplot()
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.6), layout="constrained")
+    fig, axes = plt.subplots(1, 2, figsize=(6.7, 2.8), layout="constrained")
     e0 = free.energy[0]
-    axes[0].plot(free.t, (free.energy - e0) / e0)
+    axes[0].plot(free.t, (free.energy - e0) / e0, color=style_at(0)["color"], lw=0.9)
     axes[0].set(xlabel="time (s)", ylabel=r"$(E - E_0)/E_0$ (-)", title="free motion, u = 0, D = 0")
-    axes[1].plot(forced.t, 1e3 * (forced.energy - forced.energy[0]), label=r"$E - E_0$")
-    axes[1].plot(forced.t, 1e3 * work, "--", label=r"work $\int \dot\theta^T u\,dt$")
+    axes[1].plot(forced.t, 1e3 * (forced.energy - forced.energy[0]), label=r"energy change $E - E_0$",
+                 **style_at(0, markers=False))
+    axes[1].plot(forced.t, 1e3 * work, label=r"work of the torques $\int \dot\theta^T u\,dt$",
+                 **style_at(1, markers=False))
     axes[1].set(xlabel="time (s)", ylabel="energy (mJ)", title="bang-bang torques: power balance")
-    axes[1].legend(fontsize=8)
-    for a in axes:
-        a.grid(True, alpha=0.3)
+    figure_legend(fig, ncol=2)
     return fig
 
 
 def convergence_figure(results: list[dict]):
     plt = pyplot()
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.6), layout="constrained", sharey=True)
+    fig, axes = plt.subplots(1, 2, figsize=(6.7, 2.9), layout="constrained", sharey=True)
     ns = [r["modes"] for r in results]
     for ax, key, title in ((axes[0], "locked_hz", "joints locked"), (axes[1], "free_hz", "joints free")):
         for k in range(4):
             pts = [(r["modes"], r[key][k]) for r in results if len(r[key]) > k]
             if pts:
-                ax.plot(*zip(*pts), "o-", label=f"arm mode {k + 1}")
-        ax.set(xlabel="assumed modes per link", ylabel="natural frequency (Hz)", yscale="log", title=title,
-               xticks=ns)
+                ax.plot(*zip(*pts), **style_at(k, markers=False), marker=STYLES[k][2], ms=4, mfc="none",
+                        label=f"arm mode {k + 1}")
+        ax.set(xlabel="assumed modes per link", yscale="log", title=title, xticks=ns)
         ax.grid(True, alpha=0.3, which="both")
-        ax.legend(fontsize=8)
+    axes[0].set_ylabel("natural frequency (Hz)")
+    figure_legend(fig)
     return fig
 
 
@@ -378,7 +384,9 @@ def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
                "rows": [[c, "yes" if ok else "NO", d] for c, ok, d in checks]}] + acc["tables"]
     failed = [c for c, ok, _ in checks if not ok]
     summary, findings = _text(arm, r, acc["metrics"], duration, max_modes)
-    captions = {"mode_shapes": "Clamped-mass mode shapes of both links (normalised in the kinetic-energy inner product).",
+    n_model = ", ".join(str(lk.modes) for lk in arm.parameters.links)
+    captions = {"mode_shapes": "Clamped-mass mode shapes of both links (normalised in the kinetic-energy inner product); "
+                               f"solid: the modes the model keeps ({n_model} per link), dotted: the next ones.",
                 "energy": "Energy of a free undamped motion (drift) and, under bang-bang torques, the energy change "
                           "against the work of the torques.",
                 "convergence": "Natural frequencies of the coupled arm (joints locked and free, q = 0) against the "

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from flexcontrol.studies.framework import StudyResult, save_figure_pair, save_npz
-from flexcontrol.viz.plotting import pyplot
+from flexcontrol.viz.plotting import STYLES, figure_legend, pyplot, style_at
 
 NAME = "model-validity"
 TITLE = "Validity of the explicit model against the exact model"
@@ -34,7 +34,7 @@ PART_TOL = 1e-3
 #: that breaks the explicit model, and a moderate one inside its validity region.
 MANOEUVRES = (("large", "pulse:0.4,0,0.3", 1.5), ("moderate", "pulse:0.2,0.05,0.5", 0.0))
 DURATION = 3.0
-#: Integrator tolerance: model differences below 1 um are not resolved at this tolerance.
+#: Integrator tolerance: model differences below 1 µm are not resolved at this tolerance.
 RTOL = 1e-9
 
 
@@ -88,34 +88,39 @@ def manoeuvre_runs(arm, models, profile: str, theta2: float) -> dict:
 
 
 def region_figure(reg, arm):
+    """Breakdown deflections over the elbow angle; a link whose model never breaks down has no curve
+    (and no legend entry: the caption says so)."""
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(6.7, 3.0), layout="constrained")
+    fig, ax = plt.subplots(figsize=(6.7, 2.9), layout="constrained")
     th = reg["theta2"]
-    for link, c in ((1, "#1f77b4"), (2, "#2ca02c")):
+    for link, k in ((1, 0), (2, 2)):
         for tag, ls in (("pos", "-"), ("neg", "--")):
             w = reg[f"link{link}_{tag}_m"]
-            ax.plot(th, np.where(np.isfinite(w), 1e3 * w, np.nan), ls, color=c, marker=".",
-                    label=f"link {link}, {'+' if tag == 'pos' else '-'} first mode")
-    ax.set(xlabel="elbow angle theta2 (rad)", ylabel="tip deflection at breakdown (mm)",
-           title="validity region of the explicit model (B(q) positive definite below the curves)")
-    ax.legend(fontsize=7, ncol=2)
+            ax.plot(th, np.where(np.isfinite(w), 1e3 * w, np.nan), **(style_at(k + (tag == "neg"), markers=False)
+                                                                    | {"linestyle": ls}),
+                    marker=STYLES[k + (tag == "neg")][2], ms=3.5, mfc="none",
+                    label=f"link {link}, {'positive' if tag == 'pos' else 'negative'} first-mode deflection")
+    ax.set(xlabel=r"elbow angle $\theta_2$ (rad)", ylabel="tip deflection at breakdown (mm)")
+    figure_legend(fig, ncol=2)
     return fig
 
 
 def distance_figure(cases):
     plt = pyplot()
-    fig, axes = plt.subplots(1, len(cases), figsize=(6.7, 3.0), layout="constrained", sharey=True)
+    fig, axes = plt.subplots(1, len(cases), figsize=(6.7, 2.9), layout="constrained", sharey=True)
     for ax, (label, runs) in zip(np.atleast_1d(axes), cases.items()):
         specs = list(runs)
-        for spec in specs[:-1]:
+        for k, spec in enumerate(specs[:-1]):
             r = runs[spec]
-            ax.semilogy(r["t"], np.maximum(1e3 * r["distance"], 1e-6), lw=0.9, label=spec)
+            st = style_at(k)
+            ax.semilogy(r["t"], np.maximum(1e3 * r["distance"], 1e-6), **(st | {"linewidth": 0.8}), label=spec)
             if r["trajectory"].status != "success":
-                ax.plot(r["t"][-1:], [max(1e3 * r["distance"][-1], 1e-6)], "x", color="k", ms=7)
+                ax.plot(r["t"][-1:], [max(1e3 * r["distance"][-1], 1e-6)], "x", color=st["color"], ms=7, mew=1.5,
+                        label="run ended early")
         ax.axhline(1e3 * PART_TOL, color="0.4", ls=":", lw=0.8)
         ax.set(xlabel="time (s)", title=f"{label} manoeuvre, against {specs[-1]}")
     np.atleast_1d(axes)[0].set_ylabel("tip distance (mm)")
-    np.atleast_1d(axes)[0].legend(fontsize=7)
+    figure_legend(fig)
     return fig
 
 
@@ -127,7 +132,7 @@ def _tables(reg, cases, show) -> tuple[dict, dict]:
     region = {"id": "region", "title": "Tip deflection at which the explicit model's inertia matrix loses positive "
               "definiteness, along the first mode of each link",
               "columns": ["theta2 (rad)", "link 1, + (mm)", "link 1, - (mm)", "link 2, + (mm)", "link 2, - (mm)",
-                          "exact min eig of B (kg m^2)"], "rows": rows,
+                          "exact min eig of B (kg m²)"], "rows": rows,
               "note": "The last column is the smallest eigenvalue of the exact model's B at the link-1 breakdown state."}
     mrows = []
     for label, runs in cases.items():
@@ -158,7 +163,7 @@ def _findings(reg, cases) -> tuple[dict, list]:
     findings = [{"text": f"The explicit model's inertia matrix loses positive definiteness at link-1 tip deflections "
                          f"down to {m['validity_link1_min_mm']:.3g} mm (at theta2 = {reg['theta2'][i]:.3g} rad), and "
                          f"{link2}; the exact model's stays positive definite there (smallest eigenvalue "
-                         f"{m['exact_min_eig_at_breakdown']:.2g} kg m^2)",
+                         f"{m['exact_min_eig_at_breakdown']:.2g} kg m²)",
                  "refs": ["region", "validity_region"], "headline": True}]
     big = cases.get("large", {})
     if big:
@@ -208,8 +213,12 @@ def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
                f"({'; '.join(f'{lbl}: {p} from theta2 = {t:g} rad' for lbl, p, t in MANOEUVRES)}). "
                f"On the large one the explicit model ends with status {ex_large.status} at {ex_large.t[-1]:.3g} s. "
                "Closed-loop evaluations in the other studies therefore use the exact model as the plant.")
+    flat = [k for k in (1, 2) if not np.isfinite(reg[f"link{k}_m"]).any()]
     captions = {"validity_region": "Link tip deflection, along each link's first mode, at which the explicit model's "
-                                   "B(q) stops being positive definite, over the elbow angle.",
+                                   "B(q) stops being positive definite, over the elbow angle (B is positive definite "
+                                   "below the curves)"
+                                   + ("." if not flat else f"; no curve for link {' or '.join(map(str, flat))}: the model "
+                                      "stays positive definite up to one link length along it at every angle."),
                 "tip_distance": f"Tip distance of each model to the reference (log scale; dotted: {1e3 * PART_TOL:g} mm; "
                                 "x: the run ended early)."}
     return StudyResult(name=NAME, title=TITLE, summary=summary, figures=figures, tables=[region_t, runs_t],

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flexcontrol.viz.plotting import pyplot
+from flexcontrol.viz.plotting import PALETTE, figure_legend, pyplot, style_at
 from flexcontrol.studies.framework import StudyResult, save_figure_pair, save_npz
 
 NAME = "open-loop-response"
@@ -23,6 +23,9 @@ TITLE = "Open-loop bang-bang response"
 TORQUE = (0.2, 0.05)
 HALF = 0.5
 RTOL, ATOL = 1e-10, 1e-12
+#: Final window (s) over which the end state is given as a range, (quick, full): the undamped arm keeps
+#: swinging, so one sample would be arbitrary; the window spans more than one period of its slowest vibration.
+END_WINDOW = (1.0, 2.0)
 
 
 def manoeuvre(arm, duration: float):
@@ -59,25 +62,26 @@ def response_metrics(arm, tr) -> dict:
 
 
 def response_figure(arm, tr, work):
+    """Joint angles, tip deflections, torques and energy; colour and style name the joint or link."""
     plt = pyplot()
-    fig, ax = plt.subplots(2, 2, figsize=(6.7, 4.8), layout="constrained", sharex=True)
-    ax[0, 0].plot(tr.t, tr.q[:, 0], label=r"$\theta_1$")
-    ax[0, 0].plot(tr.t, tr.q[:, 1], label=r"$\theta_2$")
-    ax[0, 0].set(ylabel="joint angle (rad)")
+    fig, ax = plt.subplots(2, 2, figsize=(6.7, 4.4), layout="constrained", sharex=True)
+    s1, s2 = style_at(0, markers=False), style_at(1, markers=False)
     w = arm.tip_deflections(tr.q)
-    ax[0, 1].plot(tr.t, 1e3 * w[:, 0], label="link 1")
-    ax[0, 1].plot(tr.t, 1e3 * w[:, 1], label="link 2")
+    ax[0, 0].plot(tr.t, tr.q[:, 0], **s1, label=r"joint 1 / link 1 ($\theta_1$, $w_1$, $\tau_1$)")
+    ax[0, 0].plot(tr.t, tr.q[:, 1], **s2, label=r"joint 2 / link 2 ($\theta_2$, $w_2$, $\tau_2$)")
+    ax[0, 0].set(ylabel="joint angle (rad)")
+    ax[0, 1].plot(tr.t, 1e3 * w[:, 0], **s1)
+    ax[0, 1].plot(tr.t, 1e3 * w[:, 1], **s2)
     ax[0, 1].set(ylabel="tip deflection (mm)")
-    ax[1, 0].step(tr.t, tr.u[:, 0], where="post", label=r"$\tau_1$")
-    ax[1, 0].step(tr.t, tr.u[:, 1], where="post", label=r"$\tau_2$")
+    ax[1, 0].step(tr.t, tr.u[:, 0], where="post", **s1)
+    ax[1, 0].step(tr.t, tr.u[:, 1], where="post", **s2)
     ax[1, 0].set(xlabel="time (s)", ylabel="torque (N m)")
-    ax[1, 1].plot(tr.t, 1e3 * tr.energy, label="energy E")
-    ax[1, 1].plot(tr.t, 1e3 * work, "--", label="work of the torques")
+    ax[1, 1].plot(tr.t, 1e3 * tr.energy, **style_at(6, markers=False), label="energy E")
+    ax[1, 1].plot(tr.t, 1e3 * work, **(style_at(3, markers=False) | {"linestyle": ":"}), label="work of the torques")
     ax[1, 1].set(xlabel="time (s)", ylabel="energy (mJ)")
     for a in ax.flat:
         a.axvline(2 * HALF, color="0.6", lw=0.8, ls=":")
-        a.grid(True, alpha=0.3)
-        a.legend(loc="best", fontsize=8)
+    figure_legend(fig, ncol=2)
     return fig
 
 
@@ -91,65 +95,106 @@ def tip_path_figure(arm, tr):
         shade = str(0.75 - 0.6 * k / (len(idx) - 1))
         for link in range(2):
             ax.plot(pts[k, link, :, 0], pts[k, link, :, 1], color=shade, lw=1.5,
-                    label=f"t = {tr.t[i]:.2f} s" if link == 0 else None)
-    ax.plot(tr.tip[:, 0], tr.tip[:, 1], color="#d62728", lw=1.0, label="tip path")
+                    label=f"arm at t = {tr.t[i]:.2f} s" if link == 0 else None)
+    ax.plot(tr.tip[:, 0], tr.tip[:, 1], color=PALETTE[1], lw=1.0, label="tip path")
     reach = float(sum(arm.lengths))
     ax.set(xlabel="x (m)", ylabel="y (m)", aspect="equal", xlim=(-0.05 * reach, 1.05 * reach),
            ylim=(-0.3 * reach, 0.3 * reach), title="arm during the torque profile")
-    ax.legend(fontsize=6.5, loc="lower left", ncol=2)
     ref = tr.tip[-1]
-    az.plot(1e3 * (tr.tip[:, 0] - ref[0]), 1e3 * (tr.tip[:, 1] - ref[1]), color="#d62728", lw=0.8)
-    az.plot([0.0], [0.0], "s", color="#d62728", label="tip at the end")
+    az.plot(1e3 * (tr.tip[:, 0] - ref[0]), 1e3 * (tr.tip[:, 1] - ref[1]), color=PALETTE[1], lw=0.8)
+    az.plot([0.0], [0.0], "s", color="k", mfc="none", label="tip at the end")
     az.set(xlabel="x - x(end) (mm)", ylabel="y - y(end) (mm)", title="tip path, zoomed")
     az.locator_params(nbins=5)
-    az.legend(fontsize=7, loc="best")
+    figure_legend(fig, ncol=4)
     return fig
+
+
+def end_swing(tr, window: float) -> dict:
+    """Range of each joint angle (rad) over the last ``window`` seconds: ``{"theta1": (min, max), ...}``.
+
+    An undamped arm keeps swinging after the torques end, so its end state is a range, not a sample.
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace
+    >>> t = np.linspace(0.0, 4.0, 401)
+    >>> tr = SimpleNamespace(t=t, q=np.column_stack([0.1 + 0.05 * np.sin(2 * np.pi * t), 0 * t]))
+    >>> [round(v, 3) for v in end_swing(tr, 1.0)["theta1"]]
+    [0.05, 0.15]
+    """
+    last = tr.t >= tr.t[-1] - window
+    return {f"theta{i + 1}": (float(np.min(tr.q[last, i])), float(np.max(tr.q[last, i]))) for i in range(2)}
+
+
+def _slowest_vibration_hz(arm) -> float:
+    """The lowest natural frequency of the free (pinned-joint) arm at the start, Hz."""
+    from flexcontrol.linear import modal_analysis
+
+    return float(np.min(modal_analysis(arm, [0.0], joints="pinned").frequencies_hz))
+
+
+def _texts(m: dict, spec: str, swing: dict, window: float, f_slow: float) -> tuple[dict, str, list]:
+    """The outcome table, the summary and the findings, all from the metrics ``m``."""
+    (a1, b1), (a2, b2) = swing["theta1"], swing["theta2"]
+    ranges = f"theta1 from {a1:.3f} to {b1:.3f} rad, theta2 from {a2:.3f} to {b2:.3f} rad"
+    resid = "residual_vibration_link2_mm" in m
+    table = {"id": "manoeuvre", "title": "The open-loop manoeuvre and its outcome", "columns": ["quantity", "value"], "rows": [
+        ["torque profile", spec], ["duration (s)", m["duration_s"]], ["integrator", f"dop853, rtol {RTOL:g}"],
+        ["outcome", f"{m['status']}: {m['message']}"],
+        ["peak tip deflection, link 1 / link 2 (mm)", f"{m['peak_tip_deflection_link1_mm']:.3g} / {m['peak_tip_deflection_link2_mm']:.3g}"],
+        [f"joint angles over the last {window:g} s (rad)", ranges],
+        *([["residual vibration after the move, link 1 / link 2 (mm)",
+            f"{m['residual_vibration_link1_mm']:.3g} / {m['residual_vibration_link2_mm']:.3g}"],
+           ["residual energy (mJ)", f"{1e3 * m['residual_energy_J']:.3g}"]] if resid else [])],
+        "note": "Residual vibration: the largest tip deflection after the torque profile ends."}
+    swing_text = (f"The arm does not come to rest: over the last {window:g} s of the run "
+                  f"({window * f_slow:.2g} periods of its slowest vibration, {f_slow:.3g} Hz) it swings with {ranges}")
+    summary = "\n\n".join([
+        f"Bang-bang torques of {TORQUE[0]:g} N m (joint 1) and {TORQUE[1]:g} N m (joint 2), {HALF:g} s each way, "
+        f"would leave a rigid arm at rest. {swing_text}. "
+        f"The tip of link 2 deflects by up to {m['peak_tip_deflection_link2_mm']:.3g} mm "
+        f"(link 1: {m['peak_tip_deflection_link1_mm']:.3g} mm).",
+        (f"With no damping and no feedback the manoeuvre leaves a residual vibration of "
+         f"{m['residual_vibration_link2_mm']:.3g} mm at the tip of link 2 and {m['residual_vibration_link1_mm']:.3g} mm "
+         f"at the tip of link 1 (energy {1e3 * m['residual_energy_J']:.3g} mJ): the motivation for the "
+         "closed-loop designs." if resid else ""),
+    ]).strip()
+    findings = [{"text": swing_text, "refs": ["manoeuvre", "response"]}]
+    if resid:
+        findings.append({"text": f"Without feedback the bang-bang move leaves the tip of link 2 vibrating with "
+                                 f"{m['residual_vibration_link2_mm']:.3g} mm amplitude after the torque ends, "
+                                 f"against a peak of {m['peak_tip_deflection_link2_mm']:.3g} mm during the move",
+                         "refs": ["manoeuvre", "response"]})
+    return table, summary, findings
 
 
 def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
     """Run the manoeuvre, write trajectory data and figures to ``out_dir``."""
     out_dir = Path(out_dir)
     duration = 3.0 if quick else 8.0
+    window = END_WINDOW[0 if quick else 1]
     progress(0, 3, "simulating")
     tr, spec = manoeuvre(arm, duration)
     work = np.concatenate([[0.0], np.cumsum(np.sum(tr.u[:-1] * np.diff(tr.q[:, :2], axis=0), axis=1))])
     progress(1, 3, "metrics")
     m = response_metrics(arm, tr)
-    m["duration_s"] = duration
+    swing = end_swing(tr, window)
+    m.update(duration_s=duration, status=tr.status, message=tr.message, end_window_s=window,
+             **{f"end_{k}_{e}_rad": v for k, (lo, hi) in swing.items() for e, v in (("min", lo), ("max", hi))})
     data = [save_npz(out_dir / "trajectory.npz", t=tr.t, q=tr.q, qd=tr.qd, u=tr.u, tip=tr.tip, energy=tr.energy)]
     progress(2, 3, "figures")
     figures = [*save_figure_pair(response_figure(arm, tr, work), out_dir, "response"),
                *save_figure_pair(tip_path_figure(arm, tr), out_dir, "tip_path")]
     progress(3, 3, "done")
-    table = {"id": "manoeuvre", "title": "The open-loop manoeuvre and its outcome", "columns": ["quantity", "value"], "rows": [
-        ["torque profile", spec], ["duration (s)", duration], ["integrator", f"dop853, rtol {RTOL:g}"],
-        ["outcome", f"{tr.status}: {tr.message}"],
-        ["peak tip deflection, link 1 / link 2 (mm)", f"{m['peak_tip_deflection_link1_mm']:.3g} / {m['peak_tip_deflection_link2_mm']:.3g}"],
-        *([["residual vibration after the move, link 1 / link 2 (mm)",
-            f"{m['residual_vibration_link1_mm']:.3g} / {m['residual_vibration_link2_mm']:.3g}"],
-           ["residual energy (mJ)", f"{1e3 * m['residual_energy_J']:.3g}"]] if "residual_vibration_link2_mm" in m else [])]}
+    table, summary, findings = _texts(m, spec, swing, window, _slowest_vibration_hz(arm))
+    del m["status"], m["message"]
     captions = {
         "response": f"Open-loop bang-bang response ({spec}, N m and s): joint angles, tip deflections of both links, "
-                    "torques, and energy against the work of the torques (dotted line: end of the torque profile).",
+                    "torques, and energy against the work of the torques (dotted vertical line: end of the torque "
+                    "profile).",
         "tip_path": "Left: the arm at six instants of the torque profile (light to dark) and the tip path; right: the tip "
                     "path relative to the final tip position, in mm.",
     }
-    findings = []
-    if "residual_vibration_link2_mm" in m:
-        findings.append({"text": f"Without feedback the bang-bang move leaves the tip of link 2 vibrating with "
-                                 f"{m['residual_vibration_link2_mm']:.3g} mm amplitude after the torque ends, "
-                                 f"against a peak of {m['peak_tip_deflection_link2_mm']:.3g} mm during the move",
-                         "refs": ["manoeuvre", "response"]})
-    summary = "\n\n".join([
-        f"Bang-bang torques of {TORQUE[0]:g} N m (joint 1) and {TORQUE[1]:g} N m (joint 2), {HALF:g} s each way, "
-        f"turn the arm to theta = ({m['final_theta1_rad']:.3f}, {m['final_theta2_rad']:.3f}) rad. "
-        f"The tip of link 2 deflects by up to {m['peak_tip_deflection_link2_mm']:.3g} mm "
-        f"(link 1: {m['peak_tip_deflection_link1_mm']:.3g} mm).",
-        (f"With no damping and no feedback the manoeuvre leaves a residual vibration of "
-         f"{m['residual_vibration_link2_mm']:.3g} mm at the tip of link 2 and {m['residual_vibration_link1_mm']:.3g} mm "
-         f"at the tip of link 1 (energy {1e3 * m['residual_energy_J']:.3g} mJ): the motivation for the "
-         "closed-loop designs." if "residual_vibration_link2_mm" in m else ""),
-    ]).strip()
     return StudyResult(name=NAME, title=TITLE, summary=summary, figures=figures, tables=[table], metrics=m,
                        success=tr.success, status=tr.status, message=tr.message, data=data, captions=captions,
                        findings=findings)
