@@ -24,7 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from flexcontrol.viz.plotting import pyplot
+from flexcontrol.viz.linear_plots import ZERO_RTOL, classify_zeros
+from flexcontrol.viz.plotting import PALETTE, STYLES, pyplot, style_at
 from flexcontrol.studies.framework import StudyResult, save_figure_pair, save_npz, save_table_csv
 
 NAME = "configuration-dependence"
@@ -94,37 +95,56 @@ def is_singular(theta2: float) -> bool:
 
 
 def frequency_figure(pinned, clamped, pd):
+    """Frequencies (pinned, clamped, joint PD) and PD damping over the elbow angle; one legend below:
+    colour and marker name the mode (in increasing frequency, per panel), the line the joint condition."""
     plt = pyplot()
-    fig, ax = plt.subplots(1, 3, figsize=(11, 3.8), layout="constrained")
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    fig, ax = plt.subplots(1, 3, figsize=(6.7, 3.1), layout="constrained")
+    cond = {"pinned": "-", "clamped": "--", "joint PD": "-."}
+
+    def mode_style(j, ls):
+        return style_at(j, markers=False) | {"linestyle": ls, "marker": STYLES[j][2], "ms": 2.5, "mfc": "none",
+                                               "markevery": 6}
+
     for j in range(pinned.frequencies_hz.shape[1]):
-        c = colors[j % len(colors)]
-        ax[0].plot(pinned.theta2, pinned.frequencies_hz[:, j], "o-", ms=3, color=c, label=f"pinned, mode {j + 1}")
-        ax[0].plot(clamped.theta2, clamped.frequencies_hz[:, j], "s--", ms=3, color=c, label=f"clamped, mode {j + 1}")
+        ax[0].plot(pinned.theta2, pinned.frequencies_hz[:, j], **mode_style(j, cond["pinned"]))
+        ax[0].plot(clamped.theta2, clamped.frequencies_hz[:, j], **mode_style(j, cond["clamped"]))
     for j in range(pd.frequencies_hz.shape[1]):
-        c = colors[j % len(colors)]
-        ax[1].plot(pd.theta2, pd.frequencies_hz[:, j], "o-", ms=3, color=c, label=f"mode {j + 1}")
-        ax[2].plot(pd.theta2, pd.damping[:, j], "o-", ms=3, color=c, label=f"mode {j + 1}")
-    ax[0].set(ylabel="natural frequency (Hz)", yscale="log", title="flexible modes: pinned vs clamped joints")
-    ax[1].set(ylabel="natural frequency (Hz)", yscale="log", title=f"joint PD (kp = {KP:g}, kd = {KD:g})")
-    ax[2].set(ylabel="damping ratio (-)", title="damping ratio under the joint PD")
+        ax[1].plot(pd.theta2, pd.frequencies_hz[:, j], **mode_style(j, cond["joint PD"]))
+        ax[2].plot(pd.theta2, pd.damping[:, j], **mode_style(j, cond["joint PD"]))
+    n = max(pinned.frequencies_hz.shape[1], pd.frequencies_hz.shape[1])
+    for j in range(n):  # legend keys only: colour and marker of mode j
+        ax[0].plot([], [], **(mode_style(j, "-") | {"markevery": None}), label=f"mode {j + 1}")
+    for c, ls in cond.items():
+        ax[0].plot([], [], color="0.2", ls=ls, label=c)
+    ax[0].set(ylabel="natural frequency (Hz)", yscale="log", title="flexible modes:\npinned and clamped joints")
+    ax[1].set(ylabel="natural frequency (Hz)", yscale="log", title=f"all modes, joint PD\n(kp = {KP:g}, kd = {KD:g})")
+    ax[2].set(ylabel="damping ratio (-)", title="damping ratio\nunder the joint PD")
     ax[2].set_yscale("symlog", linthresh=1e-7)
     for a in ax:
         a.set_xlabel(r"elbow angle $\theta_2$ (rad)")
         a.grid(True, alpha=0.3, which="both")
-        a.legend(fontsize=6.5, loc="best", ncol=2 if a is ax[0] else 1)
+    _legend_keys_drawn(fig, ax[0], n + len(cond))
     return fig
 
 
+def _legend_keys_drawn(fig, ax, ncol: int) -> None:
+    """One legend below the figure from the key-only lines of ``ax`` (they draw no data)."""
+    handles, labels = ax.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=min(ncol, 5), frameon=False)
+
+
 def zeros_figure(grid, zeros):
+    """Right-half-plane tip zeros (by :func:`flexcontrol.viz.linear_plots.classify_zeros`: numerically zero
+    ones are not counted) and their count over the elbow angle."""
+    from matplotlib.ticker import MaxNLocator, ScalarFormatter
+
     plt = pyplot()
-    fig, ax = plt.subplots(1, 2, figsize=(9, 3.8), layout="constrained")
+    fig, ax = plt.subplots(1, 2, figsize=(6.7, 2.8), layout="constrained")
     for th2, z in zip(grid, zeros):
-        r = np.asarray(z.rhp, dtype=complex)
+        r = classify_zeros(z)["rhp"]
         if r.size:
-            ax[0].plot(np.full(r.size, th2), r.real, "o", mfc="none", color="#d62728", ms=5)
-        ax[1].plot(th2, r.size, "o", color="#d62728" if r.size else "0.4", ms=5)
-    ax[0].plot([], [], "o", mfc="none", color="#d62728", label="RHP zeros (real part)")
+            ax[0].plot(np.full(r.size, th2), r.real, "o", mfc="none", color=PALETTE[1], ms=3.5)
+        ax[1].plot(th2, r.size, "o", color=PALETTE[1] if r.size else "0.4", ms=3.5)
     sing = [g for g in grid if is_singular(g)]
     for a in ax:
         for g in sing:
@@ -132,8 +152,12 @@ def zeros_figure(grid, zeros):
         a.set_xlabel(r"elbow angle $\theta_2$ (rad)")
         a.grid(True, alpha=0.3, which="both")
     ax[0].set(ylabel="real part of the zero (1/s)", yscale="log", title="right-half-plane tip zeros")
-    ax[0].legend(fontsize=8, loc="best")
-    ax[1].set(ylabel="number of RHP zeros (-)", title="count (dotted: singular configurations)")
+    for axis in (ax[0].yaxis.set_major_formatter, ax[0].yaxis.set_minor_formatter):
+        axis(ScalarFormatter())  # plain numbers on a range of about one decade
+    ax[1].set(ylabel="number of RHP zeros", title="count (dotted: singular configurations)")
+    ax[1].yaxis.set_major_locator(MaxNLocator(integer=True))
+    lo, hi = ax[1].get_ylim()
+    ax[1].set_ylim(min(lo, -0.5), max(hi, 0.5) + 0.5)
     return fig
 
 
@@ -154,9 +178,11 @@ def analyse(arm, grid) -> dict:
     pd = modal_analysis(arm, grid, joints=("pd", KP, KD))
     got, ref, eig_err = eigen_check(arm, grid)
     zeros = zero_sweep(arm, grid)
-    rhp_real = [np.sort(np.real(z.rhp)) for z in zeros]
+    classes = [classify_zeros(z) for z in zeros]
+    rhp_real = [np.sort(np.real(c["rhp"])) for c in classes]
     return {"grid": grid, "pinned": pinned, "clamped": clamped, "pd": pd, "ref": ref, "eig_err": eig_err,
-            "zeros": zeros, "n_rhp": np.array([z.rhp.size for z in zeros]), "rhp_real": rhp_real,
+            "zeros": zeros, "n_rhp": np.array([r.size for r in rhp_real]), "rhp_real": rhp_real,
+            "n_origin": np.array([c["origin"].size for c in classes]),
             "regular": np.array([not is_singular(g) for g in grid]),
             "min_rhp": np.array([r[0] if r.size else np.nan for r in rhp_real])}
 
@@ -198,7 +224,9 @@ def _metrics(a: dict) -> dict:
          "pinned_f1_min_hz": float(fp[:, 0].min()), "pinned_f1_max_hz": float(fp[:, 0].max()),
          "clamped_f1_min_hz": float(fc[:, 0].min()), "clamped_f1_max_hz": float(fc[:, 0].max()),
          "pd_min_damping": float(np.min(a["pd"].damping)),
-         "pd_first_mode_min_damping": float(np.min(a["pd"].damping[:, 0]))}
+         "pd_first_mode_min_damping": float(np.min(a["pd"].damping[:, 0])),
+         "max_zeros_at_origin": int(np.max(a["n_origin"])),
+         "configurations_with_zeros_at_origin": int(np.sum(a["n_origin"] > 0))}
     for k in range(fp.shape[1]):
         m[f"pinned_f{k + 1}_variation_rel"] = float((fp[:, k].max() - fp[:, k].min()) / fp[:, k].min())
         m[f"clamped_f{k + 1}_variation_rel"] = float((fc[:, k].max() - fc[:, k].min()) / fc[:, k].min())
@@ -209,7 +237,7 @@ def _text(a: dict, m: dict, zm) -> tuple[str, list]:
     fc, fp = a["clamped"].frequencies_hz, a["pinned"].frequencies_hz
     pdz = a["pd"].damping
     summary = "\n\n".join([
-        f"The arm was linearised about rest at {len(a['grid'])} elbow angles in [0, pi] rad. With the joints "
+        f"The arm was linearised about rest at {len(a['grid'])} elbow angles in [0, π] rad. With the joints "
         f"clamped the first flexible frequency ranges from {fc[:, 0].min():.4g} to {fc[:, 0].max():.4g} Hz; "
         f"with the joints pinned (free) from {fp[:, 0].min():.4g} to {fp[:, 0].max():.4g} Hz. The clamped "
         f"frequencies equal the square roots of the generalised eigenvalues of the deflection block "
@@ -222,7 +250,11 @@ def _text(a: dict, m: dict, zm) -> tuple[str, list]:
         f"regular configuration ({m['regular_configurations_with_rhp_zeros']} of {m['regular_configurations']}); "
         f"at theta = ({THETA_MAP[0]:g}, {THETA_MAP[1]:g}) rad they lie at {_fmt(zm)} 1/s. The tip is a "
         "non-minimum-phase output: high-gain tip feedback is not possible, which is why the controllers "
-        "act on the joints and damp the deflections through the state.",
+        "act on the joints and damp the deflections through the state."
+        + (f" At {m['configurations_with_zeros_at_origin']} configuration(s) up to {m['max_zeros_at_origin']} zeros "
+           f"are numerically zero (|z| at most {ZERO_RTOL:g} times the largest pole magnitude: round-off of a double zero "
+           "at the origin, where the tip Jacobian loses rank) and are not counted as right-half-plane zeros."
+           if m["max_zeros_at_origin"] else ""),
     ])
     f1 = m["clamped_f1_variation_rel"]
     findings = [
@@ -255,7 +287,9 @@ def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
     captions = {
         "frequencies": "Natural frequencies of the linearised arm over the elbow angle: joints pinned, clamped "
                        f"and under the joint PD (kp = {KP:g} N m/rad, kd = {KD:g} N m s/rad).",
-        "rhp_zeros": "Right-half-plane zeros of the joint-torque-to-tip-position transfer over the elbow angle.",
+        "rhp_zeros": "Right-half-plane zeros of the joint-torque-to-tip-position transfer over the elbow angle, and "
+                     f"their number; zeros within {ZERO_RTOL:g} times the largest pole magnitude of the origin or of "
+                     "the imaginary axis are numerically zero or on the axis, not counted as right-half-plane zeros.",
         "pole_zero": f"Poles and zeros of the torque-to-tip transfer at theta = ({THETA_MAP[0]:g}, {THETA_MAP[1]:g}) rad.",
     }
     progress(2, 3, "tables")
@@ -268,7 +302,7 @@ def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
                      clamped_damping=a["clamped"].damping, rhp_count=a["n_rhp"], min_rhp_zero=a["min_rhp"])]
     progress(3, 3, "done")
     metrics = _metrics(a)
-    summary, findings = _text(a, metrics, np.sort(np.real(zmap.rhp)))
+    summary, findings = _text(a, metrics, np.sort(np.real(classify_zeros(zmap)["rhp"])))
     failed = [c for c, ok, _ in checks if not ok]
     return StudyResult(
         name=NAME, title=TITLE, summary=summary, figures=figures, tables=[table, check_table], metrics=metrics,

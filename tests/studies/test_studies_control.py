@@ -70,6 +70,8 @@ def test_configuration_dependence_quick(results, arm):
     assert np.all(sweep["rhp_count"][regular] > 0)
     ids = [t["id"] for t in doc["tables"]]
     assert "checks" in ids and "configurations" in ids
+    # numerically zero zeros (at the stretched arm) are never counted or drawn as right-half-plane zeros
+    assert all(float(z) > 1.0 for row in doc["tables"][0]["rows"] if row[-1] != "none" for z in row[-1].split(", "))
     # every finding cites a table or figure of the study
     stems = {f.rsplit(".", 1)[0] for f in doc["figures"]}
     assert doc["findings"] and all(set(f["refs"]) <= set(ids) | stems for f in doc["findings"])
@@ -96,7 +98,11 @@ def test_controller_comparison_quick(results, arm):
     trajs = np.load(out / cc.NAME / "trajectories.npz")
     lim = np.asarray(cc.torque_limit(arm))
     for table, (label, start, target) in zip(doc["tables"], cc.MANOEUVRES):
-        assert table["id"] == f"metrics-{label}" and [row[0] for row in table["rows"]] == labels
+        # every controller is in one row; identical runs share a row named after all of them
+        assert table["id"] == f"metrics-{label}"
+        assert [name for row in table["rows"] for name in row[0].split(" = ")] == labels
+        cells = [tuple(row[1:]) for row in table["rows"]]
+        assert len(set(cells)) == len(cells)  # merged rows leave no two identical rows
         for row in table["rows"]:
             assert row[1] in ("settled", "not settled", "unstable", "model-invalid", "failed")
             # a verdict is "pass" only for a settled run
@@ -111,6 +117,39 @@ def test_controller_comparison_quick(results, arm):
     # the default LQR passes both manoeuvres on the plant that is not its design model
     assert doc["metrics"]["large_lqr_tip_settling_time_s"] < cc.DURATION[0]
     assert all(set(f["refs"]) <= {t["id"] for t in doc["tables"]} | {"tip_error", "torques"} for f in doc["findings"])
+    # real time: every controller has its step times against its period; none over it is recommended
+    timing = next(t for t in doc["tables"] if t["id"] == "timing")
+    assert [row[0] for row in timing["rows"]] == labels
+    col = timing["columns"].index("p99 within the period")
+    too_slow = {row[0] for row in timing["rows"] if row[col] == "NO"}
+    for f in doc["findings"]:
+        if f["headline"] and " use " in f["text"]:
+            chosen = f["text"].split(" use ", 1)[1].split(":", 1)[0]
+            assert not set(chosen.split(" = ")) & too_slow, f["text"]
+
+
+def _rec(label, settle, rate, p99, vib=1e-4):
+    """A passing run record of :func:`cc.choose`, with its timing."""
+    return {"label": label, "metrics": {"tip_settling_time_s": settle, "residual_vibration_m": vib},
+            "timing": {"period_s": 1.0 / rate, "p99_s": p99, "feasible": p99 <= 1.0 / rate}}
+
+
+def test_choose_never_recommends_on_a_tie_or_a_late_controller():
+    # 2.46 s against 2.47 s at 100 Hz: one sample apart, a tie; equal vibration: no choice
+    pick, text = cc.choose([_rec("NMPC-RTI", 2.46, 100.0, 5e-3), _rec("linear MPC", 2.47, 100.0, 5e-3)])
+    assert pick is None and "tie" in text and "2.46" in text and "2.47" in text
+    # a tie on settling broken by a residual vibration clearly lower (beyond 10 % and 1 um)
+    pick, text = cc.choose([_rec("A", 2.46, 100.0, 5e-3, vib=1e-4), _rec("B", 2.47, 100.0, 5e-3, vib=3e-4)])
+    assert pick["label"] == "A" and "tie on tip settling" in text
+    # vibrations below the 1 um floor do not break a tie
+    pick, _ = cc.choose([_rec("A", 2.46, 100.0, 5e-3, vib=1e-8), _rec("B", 2.47, 100.0, 5e-3, vib=5e-7)])
+    assert pick is None
+    # more than one sample ahead: a choice
+    pick, text = cc.choose([_rec("A", 2.40, 100.0, 5e-3), _rec("B", 2.47, 100.0, 5e-3)])
+    assert pick["label"] == "A" and "settles first" in text
+    # the fastest, but its p99 step time exceeds its period: not recommended, and the reason is given
+    pick, text = cc.choose([_rec("fast", 2.0, 100.0, 14e-3), _rec("B", 2.47, 1000.0, 5e-5)])
+    assert pick["label"] == "B" and "fast settles as fast or faster" in text and "14 ms exceeds its 10 ms" in text
 
 
 def test_a_design_that_fails_its_rule_is_a_classified_result(arm, monkeypatch):
