@@ -9,9 +9,11 @@ def test_readme_opens_with_two_commands_and_ci_runs_the_test_command():
     assert len(block) == 2
     main_job, tests = block
     assert "flexcontrol study all" in main_job and "flexcontrol report" in main_job
-    test_cmd = tests.split("&&")[-1].strip()
-    ci = (ROOT / ".ci" / "run").read_text().strip().splitlines()
-    assert ci[-1].strip() == test_cmd
+    # CI runs both lines as written, read from this block: the tests first, then the main job
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert "awk '/^```bash$/" in ci and "sed -n 1p" in ci and "sed -n 2p" in ci
+    assert ci.index('bash -c "$test_cmd"') < ci.index('bash -c "$main_job"')
+    assert "reports/report.pdf" in main_job or "flexcontrol report" in main_job
 
 
 def test_readme_closed_loop_example_runs(tmp_path, monkeypatch):
