@@ -48,7 +48,7 @@ import numpy as np
 
 from flexcontrol.studies.framework import StudyResult, run_cases, save_figure_pair, save_table_csv
 from flexcontrol.studies.setup import OUTCOMES, classify, slug
-from flexcontrol.viz.plotting import pyplot
+from flexcontrol.viz.plotting import PALETTE, figure_legend, pyplot, style_for
 
 NAME = "robustness"
 TITLE = "Robustness: Monte Carlo over plants and loops, and planned moves on plant corners"
@@ -206,43 +206,88 @@ def outcome_table(summary: dict) -> dict:
     return {"id": "outcomes", "title": "Monte Carlo outcomes per controller (percent of runs) and metric distributions",
             "columns": ["controller", "runs", *[f"{o} (%)" for o in OUTCOMES], "tip settling p5 / p50 / p95 (s)",
                         "residual vibration p50 / p95 (mm)"],
-            "rows": rows, "note": "Settling percentiles over settled runs; residual vibration over runs that completed."}
+            "rows": rows,
+            "note": "runs: closed-loop runs of the controller (plants x loop draws). The outcome columns are percentages "
+                    "of those runs and sum to 100: settled, the tip within 1 mm of its target and staying there before "
+                    "the end; not settled, the run completed but the tip did not stay within 1 mm; unstable, the run "
+                    "diverged on a valid model; model-invalid, the plant left its model's validity region (not counted "
+                    "as instability); failed, the solver or integrator failed or no design met its rule. Tip settling: "
+                    "5th, 50th and 95th percentiles over the settled runs; residual vibration: RMS of the tip about its "
+                    "final mean over the last second, median and 95th percentile over the runs that completed."}
 
 
 def figure(summary: dict):
     plt = pyplot()
-    fig, (a0, a1) = plt.subplots(1, 2, figsize=(6.7, 3.4), layout="constrained")
+    fig, (a0, a1) = plt.subplots(1, 2, figsize=(6.7, 3.2), layout="constrained")
     labels = list(summary)
     y = np.arange(len(labels))
     left = np.zeros(len(labels))
-    colors = {"settled": "#2ca02c", "not settled": "#ff7f0e", "unstable": "#d62728", "model-invalid": "#9467bd",
-              "failed": "#7f7f7f"}
+    colors = {"settled": PALETTE[2], "not settled": PALETTE[3], "unstable": PALETTE[1], "model-invalid": PALETTE[4],
+              "failed": "0.5"}
+    hatches = {"settled": "", "not settled": "//", "unstable": "xx", "model-invalid": "..", "failed": "--"}
     for o in OUTCOMES:
         frac = np.array([100 * summary[lb][o] / summary[lb]["runs"] for lb in labels])
-        a0.barh(y, frac, left=left, color=colors[o], label=o)
+        if np.any(frac > 0):  # an outcome no run had is not drawn, nor named in the legend
+            a0.barh(y, frac, left=left, color=colors[o], hatch=hatches[o], edgecolor="white", lw=0.3, label=o)
         left += frac
-    a0.set(yticks=y, yticklabels=labels, xlabel="runs (%)", title="outcomes")
-    a0.invert_yaxis()
-    a0.legend(fontsize=6.5, loc="lower left", bbox_to_anchor=(0.0, 1.08), ncol=3)
+    a0.set(xlabel="runs (%)", title="outcomes", xlim=(0, 100))
     data = [summary[lb]["settling_all"] for lb in labels]
     keep = [i for i, d in enumerate(data) if len(d)]
     if keep:
         bp = a1.boxplot([data[i] for i in keep], positions=[y[i] for i in keep], orientation="horizontal",
-                        widths=0.6, patch_artist=True, showfliers=True)
+                        widths=0.6, patch_artist=True, showfliers=True, medianprops={"color": "k"})
         for patch in bp["boxes"]:  # neutral boxes: the left panel's colours are the outcomes
             patch.set_facecolor("0.85")
-    a1.set(yticks=y, yticklabels=labels, xlabel="tip settling time of settled runs (s)", title="settling time")
-    a1.invert_yaxis()
+    a1.set(xlabel="tip settling time of settled runs (s)", title="settling time")
+    for a, names in ((a0, labels), (a1, [""] * len(labels))):  # one row per controller, named on the left
+        a.set_yticks(y, names)
+        a.set_ylim(len(labels) - 0.5, -0.5)
+    figure_legend(fig, ncol=len(OUTCOMES))
     return fig
+
+
+def _settled_se(s: dict) -> float:
+    """Standard error of a settled fraction over ``s["runs"]`` runs (the Monte Carlo's sampling noise); the
+    fraction is kept half a run away from 0 and 1, so that all or none of n runs still has an error."""
+    n = s["runs"]
+    p = min(max(s["settled"] / n, 0.5 / n), 1.0 - 0.5 / n)
+    return float(np.sqrt(p * (1.0 - p) / n))
+
+
+def settled_tie(a: dict, b: dict) -> bool:
+    """True when two controllers' settled fractions differ by no more than two standard errors of the difference.
+
+    Examples
+    --------
+    >>> settled_tie({"settled": 199, "runs": 200}, {"settled": 20, "runs": 20})
+    True
+    >>> settled_tie({"settled": 990, "runs": 1000}, {"settled": 800, "runs": 1000})
+    False
+    """
+    diff = abs(a["settled"] / a["runs"] - b["settled"] / b["runs"])
+    return diff <= 2.0 * float(np.hypot(_settled_se(a), _settled_se(b)))
+
+
+def _pct(s: dict) -> str:
+    return f"{100 * s['settled'] / s['runs']:.3g} %"
+
+
+def _extreme(ranked: list, which: str) -> str:
+    """The most (``which="most"``) or least robust controller, or the tie, with the numbers."""
+    ends = ranked if which == "most" else ranked[::-1]
+    tied = [(lb, s) for lb, s in ends if settled_tie(s, ends[0][1])]
+    if len(tied) == 1:
+        return f"{which} robust: {tied[0][0]} ({_pct(tied[0][1])} of {tied[0][1]['runs']} runs settle)"
+    return (f"tie for the {which} robust: " + ", ".join(f"{lb} {_pct(s)} of {s['runs']}" for lb, s in tied)
+            + " (within two standard errors of the Monte Carlo)")
 
 
 def _findings(summary: dict) -> list:
     ranked = sorted(summary.items(), key=lambda kv: -kv[1]["settled"] / kv[1]["runs"])
-    best, worst = ranked[0], ranked[-1]
-    out = [{"text": f"{best[0]} is the most robust: it settles in {100 * best[1]['settled'] / best[1]['runs']:.3g} % of "
-                    f"its {best[1]['runs']} Monte Carlo runs; settled fractions of all: " + ", ".join(
-                        f"{lb} {100 * s['settled'] / s['runs']:.3g} %" for lb, s in ranked)
-                    + f" (least: {worst[0]})", "refs": ["outcomes", "monte_carlo"], "headline": True}]
+    most = _extreme(ranked, "most")
+    out = [{"text": most[0].upper() + most[1:] + "; settled fractions of all: " + ", ".join(
+                        f"{lb} {_pct(s)}" for lb, s in ranked) + "; " + _extreme(ranked, "least"),
+            "refs": ["outcomes", "monte_carlo"], "headline": True}]
     for label, s in ranked:
         if s["settling_p"] is not None and s["settled"] >= 0.5 * s["runs"]:
             p5, p50, p95 = s["settling_p"]
@@ -264,6 +309,9 @@ PLAN_MOVE = 1.5
 PLAN_SETTLE = (1.5, 2.5)
 #: Settling band of the tip about the end point, m.
 PLAN_BAND = 1e-3
+#: Tip RMS errors within this fraction of each other tie: five deterministic plant corners do not rank
+#: model errors more finely.
+PLAN_REL_TOL = 0.10
 #: The plan comparison's methods and its plant corners (each the exact model with 3 modes per link).
 PLAN_METHODS = ("inversion + TVLQR", "computed torque + TVLQR", "input shaping (ZVD) + LQR")
 PLAN_PLANTS = ("nominal", "payload -0.1 kg", "payload +0.1 kg", "EI -10 %", "EI +10 %")
@@ -379,8 +427,6 @@ def plan_table(comp: dict) -> dict:
 
 def plan_figure(comp: dict):
     plt = pyplot()
-    from flexcontrol.viz.plotting import color_for
-
     fig, axes = plt.subplots(1, 2, figsize=(6.7, 2.9), layout="constrained", sharey=True)
     end = comp["path"].end
     for ax, plant in zip(axes, ("nominal", "payload +0.1 kg")):
@@ -389,12 +435,12 @@ def plan_figure(comp: dict):
             if tr is None:
                 continue
             d = np.maximum(np.linalg.norm(tr[1] - end, axis=1), 1e-7)
-            ax.semilogy(tr[0], d, lw=1.0, label=method, color=color_for(method))
-        ax.axhline(PLAN_BAND, color="0.5", lw=0.7, ls="--")
+            ax.semilogy(tr[0], 1e3 * d, label=method, **style_for(method))
+        ax.axhline(1e3 * PLAN_BAND, color="0.5", lw=0.7, ls="--")
         ax.axvline(PLAN_MOVE, color="0.7", lw=0.7)
         ax.set(xlabel="time from the move start (s)", title=plant)
-    axes[0].set_ylabel("tip distance from the end point (m)")
-    axes[0].legend(fontsize=6.5, loc="lower left")
+    axes[0].set_ylabel("tip distance from the end point (mm)")
+    figure_legend(fig, ncol=3)
     return fig
 
 
@@ -419,7 +465,7 @@ def _plan_findings(comp: dict) -> list:
                             f"feedback tracks the path within {1e3 * a[0]:.3g} mm RMS, rigid computed torque with the same "
                             f"feedback design within {1e3 * b[0]:.3g} mm", "refs": ["plans"], "headline": True})
     parts = []
-    for label, plants in (("nominal", nom), ("payload +-0.1 kg", pays), ("EI +-10 %", eis)):
+    for label, plants in (("nominal", nom), ("payload ±0.1 kg", pays), ("EI ±10 %", eis)):
         ratios = [rows[(ct, p)].get("rms_m", np.nan) / rows[(inv, p)].get("rms_m", np.nan) for p in plants]
         ratios = [r for r in ratios if np.isfinite(r)]
         a = span(inv, "rms_m", plants)
@@ -429,7 +475,7 @@ def _plan_findings(comp: dict) -> list:
     if parts:
         worse = None
         a, b = span(inv, "rms_m", pays), span(inv, "rms_m", eis)
-        if a and b:
+        if a and b and abs(a[1] - b[1]) > PLAN_REL_TOL * max(a[1], b[1]):  # else a tie: no "worse" claimed
             worse = "payload" if a[1] > b[1] else "EI"
         out.append({"text": "Tip RMS along the path, plan with feedback, by plant: " + "; ".join(parts)
                             + ("" if worse is None else f" (of the two model errors tried, the {worse} error costs the "
@@ -467,12 +513,12 @@ def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
                     "inertias, modal damping, 3 or 4 modes per link of the exact model) with random torque-gain errors, "
                     f"one sample of delay in half the runs and fresh sensor noise; torques saturated at {TORQUE_LIMIT} N m. "
                     f"Seed {SEED}; every run is reproducible from its case. Then a planned tip move "
-                    f"({comp['path'].length:.3g} m in {PLAN_MOVE:g} s) on five plant corners (nominal, payload +-0.1 kg, "
-                    "EI +-10 %, all with 3 modes per link): the nonlinear stable inversion and rigid computed torque, each "
+                    f"({comp['path'].length:.3g} m in {PLAN_MOVE:g} s) on five plant corners (nominal, payload ±0.1 kg, "
+                    "EI ±10 %, all with 3 modes per link): the nonlinear stable inversion and rigid computed torque, each "
                     "with the LQR designed along it, against input shaping on the LQR.")
     captions = {"monte_carlo": "Left: outcome of the Monte Carlo runs per controller; right: distribution of the tip "
                                "settling time (1 mm band) over the settled runs.",
-                "plans_tip": "Tip distance from the end point of the planned move (log scale, floored at 0.1 um; dashed: "
+                "plans_tip": "Tip distance from the end point of the planned move (log scale, floored at 0.1 µm; dashed: "
                              "the 1 mm band; grey: the move's end) on the nominal plant and with 0.1 kg more payload."}
     for (method, plant), r in comp["rows"].items():
         for key in ("rms_m", "settling_s"):
