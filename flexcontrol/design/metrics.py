@@ -250,7 +250,9 @@ def verdict(metrics: dict, status: str, manoeuvre: Manoeuvre, margins=None) -> t
 
     A design passes only if the run succeeded on the plant (status ``"success"``), the tip
     settled (``tip_settling_time_s`` finite), its tip overshoot is at most
-    ``manoeuvre.max_overshoot_pct``, and, when ``margins`` (a
+    ``manoeuvre.max_overshoot_pct``, it does not chatter between its torque limits (when
+    ``metrics`` has the keys of :func:`~flexcontrol.design.verdicts.torque_chatter`, judged by
+    the default :class:`~flexcontrol.design.verdicts.PerformanceRules`), and, when ``margins`` (a
     :class:`~flexcontrol.design.margins.MarginsResult`) are given, every channel's upper gain
     margin and phase margin meet the manoeuvre's thresholds.
 
@@ -271,6 +273,13 @@ def verdict(metrics: dict, status: str, manoeuvre: Manoeuvre, margins=None) -> t
         return False, f"tip not settled within {manoeuvre.tip_band * 1e3:g} mm by the end"
     if metrics["tip_overshoot_pct"] > manoeuvre.max_overshoot_pct:
         return False, f"tip overshoot {metrics['tip_overshoot_pct']:.3g} % > {manoeuvre.max_overshoot_pct:g} %"
+    if "at_limit_fraction_after" in metrics or "limit_switches_per_s" in metrics:
+        from flexcontrol.design.verdicts import PerformanceRules, performance_verdict
+
+        keys = ("at_limit_fraction_after", "limit_switches_per_s")
+        ok, reasons = performance_verdict({k: metrics[k] for k in keys if k in metrics}, PerformanceRules())
+        if not ok:
+            return False, reasons[0]
     if margins is not None:
         if not margins.success:
             return False, f"margins: {margins.message}"

@@ -127,6 +127,7 @@ def run_closed_loop(arm, plant, name: str, man, *, torque_limit, label: str | No
     from flexcontrol import build_controller, simulate
     from flexcontrol.design import Design, loop_margins, manoeuvre_metrics
     from flexcontrol.design.metrics import verdict
+    from flexcontrol.design.verdicts import torque_chatter
 
     from flexcontrol.design.metrics import METRIC_KEYS
     from flexcontrol.errors import FlexcontrolError
@@ -143,6 +144,8 @@ def run_closed_loop(arm, plant, name: str, man, *, torque_limit, label: str | No
     q0[:2] = man.start
     tr = simulate(plant, q0, duration=man.duration, controller=ctrl)
     metrics = manoeuvre_metrics(plant, tr, man)
+    # saturation over the final window (the residual-vibration window) and limit-to-limit switching
+    metrics |= torque_chatter(tr.t, tr.u, torque_limit, after=float(tr.t[-1]) - man.window)
     margins = loop_margins(arm, ctrl.design) if isinstance(ctrl.design, Design) else None
     ok, reason = verdict(metrics, tr.status, man, margins)
     return {"name": name, "label": label or name, "trajectory": tr, "metrics": metrics, "status": tr.status,

@@ -47,8 +47,18 @@ def test_physical_checks(quick_run, arm):
     out, res, doc = quick_run
     assert res.success, res.message
     table = doc["tables"][0]
+    status, verdict = table["columns"].index("status"), table["columns"].index("verdict")
     assert [r[0] for r in table["rows"]] == list(tt.CONTROLLERS)
-    assert all(r[-1] == "success" for r in table["rows"])
+    assert all(r[status] == "success" for r in table["rows"])
+    # status and verdict differ: joint PD completes but chatters between the torque limits and
+    # leaves the tip 0.1 m off its path; the trackers of the tip plan meet every rule but the step time
+    verdicts = {r[0]: r[1] for r in next(t for t in doc["tables"] if t["id"] == "verdicts")["rows"]}
+    assert table["rows"][0][verdict] == "FAIL" and "chattering" in verdicts["joint PD"]
+    assert "tracking: RMS tip error" in verdicts["joint PD"]
+    for name in tt.TIP_TRACKERS:
+        assert all(x.startswith("real time") for x in verdicts[name].split("; ")) or verdicts[name] == "pass", name
+    rules = next(t for t in doc["tables"] if t["id"] == "rules")["rows"]
+    assert ["tracking", "RMS tip error during the move <= 10 mm"] in rules
     m = doc["metrics"]
     assert m["controllers_completed"] == m["controllers"] == len(tt.CONTROLLERS)
     inv, ct = m["inversion_dlqr_tip_rms_error_mm"], m["computed_torque_dlqr_tip_rms_error_mm"]
@@ -87,8 +97,10 @@ def test_failure_is_data(arm, monkeypatch):
     r = tt.run_controller(arm, "DLQR", P, True)
     assert r["success"] is False and r["status"] == "error" and "design failed" in r["message"]
     assert r["trajectory"] is None and math.isnan(r["metrics"]["tip_rms_move_m"])
-    row = tt.metrics_table([r])["rows"][0]
-    assert row[0] == "DLQR" and row[-1] == "error"
+    table = tt.metrics_table([r])
+    row = table["rows"][0]
+    assert row[0] == "DLQR" and row[table["columns"].index("status")] == "error" and row[-1] == "FAIL"
+    assert r["reasons"] == ["did not complete (error)"]
 
 
 def test_delayed_plan_keeps_the_path(arm):
