@@ -29,7 +29,10 @@ from flexcontrol.model.arm import MODELS, Arm
 from flexcontrol.model.modes import quadrature
 from flexcontrol.model.parameters import MAX_MODES
 
-__all__ = ["plant_from_spec", "state_map", "with_modes"]
+__all__ = ["plant_from_spec", "state_map", "with_modes", "FEM_MAX_ELEMENTS"]
+
+#: Most finite-element cable elements per link of a ``fem:N`` plant.
+FEM_MAX_ELEMENTS = 64
 
 
 def with_modes(parameters, n: int):
@@ -51,8 +54,9 @@ def plant_from_spec(arm: Arm, spec: str) -> Arm:
         The design model (its parameters are the plant's).
     spec : str
         ``KIND`` or ``KIND:N`` with KIND ``explicit`` or ``exact`` and N modes per link (1 to
-        ``MAX_MODES``; default the arm's), or the path of a ``.toml`` parameter file (the exact model of
-        that arm, its own mode counts).
+        ``MAX_MODES``; default the arm's), ``fem:N`` (the finite-element arm of
+        :mod:`flexcontrol.model.fem`, N elements per link), or the path of a ``.toml`` parameter
+        file (the exact model of that arm, its own mode counts).
 
     Returns
     -------
@@ -65,6 +69,12 @@ def plant_from_spec(arm: Arm, spec: str) -> Arm:
             raise InputError("plant", spec, "is not a parameter file")
         return Arm.from_file(spec, model="exact")
     kind, _, n = spec.partition(":")
+    if kind == "fem":     # the finite-element arm (optional extra 'fem'): N elements per link
+        from flexcontrol.model.fem import fem_plant
+
+        if not n.isdigit() or not 1 <= int(n) <= FEM_MAX_ELEMENTS:
+            raise InputError("plant", spec, f"needs N between 1 and {FEM_MAX_ELEMENTS} elements per link after 'fem:'")
+        return fem_plant(arm, int(n))
     if kind not in MODELS:
         raise InputError("plant", spec, f"must be KIND[:N] with KIND in {'/'.join(MODELS)} or a .toml file")
     if not n:
