@@ -11,8 +11,12 @@ Two models of the same assumed-modes kinematics:
 * ``model="explicit"`` (default): De Luca & Siciliano's explicit model, B truncated to first
   order in the deflections (closed-form coefficients for two modes per link, the Lagrangian
   derivation of :mod:`flexcontrol.model.derivation` for other counts);
-* ``model="exact"``: nothing truncated (:mod:`flexcontrol.model.exact`); B stays positive
-  definite at any deflection.
+* ``model="exact"``: nothing truncated (:mod:`flexcontrol.model.exact`), with the axial
+  shortening of the bent links (second-order kinematics: the centrifugal stiffening of a
+  spinning link); B stays positive definite at any deflection;
+* ``model="exact-no-shortening"``: the same without the axial shortening (linear kinematics
+  along each link): it has the centrifugal softening of the deflections without the stiffening,
+  and diverges spuriously at speed (a spun-up link); kept for comparison.
 
 Examples
 --------
@@ -43,8 +47,9 @@ from flexcontrol.model.parameters import ArmParameters
 
 __all__ = ["Arm", "DEFAULT_MAX_DEFLECTION", "MODELS"]
 
-#: Model kinds: the truncated explicit model and the exact model of the same kinematics.
-MODELS = ("explicit", "exact")
+#: Model kinds: the truncated explicit model, the exact model with the links' axial shortening and
+#: the exact model without it.
+MODELS = ("explicit", "exact", "exact-no-shortening")
 
 #: Default validity limit of the small-deflection model: each link's tip deflection may not
 #: exceed this fraction of its length.
@@ -62,7 +67,7 @@ class Arm:
     ----------
     parameters : ArmParameters
         Physical parameters (SI).
-    model : {"explicit", "exact"}
+    model : {"explicit", "exact", "exact-no-shortening"}
         Which model of the kinematics (see the module docstring).
     """
 
@@ -119,8 +124,18 @@ class Arm:
 
     @property
     def model(self) -> str:
-        """``"explicit"`` or ``"exact"``."""
+        """``"explicit"``, ``"exact"`` or ``"exact-no-shortening"``."""
         return self._model
+
+    @property
+    def exact(self) -> bool:
+        """True for the exact models (the exact rotation of link 1's tip slope, nothing truncated)."""
+        return self._model in ("exact", "exact-no-shortening")
+
+    @property
+    def shortening(self) -> bool:
+        """True when the links' points move along them by their axial shortening (``"exact"``)."""
+        return self._model == "exact"
 
     @property
     def explicit(self) -> bool:
@@ -227,7 +242,7 @@ class Arm:
     def _exact(self) -> dict:
         from flexcontrol.model.exact import exact_functions
 
-        return exact_functions(self._parameters, self._modes)
+        return exact_functions(self._parameters, self._modes, shortening=self.shortening)
 
     @cached_property
     def _native(self):
@@ -237,7 +252,7 @@ class Arm:
         return compiled_model((repr(self._parameters), self._model), lambda: {
             "fd": self.casadi_function("forward_dynamics"), "ode": self.casadi_function("ode"),
             "mass": self.casadi_function("mass_matrix"), "bias": self.casadi_function("bias_forces")},
-            f"fc_model_{self._model}")
+            f"fc_model_{self._model.replace('-', '_')}")
 
     def _eval(self, key: str, name: str, *args):
         """Evaluate a model function on (batches of) states: compiled if built, else CasADi."""
@@ -353,13 +368,14 @@ class Arm:
     def joint2_position(self, q: np.ndarray) -> np.ndarray:
         """Position of joint 2, m: shape (2,) or (N, 2)."""
         q = self._check_q(q)
-        return np.stack(np.broadcast_arrays(*kinematics.joint2_position(self._modes, self.lengths, q, np)), axis=-1)
+        return np.stack(np.broadcast_arrays(*kinematics.joint2_position(self._modes, self.lengths, q, np,
+                                                                       shortening=self.shortening)), axis=-1)
 
     def tip_position(self, q: np.ndarray) -> np.ndarray:
         """Tip position (x, y), m, including deflections: shape (2,) or (N, 2)."""
         q = self._check_q(q)
-        return np.stack(np.broadcast_arrays(*kinematics.tip_position(self._modes, self.lengths, q, np,
-                                                                    exact=self._model == "exact")), axis=-1)
+        return np.stack(np.broadcast_arrays(*kinematics.tip_position(self._modes, self.lengths, q, np, exact=self.exact,
+                                                                    shortening=self.shortening)), axis=-1)
 
     def tip_jacobian(self, q: np.ndarray) -> np.ndarray:
         """Jacobian d tip / d q, shape (2, nq) or (N, 2, nq) (m/rad, m/m)."""
@@ -373,7 +389,8 @@ class Arm:
     def link_points(self, q: np.ndarray, n_points: int = 41) -> np.ndarray:
         """Points along the deformed links for drawing, m: shape (2, n_points, 2) or (N, ...)."""
         q = self._check_q(q)
-        return kinematics.link_points(self._modes, self.lengths, q, n_points, exact=self._model == "exact")
+        return kinematics.link_points(self._modes, self.lengths, q, n_points, exact=self.exact,
+                                      shortening=self.shortening)
 
     def tip_deflections(self, q: np.ndarray) -> np.ndarray:
         """Tip deflections w_i(l_i) = sum_j phi_ij,e delta_ij of both links, m."""
@@ -414,7 +431,7 @@ class Arm:
         if self.explicit:
             Bent = equations.inertia_entries(self._coefficients, q, ns)
             hl = equations.bias_entries(self._coefficients, q, qd, ns)
-        elif self._model == "exact":
+        elif self.exact:
             Bm = self._exact["B"](q)
             hv = self._exact["h"](q, qd)
             Bent = {(i, j): Bm[i, j] for i in range(nq) for j in range(i, nq)}
@@ -449,8 +466,9 @@ class Arm:
         x = ca.vertcat(q, qd)
         B, h, qdd = self.symbolic(q, qd, u)
         tip = ca.vertcat(*kinematics.tip_position(self._modes, self.lengths, q, equations.CASADI,
-                                                  exact=self._model == "exact"))
-        joint2 = ca.vertcat(*kinematics.joint2_position(self._modes, self.lengths, q, equations.CASADI))
+                                                  exact=self.exact, shortening=self.shortening))
+        joint2 = ca.vertcat(*kinematics.joint2_position(self._modes, self.lengths, q, equations.CASADI,
+                                                        shortening=self.shortening))
         K = ca.DM(self.stiffness_matrix)
         energy = 0.5 * ca.dot(qd, B @ qd) + 0.5 * ca.dot(q, K @ q)
         fns = {

@@ -216,6 +216,35 @@ class LinkModes:
         x = np.asarray(x, dtype=float)
         return _evaluate(self.coefficients, self.beta_l / self.length, self.length, x, derivative)
 
+    def shortening(self, x: np.ndarray | float) -> np.ndarray:
+        """``G(x) = int_0^x phi'(s) phi'(s)^T ds`` (1/m): the axial shortening of the bent,
+        inextensible link at ``x`` is ``u(x) = -1/2 delta^T G(x) delta`` (m, second order in the
+        deflections).
+
+        Parameters
+        ----------
+        x : float or array_like, shape (k,)
+            Positions along the undeformed link, 0 <= x <= l, m.
+
+        Returns
+        -------
+        ndarray, shape (n, n) or (k, n, n)
+
+        Examples
+        --------
+        >>> from flexcontrol import Arm
+        >>> m = Arm.from_preset().modes[0]
+        >>> G = m.shortening(m.length)
+        >>> bool(np.allclose(G, G.T)), bool(np.all(np.linalg.eigvalsh(G) > 0))
+        (True, True)
+        """
+        xa = np.atleast_1d(np.asarray(x, dtype=float))
+        s = 0.5 * xa[:, None] * (_GL_NODES + 1.0)        # Gauss-Legendre nodes on [0, x]
+        wts = 0.5 * xa[:, None] * _GL_WEIGHTS
+        d = self.shape(s, 1)                              # (n, k, nodes)
+        G = np.einsum("ixk,jxk,xk->xij", d, d, wts)
+        return G[0] if np.ndim(x) == 0 else G
+
     def gram(self) -> np.ndarray:
         """The kinetic-energy Gram matrix of the modes (kg); equals ``m I`` by construction."""
         xs, ws = quadrature(self.length)

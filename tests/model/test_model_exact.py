@@ -3,7 +3,9 @@
 The reference kinetic energy is computed here from scratch: the velocity of every point of the
 deformed links (central differences of positions along the motion) squared and summed by
 Gauss-Legendre quadrature, plus the hubs and the payload. It shares only the mode shapes with
-the code under test.
+the code under test. With the axial shortening (the default exact model) every point of a link
+sits at ``x + u(x)`` along it, ``u(x) = -1/2 int_0^x w'(s)^2 ds``, computed here from the slope
+field by its own quadrature.
 """
 
 import dataclasses
@@ -18,9 +20,20 @@ from flexcontrol.model.plant import with_modes
 _XG, _WG = np.polynomial.legendre.leggauss(64)
 
 
-@pytest.fixture(scope="module")
-def exact():
-    return Arm.from_preset(model="exact")
+@pytest.fixture(scope="module", params=["exact", "exact-no-shortening"])
+def exact(request):
+    return Arm.from_preset(model=request.param)
+
+
+def _along(m, d, x, shortening):
+    """x + u(x): the position along the link of the points at arc length x (m)."""
+    if not shortening:
+        return x
+    x = np.atleast_1d(x)
+    s = 0.5 * x[:, None] * (_XG + 1)                   # Gauss points on [0, x]
+    slope = np.einsum("j,jkp->kp", d, m.shape(s, 1))    # w'(s), (len(x), 64)
+    u = -0.5 * np.sum(0.5 * x[:, None] * _WG * slope ** 2, axis=1)
+    return x + u
 
 
 def _positions(arm, q):
@@ -33,15 +46,16 @@ def _positions(arm, q):
     x1, x2 = 0.5 * l1 * (_XG + 1), 0.5 * l2 * (_XG + 1)
     d1, d2 = q[2:2 + n1], q[2 + n1:]
     w1, w2 = d1 @ m1.shape(x1), d2 @ m2.shape(x2)
+    sh = arm.shortening
 
     def rot(a, x, y):
         return np.cos(a) * x - np.sin(a) * y, np.sin(a) * x + np.cos(a) * y
 
-    p1 = np.stack(rot(q[0], x1, w1))
-    j2 = np.array(rot(q[0], l1, d1 @ m1.phi_e))
+    p1 = np.stack(rot(q[0], _along(m1, d1, x1, sh), w1))
+    j2 = np.array(rot(q[0], _along(m1, d1, l1, sh)[0] if sh else l1, d1 @ m1.phi_e))
     phi2 = q[0] + d1 @ m1.dphi_e + q[1]
-    p2 = j2[:, None] + np.stack(rot(phi2, x2, w2))
-    tip = j2 + np.array(rot(phi2, l2, d2 @ m2.phi_e))
+    p2 = j2[:, None] + np.stack(rot(phi2, _along(m2, d2, x2, sh), w2))
+    tip = j2 + np.array(rot(phi2, _along(m2, d2, l2, sh)[0] if sh else l2, d2 @ m2.phi_e))
     return p1, p2, j2, tip, phi2, phi2 + d2 @ m2.dphi_e
 
 
@@ -126,7 +140,23 @@ def test_energy_is_conserved_without_torque_and_damping(exact):
     assert np.max(np.abs(tr.energy - tr.energy[0])) < 1e-8 * tr.energy[0]
 
 
-def test_agreement_with_the_explicit_model_by_order(arm, exact, rng):
+def test_shortening_vanishes_at_zero_deflection_only(rng):
+    """The axial shortening is second order in the deflections and its rate first order: B with
+    and without it is identical on the undeformed arm, and differs (by O(delta)) once it bends."""
+    a, b = Arm.from_preset(model="exact"), Arm.from_preset(model="exact-no-shortening")
+    q, _ = _large_states(rng, 4, 6, deflection=0.002)
+    for qi in q:
+        q0 = qi.copy()
+        q0[2:] = 0.0
+        np.testing.assert_allclose(a.mass_matrix(q0), b.mass_matrix(q0), rtol=0, atol=1e-15)
+        diff = np.abs(a.mass_matrix(qi) - b.mass_matrix(qi)).max()
+        # first order: |B| ~ 0.3 kg m^2 times delta / l ~ 4e-3 times the slope-field factors
+        assert 1e-8 < diff < 1e-2 * np.abs(a.mass_matrix(qi)).max()
+
+
+def test_agreement_with_the_explicit_model_by_order(arm, rng):
+    # the explicit model has no axial shortening: its counterpart is the exact model without it
+    exact = Arm.from_preset(model="exact-no-shortening")
     """Identical at zero deflection. The explicit model truncates B to first order in the
     deflections (an O(delta^2) difference) and turns link 2 by Book's small-angle matrix
     E(a1) = I + a1 J, which is not a rotation (det = 1 + a1^2: it stretches link 2 at the rate
