@@ -1,0 +1,261 @@
+"""Model fidelity at speed: the models with and without the links' axial shortening, and the
+finite-element arm.
+
+Three questions, on the built-in arm, each answered with the explicit model (the design model),
+the exact model without the axial shortening of the links (``exact-no-shortening``: linear
+kinematics along each link), the exact model with it (``exact``, the truth plant of every
+evaluation) and, where the optional finite-element extra is installed, the finite-element arm
+(``fem:N``, geometrically exact cable elements):
+
+* **Steady rotation** (:func:`flexcontrol.linear.rotation.rotating_frequencies`): the flexible
+  frequencies and growth rates about a steady shoulder rotation with the joints held, as the
+  rate grows. Without shortening the first mode softens and diverges; with it, it stiffens.
+* **Spin-up**: the straight arm driven by a constant shoulder torque ``SPIN_TORQUE`` from rest,
+  elbow torque zero, for ``SPIN_DURATION`` s: the shoulder rate, the link-1 tip deflection and
+  whether the model stays in its declared range.
+* **Pulse**: the bang-bang manoeuvre of the model-validity study (``PULSE``, from
+  ``theta2 = PULSE_THETA2``): the end-effector distance of each model from the exact model with
+  more modes (and from the finite-element arm when available).
+
+Checks: the model with shortening completes the spin-up and keeps its first flexible mode stable
+over the rates of ``OMEGAS``; the model without it diverges in the steady-rotation analysis
+within those rates (the defect the shortening removes).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from flexcontrol.studies.framework import StudyResult, save_figure_pair, save_npz
+from flexcontrol.viz.plotting import figure_legend, pyplot, style_at
+
+NAME = "model-fidelity"
+TITLE = "Model fidelity at speed: axial shortening and the finite-element arm"
+
+#: Shoulder rates of the steady-rotation analysis, rad/s.
+OMEGAS = tuple(np.round(np.linspace(0.0, 8.0, 33), 6))
+#: Spin-up: shoulder torque (N m), duration (s): (quick, full); modes per link of the plants.
+SPIN_TORQUE = 0.25
+SPIN_DURATION = (4.0, 8.0)
+MODES = 3
+#: Pulse: profile (N m, s), start elbow angle (rad), duration (s): (quick, full).
+PULSE = "pulse:0.4,0,0.3"
+PULSE_THETA2 = 1.5
+PULSE_DURATION = (0.8, 1.5)
+#: Finite-element plant: elements per link (quick, full).
+FEM_ELEMENTS = (2, 4)
+#: Model kinds in the order of tables and legends.
+KINDS = ("explicit", "exact-no-shortening", "exact")
+
+
+def _plants(arm) -> dict:
+    from flexcontrol import Arm, plant_from_spec
+
+    return {"explicit": Arm(arm.parameters),
+            "exact-no-shortening": plant_from_spec(arm, f"exact-no-shortening:{MODES}"),
+            "exact": plant_from_spec(arm, f"exact:{MODES}")}
+
+
+def _fem(arm, quick):
+    """The finite-element plant, or None with the reason when the extra is not installed."""
+    from flexcontrol import plant_from_spec
+
+    try:
+        return plant_from_spec(arm, f"fem:{FEM_ELEMENTS[0 if quick else 1]}"), ""
+    except ImportError:
+        return None, "the finite-element extra (pip install 'flexcontrol[fem]') is not installed"
+
+
+def rotation(arm) -> dict:
+    from flexcontrol.linear.rotation import rotating_frequencies
+
+    out = {}
+    for kind, plant in _plants(arm).items():
+        out[kind] = rotating_frequencies(plant, OMEGAS)
+    return out
+
+
+def _divergence_rate(r) -> float:
+    bad = np.flatnonzero(~r.stable)
+    return float(r.omega[bad[0]]) if len(bad) else math.inf
+
+
+def runs(arm, quick: bool) -> dict:
+    """Spin-up and pulse trajectories of every model (and the finite-element arm)."""
+    from flexcontrol import simulate
+
+    i = 0 if quick else 1
+    plants = _plants(arm)
+    fem, why = _fem(arm, quick)
+    if fem is not None:
+        plants["fem"] = fem
+    spin, pulse = {}, {}
+    for kind, plant in plants.items():
+        nq = plant.nq if kind != "fem" else plant.view.nq
+        spin[kind] = simulate(plant, np.zeros(nq), duration=SPIN_DURATION[i], torque=f"const:{SPIN_TORQUE:g},0")
+        q0 = np.zeros(nq)
+        q0[1] = PULSE_THETA2
+        pulse[kind] = simulate(plant, q0, duration=PULSE_DURATION[i], torque=PULSE)
+    return {"spin": spin, "pulse": pulse, "fem_note": why, "plants": plants}
+
+
+def _view(plant):
+    return getattr(plant, "view", plant)
+
+
+def rotation_figure(rot):
+    plt = pyplot()
+    fig, ax = plt.subplots(1, 2, figsize=(6.7, 2.8), layout="constrained")
+    for k, kind in enumerate(KINDS):
+        r = rot[kind]
+        f = np.where(r.stable, r.frequencies_hz[:, 0], np.nan)
+        ax[0].plot(r.omega, f, label=kind, **style_at(k, n=len(r.omega)))
+        ax[1].plot(r.omega, np.maximum(r.growth, 0.0), label=kind, **style_at(k, n=len(r.omega)))
+    ax[0].set(xlabel="shoulder rate Ω (rad/s)", ylabel="first flexible mode (Hz)")
+    ax[1].set(xlabel="shoulder rate Ω (rad/s)", ylabel="growth rate (1/s)")
+    for a in ax:
+        a.grid(True, alpha=0.3)
+    figure_legend(fig)
+    return fig
+
+
+def _tip_deflection(plant, tr):
+    return 1e3 * np.asarray(_view(plant).tip_deflections(tr.q))[:, 0]
+
+
+def spin_figure(R):
+    plt = pyplot()
+    fig, ax = plt.subplots(1, 2, figsize=(6.7, 2.8), layout="constrained")
+    for k, (kind, tr) in enumerate(R["spin"].items()):
+        ax[0].plot(tr.t, tr.qd[:, 0], label=kind, **style_at(k, n=len(tr.t)))
+        ax[1].plot(tr.t, _tip_deflection(R["plants"][kind], tr), label=kind, **style_at(k, n=len(tr.t)))
+    ax[0].set(xlabel="time (s)", ylabel="shoulder rate (rad/s)")
+    ax[1].set(xlabel="time (s)", ylabel="link-1 tip deflection (mm)")
+    for a in ax:
+        a.grid(True, alpha=0.3)
+    figure_legend(fig)
+    return fig
+
+
+def pulse_errors(R) -> dict:
+    """End-effector distance of every pulse run from the reference (the finite-element arm when
+    available, else the exact model), mm, on the reference's time grid."""
+    ref_kind = "fem" if "fem" in R["pulse"] else "exact"
+    ref = R["pulse"][ref_kind]
+    out = {}
+    for kind, tr in R["pulse"].items():
+        if kind == ref_kind:
+            continue
+        n = min(len(tr.t), len(ref.t))
+        out[kind] = (np.asarray(tr.t[:n]), 1e3 * np.linalg.norm(np.asarray(tr.tip[:n]) - np.asarray(ref.tip[:n]), axis=1))
+    return {"reference": ref_kind, "errors": out}
+
+
+def pulse_figure(P):
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(6.7, 2.6), layout="constrained")
+    for k, (kind, (t, e)) in enumerate(P["errors"].items()):
+        ax.plot(t, e, label=kind, **style_at(KINDS.index(kind) if kind in KINDS else k, n=len(t)))
+    ax.set(xlabel="time (s)", ylabel=f"end-effector distance from {P['reference']} (mm)", yscale="log")
+    ax.grid(True, alpha=0.3, which="both")
+    figure_legend(fig)
+    return fig
+
+
+def _tables(rot, R, P) -> list[dict]:
+    rows = []
+    for kind in KINDS:
+        r = rot[kind]
+        at = {w: r.frequencies_hz[list(r.omega).index(w), 0] for w in (0.0, 4.0, 6.0)}
+        div = _divergence_rate(r)
+        rows.append([kind, *(f"{v:.3f}" if np.isfinite(v) and r.stable[list(r.omega).index(w)] else "unstable"
+                             for w, v in at.items()), "none" if math.isinf(div) else f"{div:.2f}"])
+    spin_rows = []
+    for kind, tr in R["spin"].items():
+        w = _tip_deflection(R["plants"][kind], tr)
+        spin_rows.append([kind, tr.status, f"{float(tr.t[-1]):.2f}", f"{float(tr.qd[-1, 0]):.2f}",
+                          f"{float(np.max(np.abs(w))):.1f}"])
+    pulse_rows = [[kind, f"{float(e[min(len(e) - 1, np.searchsorted(t, 0.6))]):.3g}", f"{float(np.max(e)):.3g}",
+                   R["pulse"][kind].status] for kind, (t, e) in P["errors"].items()]
+    return [
+        {"id": "rotation", "title": "First flexible frequency about a steady shoulder rotation (joints held)",
+         "columns": ["model", "Ω = 0 (Hz)", "Ω = 4 rad/s (Hz)", "Ω = 6 rad/s (Hz)", "diverges from (rad/s)"],
+         "rows": rows},
+        {"id": "spin", "title": f"Spin-up from the straight arm, u1 = {SPIN_TORQUE:g} N m, u2 = 0",
+         "columns": ["model", "status", "end (s)", "shoulder rate at the end (rad/s)", "largest link-1 tip deflection (mm)"],
+         "rows": spin_rows},
+        {"id": "pulse", "title": f"Pulse {PULSE} from θ2 = {PULSE_THETA2:g} rad: end-effector distance from "
+                                 f"{P['reference']}",
+         "columns": ["model", "at 0.6 s (mm)", "largest (mm)", "status"], "rows": pulse_rows},
+    ]
+
+
+def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
+    """Steady rotation, spin-up and pulse on every model; figures, tables and data."""
+    out_dir = Path(out_dir)
+    progress(0, 3, "steady rotation")
+    rot = rotation(arm)
+    progress(1, 3, "spin-up and pulse")
+    R = runs(arm, quick)
+    P = pulse_errors(R)
+    progress(2, 3, "figures")
+    figures = [*save_figure_pair(rotation_figure(rot), out_dir, "rotation"),
+               *save_figure_pair(spin_figure(R), out_dir, "spin"),
+               *save_figure_pair(pulse_figure(P), out_dir, "pulse")]
+    arrays = {f"spin_{k.replace('-', '_')}_{f}": getattr(tr, f) for k, tr in R["spin"].items() for f in ("t", "q", "qd", "tip")}
+    arrays.update({f"rotation_{k.replace('-', '_')}_hz": r.frequencies_hz for k, r in rot.items()})
+    data = [save_npz(out_dir / "fidelity.npz", omega=np.asarray(OMEGAS), **arrays)]
+    progress(3, 3, "done")
+    stiff, soft = rot["exact"], rot["exact-no-shortening"]
+    spin = R["spin"]["exact"]
+    checks = [("the model with shortening completes the spin-up", spin.status == "success", spin.status),
+              ("its first flexible mode stays stable about every rate", bool(stiff.stable.all()),
+               f"stable to {max(OMEGAS):g} rad/s" if stiff.stable.all() else f"diverges from {_divergence_rate(stiff):g} rad/s"),
+              ("the model without shortening diverges about a steady rotation", not bool(soft.stable.all()),
+               f"from {_divergence_rate(soft):g} rad/s")]
+    ok = all(c[1] for c in checks)
+    div = _divergence_rate(soft)
+    w0, w6 = stiff.frequencies_hz[0, 0], stiff.frequencies_hz[list(stiff.omega).index(6.0), 0]
+    sp_soft = R["spin"]["exact-no-shortening"]
+    summary = "\n\n".join(p for p in [
+        "" if ok else "Failed check: " + "; ".join(f"{c}: {d}" for c, passed, d in checks if not passed) + ".",
+        f"About a steady shoulder rotation with the joints held, the exact model without the links' axial shortening "
+        f"loses its first flexible frequency and diverges from {div:.2f} rad/s; with the shortening the frequency "
+        f"rises from {w0:.3f} Hz at rest to {w6:.3f} Hz at 6 rad/s (centrifugal stiffening). The explicit model has "
+        "no centrifugal effect on its deflections at all.",
+        f"Spun up by {SPIN_TORQUE:g} N m at the shoulder from the straight arm, the model without shortening ends "
+        f"{sp_soft.status} at {float(sp_soft.t[-1]):.2f} s; the model with it ends {spin.status} at "
+        f"{float(spin.t[-1]):.2f} s at {float(spin.qd[-1, 0]):.2f} rad/s.",
+        R["fem_note"] and f"Finite-element comparison not run: {R['fem_note']}.",
+    ] if p)
+    findings = [{"text": f"Without the axial shortening the first flexible mode of the spinning arm diverges from "
+                         f"{div:.2f} rad/s; with it the mode stiffens to {w6:.3f} Hz at 6 rad/s",
+                 "refs": ["rotation"], "headline": True},
+                {"text": f"The spin-up ends {sp_soft.status} without the shortening and {spin.status} with it",
+                 "refs": ["spin"]}]
+    check_table = {"id": "checks", "title": "Checks of the model-fidelity study", "columns": ["check", "passed", "detail"],
+                   "rows": [[c, "yes" if p else "NO", d] for c, p, d in checks]}
+    captions = {"rotation": "First flexible frequency (left) and largest growth rate (right) about a steady shoulder "
+                            "rotation, joints held; a missing frequency marks an unstable rotation.",
+                "spin": f"Spin-up by {SPIN_TORQUE:g} N m at the shoulder: shoulder rate and link-1 tip deflection.",
+                "pulse": f"Pulse {PULSE} from θ2 = {PULSE_THETA2:g} rad: end-effector distance of each model from "
+                         f"{P['reference']}."}
+    return StudyResult(name=NAME, title=TITLE, summary=summary, figures=figures,
+                       tables=[*_tables(rot, R, P), check_table], metrics={
+                           "divergence_rate_no_shortening_rad_s": div, "first_mode_rest_hz": float(w0),
+                           "first_mode_6_rad_s_hz": float(w6), "spin_end_rate_rad_s": float(spin.qd[-1, 0]),
+                           "spin_end_s": float(spin.t[-1]), "spin_no_shortening_end_s": float(sp_soft.t[-1])},
+                       success=ok, status="success" if ok else "check-failed",
+                       message="all checks passed" if ok else "; ".join(c for c, p, _ in checks if not p),
+                       data=data, captions=captions, findings=findings)
+
+
+if __name__ == "__main__":
+    import sys
+
+    from flexcontrol.studies.framework import main
+
+    sys.exit(main(NAME))
