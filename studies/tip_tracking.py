@@ -48,7 +48,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flexcontrol.viz.plotting import pyplot
+from flexcontrol.viz.plotting import PAGE_WIDTH_IN, figure_legend, pyplot, style_for
 from flexcontrol.studies.framework import StudyResult, save_figure_pair, save_npz, save_table_csv
 from flexcontrol.studies.setup import (MPC_RATE, PD_GAINS, PLACE_FLEXIBLE, PLANT_SPEC, SEED, SIM_RATE, TORQUE_LIMIT,
                                       HeldController)
@@ -395,10 +395,8 @@ def _move_lines(ax, desired):
 
 
 def tip_path_figure(runs, desired):
-    from flexcontrol.viz.plotting import color_for
-
     plt = pyplot()
-    fig, ax = plt.subplots(1, 2, figsize=(11, 4.6), layout="constrained")
+    fig, ax = plt.subplots(1, 2, figsize=(PAGE_WIDTH_IN, 3.4), layout="constrained")
     a, b = np.asarray(START_TIP), np.asarray(END_TIP)
     along = (b - a) / np.linalg.norm(b - a)
     normal = np.array([-along[1], along[0]])
@@ -406,9 +404,9 @@ def tip_path_figure(runs, desired):
     ax[1].axhline(0.0, color="k", lw=2.5, alpha=0.35, label="desired")
     for r in _done(runs):
         tip = r["trajectory"].tip
-        c = color_for(r["name"])
-        ax[0].plot(tip[:, 0], tip[:, 1], color=c, lw=1.0, label=r["name"])
-        ax[1].plot(1e3 * (tip - a) @ along, 1e3 * (tip - a) @ normal, color=c, lw=1.0, label=r["name"])
+        st = style_for(r["name"], n=len(tip))
+        ax[0].plot(tip[:, 0], tip[:, 1], label=r["name"], **st)
+        ax[1].plot(1e3 * (tip - a) @ along, 1e3 * (tip - a) @ normal, label=r["name"], **st)
     ax[0].plot(*a, "o", color="k", ms=7, mfc="none", label="start")
     ax[0].plot(*b, "*", color="k", ms=11, label="end")
     ax[0].set(xlabel="x (m)", ylabel="y (m)", aspect="equal", title="tip paths in the plane")
@@ -417,20 +415,18 @@ def tip_path_figure(runs, desired):
     ax[1].set_yscale("symlog", linthresh=0.01)
     for x in ax:
         x.grid(True, alpha=0.3, which="both")
-    ax[1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    figure_legend(fig)
     return fig
 
 
 def tip_error_figure(runs, desired):
-    from flexcontrol.viz.plotting import color_for
-
     plt = pyplot()
-    fig, ax = plt.subplots(1, 2, figsize=(11, 4.0), layout="constrained")
+    fig, ax = plt.subplots(1, 2, figsize=(PAGE_WIDTH_IN, 3.2), layout="constrained")
     for r in _done(runs):
         tr = r["trajectory"]
         e = 1e3 * tip_error(tr, desired)
         for x in ax:
-            x.plot(tr.t, e, color=color_for(r["name"]), lw=0.9, label=r["name"])
+            x.plot(tr.t, e, label=r["name"], **style_for(r["name"], n=len(tr.t)))
     ax[0].set(ylabel="tip error (mm)", title="distance from the desired tip")
     ax[1].set(ylabel="tip error (mm)", yscale="log", title="tip error (log scale)")
     ax[1].axhline(1e3 * SETTLE_TOL, color="0.4", lw=0.8, ls="--")
@@ -439,29 +435,27 @@ def tip_error_figure(runs, desired):
         _move_lines(x, desired)
         x.set_xlabel("time (s)")
         x.grid(True, alpha=0.3, which="both")
-    ax[1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    figure_legend(fig)
     fig.suptitle("tip error (dotted: start and end of the move; dashed: settling band)")
     return fig
 
 
 def _channel_figure(runs, desired, values, ylabels, *, step=False, title=None):
     """Two stacked panels (one per link or joint) of ``values(trajectory) -> (n, 2)`` per run."""
-    from flexcontrol.viz.plotting import color_for
-
     plt = pyplot()
-    fig, ax = plt.subplots(2, 1, figsize=(9, 5.2), layout="constrained", sharex=True)
+    fig, ax = plt.subplots(2, 1, figsize=(PAGE_WIDTH_IN, 4.6), layout="constrained", sharex=True)
     for r in _done(runs):
         tr, v = r["trajectory"], values(r["trajectory"])
         for i in range(2):
             draw = ax[i].step if step else ax[i].plot
-            draw(tr.t[:len(v)], v[:, i], color=color_for(r["name"]), lw=0.9, label=r["name"],
+            draw(tr.t[:len(v)], v[:, i], label=r["name"], **style_for(r["name"], n=len(v)),
                  **({"where": "post"} if step else {}))
     for i in range(2):
         _move_lines(ax[i], desired)
         ax[i].set(ylabel=ylabels[i])
         ax[i].grid(True, alpha=0.3)
     ax[1].set_xlabel("time (s)")
-    ax[0].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    figure_legend(fig)
     if title:
         fig.suptitle(title)
     return fig
