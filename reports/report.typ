@@ -13,10 +13,10 @@
 #set place(clearance: 1.2em)
 
 // Layout: a table or figure is one unbreakable block with its caption, so a caption is never
-// stranded at a page foot. Tables stay in the text, next to what they support; figures float to
-// the top or bottom of a page (placement: auto), so text fills the space a large figure would
-// leave; the floats of a study are placed before the next study begins (place.flush). Only a table
-// too long for a page (more than LONG rows) breaks across pages, its header repeated.
+// stranded at a page foot. Tables stay in the text, next to what they support; figures float (see
+// fig), so text fills the space a large figure would leave; the floats of a study are placed before
+// the next study begins (place.flush). Only a table too long for a page (more than LONG rows) breaks
+// across pages, its header repeated.
 #let LONG = 40
 
 // tables: no hyphenation in cells, smaller type for wide tables, an optional note underneath
@@ -36,7 +36,10 @@
     tbl-note(t)
   })#label(t.label)
 ]
-#let fig(f) = [#figure(image(f.path, width: f.width * 100%), caption: f.caption, placement: top)#label(f.label)]
+// A study's first figure floats to the top or the bottom of a page, whichever is nearer to where it
+// is cited; the others to the top only, so that none is pushed below the next study's beginning.
+#let fig(f, first) = [#figure(image(f.path, width: f.width * 100%), caption: f.caption,
+  placement: if first { auto } else { top })#label(f.label)]
 #let paragraphs(s) = for p in s.split("\n\n") { par(p); parbreak() }
 #let cite-refs(refs) = if refs.len() > 0 [ (#refs.map(r => ref(label(r))).join(", "))]
 #let finding(f) = [#f.text#cite-refs(f.refs).]
@@ -88,13 +91,13 @@ $Q = mat(I_2; 0)$ mapping the joint torques $u$ (N m) to the joints.
 
 // ---------------------------------------------------------------- studies
 #for s in data.studies [
-  = #s.title
+  #heading(s.title)#label("study:" + s.name)
   #text(9pt, fill: luma(70), s.status_line)
 
   #if s.failure != none { failure(s.failure) }
   #paragraphs(s.summary)
   #for t in s.tables { tbl(t) }
-  #for f in s.figures { fig(f) }
+  #for (k, f) in s.figures.enumerate() { fig(f, k == 0) }
   #place.flush()
 ]
 

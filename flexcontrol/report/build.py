@@ -199,7 +199,7 @@ def _figure_entry(name: str, res: dict, src: Path, build: Path, results_dir: Pat
     (build / dst).parent.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(src, build / dst)
     caption = res.get("captions", {}).get(src.stem) or f"{src.stem.replace('_', ' ')} ({res.get('title', name)})."
-    return {"path": dst.as_posix(), "caption": str(caption), "label": _label(name, "fig", src.stem), "width": 1.0}
+    return {"path": dst.as_posix(), "caption": typeset(caption), "label": _label(name, "fig", src.stem), "width": 1.0}
 
 
 def _study_section(name: str, res: dict, results_dir: Path, build: Path, timing: dict | None) -> dict:
