@@ -58,8 +58,8 @@ def plot_modal(result: ModalResult, *, title: str | None = None):
     >>> from flexcontrol import Arm
     >>> from flexcontrol.linear.modal import modal_analysis
     >>> fig = plot_modal(modal_analysis(Arm.from_preset(), [0.0, 1.0], joints="pinned"))
-    >>> [a.get_xlabel() for a in fig.axes]
-    ['elbow angle theta2 (rad)', 'elbow angle theta2 (rad)']
+    >>> [a.get_xlabel().startswith("elbow angle") for a in fig.axes]
+    [True, True]
     """
     from flexcontrol.viz.plotting import STYLES, figure_legend, pyplot, style_at
 
@@ -69,8 +69,8 @@ def plot_modal(result: ModalResult, *, title: str | None = None):
         st = style_at(j, markers=False) | {"marker": STYLES[j % len(STYLES)][2], "ms": 3, "mfc": "none"}
         ax[0].plot(result.theta2, result.frequencies_hz[:, j], **st, label=f"mode {j + 1}")
         ax[1].plot(result.theta2, result.damping[:, j], **st)
-    ax[0].set(xlabel="elbow angle theta2 (rad)", ylabel="natural frequency (Hz)", yscale="log")
-    ax[1].set(xlabel="elbow angle theta2 (rad)", ylabel="damping ratio (-)")
+    ax[0].set(xlabel=r"elbow angle $\theta_2$ (rad)", ylabel="natural frequency (Hz)", yscale="log")
+    ax[1].set(xlabel=r"elbow angle $\theta_2$ (rad)", ylabel="damping ratio (-)")
     figure_legend(fig)
     fig.suptitle(title or f"Modes with {result.joints} joints")
     return fig
@@ -91,7 +91,7 @@ def plot_pole_zero(result: ZerosResult, *, title: str | None = None):
     from flexcontrol.viz.plotting import PALETTE, figure_legend, pyplot
 
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(6.0, 3.6), layout="constrained")
+    fig, ax = plt.subplots(figsize=(6.0, 3.0), layout="constrained")
     p = np.asarray(result.poles)
     c = classify_zeros(result)
     ax.plot(p.real, p.imag, "x", color=PALETTE[0], ms=7, label="poles")
@@ -105,5 +105,5 @@ def plot_pole_zero(result: ZerosResult, *, title: str | None = None):
     ax.set(xlabel="real part (1/s)", ylabel="imaginary part (1/s)")
     figure_legend(fig, where="right")
     th = result.theta
-    ax.set_title(title or f"torque to {result.output} at theta = ({th[0]:.3g}, {th[1]:.3g}) rad")
+    ax.set_title(title or rf"torque to {result.output} at $\theta$ = ({th[0]:.3g}, {th[1]:.3g}) rad")
     return fig

@@ -84,31 +84,45 @@ def color_for(name: str) -> str:
     return STYLES[_style_index(name)][0]
 
 
-def style_at(k: int, *, markers: bool = True, linewidth: float = 1.0) -> dict:
+#: Markers per curve when the number of samples is given (:func:`style_at`).
+MARKS_PER_CURVE = 8
+
+
+def style_at(k: int, *, markers: bool = True, linewidth: float = 1.0, n: int | None = None) -> dict:
     """Keyword arguments of ``Axes.plot`` (or ``step``) for the ``k``-th entry of :data:`STYLES`.
 
-    For series without names (mode 1, 2, ...). Markers are spaced along the curve (about six per
-    curve, staggered by ``k`` so that curves on top of each other still show theirs); ``markers=False``
-    for short data, where every point is drawn anyway.
+    For series without names (mode 1, 2, ...). ``markers=False`` for short data, where every point
+    is drawn anyway. With ``n``, the number of samples of the curve, its markers sit at
+    :data:`MARKS_PER_CURVE` evenly spaced samples, staggered by ``k`` so that curves on top of each
+    other still show theirs (use it for long or noisy time series); without, markers are spaced
+    along the drawn path.
 
     Examples
     --------
     >>> style_at(0)["color"] == PALETTE[0] and style_at(1)["linestyle"] == "--"
     True
+    >>> style_at(1, n=800)["markevery"]
+    [10, 110, 210, 310, 410, 510, 610, 710]
     """
-    color, ls, marker = STYLES[k % len(STYLES)]
+    k = k % len(STYLES)
+    color, ls, marker = STYLES[k]
     out = {"color": color, "linestyle": ls, "linewidth": linewidth}
     if markers:
-        out.update(marker=marker, markersize=3.5, markevery=(0.013 * (k % len(STYLES)), 0.18),
-                   markerfacecolor="none", markeredgewidth=0.8)
+        if n is None:
+            every = (0.013 * k, 0.18)
+        else:
+            step = max(int(n) // MARKS_PER_CURVE, 1)
+            every = [int(i) for i in range(step * (2 * k + 1) // (2 * len(STYLES)), int(n), step)][:MARKS_PER_CURVE]
+        out.update(marker=marker, markersize=3.5, markevery=every, markerfacecolor="none", markeredgewidth=0.8)
     return out
 
 
-def style_for(name: str, *, markers: bool = True, linewidth: float = 1.0) -> dict:
+def style_for(name: str, *, markers: bool = True, linewidth: float = 1.0, n: int | None = None) -> dict:
     """Keyword arguments of ``Axes.plot`` (or ``step``) that draw controller ``name`` in its fixed style.
 
     Colour, line style and marker come from :data:`STYLES` by name (see :func:`color_for`), so a
-    controller looks the same in every figure; see :func:`style_at` for the markers.
+    controller looks the same in every figure; ``n`` (the curve's number of samples) places the
+    markers at evenly spaced samples, see :func:`style_at`.
 
     Examples
     --------
@@ -118,7 +132,7 @@ def style_for(name: str, *, markers: bool = True, linewidth: float = 1.0) -> dic
     >>> style_for("joint PD") != style_for("pole placement")
     True
     """
-    return style_at(_style_index(name), markers=markers, linewidth=linewidth)
+    return style_at(_style_index(name), markers=markers, linewidth=linewidth, n=n)
 
 
 def _drawn(handle) -> bool:
