@@ -98,7 +98,7 @@ def frequency_figure(pinned, clamped, pd):
     """Frequencies (pinned, clamped, joint PD) and PD damping over the elbow angle; one legend below:
     colour and marker name the mode (in increasing frequency, per panel), the line the joint condition."""
     plt = pyplot()
-    fig, ax = plt.subplots(1, 3, figsize=(6.7, 3.1), layout="constrained")
+    fig, ax = plt.subplots(1, 3, figsize=(6.7, 2.8), layout="constrained")
     cond = {"pinned": "-", "clamped": "--", "joint PD": "-."}
 
     def mode_style(j, ls):
@@ -139,7 +139,7 @@ def zeros_figure(grid, zeros):
     from matplotlib.ticker import MaxNLocator, ScalarFormatter
 
     plt = pyplot()
-    fig, ax = plt.subplots(1, 2, figsize=(6.7, 2.8), layout="constrained")
+    fig, ax = plt.subplots(1, 2, figsize=(6.7, 2.5), layout="constrained")
     for th2, z in zip(grid, zeros):
         r = classify_zeros(z)["rhp"]
         if r.size:
@@ -282,7 +282,7 @@ def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
     progress(1, 3, "figures")
     figures = [*save_figure_pair(frequency_figure(a["pinned"], a["clamped"], a["pd"]), out_dir, "frequencies"),
                *save_figure_pair(zeros_figure(a["grid"], a["zeros"]), out_dir, "rhp_zeros"),
-               *save_figure_pair(plot_pole_zero(zmap, title=f"theta = ({THETA_MAP[0]:g}, {THETA_MAP[1]:g}) rad"),
+               *save_figure_pair(plot_pole_zero(zmap, title=rf"$\theta$ = ({THETA_MAP[0]:g}, {THETA_MAP[1]:g}) rad"),
                                  out_dir, "pole_zero")]
     captions = {
         "frequencies": "Natural frequencies of the linearised arm over the elbow angle: joints pinned, clamped "

@@ -23,7 +23,8 @@ margins meet the robustness rule. Outcomes: settled / not settled / unstable / m
 Real time: each controller's median and 99th-percentile step time against its sample period (the
 MPCs' solver statistics of the run; the linear designs' controller call, timed on the run's states).
 Choosing (:func:`choose`): only passing controllers whose p99 step time fits their period are
-recommended; settling times within one sample period of the slower controller of a pair are a tie,
+recommended; settling times within one sample period of the slower controller of a pair (plus the
+simulator's step, on whose grid both are read) are a tie,
 broken only by a residual vibration that differs by more than ``REL_TOL`` (and ``VIBRATION_FLOOR``);
 otherwise the finding says "tie" with the numbers and recommends none. Variants whose table rows are
 identical in every column (:func:`identical_groups`) are merged into one row and one curve named
@@ -105,8 +106,10 @@ def _mm(v):
     return "-" if v is None or not math.isfinite(v) else f"{1e3 * v:.3g}"
 
 
-def _s(v):
-    return "never" if not math.isfinite(v) else f"{v:.3g}"
+def _s(v, decimals: int | None = None):
+    if not math.isfinite(v):
+        return "never"
+    return f"{v:.3g}" if decimals is None else f"{v:.{decimals}f}"
 
 
 def _ms(v):
@@ -125,7 +128,7 @@ def _short(reason: str) -> str:
 
 def _row(r) -> list:
     m = r["metrics"]
-    return [r["label"], r["outcome"], _s(m["tip_settling_time_s"]), f"{m['tip_overshoot_pct']:.3g}",
+    return [r["label"], r["outcome"], _s(m["tip_settling_time_s"], 3), f"{m['tip_overshoot_pct']:.3g}",
             _mm(m["residual_vibration_m"]), _mm(m["steady_offset_m"]),
             f"{max(m['peak_torque1_nm'], m['peak_torque2_nm']):.3g}", _mm(m["peak_deflection_m"]),
             f"{m['energy_j']:.3g}", "pass" if r["passed"] else _short(r["reason"])]
@@ -206,7 +209,9 @@ def step_times(arm, plant, spec: tuple, records: list, limit) -> dict:
 
     r0 = records[0]
     period = 1.0 / r0["rate_hz"] if math.isfinite(r0["rate_hz"]) and r0["rate_hz"] > 0 else math.nan
-    out = {"period_s": period, "median_s": math.nan, "p99_s": math.nan, "late": None, "fallbacks": None}
+    tr0 = r0["trajectory"]
+    out = {"period_s": period, "median_s": math.nan, "p99_s": math.nan, "late": None, "fallbacks": None,
+           "grid_s": float(tr0.t[1] - tr0.t[0]) if tr0 is not None and len(tr0.t) > 1 else 0.0}
     if r0["solver"]:
         st = [r["solver"] for r in records if r["solver"]]
         out.update(median_s=st[0].get("median_step_s", math.nan), p99_s=max(s.get("p99_step_s", math.nan) for s in st),
@@ -258,10 +263,23 @@ def _load() -> str:
         return f"{os.cpu_count()} CPUs"
 
 
+def _tie_window(a, b) -> float:
+    """How close two settling times must be to tie, s: one sample period of the slower-rate controller (it cannot
+    act in between) plus the simulator's sample, on whose grid both times are read."""
+    return (max(a["timing"]["period_s"], b["timing"]["period_s"])
+            + max(a["timing"].get("grid_s", 0.0), b["timing"].get("grid_s", 0.0)))
+
+
 def _tied_settling(a, b) -> bool:
-    """Settling times within one sample period of the slower-rate controller of the two (it cannot act in between)."""
-    per = max(a["timing"]["period_s"], b["timing"]["period_s"])
-    return abs(a["metrics"]["tip_settling_time_s"] - b["metrics"]["tip_settling_time_s"]) <= per * (1 + 1e-9)
+    return abs(a["metrics"]["tip_settling_time_s"] - b["metrics"]["tip_settling_time_s"]) <= _tie_window(a, b) * (1 + 1e-9)
+
+
+def _t(r) -> str:
+    """A settling time to the resolution of the controller's sample period (ms at 1 kHz)."""
+    v, per = r["metrics"]["tip_settling_time_s"], r["timing"]["period_s"]
+    if not math.isfinite(v):
+        return "never"
+    return f"{v:.{max(0, -math.floor(math.log10(per))) if math.isfinite(per) and per > 0 else 3}f}"
 
 
 def _tied(x: float, y: float, floor: float) -> bool:
@@ -296,25 +314,26 @@ def choose(runs) -> tuple[dict | None, str]:
         return None, "no passing controller runs in real time" + _not_real_time(runs, None)
     lead = ok[0]
     tied = [r for r in ok if _tied_settling(r, lead)]
-    times = ", ".join(f"{r['label']} {_s(r['metrics']['tip_settling_time_s'])} s" for r in tied)
+    times = ", ".join(f"{r['label']} {_t(r)} s" for r in tied)
     slow = _not_real_time(runs, lead)
     if len(tied) == 1:
-        nxt = f"; the next, {ok[1]['label']}, {_s(ok[1]['metrics']['tip_settling_time_s'])} s" if len(ok) > 1 else ""
-        return lead, f"use {lead['label']}: it settles first ({_s(lead['metrics']['tip_settling_time_s'])} s{nxt})" + slow
-    per = _ms(max(r["timing"]["period_s"] for r in tied))
+        nxt = f"; the next, {ok[1]['label']}, {_t(ok[1])} s" if len(ok) > 1 else ""
+        return lead, f"use {lead['label']}: it settles first ({_t(lead)} s{nxt})" + slow
+    per = f"{1e3 * max(_tie_window(r, lead) for r in tied):.3g} ms (a sample period and a simulator step)"
     best, vib_text = _least_vibration(tied)
     if len(best) == 1:
-        return best[0], (f"use {best[0]['label']}: tie on tip settling ({times}: within one {per} ms sample) broken by "
+        return best[0], (f"use {best[0]['label']}: tie on tip settling ({times}: within {per}) broken by "
                          f"residual vibration, where {vib_text}" + slow)
-    return None, f"no single choice: tie on tip settling ({times}: within one {per} ms sample) and {vib_text}" + slow
+    return None, f"no single choice: tie on tip settling ({times}: within {per}) and {vib_text}" + slow
 
 
 def _not_real_time(runs, lead) -> str:
     """The passing controllers at least as fast as ``lead`` (within its sample period) that exceed their own
     period: why they are not chosen."""
-    limit = math.inf if lead is None else lead["metrics"]["tip_settling_time_s"] + lead["timing"]["period_s"]
-    slow = [r for r in runs if r["timing"]["feasible"] is False and r["metrics"]["tip_settling_time_s"] <= limit]
-    return "".join(f"; {r['label']} settles as fast or faster ({_s(r['metrics']['tip_settling_time_s'])} s) but is not "
+    slow = [r for r in runs if r["timing"]["feasible"] is False
+            and (lead is None or r["metrics"]["tip_settling_time_s"] <= lead["metrics"]["tip_settling_time_s"]
+                 + _tie_window(r, lead))]
+    return "".join(f"; {r['label']} settles as fast or faster ({_t(r)} s) but is not "
                    f"recommended: its p99 step time {_ms(r['timing']['p99_s'])} ms exceeds its "
                    f"{_ms(r['timing']['period_s'])} ms sample period" for r in slow)
 
@@ -329,7 +348,7 @@ def _tip_error_figure(arm, runs_by_man):
                 continue
             goal = arm.tip_position(np.r_[r["man"].target, np.zeros(arm.nq - 2)])
             e = np.hypot(*(tr.tip - goal).T)
-            ax.semilogy(tr.t, np.maximum(1e3 * e, 1e-4), **style_for(r["label"], linewidth=0.9), label=r["label"])
+            ax.semilogy(tr.t, np.maximum(1e3 * e, 1e-4), **style_for(r["label"], linewidth=0.9, n=len(tr.t)), label=r["label"])
             if r["outcome"] not in ("settled", "not settled"):
                 ax.plot(tr.t[-1:], [max(1e3 * e[-1], 1e-4)], "x", color=color_for(r["label"]), ms=8, mew=2)
         ax.axhline(1.0, color="0.3", ls="--", lw=0.8)
@@ -347,7 +366,7 @@ def _torque_figure(runs, limit):
         if tr is None:
             continue
         for i in range(2):
-            ax[i].step(tr.t, tr.u[:, i], where="post", **style_for(r["label"], linewidth=0.8), label=r["label"])
+            ax[i].step(tr.t, tr.u[:, i], where="post", **style_for(r["label"], linewidth=0.8, n=len(tr.t)), label=r["label"])
     for i in range(2):
         for s in (-1, 1):
             ax[i].axhline(s * limit[i], color="0.3", ls="--", lw=0.8)
@@ -405,7 +424,7 @@ def _findings(runs_by_man: dict, merged_by_man: dict, reasons: list[str]) -> lis
             _, text = choose(passed)
             out.append({"text": f"For the {label} manoeuvre ({len(passed)} of {len(runs)} pass) {text}",
                         "refs": [tid, "timing", "tip_error"], "headline": True})
-            ranking = ", ".join(f"{r['label']} ({_s(r['metrics']['tip_settling_time_s'])} s)" for r in passed)
+            ranking = ", ".join(f"{r['label']} ({_t(r)} s)" for r in passed)
             out.append({"text": f"On the {label} manoeuvre the passing controllers settle, fastest first: {ranking}; "
                                 + _least_vibration(passed)[1], "refs": [tid, "tip_error"]})
         else:
@@ -415,7 +434,8 @@ def _findings(runs_by_man: dict, merged_by_man: dict, reasons: list[str]) -> lis
             if not r["passed"]:
                 groups.setdefault(_short(r["reason"]), []).append(r["label"])
         for reason, labels in groups.items():
-            out.append({"text": f"On the {label} manoeuvre {', '.join(labels)} fail: {reason}", "refs": [tid]})
+            out.append({"text": f"On the {label} manoeuvre {', '.join(labels)} fail{'s' if len(labels) == 1 else ''}: "
+                                f"{reason}", "refs": [tid]})
     out += [{"text": t, "refs": [f"metrics-{lb}" for lb in runs_by_man]} for t in reasons]
     linear = [r for r in merged_by_man["large"] if r["margins"] is not None and r["margins"].success]
     if linear:
@@ -482,7 +502,7 @@ def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
                f"link) on a small ({SMALL_STEP:g} rad) and a large joint manoeuvre, all with the torque limit "
                f"{limit} N m. Linear designs run at their 1 kHz design rate, the MPCs at their own rate with the torque "
                "held in between. A controller is recommended only if it passes, its p99 step time fits its sample "
-               "period, and it is ahead by more than a tie (one sample period in settling time, "
+               "period, and it is ahead by more than a tie (one sample period and one simulator step in settling time, "
                f"{100 * REL_TOL:g} % or {1e6 * VIBRATION_FLOOR:g} µm in residual vibration)."
                + (f" Identical runs share one row and one curve: {same}." if same else ""))
     captions = {"tip_error": "Tip distance to the target (log scale, floored at 0.1 µm; dashed: the 1 mm band; x: the run "

@@ -112,7 +112,7 @@ def distance_figure(cases):
         specs = list(runs)
         for k, spec in enumerate(specs[:-1]):
             r = runs[spec]
-            st = style_at(k)
+            st = style_at(k, n=len(r["t"]))
             ax.semilogy(r["t"], np.maximum(1e3 * r["distance"], 1e-6), **(st | {"linewidth": 0.8}), label=spec)
             if r["trajectory"].status != "success":
                 ax.plot(r["t"][-1:], [max(1e3 * r["distance"][-1], 1e-6)], "x", color=st["color"], ms=7, mew=1.5,

@@ -64,7 +64,7 @@ def response_metrics(arm, tr) -> dict:
 def response_figure(arm, tr, work):
     """Joint angles, tip deflections, torques and energy; colour and style name the joint or link."""
     plt = pyplot()
-    fig, ax = plt.subplots(2, 2, figsize=(6.7, 4.4), layout="constrained", sharex=True)
+    fig, ax = plt.subplots(2, 2, figsize=(6.7, 3.9), layout="constrained", sharex=True)
     s1, s2 = style_at(0, markers=False), style_at(1, markers=False)
     w = arm.tip_deflections(tr.q)
     ax[0, 0].plot(tr.t, tr.q[:, 0], **s1, label=r"joint 1 / link 1 ($\theta_1$, $w_1$, $\tau_1$)")
@@ -88,7 +88,7 @@ def response_figure(arm, tr, work):
 def tip_path_figure(arm, tr):
     """Left: the arm at six instants of the torque profile; right: the tip path, zoomed (mm)."""
     plt = pyplot()
-    fig, (ax, az) = plt.subplots(1, 2, figsize=(6.7, 3.0), layout="constrained", width_ratios=(1.3, 1.0))
+    fig, (ax, az) = plt.subplots(1, 2, figsize=(6.7, 2.7), layout="constrained", width_ratios=(1.3, 1.0))
     idx = np.linspace(0, np.searchsorted(tr.t, 2 * HALF), 6).astype(int)
     pts = arm.link_points(tr.q[idx])
     for k, i in enumerate(idx):

@@ -435,7 +435,7 @@ def plan_figure(comp: dict):
             if tr is None:
                 continue
             d = np.maximum(np.linalg.norm(tr[1] - end, axis=1), 1e-7)
-            ax.semilogy(tr[0], 1e3 * d, label=method, **style_for(method))
+            ax.semilogy(tr[0], 1e3 * d, label=method, **style_for(method, n=len(tr[0])))
         ax.axhline(1e3 * PLAN_BAND, color="0.5", lw=0.7, ls="--")
         ax.axvline(PLAN_MOVE, color="0.7", lw=0.7)
         ax.set(xlabel="time from the move start (s)", title=plant)
