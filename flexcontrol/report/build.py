@@ -97,6 +97,8 @@ _TEXT_RULES = (
     (re.compile(r"(?<=\s)>=(?=\s)"), lambda m: "≥"),
     (re.compile(r"(?<=\s)<=(?=\s)"), lambda m: "≤"),
     (re.compile(r"\btheta([12])?\b"), lambda m: "θ" + (m.group(1) or "").translate(_SUBSCRIPT)),
+    # a number keeps its unit on its line (no-break space)
+    (re.compile(r"(?<=\d) (?=(?:%|mm|µm|ms|mJ|Hz|kg|rad|deg|1/s|N m|J|m|s)(?![A-Za-z/]))"), lambda m: "\u00a0"),
     (re.compile(r"\bzeta\b"), lambda m: "ζ"),
 )
 
@@ -107,7 +109,7 @@ def typeset(text: str) -> str:
     Examples
     --------
     >>> typeset("ran in 4.5e+03 s; J = 0.0001 kg m^2; 1.91e+03x smaller; +-0.1 kg; 0.1 um; theta2 >= 0")
-    'ran in 4500 s; J = 0.0001 kg m²; 1910× smaller; ±0.1 kg; 0.1 µm; θ₂ ≥ 0'
+    'ran in 4500\xa0s; J = 0.0001\xa0kg m²; 1910× smaller; ±0.1\xa0kg; 0.1\xa0µm; θ₂ ≥ 0'
     >>> typeset("digest 9a94f026e3f3, rtol 1e-10, to 6.0e-14.")
     'digest 9a94f026e3f3, rtol 10⁻¹⁰, to 6.0 × 10⁻¹⁴.'
     """

@@ -118,7 +118,7 @@ def test_numbers_and_units_are_typeset(results, tmp_path):
     _, text = _text(build_report(None, results[0], tmp_path / "r.pdf"))
     assert not re.search(r"(?<![\w.])\d+(\.\d+)?[eE][+-]\d", text)  # no 4.5e+03 anywhere (digests aside)
     assert "kg m²" in text and "kg m^2" not in text and "+-" not in text
-    assert typeset("4.5e+03 s, 3.31e-05 mm, 1.2e+06 J, 0.0") == "4500 s, 3.31 × 10⁻⁵ mm, 1.2 × 10⁶ J, 0.0"
+    assert typeset("4.5e+03 s, 3.31e-05 mm, 1.2e+06 J, 0.0") == "4500\u00a0s, 3.31 × 10⁻⁵ mm, 1.2 × 10⁶ J, 0.0"
 
 
 def test_errata_once_and_reproducibility_names_commit_machine_and_wall_times(results, tmp_path):
