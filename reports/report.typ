@@ -23,7 +23,8 @@
 #let tbl-body(t) = {
   set text(size: if t.columns.len() > 7 { 7.5pt } else { 8.5pt }, hyphenate: false)
   set par(justify: false)
-  table(columns: t.columns.len(), align: (x, y) => if x == 0 { left } else { right },
+  // numbers right-aligned; an item-value table (two columns) reads left to right
+  table(columns: t.columns.len(), align: (x, y) => if x == 0 or t.columns.len() == 2 { left } else { right },
     table.header(..t.columns.map(c => strong(c))), ..t.rows.flatten())
 }
 #let tbl-note(t) = if t.at("note", default: none) != none {
