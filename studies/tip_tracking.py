@@ -93,55 +93,7 @@ def tip_path():
     return line(START_TIP, END_TIP, MOVE)
 
 
-# ---------------------------------------------------------------------- controllers around a reference
-class ScheduledTracker:
-    """``u = u_ff(t) - K(theta2) (x - x_ref(t))`` with the gain of a scheduled controller.
-
-    ``scheduled`` is a :class:`flexcontrol.design.ScheduledFeedback` (its ``gain_at`` gives the
-    gain interpolated in the measured elbow angle); ``plan`` a :class:`FeedforwardPlan`.
-    """
-
-    def __init__(self, plan, scheduled):
-        self.plan, self.scheduled = plan, scheduled
-
-    def reset(self) -> None:
-        """Stateless."""
-
-    def __call__(self, t: float, x) -> np.ndarray:
-        x = np.asarray(x, dtype=float)
-        return self.plan.feedforward(t)[0] - self.scheduled.gain_at(float(x[1])) @ (x - self.plan.reference(t)[0])
-
-
-class LQGTracker:
-    """The Kalman filter and regulator of an LQG design around a time-varying reference.
-
-    ``xhat = xpred + M (y - y_lin - C xpred)``, ``u = u_ff(t) - K (xhat - (x_ref(t) - x_lin))``,
-    ``xpred = Ad xhat + Bd (u - u_lin)`` with the matrices of ``lqg`` (a
-    :class:`flexcontrol.design.LQGController`, linearised at rest, so ``u_lin = 0``). On the
-    first call after :meth:`reset` the joint-angle estimates start from the encoder readings.
-    """
-
-    def __init__(self, plan, lqg):
-        self.plan = plan
-        self.K, self.M, self.Ad, self.Bd, self.C = lqg.K, lqg.M, lqg.Ad, lqg.Bd, lqg.C
-        self.x_lin, self.y_lin = np.asarray(lqg.x_lin, dtype=float), np.asarray(lqg.y_lin, dtype=float)
-        self._xpred = None
-
-    def reset(self) -> None:
-        """Forget the estimate."""
-        self._xpred = None
-
-    def __call__(self, t: float, y) -> np.ndarray:
-        dy = np.asarray(y, dtype=float) - self.y_lin
-        if self._xpred is None:
-            self._xpred = np.zeros(len(self.x_lin))
-            self._xpred[:2] = dy[:2]
-        xhat = self._xpred + self.M @ (dy - self.C @ self._xpred)
-        u = self.plan.feedforward(t)[0] - self.K @ (xhat - (self.plan.reference(t)[0] - self.x_lin))
-        self._xpred = self.Ad @ xhat + self.Bd @ u
-        return u
-
-
+# ---------------------------------------------------------------------- plans on the common time grid
 def delayed(plan, t_pre: float, duration: float):
     """``plan`` on the common time grid: rest at its start for ``t_pre`` s, then the plan, then rest
     at its end, ``duration`` s in all (sampled at the plan's period)."""
@@ -214,6 +166,7 @@ def mpc_reference(plan, rate: float, duration: float):
 def build_controller(arm, name: str, P: dict, quick: bool) -> dict:
     """``dict(controller, sensor, rate, plan, q0, info[, mpc])`` of one controller."""
     from flexcontrol.design import design_lqg, design_pd, design_place, design_scheduled
+    from flexcontrol.planning.tracking import LQGPlanTracker, ScheduledPlanTracker
 
     i = 0 if quick else 1
     plans, K = P["plans"], P["gain"]
@@ -233,11 +186,11 @@ def build_controller(arm, name: str, P: dict, quick: bool) -> dict:
                 "info": "rigid IK path, DLQR at mid-path"}
     if name == "scheduled LQR":
         s = design_scheduled(arm, SCHEDULE_GRID, theta_ref=th_mid, discrete=True, rate=SIM_RATE)
-        return {"controller": ScheduledTracker(ref, s.controller), "sensor": None, "rate": SIM_RATE, "plan": ref,
+        return {"controller": ScheduledPlanTracker(ref, s.controller), "sensor": None, "rate": SIM_RATE, "plan": ref,
                 "q0": rigid_q0, "info": f"rigid IK path, gains interpolated on theta2 grid {list(SCHEDULE_GRID)} rad"}
     if name == "LQG":
         d = design_lqg(arm, theta_ref=th_mid, seed=SEED, rate=SIM_RATE)
-        return {"controller": LQGTracker(ref, d.controller), "sensor": d.sensor, "rate": SIM_RATE, "plan": ref,
+        return {"controller": LQGPlanTracker(ref, d.controller), "sensor": d.sensor, "rate": SIM_RATE, "plan": ref,
                 "q0": rigid_q0, "info": "rigid IK path, encoders + strain gauges, noise std "
                 + ", ".join(f"{float(v):g}" for v in d.info["noise_std"]) + f" (rad, 1/m), seed {SEED}"}
     if name == "computed torque + DLQR":

@@ -69,3 +69,25 @@ def _terminal_weight(arm, x, u, rate, output, weights, tau):
     if not np.all(np.isfinite(P)) or np.max(np.abs(np.linalg.eigvals(lm.A - lm.B @ K))) >= 1.0:
         raise InputError("weights", "stage weights", "give no stabilising Riccati solution")
     return P, K
+
+
+def _default_weights(arm, X, rate, output, weights):
+    """``weights``, or for ``output="joints"`` the default DLQR's weights at ``rate`` at the joint
+    angles in the middle of the reference ``X``."""
+    if weights is not None or output != "joints":
+        return weights
+    from flexcontrol.mpc.defaults import lqr_defaults
+
+    theta = tuple(float(v) for v in X[X.shape[0] // 2, :2])
+    return lqr_defaults(arm, target=theta, rate=rate, transition=None)[0]
+
+
+def _check_transition(transition, explicit_reference: bool) -> None:
+    if transition is None:
+        return
+    from flexcontrol.design.setpoint import SetpointTransition
+
+    if not isinstance(transition, SetpointTransition):
+        raise InputError("transition", type(transition).__name__, "must be a SetpointTransition or None")
+    if explicit_reference:
+        raise InputError("transition", "given", "applies to a target only (not with x_ref or u_ref)")

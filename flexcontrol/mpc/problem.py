@@ -85,7 +85,8 @@ def __getattr__(name: str):
 
 from flexcontrol.mpc._checks import _matrix, _pair_or_none, _positive, _range_or_none  # noqa: E402
 from flexcontrol.mpc.settings import OSQPSettings  # noqa: E402,F401 (re-exported)
-from flexcontrol.mpc._reference import _reference, _terminal_weight  # noqa: E402
+from flexcontrol.mpc._reference import (_check_transition, _default_weights, _reference,  # noqa: E402
+                                        _terminal_weight)
 
 
 # ---------------------------------------------------------------------- value objects
@@ -352,13 +353,10 @@ class MPCProblem:
             benchmark arm it leaves the model with one more mode per link at spectral radius 1.034.
         constraints : MPCConstraints, optional
         terminal_time_constant : float or None
-            The terminal weight is the Riccati solution of the LQR problem discounted by
-            ``gamma = exp(-dt / terminal_time_constant)`` per sample (s; None: undiscounted).
-            The arm's flexible modes are undamped and some are barely controllable at the
-            sample rate; their undiscounted cost-to-go makes the terminal weight ill-conditioned
-            (condition numbers ~1e8) and slows first-order QP solvers by orders of magnitude,
-            while a discount over a few tenths of a second keeps the closed loop unchanged in
-            practice.
+            The terminal weight is the Riccati solution discounted by ``exp(-dt / tau)`` per
+            sample (s; None: undiscounted). The undamped, barely controllable flexible modes make
+            the undiscounted one ill-conditioned (~1e8), which slows first-order QP solvers; a
+            discount over a few tenths of a second leaves the closed loop unchanged in practice.
         transition : SetpointTransition, optional
             Move the joint reference from the first sample's joint angles to ``target`` along
             this profile (with ``target`` only), as the linear designs do.
@@ -370,8 +368,7 @@ class MPCProblem:
         Raises
         ------
         InputError
-            For a malformed argument, a reference outside the joint ranges or weights that
-            give no stabilising Riccati solution.
+            Malformed argument, reference outside the joint ranges, or no stabilising Riccati solution.
 
         Examples
         --------
@@ -391,21 +388,10 @@ class MPCProblem:
             raise InputError("constraints", type(constraints).__name__, "must be an MPCConstraints")
         constraints = constraints.resolved(arm)
         X, Ur = _reference(arm, target, x_ref, u_ref, constraints.torque)
-        if weights is None and output == "joints":
-            from flexcontrol.mpc.defaults import lqr_defaults
-
-            theta = tuple(float(v) for v in X[X.shape[0] // 2, :2])
-            weights, _ = lqr_defaults(arm, target=theta, rate=rate, transition=None)
-        weights = _check_weights(weights, arm.nq)
+        weights = _check_weights(_default_weights(arm, X, rate, output, weights), arm.nq)
         if terminal_time_constant is not None:
             terminal_time_constant = _positive("terminal_time_constant", terminal_time_constant)
-        if transition is not None:
-            from flexcontrol.design.setpoint import SetpointTransition
-
-            if not isinstance(transition, SetpointTransition):
-                raise InputError("transition", type(transition).__name__, "must be a SetpointTransition or None")
-            if x_ref is not None or u_ref is not None:
-                raise InputError("transition", "given", "applies to a target only (not with x_ref or u_ref)")
+        _check_transition(transition, x_ref is not None or u_ref is not None)
         P, K = _terminal_weight(arm, X[-1], Ur[-1], rate, output, weights, terminal_time_constant)
         return cls(arm=arm, horizon=horizon, rate=rate, output=output, weights=weights, constraints=constraints,
                    x_ref=_ro(X), u_ref=_ro(Ur), terminal=_ro(P), lqr_gain=_ro(K),

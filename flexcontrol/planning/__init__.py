@@ -26,6 +26,8 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "shortest_duration": ".min_time",
     "MinTimeResult": ".min_time",
     "PlanTracker": ".tracking",
+    "ScheduledPlanTracker": ".tracking",
+    "LQGPlanTracker": ".tracking",
     "PlanLoop": ".tracking",
     "plan_lqr": ".tracking",
     "feedback_gain": ".tracking",

@@ -41,7 +41,7 @@ import numpy as np
 from flexcontrol.errors import InputError
 from flexcontrol.planning.plan import FeedforwardPlan
 
-__all__ = ["PlanTracker", "PlanLoop", "FEEDBACKS", "plan_lqr", "feedback_gain", "track_plan", "tracking_errors", "evaluate_plan", "replay_plan",
+__all__ = ["PlanTracker", "ScheduledPlanTracker", "LQGPlanTracker", "PlanLoop", "FEEDBACKS", "plan_lqr", "feedback_gain", "track_plan", "tracking_errors", "evaluate_plan", "replay_plan",
            "design_model"]
 
 
@@ -135,7 +135,7 @@ def spillover_growth(arm, plan: FeedforwardPlan, K, plant) -> tuple[float, float
 
 def plan_lqr(arm, plan: FeedforwardPlan, *, Q=None, R=None, tip_weight: float = PLAN_LQR_TIP,
              substeps: int | None = None, input_rate: float | None = PLAN_LQR_RATE,
-             extra_modes: int | None = PLAN_LQR_EXTRA_MODES, return_info: bool = False):
+             extra_modes: int | None = PLAN_LQR_EXTRA_MODES, return_info: bool = False, warn: bool = True):
     """Time-varying discrete LQR gains along ``plan`` on its design model ``arm``, checked against
     spillover into unmodelled modes.
 
@@ -145,7 +145,8 @@ def plan_lqr(arm, plan: FeedforwardPlan, *, Q=None, R=None, tip_weight: float = 
     :data:`PLAN_LQR_MIN_DAMPING` at the plant's highest mode would remove (the check plant is
     undamped: the modes the feedback does not see stay on the unit circle to round-off), the input
     weights are raised threefold and the gains designed again, up to :data:`PLAN_LQR_MAX_RAISES`
-    times.
+    times. Along a rigid plan (no trajectory of the flexible model) no raise may pass: the
+    :class:`~flexcontrol.errors.StabilityWarning` then says so.
 
     Parameters
     ----------
@@ -166,7 +167,11 @@ def plan_lqr(arm, plan: FeedforwardPlan, *, Q=None, R=None, tip_weight: float = 
     extra_modes : int or None
         Modes per link added for the spillover check (None: no check).
     return_info : bool
-        Also return ``{"input_weight_scale", "spillover_growth" (1/s), "check_plant"}``.
+        Also return ``{"input_weight_scale", "spillover_growth" (1/s), "check_plant",
+        "check_passed"}``.
+    warn : bool
+        Warn (:class:`~flexcontrol.errors.StabilityWarning`) when no raise passes the check; with
+        ``False`` the failure is only in ``info["check_passed"]`` (for callers that report it).
 
     Returns
     -------
@@ -181,7 +186,7 @@ def plan_lqr(arm, plan: FeedforwardPlan, *, Q=None, R=None, tip_weight: float = 
     Qd, Rd = _weights(arm, Q, R, plan.dt)
     lin = _linearisation(arm, plan, Qd, tip_weight, substeps)
     K = _riccati(*lin, Rd, input_rate, plan)
-    info = {"input_weight_scale": 1.0, "spillover_growth": None, "check_plant": None}
+    info = {"input_weight_scale": 1.0, "spillover_growth": None, "check_plant": None, "check_passed": None}
     modes = max(m.n for m in arm.modes)
     n_check = None if extra_modes is None else min(MAX_MODES, modes + int(extra_modes))
     if n_check is None or n_check <= modes:
@@ -196,8 +201,9 @@ def plan_lqr(arm, plan: FeedforwardPlan, *, Q=None, R=None, tip_weight: float = 
         scale *= 3.0
         K = _riccati(*lin, Rd * scale, input_rate, plan)
         growth = _growth(frozen, S, K)
-    info.update(input_weight_scale=scale, spillover_growth=growth / plan.dt, check_plant=spec)
-    if growth > limit:
+    info.update(input_weight_scale=scale, spillover_growth=growth / plan.dt, check_plant=spec,
+                check_passed=bool(growth <= limit))
+    if growth > limit and warn:
         import warnings
 
         from flexcontrol.errors import StabilityWarning
@@ -465,13 +471,21 @@ def evaluate_plan(arm, plan: FeedforwardPlan, plants: dict, *, gain=None, settle
     Returns
     -------
     dict
-        ``{name: {"plan": {..., "status"}, "baseline": {...}}}`` with :func:`tracking_errors`
-        and the trajectory status of every run (a failed run reports its status, not errors).
+        ``{name: {"plan": {..., "status"}, "baseline": {...}}}`` with :func:`tracking_errors`,
+        the trajectory status of every run (a failed run reports its status, not errors) and
+        ``feedback_check``: the spillover check of each time-varying LQR (:func:`plan_lqr`'s
+        info; e.g. the LQR along a rigid plan that no raise of its weights keeps stable).
     """
-    K = plan_lqr(arm, plan) if gain is None else gain
+    checks = {}
+
+    def design(p):
+        K, checks[id(p)] = plan_lqr(arm, p, return_info=True, warn=False)
+        return K
+
+    K = design(plan) if gain is None else gain
     Kb = None
     if baseline is not None:
-        Kb = plan_lqr(arm, baseline) if gain is None or np.ndim(gain) == 3 else gain
+        Kb = design(baseline) if gain is None or np.ndim(gain) == 3 else gain
     out = {}
     for name, plant in plants.items():
         row = {}
@@ -480,7 +494,7 @@ def evaluate_plan(arm, plan: FeedforwardPlan, plants: dict, *, gain=None, settle
                 continue
             tr, err = track_plan(arm, p, g, settle=settle, plant=plant)
             row[key] = {"status": tr.status, "success": tr.success, "message": tr.message,
-                        **(err if tr.success else {})}
+                        "feedback_check": checks.get(id(p)), **(err if tr.success else {})}
         out[name] = row
     return out
 
@@ -527,3 +541,51 @@ def replay_plan(arm, plan: FeedforwardPlan, *, plant=None, feedback: str = "tvlq
     gain = np.zeros((2, 2 * design.nq)) if kind == "none" else feedback_gain(design, plan, kind)
     tr, err = track_plan(design, plan, gain, settle=settle, plant=plant, **simulate_options)
     return tr, dict(err, design_model=str(getattr(design, "model", "explicit")))
+
+
+class ScheduledPlanTracker:
+    """``u = u_ff(t) - K(theta2) (x - x_ref(t))`` with the gain of a scheduled controller.
+
+    ``scheduled`` is a :class:`flexcontrol.design.ScheduledFeedback` (its ``gain_at`` gives the
+    gain interpolated in the measured elbow angle); ``plan`` a :class:`FeedforwardPlan`.
+    """
+
+    def __init__(self, plan, scheduled):
+        self.plan, self.scheduled = plan, scheduled
+
+    def reset(self) -> None:
+        """Stateless."""
+
+    def __call__(self, t: float, x) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        return self.plan.feedforward(t)[0] - self.scheduled.gain_at(float(x[1])) @ (x - self.plan.reference(t)[0])
+
+
+class LQGPlanTracker:
+    """The Kalman filter and regulator of an LQG design around a time-varying reference.
+
+    ``xhat = xpred + M (y - y_lin - C xpred)``, ``u = u_ff(t) - K (xhat - (x_ref(t) - x_lin))``,
+    ``xpred = Ad xhat + Bd (u - u_lin)`` with the matrices of ``lqg`` (a
+    :class:`flexcontrol.design.LQGController`, linearised at rest, so ``u_lin = 0``). On the
+    first call after :meth:`reset` the joint-angle estimates start from the encoder readings.
+    """
+
+    def __init__(self, plan, lqg):
+        self.plan = plan
+        self.K, self.M, self.Ad, self.Bd, self.C = lqg.K, lqg.M, lqg.Ad, lqg.Bd, lqg.C
+        self.x_lin, self.y_lin = np.asarray(lqg.x_lin, dtype=float), np.asarray(lqg.y_lin, dtype=float)
+        self._xpred = None
+
+    def reset(self) -> None:
+        """Forget the estimate."""
+        self._xpred = None
+
+    def __call__(self, t: float, y) -> np.ndarray:
+        dy = np.asarray(y, dtype=float) - self.y_lin
+        if self._xpred is None:
+            self._xpred = np.zeros(len(self.x_lin))
+            self._xpred[:2] = dy[:2]
+        xhat = self._xpred + self.M @ (dy - self.C @ self._xpred)
+        u = self.plan.feedforward(t)[0] - self.K @ (xhat - (self.plan.reference(t)[0] - self.x_lin))
+        self._xpred = self.Ad @ xhat + self.Bd @ u
+        return u

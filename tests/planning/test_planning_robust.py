@@ -106,6 +106,10 @@ def test_replay_on_other_plants_beats_rigid_computed_torque(exact, diagonal, pla
     for name, row in res.items():
         assert row["plan"]["success"] and row["baseline"]["success"], name
         assert row["plan"]["tip_rms_move"] * 5 <= row["baseline"]["tip_rms_move"], name
+        # the LQR along the plan passes its spillover check; along the rigid plan (no trajectory of
+        # the flexible arm) no raise of its weights does, and the result says so instead of warning
+        assert row["plan"]["feedback_check"]["check_passed"] is True
+        assert row["baseline"]["feedback_check"]["check_passed"] is False
     # an unmodelled third mode per link changes the replay by less than 1 mm RMS (the target)
     assert res["3+3"]["plan"]["tip_rms_move"] < 1e-3
 
@@ -202,8 +206,10 @@ def test_spillover_check_keeps_a_plant_with_more_modes_stable(exact, plan):
     # the static-gain LQR destabilises the 4th modes (growth far above what damping 1e-3 removes) ...
     g_raw, w_max = spillover_growth(exact, plan, raw, four)
     assert g_raw > 100 * PLAN_LQR_MIN_DAMPING * w_max
-    tr_raw, _ = track_plan(exact, plan, raw, plant=four)
-    assert not tr_raw.success
+    tr_raw, err_raw = track_plan(exact, plan, raw, plant=four)
+    # the unstable 4th modes grow until the geometric stiffening of the shortened links bounds them
+    # (or the run leaves the model's range): the tip is then centimetres off (measured 19 mm RMS)
+    assert not tr_raw.success or err_raw["tip_rms_move"] > 1e-2
     # ... the check makes it gentler until they are stable ...
     K_static, info = plan_lqr(exact, plan, input_rate=None, return_info=True)
     assert info["check_plant"] == "exact:4" and info["input_weight_scale"] > 1.0

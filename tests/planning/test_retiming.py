@@ -1,5 +1,6 @@
 """Retiming along the path: the warp's end conditions, its exact Jacobian, and the fast move it
-makes feasible (the 0.41 m line in 1.5 s, where the fixed septic law is not)."""
+makes feasible (the 0.41 m line in 1.25 s, where the fixed septic law is not: on the exact model
+with the links' axial shortening the fixed law still converges in 1.5 s)."""
 
 import numpy as np
 import pytest
@@ -10,6 +11,8 @@ from flexcontrol.planning import line, plan_inversion
 from flexcontrol.planning.retiming import TimeWarp
 
 START, END = (0.5, 0.5), (0.1, 0.6)
+#: Move time, s, at which the fixed septic law is infeasible (0.6 mm at best) and retiming converges.
+FAST = 1.25
 
 
 @pytest.fixture(scope="module")
@@ -19,7 +22,7 @@ def exact():
 
 @pytest.fixture(scope="module")
 def plans(exact):
-    path = line(START, END, 1.5)
+    path = line(START, END, FAST)
     return path, plan_inversion(exact, path, retime=False), plan_inversion(exact, path)
 
 
