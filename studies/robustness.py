@@ -356,10 +356,10 @@ def arrival(t, tip, end, t_end: float) -> dict:
             "residual_m": float(np.max(d[after])) if np.any(after) else float("nan")}
 
 
-def _plan_run(design, plan, plant, settle, path) -> tuple:
-    from flexcontrol.planning import plan_lqr, track_plan
+def _plan_run(design, plan, gain, plant, settle, path) -> tuple:
+    from flexcontrol.planning import track_plan
 
-    tr, err = track_plan(design, plan, plan_lqr(design, plan), settle=settle, plant=plant)
+    tr, err = track_plan(design, plan, gain, settle=settle, plant=plant)
     row = {"status": tr.status}
     t = np.asarray(tr.t) - plan.t_pre
     if err:
@@ -387,11 +387,18 @@ def plan_comparison(arm, quick: bool) -> dict:
     th0, th1 = inverse_kinematics(arm.lengths, np.array([path.start, path.end]))
     shaped = build_controller("shaped", Arm(arm.parameters), target=tuple(th1), torque_limit=TORQUE_LIMIT)
     t_shaped = float(shaped.design.info["transition_s"])
+    from flexcontrol.planning import plan_lqr
+
+    # the LQR along each plan, designed once; its spillover check is reported, not warned about (the
+    # LQR along the rigid plan, which is no trajectory of the flexible arm, fails it at any weight)
+    gains = {m: plan_lqr(design, p, return_info=True, warn=False) if p.success else (None, None)
+             for m, p in zip(PLAN_METHODS[:2], (inv, ct))}
     rows, traces = {}, {}
     for name, plant in plan_plants(arm).items():
         for method, plan in zip(PLAN_METHODS[:2], (inv, ct)):
             if plan.success:
-                rows[(method, name)], traces[(method, name)] = _plan_run(design, plan, plant, settle, path)
+                rows[(method, name)], traces[(method, name)] = _plan_run(design, plan, gains[method][0], plant,
+                                                                         settle, path)
             else:
                 rows[(method, name)] = {"status": f"plan {plan.status}"}
         q0 = np.zeros(plant.nq)
@@ -403,7 +410,8 @@ def plan_comparison(arm, quick: bool) -> dict:
             row.update(arrival(tr.t, tr.tip, path.end, t_shaped))
             traces[(PLAN_METHODS[2], name)] = (np.asarray(tr.t), np.asarray(tr.tip))
         rows[(PLAN_METHODS[2], name)] = row
-    return {"rows": rows, "traces": traces, "plan": inv, "path": path, "shaped_transition_s": t_shaped}
+    return {"rows": rows, "traces": traces, "plan": inv, "path": path, "shaped_transition_s": t_shaped,
+            "feedback_checks": {m: info for m, (_, info) in gains.items()}}
 
 
 def plan_table(comp: dict) -> dict:
@@ -422,7 +430,21 @@ def plan_table(comp: dict) -> dict:
             "rows": rows,
             "note": (f"Settling: tip within {1e3 * PLAN_BAND:g} mm of the end point from then on, counted from the move "
                      f"start; input shaping moves in joint space (transition {comp['shaped_transition_s']:.3g} s, "
-                     f"after which its distance is measured; the plans' from {PLAN_MOVE:g} s on).")}
+                     f"after which its distance is measured; the plans' from {PLAN_MOVE:g} s on). "
+                     + _check_note(comp.get("feedback_checks", {})))}
+
+
+def _check_note(checks: dict) -> str:
+    """The spillover check of the LQR along each plan (:func:`flexcontrol.planning.plan_lqr`), in words."""
+    out = []
+    for method, info in checks.items():
+        if not info or info.get("check_passed") is None:
+            continue
+        verdict = "passes" if info["check_passed"] else "fails"
+        out.append(f"The LQR along the {method} plan {verdict} its spillover check on {info['check_plant']} "
+                   f"(frozen-time growth {info['spillover_growth']:.3g} 1/s with {info['input_weight_scale']:g} "
+                   "times its input weights).")
+    return " ".join(out)
 
 
 def plan_figure(comp: dict):
