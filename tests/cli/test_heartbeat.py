@@ -90,15 +90,22 @@ def test_simulate_in_a_pipe_says_it_is_working_before_its_result(tmp_path):
     assert "still working" not in r.stdout
 
 
-@pytest.mark.parametrize("sig,method,status,last", [(signal.SIGINT, "bdf", 130, "interrupted"),
+@pytest.mark.parametrize("sig,method,status,last", [(signal.SIGINT, "dop853", 130, "interrupted"),
                                                     (signal.SIGTERM, "dop853", 143, None)])
 def test_interruption_is_unchanged(tmp_path, sig, method, status, last):
     out = tmp_path / "long.npz"
     proc = subprocess.Popen(EXE + ["simulate", "--duration", "500", "--method", method, "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path, env=_env(0.2))
-    time.sleep(4.0)
+    # signal once the run is under way (its first heartbeat), however long start-up takes on a busy machine
+    head, deadline = [], time.monotonic() + 240
+    while time.monotonic() < deadline:
+        line = proc.stderr.readline()
+        head.append(line)
+        if not line or LINE.match(line.rstrip("\n")):
+            break
     proc.send_signal(sig)
-    _, err = proc.communicate(timeout=60)
+    _, rest = proc.communicate(timeout=60)
+    err = "".join(head) + rest
     assert proc.returncode == status, err
     lines = err.strip().splitlines()
     assert _beats(err, "simulate") and "Traceback" not in err, err

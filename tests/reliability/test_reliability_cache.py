@@ -13,7 +13,7 @@ CMD = [sys.executable, "-m", "flexcontrol.cli.app", "simulate", "--duration", "0
 
 
 def _run(cache):
-    env = dict(os.environ, FLEXCONTROL_CACHE=str(cache), MPLBACKEND="Agg")
+    env = dict(os.environ, FLEXCONTROL_CACHE=str(cache), MPLBACKEND="Agg", FLEXCONTROL_HEARTBEAT="0")
     env.pop("FLEXCONTROL_NO_COMPILE", None)
     return subprocess.run(CMD, env=env, capture_output=True, text=True, timeout=300)
 
@@ -85,7 +85,7 @@ def test_concurrent_first_runs_share_one_cache(tmp_path):
     # three processes compile the same libraries into an empty cache at once: each publishes
     # atomically, so every run loads a complete library and the cache ends consistent
     cache = tmp_path / "cache"
-    env = dict(os.environ, FLEXCONTROL_CACHE=str(cache), MPLBACKEND="Agg")
+    env = dict(os.environ, FLEXCONTROL_CACHE=str(cache), MPLBACKEND="Agg", FLEXCONTROL_HEARTBEAT="0")
     env.pop("FLEXCONTROL_NO_COMPILE", None)
     procs = [subprocess.Popen(CMD, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
              for _ in range(3)]
