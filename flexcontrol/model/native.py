@@ -1,14 +1,17 @@
 """The one compile-and-load path: C source -> cached shared library -> ctypes / CasADi.
 
-:func:`build_library` compiles a C source with the system compiler (``$CC``, default ``cc``) at
-``-O3`` into a shared library in the cache directory (``$FLEXCONTROL_CACHE`` or
-``~/.cache/flexcontrol``). Policies, written once here and used by every compiled part of the
+:func:`build_library` compiles a C source with the system compiler (``$CC``, default ``cc``)
+into a shared library in the cache directory (``$FLEXCONTROL_CACHE`` or
+``~/.cache/flexcontrol``), at an optimisation level chosen from the source's size
+(:func:`optimisation_for`: generated model code is long straight-line arithmetic, on which
+``-O3`` costs minutes and gains nothing over ``-O1``). Policies, written once here and used by every compiled part of the
 package (model functions, the simulator's driver, planners' steps):
 
 * **key**: the SHA-256 of source, flags and compiler path: a changed model builds a new library,
   an unchanged one is reused across runs;
 * **time-out**: :data:`COMPILE_TIMEOUT_S` per compilation; a failure or time-out warns once and
-  the caller falls back to CasADi's virtual machine (or Python);
+  the caller falls back to CasADi's virtual machine (or Python); the compiler runs in its own
+  process group, which a time-out ends whole (no compiler process outlives its build);
 * **integrity**: a library is published atomically (staged, then renamed) together with the
   SHA-256 of its bytes; before loading, the file's hash is checked against it, and a mismatch
   (truncated or altered file) deletes the library and rebuilds it with one warning line;
@@ -91,8 +94,7 @@ def _compile(cc: str, src: str, lib: Path, opt: str) -> None:
         c_file = Path(tmp, "src.c")
         c_file.write_text(src)
         tmp_lib = Path(tmp, "lib.so")
-        subprocess.run([cc, opt, "-shared", "-fPIC", "-o", str(tmp_lib), str(c_file), "-lm"],
-                       check=True, capture_output=True, timeout=COMPILE_TIMEOUT_S)
+        _run_compiler([cc, opt, "-shared", "-fPIC", "-o", str(tmp_lib), str(c_file), "-lm"])
         digest = _file_hash(tmp_lib)
         fd, staged = tempfile.mkstemp(dir=out, suffix=".so.tmp")
         os.close(fd)
@@ -106,7 +108,46 @@ def _compile(cc: str, src: str, lib: Path, opt: str) -> None:
     _prune(out)
 
 
-def build_library(name: str, source: str, *, opt: str = "-O3") -> Path | None:
+def _run_compiler(cmd) -> None:
+    """Run the compiler in a process group of its own; on a time-out or an interruption end the
+    whole group (the driver's ``cc1`` children too) before raising."""
+    import signal
+
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    try:
+        out, err = proc.communicate(timeout=COMPILE_TIMEOUT_S)
+    except BaseException:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except OSError:
+            pass
+        proc.wait()
+        raise
+    if proc.returncode != 0:
+        raise subprocess.CalledProcessError(proc.returncode, cmd, out, err)
+
+
+#: Source sizes (bytes) up to which ``-O3`` and ``-O1`` are used; larger sources get ``-O0``.
+#: Measured on the exact model with three modes per link (0.6 MB of generated C): ``-O3`` 25 s,
+#: ``-O1`` 8 s, ``-O0`` 2 s to compile; evaluation 8.5, 6.8 and 19.6 us.
+OPT_LEVELS = ((100_000, "-O3"), (1_000_000, "-O1"))
+
+
+def optimisation_for(source: str) -> str:
+    """The optimisation flag for a C source of this size (see :data:`OPT_LEVELS`).
+
+    Examples
+    --------
+    >>> optimisation_for("x" * 10), optimisation_for("x" * 500_000), optimisation_for("x" * 2_000_000)
+    ('-O3', '-O1', '-O0')
+    """
+    for size, flag in OPT_LEVELS:
+        if len(source) <= size:
+            return flag
+    return "-O0"
+
+
+def build_library(name: str, source: str, *, opt: str | None = None) -> Path | None:
     """Compile ``source`` into the cache (or reuse it) and return the library's path.
 
     Returns None without a compiler, or (with one warning) when compilation fails or times out.
@@ -114,6 +155,7 @@ def build_library(name: str, source: str, *, opt: str = "-O3") -> Path | None:
     cc = compiler_available()
     if cc is None:
         return None
+    opt = optimisation_for(source) if opt is None else opt
     key = hashlib.sha256((source + opt + cc).encode()).hexdigest()[:24]
     lib = cache_dir() / f"{name}_{key}.so"
     try:
@@ -156,7 +198,7 @@ def casadi_source(*functions) -> str:
         return Path(tmp, "fc_gen.c").read_text()
 
 
-def compile_function(fn, *, opt: str = "-O3"):
+def compile_function(fn, *, opt: str | None = None):
     """A compiled equivalent of CasADi function ``fn`` (or ``fn`` itself as fallback).
 
     Parameters
