@@ -67,8 +67,17 @@ class CompiledModel:
 
         fns = {}
         for key, f in functions.items():
+            if key == "fd" and "ode" in functions:
+                continue
             sym = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
             fns[key] = ca.Function(f"fcm_{key}", sym, [ca.densify(f(*sym))])
+        if "fd" in functions and "ode" in functions:
+            # qdd is the second half of xdot: the forward dynamics calls the ode's code instead of
+            # carrying a second copy of it (half the source, half the compile time)
+            f = functions["fd"]
+            sym = [ca.MX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
+            nq = f.nnz_in(0)
+            fns["fd"] = ca.Function("fcm_fd", sym, [fns["ode"](ca.vertcat(sym[0], sym[1]), sym[2])[nq:]])
         src = casadi_source(*fns.values()) + "\n".join(_wrapper(f, k) for k, f in fns.items())
         lib = load_library(name, src)
         if lib is None:
