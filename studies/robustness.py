@@ -9,11 +9,19 @@ payload mass               nominal + U(-0.1, +0.1) kg (at least 0); inertia with
 flexural rigidity EI       x U(0.9, 1.1), each link on its own
 hub inertias               x U(0.8, 1.2), each hub on its own
 modal damping              zeta ~ U(0, 0.02) for every plant mode
-plant model                the exact model, 3 modes per link (p = 0.8) or 4 (p = 0.2)
+plant model                ``MC_MODEL``, 3 modes per link (p = 0.8) or 4 (p = 0.2)
 torque gain                x U(0.9, 1.1) on each actuator (the controller does not know)
 delay                      one sample of loop delay with p = 0.5
 sensor noise (LQG)         a new noise seed per run
 =========================  =========================================================
+
+The Monte Carlo plants are the exact model without the links' axial shortening
+(``MC_MODEL``): every drawn plant is a new compiled model, and the shortening's quartic kinetic
+energy makes each compilation and run ten times dearer (the full sweep would take hours). The
+manoeuvre is slow: at 1 rad/s of shoulder rate the first flexible frequency with the joints held
+is 0.442 Hz with the shortening and 0.427 Hz without (0.438 Hz at rest; the model-fidelity
+study), so the omission shifts it by 3.5 %; the planned moves on plant corners below use the
+exact model with the shortening.
 
 The plants are common to all controllers (plant k is the same draw for each: common random
 numbers). A case is one controller on one drawn plant (the plant parameters are the case), with
@@ -65,6 +73,9 @@ TORQUE_LIMIT = (2.0, 1.0)
 CONTROLLERS = (("pd", "joint PD", "linear"), ("place", "pole placement", "linear"), ("lqr", "LQR", "linear"),
                ("dlqr", "DLQR", "linear"), ("lqg", "LQG", "linear"), ("lmpc", "linear MPC", "mpc"),
                ("nmpc-rti", "NMPC-RTI", "mpc"))
+#: Model kind of the Monte Carlo plants (see the module docstring: the cost of compiling every drawn
+#: plant with the axial shortening).
+MC_MODEL = "exact-no-shortening"
 #: Plants per controller (quick, full) and loop draws per plant: linear 100 x 10 = 1000 runs, MPC 20 x 10 = 200.
 PLANTS = {"linear": (2, 100), "mpc": (1, 20)}
 DRAWS = (3, 10)
@@ -165,7 +176,7 @@ def evaluate_case(case: dict) -> dict:
         return {"controller": case["label"], "modes": case["plant"]["link1"]["modes"],
                 "payload_kg": case["plant"]["payload"]["mass"],
                 "runs": [{"outcome": "failed", "status": "design-failed"} for _ in range(case["draws"])]}
-    plant = Arm(ArmParameters.from_dict(case["plant"]), model="exact")
+    plant = Arm(ArmParameters.from_dict(case["plant"]), model=MC_MODEL)
     man = Manoeuvre(start=START, target=TARGET, duration=case["duration"], window=min(1.0, case["duration"] / 2))
     rng = np.random.default_rng(np.random.SeedSequence(case["seed"][0], spawn_key=tuple(case["seed"][1:]) + (1,)))
     with warnings.catch_warnings():
@@ -532,7 +543,7 @@ def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
     n = sum(s["runs"] for s in summary.values())
     summary_text = (f"{n} closed-loop runs in all: each controller, designed once on the nominal explicit model, moves "
                     f"the arm from {START} to {TARGET} rad on plants drawn at random (payload, EI per link, hub "
-                    "inertias, modal damping, 3 or 4 modes per link of the exact model) with random torque-gain errors, "
+                    "inertias, modal damping, 3 or 4 modes per link of the exact model without axial shortening) with random torque-gain errors, "
                     f"one sample of delay in half the runs and fresh sensor noise; torques saturated at {TORQUE_LIMIT} N m. "
                     f"Seed {SEED}; every run is reproducible from its case. Then a planned tip move "
                     f"({comp['path'].length:.3g} m in {PLAN_MOVE:g} s) on five plant corners (nominal, payload ±0.1 kg, "
