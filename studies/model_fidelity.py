@@ -143,11 +143,12 @@ def spin_figure(R):
 def pulse_errors(R) -> dict:
     """End-effector distance of every pulse run from the reference (the finite-element arm when
     available, else the exact model), mm, on the reference's time grid."""
-    ref_kind = "fem" if "fem" in R["pulse"] else "exact"
+    fem = R["pulse"].get("fem")
+    ref_kind = "fem" if fem is not None and fem.success else "exact"
     ref = R["pulse"][ref_kind]
     out = {}
     for kind, tr in R["pulse"].items():
-        if kind == ref_kind:
+        if kind == ref_kind or not len(tr.t) > 1:
             continue
         n = min(len(tr.t), len(ref.t))
         out[kind] = (np.asarray(tr.t[:n]), 1e3 * np.linalg.norm(np.asarray(tr.tip[:n]) - np.asarray(ref.tip[:n]), axis=1))
