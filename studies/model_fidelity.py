@@ -231,6 +231,9 @@ def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
         f"{sp_soft.status} at {float(sp_soft.t[-1]):.2f} s; the model with it ends {spin.status} at "
         f"{float(spin.t[-1]):.2f} s at {float(spin.qd[-1, 0]):.2f} rad/s.",
         R["fem_note"] and f"Finite-element comparison not run: {R['fem_note']}.",
+        "" if "fem" not in R["spin"] else "The finite-element arm: spin-up " + ", pulse ".join(
+            f"{R[k]['fem'].status} at {float(R[k]['fem'].t[-1]):.3g} s" for k in ("spin", "pulse"))
+        + f"; the pulse errors are measured from {P['reference']}.",
     ] if p)
     findings = [{"text": f"Without the axial shortening the first flexible mode of the spinning arm diverges from "
                          f"{div:.2f} rad/s; with it the mode stiffens to {w6:.3f} Hz at 6 rad/s",
