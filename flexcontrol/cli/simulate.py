@@ -96,8 +96,9 @@ def simulate_cmd(
     preset: Optional[str] = PresetOpt,
     params: Optional[Path] = ParamsOpt,
     plant_spec: Optional[str] = typer.Option(
-        None, "--plant", help="Simulated plant: explicit|exact[:MODES] or a TOML file (default: the arm itself "
-                              f"open loop, {DEFAULT_PLANT} closed loop)."),
+        None, "--plant", help="Simulated plant: explicit|exact[:MODES], fem:N (the finite-element arm, "
+                              "N cable elements per link) or a TOML file (default: the arm itself open loop, "
+                              f"{DEFAULT_PLANT} closed loop)."),
     q0: Optional[str] = typer.Option(None, "--q0", help="Initial coordinates 'th1 th2 [d11 d12 d21 d22]' (rad, m)."),
     qd0: Optional[str] = typer.Option(None, "--qd0", help="Initial rates (rad/s, m/s); open loop."),
     torque: Optional[str] = typer.Option(None, "--torque", help="Open-loop torque PROFILE, e.g. 'pulse:0.2,0,0.5'."),
@@ -180,7 +181,7 @@ def _run_controller(arm, plant, name, target, q_start, *, duration, rate, horizo
     man = Manoeuvre(start=tuple(q_start[:2]), target=target, duration=duration, window=min(1.0, duration / 2))
     summary = {"mode": "closed loop", "controller": name, "plant": _describe(plant), "design_model": _describe(arm),
                "rate_hz": ctrl.rate, "torque_limit": None if limit is None else list(limit), **ctrl.info,
-               "metrics": manoeuvre_metrics(plant, tr, man)}
+               "metrics": manoeuvre_metrics(_coordinates(plant), tr, man)}
     stats = ctrl.statistics()
     if stats is not None:
         summary["solver"] = stats
@@ -222,7 +223,16 @@ def _load_plan(planning, path: Path):
 
 def _describe(arm) -> str:
     kind = getattr(arm, "model", "explicit")
+    if kind == "fem":  # the finite-element arm: its trajectories are in its view's coordinates
+        return (f"{arm.spec}, {arm.elements} cable elements per link (q in the exact model's "
+                f"{'+'.join(str(m.n) for m in arm.modes)} modes)")
     return f"{kind}, {'+'.join(str(m.n) for m in arm.modes)} modes"
+
+
+def _coordinates(plant):
+    """The Arm whose coordinates a trajectory of ``plant`` is in: the plant, or a finite-element
+    plant's view (the exact model its deflection fields are projected onto)."""
+    return getattr(plant, "view", plant)
 
 
 _UNITS = (("_rad_s", "rad/s"), ("_rad", "rad"), ("_m_s", "m/s"), ("_mm", "mm"), ("_m", "m"), ("_nm", "N m"),
@@ -240,7 +250,7 @@ def _finish(plant, tr, summary: dict, *, out, plot, json_) -> None:
     if plot is not None:  # the plot first: a failed plot leaves no --out file
         from flexcontrol.viz.plotting import plot_trajectory, save_figure
 
-        save_figure(plot_trajectory(plant, tr), plot)
+        save_figure(plot_trajectory(_coordinates(plant), tr), plot)
     if out is not None:
         tr.save(out)
     summary = {"success": tr.success, "status": tr.status, "message": tr.message, "samples": len(tr),

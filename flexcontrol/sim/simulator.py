@@ -247,7 +247,13 @@ def simulate(arm: Arm, q0, qd0=None, *, duration: float, torque=None, controller
         ``t, q, qd, u, tip, energy`` and ``success, status, message, info``.
     """
     if not isinstance(arm, Arm):
-        raise InputError("arm", type(arm).__name__, "must be an Arm")
+        fem = _fem_plant_type()
+        if fem is None or not isinstance(arm, fem):
+            raise InputError("arm", type(arm).__name__, "must be an Arm or a FEMPlant")
+        return _simulate_fem(arm, q0, qd0, duration=duration, torque=torque, controller=controller, rate=rate, dt=dt,
+                             sensor=sensor, torque_limit=torque_limit, integrator=(method, rtol, atol, substeps),
+                             max_deflection=max_deflection, max_steps=max_steps, joint_limits=joint_limits,
+                             progress=progress, max_memory=max_memory)
     x0 = np.concatenate([finite_vector("q0", q0, arm.nq),
                          np.zeros(arm.nq) if qd0 is None else finite_vector("qd0", qd0, arm.nq)])
     duration = positive("duration", duration)
@@ -263,6 +269,49 @@ def simulate(arm: Arm, q0, qd0=None, *, duration: float, torque=None, controller
     if not direct and run.kind != "bdf":
         run.kind = "loop"
     return _trajectory(arm, grid, run, status, time.perf_counter() - started, opts, rate, loop.umax)
+
+
+def _fem_plant_type():
+    """The FEMPlant class (its module imports Exudyn only when a system is built)."""
+    try:
+        from flexcontrol.model.fem import FEMPlant
+    except ImportError:  # pragma: no cover - the module is part of the package
+        return None
+    return FEMPlant
+
+
+def _simulate_fem(plant, q0, qd0, *, duration, torque, controller, rate, dt, sensor, torque_limit, integrator,
+                  max_deflection, max_steps, joint_limits, progress, max_memory) -> Trajectory:
+    """:func:`simulate` on a finite-element plant: the same loop resolution (controller protocol,
+    rate, sensor, feedforward, torque limit, output grid), integrated by the plant's own
+    generalized-alpha run; ``q``, ``qd`` are in the coordinates of ``plant.view``."""
+    if integrator != ("dop853", 1e-8, 1e-10, 4):
+        raise InputError("method", integrator[0], "does not apply to a finite-element plant (it integrates with "
+                                                  "generalized-alpha at the plant's step; leave method, rtol, atol "
+                                                  "and substeps at their defaults)")
+    if max_steps != 10_000_000:
+        raise InputError("max_steps", max_steps, "does not apply to a finite-element plant (fixed steps)")
+    view = plant.view
+    x0 = plant.initial_state(q0, qd0)
+    duration = positive("duration", duration)
+    loop = _resolve_loop(view, controller, rate, sensor, torque_limit)
+    grid, rate, uff = _open_loop(view, duration, dt, loop, torque, max_memory)
+    started = time.perf_counter()
+    if hasattr(loop.controller, "reset"):
+        loop.controller.reset()
+    out = plant.run(grid, x0, uff=uff, controller=loop.controller, sensor=loop.sensor, umax=loop.umax,
+                    design=loop.design, joint_limits=bool(joint_limits),
+                    max_deflection=positive("max_deflection", max_deflection), progress=progress)
+    wall = time.perf_counter() - started
+    info = dict(method="generalized-alpha", engine="exudyn", nsteps=out.stats["nsteps"], nfev=out.stats["nfev"],
+                njac=out.stats["njac"], wall_time_s=wall, rate_hz=rate, model=plant.spec,
+                view=f"exact:{plant.view_modes}", elements=plant.elements, step_s=out.stats["step"],
+                spectral_radius=plant.spectral_radius, axial_rigidity_n=list(plant.axial_rigidities),
+                torque_limit=None if loop.umax is None else [float(v) for v in loop.umax], t_fail=out.t_fail)
+    nq = view.nq
+    return Trajectory(t=out.t, q=out.x[:, :nq], qd=out.x[:, nq:], u=out.u, tip=out.tip, energy=out.energy,
+                      success=out.status == "success", status=out.status, message=out.message, info=info,
+                      names=view.state_names)
 
 
 def _start(arm, grid, x0, uff, loop, opts):
