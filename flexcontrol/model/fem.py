@@ -30,8 +30,19 @@ Modelling choices
   sample; each sample is one Exudyn solve from the state the last one left, restarted with the
   accelerations of the new torque (generalized-alpha's algorithmic accelerations would
   otherwise mix the old and the new torque, an error proportional to the step at every jump).
-  A Newton iteration that does not converge halves the step, down to ``min_step``; below it
-  the run ends with status ``"fem-step-failed"``, the message naming the time.
+  A Newton iteration that does not converge halves the step, and a sample whose solution puts
+  a clamp half a turn off (the constraint tying a body to a cable tangent holds there too) is
+  redone at a quarter of the step, down to ``min_step``; below it the run ends with status
+  ``"fem-step-failed"``, the message naming the time and the torque then applied (a loop that
+  diverges usually ends so).
+
+Controllers
+-----------
+The arm has all the modes its elements resolve and, in the preset, no damping: a sampled loop
+with rate feedback that is stable on a model with a few modes per link may destabilise the
+higher ones (spillover). The default LQR at 1 kHz does on fem:4 (its linearised sampled loop
+grows at about 200 1/s, as on the exact model with 5 to 8 modes per link); 0.1 % damping,
+stiffness-proportional here, stabilises it.
 
 Coordinates
 -----------
@@ -75,7 +86,7 @@ __all__ = ["FEMPlant", "fem_plant", "AXIAL_FREQUENCY_RATIO", "SPECTRAL_RADIUS", 
 AXIAL_FREQUENCY_RATIO = 10.0
 #: Spectral radius at infinite frequency of the generalized-alpha integrator.
 SPECTRAL_RADIUS = 0.99
-#: Default step: omega_max h at the view's highest mode (period error (omega h)^2 / 12).
+#: Default step: omega h at the highest frequency resolved (period error (omega h)^2 / 12).
 STEP_RESOLUTION = 0.25
 #: Default smallest step a failed Newton iteration may reduce to, as a fraction of the step.
 MIN_STEP_FRACTION = 1.0 / 64

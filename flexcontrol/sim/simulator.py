@@ -17,6 +17,14 @@ Controllers follow the sampled-controller protocol: a callable ``u = controller(
 the plant state is mapped onto the design model's coordinates
 (:func:`flexcontrol.model.plant.state_map`) before the sensor and the controller see it.
 
+A finite-element plant (:class:`~flexcontrol.model.fem.FEMPlant`, ``plant_from_spec(arm,
+"fem:N")``) takes the same arguments and loop resolution and integrates itself (Exudyn's
+generalized-alpha at the plant's step; ``method``, ``rtol``, ``atol``, ``substeps`` and
+``max_steps`` do not apply); the controller sees its state projected onto the design model's
+modes (:meth:`~flexcontrol.model.fem.FEMPlant.design_state`), the trajectory's ``q``, ``qd`` are
+in its view's coordinates (the exact model with 3 modes per link), ``info["model"]`` is
+``"fem:N"``, and a failed implicit step ends the run with status ``"fem-step-failed"``.
+
 Every accepted step checks the model's validity (finite state, tip deflections within
 ``max_deflection`` x length, B(q) positive definite). A run that stops returns the trajectory up
 to the stop (its last row is the last valid state, with the torque applied then) with
@@ -201,8 +209,9 @@ def simulate(arm: Arm, q0, qd0=None, *, duration: float, torque=None, controller
 
     Parameters
     ----------
-    arm : Arm
-        The plant (explicit or exact model, any number of modes).
+    arm : Arm or FEMPlant
+        The plant (explicit or exact model, any number of modes; or the finite-element arm, see
+        the module docstring).
     q0, qd0 : array_like, shape (nq,)
         Initial coordinates (rad, m) and rates (rad/s, m/s; default zero).
     duration : float

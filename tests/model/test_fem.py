@@ -177,10 +177,10 @@ def test_rigid_limit_moves_like_the_rigid_arm(arm):
 def test_closed_loop_default_lqr(arm):
     """The default LQR (designed on the explicit 2+2 model) on the two-element arm for 0.2 s.
 
-    On fem:2 the sampled loop is stable to the linearisation (its fastest growth is that of the
-    undamped uncontrolled modes); with four or more elements per link the arm has modes above
-    the fourth per link, which this LQR destabilises at 1 kHz as it does on the exact model
-    with 5 or more modes per link."""
+    On fem:2 the linearised sampled loop's fastest mode grows at 0.04 1/s, as on exact:3 (a
+    lightly destabilised undamped mode, harmless over 0.2 s); with four or more elements per
+    link the arm has modes above the fourth per link, which this LQR destabilises at 1 kHz as it
+    does the exact model with 5 or more modes per link (next test)."""
     ctrl = fc.build_controller("lqr", arm, target=(0.1, 0.1))
     fem = fem_plant(arm, 2)
     tr = fc.simulate(fem, np.zeros(fem.nq), duration=0.2, controller=ctrl, joint_limits=True)
@@ -190,6 +190,52 @@ def test_closed_loop_default_lqr(arm):
     exact = plant_from_spec(arm, "exact:3")
     ref = fc.simulate(exact, np.zeros(exact.nq), duration=0.2, controller=ctrl)
     assert np.max(np.abs(tr.q[:, :2] - ref.q[:, :2])) < 1e-3 * 0.1
+
+
+def _sampled_loop_growth(arm, n, gain, rate):
+    """Growth rate (1/s) of the fastest mode of the FEM arm at rest, linearised by Exudyn (its
+    constraints eliminated), under the state feedback ``u = -gain x_design`` sampled at ``rate``
+    with zero-order hold: the design state of the FEM state by central differences of the
+    plant's own projection."""
+    from scipy.linalg import expm
+
+    from flexcontrol.model.fem_build import build_system
+
+    fem = fem_plant(arm, n)
+    sys_ = build_system(fem)
+    M, K, D, _, N = sys_.mbs.ComputeLinearizedSystem(sys_.settings, projectIntoConstraintNullspace=True,
+                                                      returnConstraintNullspace=True)
+    N, m, lay = np.asarray(N), M.shape[0], fem.layout
+    Bq = np.zeros((lay.size, 2))
+    Bq[lay.hub1 + 2, 0] = 1.0  # u1 on hub 1; u2 on hub 2 and, reversed, on link 1's tip slope
+    Bq[lay.hub2 + 2, 1], Bq[lay.tip(1) + 3, 1] = 1.0, -1.0
+    Mi = np.linalg.inv(M)
+    A = np.block([[np.zeros((m, m)), np.eye(m)], [-Mi @ K, -Mi @ D]])
+    B = np.vstack([np.zeros((m, 2)), Mi @ N @ Bq])
+    P = np.zeros((gain.shape[1], 2 * m))
+    for i in range(2 * m):
+        z = np.zeros(2 * m)
+        z[i] = 1e-7
+        x = np.concatenate([N.T @ z[:m], N.T @ z[m:]])
+        P[:, i] = (fem.design_state(arm, x) - fem.design_state(arm, -x)) / 2e-7
+    F = expm(np.block([[A, B], [np.zeros((2, 2 * m + 2))]]) / rate)
+    z = np.linalg.eigvals(F[:2 * m, :2 * m] - F[:2 * m, 2 * m:] @ gain @ P)
+    return float(np.log(np.max(np.abs(z))) * rate)
+
+
+def test_default_lqr_destabilises_the_undamped_fem_arm(arm):
+    """The default LQR's sampled loop on fem:4, linearised at rest: unstable without damping
+    (growth about 200 1/s, a mode aliased to the Nyquist frequency; the exact model with 5 to 8
+    modes per link gives 210 to 600 1/s), stable with damping ratios of 0.1 % (stiffness-
+    proportional in the finite-element arm: the high modes are strongly damped)."""
+    ctrl = fc.build_controller("lqr", arm, target=(0.1, 0.1))
+    assert _sampled_loop_growth(arm, 4, ctrl.controller.gain, ctrl.rate) > 100.0
+    assert abs(_sampled_loop_growth(arm, 2, ctrl.controller.gain, ctrl.rate)) < 0.1
+    p = arm.parameters
+    damped = Arm(dataclasses.replace(p, link1=dataclasses.replace(p.link1, damping=(1e-3, 1e-3)),
+                                     link2=dataclasses.replace(p.link2, damping=(1e-3, 1e-3))))
+    ctrl = fc.build_controller("lqr", damped, target=(0.1, 0.1))
+    assert _sampled_loop_growth(damped, 4, ctrl.controller.gain, ctrl.rate) < 0.0
 
 
 def test_failed_step_has_its_own_status(arm):
