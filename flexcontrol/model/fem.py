@@ -95,7 +95,8 @@ MIN_STEP_FRACTION = 1.0 / 64
 @dataclass(frozen=True, eq=False)
 class FEMPlant:
     """The finite-element arm (see the module docstring): a validated, immutable description;
-    the Exudyn system is built for each run.
+    the Exudyn system is built for each run. Without exudyn installed it cannot be made
+    (:class:`~flexcontrol.model.fem_build.FEMUnavailableError`, an ImportError).
 
     Parameters
     ----------
@@ -131,6 +132,9 @@ class FEMPlant:
     newton_tolerance: float = 1e-8
 
     def __post_init__(self):
+        from flexcontrol.model.fem_build import require_exudyn
+
+        require_exudyn()
         if not isinstance(self.parameters, ArmParameters):
             raise InputError("parameters", type(self.parameters).__name__, "must be an ArmParameters")
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 - frozen dataclass

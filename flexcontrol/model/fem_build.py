@@ -30,7 +30,7 @@ from dataclasses import dataclass
 from flexcontrol.errors import FlexcontrolError
 from flexcontrol.model.fem_field import Layout
 
-__all__ = ["System", "build_system", "MIN_INERTIA_FRACTION"]
+__all__ = ["System", "build_system", "MIN_INERTIA_FRACTION", "FEMUnavailableError", "require_exudyn"]
 
 #: A rigid body's smallest inertia, as a fraction of the adjacent link's joint inertia.
 MIN_INERTIA_FRACTION = 1e-6
@@ -48,12 +48,26 @@ class System:
     layout: Layout
 
 
+class FEMUnavailableError(FlexcontrolError, ImportError):
+    """The optional package exudyn, which the finite-element plant runs on, is not installed."""
+
+
+_MISSING = "the finite-element plant needs the optional package exudyn (pip install 'flexcontrol[fem]')"
+
+
+def require_exudyn() -> None:
+    """Raise :class:`FEMUnavailableError` unless exudyn can be imported (without importing it)."""
+    import importlib.util
+
+    if importlib.util.find_spec("exudyn") is None:
+        raise FEMUnavailableError(_MISSING)
+
+
 def _exudyn():
     try:
         import exudyn
     except ImportError as err:  # pragma: no cover - the optional extra
-        raise FlexcontrolError("the finite-element plant needs the optional package exudyn "
-                               "(pip install 'flexcontrol[fem]')") from err
+        raise FEMUnavailableError(_MISSING) from err
     return exudyn
 
 

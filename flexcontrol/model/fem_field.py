@@ -223,7 +223,7 @@ class Projector:
         return np.array(out)
 
 
-def _foreshortening(w1: np.ndarray, w1d: np.ndarray, xs: np.ndarray, length: float):
+def _foreshortening(w1, w1d, xs: np.ndarray):
     """u(x) = -1/2 int_0^x w'^2 and its rate -int_0^x w' w'_t at the nodes ``xs``, by an
     8-point Gauss rule per interval (w1, w1d: callables giving w' and w'_t at points)."""
     g, gw = _GL8
@@ -245,7 +245,7 @@ def _link_nodes(md, delta, deltad, lk, elements, origin, vo, psi, psid):
     xs = np.linspace(0.0, lk, elements + 1)
     w, wp = delta @ md.shape(xs), delta @ md.shape(xs, 1)
     wd, wpd = deltad @ md.shape(xs), deltad @ md.shape(xs, 1)
-    u, ud = _foreshortening(lambda x: delta @ md.shape(x, 1), lambda x: deltad @ md.shape(x, 1), xs, lk)
+    u, ud = _foreshortening(lambda x: delta @ md.shape(x, 1), lambda x: deltad @ md.shape(x, 1), xs)
     p_loc = np.stack([xs + u, w], axis=1)
     s_loc = np.stack([1.0 - 0.5 * wp**2, wp], axis=1)
     v_loc = np.stack([ud, wd], axis=1)

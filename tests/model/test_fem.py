@@ -9,6 +9,7 @@ step; the simulator's and the CLI's handling of the plant.
 
 import dataclasses
 import math
+from unittest import mock
 
 import numpy as np
 import pytest
@@ -40,6 +41,8 @@ def test_spec_and_options(arm):
         fem_plant(arm, 2, spectral_radius=1.5)
     with pytest.raises(InputError, match="min_step"):
         fem_plant(arm, 2, step=1e-4, min_step=1e-3)
+    with mock.patch("importlib.util.find_spec", return_value=None), pytest.raises(ImportError, match="flexcontrol"):
+        plant_from_spec(arm, "fem:2")  # without the extra: an ImportError (a FlexcontrolError) naming it
     # EA: first axial frequency of link 1 (carrying hub 2, link 2 and the payload) 10 x the view's band
     p = arm.parameters
     m_axial = p.hub2.mass + p.link2.mass + p.payload.mass + p.link1.mass / 3
