@@ -94,9 +94,13 @@ def test_simulate_in_a_pipe_says_it_is_working_before_its_result(tmp_path):
                                                     (signal.SIGTERM, "dop853", 143, None)])
 def test_interruption_is_unchanged(tmp_path, sig, method, status, last):
     out = tmp_path / "long.npz"
+    # a short run first builds the compiled model into the cache, so that the signal below meets
+    # the simulation and not the first compilation (a cold cache compiles for several seconds)
+    subprocess.run(EXE + ["simulate", "--duration", "0.01", "--method", method], capture_output=True, text=True,
+                   cwd=tmp_path, env=_env(0), timeout=600)
     proc = subprocess.Popen(EXE + ["simulate", "--duration", "500", "--method", method, "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path, env=_env(0.2))
-    # signal once the run is under way (its first heartbeat), however long start-up takes on a busy machine
+    # signal once the run is under way (its first heartbeat), however long start-up takes
     head, deadline = [], time.monotonic() + 240
     while time.monotonic() < deadline:
         line = proc.stderr.readline()
