@@ -21,7 +21,7 @@ Modelling choices
   and stretching) with ``beta_i = 2 zeta_i1 / omega_i1``: the first clamped-mass mode of each link
   gets its damping ratio ``zeta_i1`` (``link.damping[0]``), higher modes proportionally more
   (``zeta_ij = zeta_i1 omega_ij / omega_i1``). Zero damping ratios (the preset) give no damping.
-* **Integration.** Exudyn's implicit generalized-alpha (index 3 constraints, Newton's method) at
+* **Integration.** Exudyn's implicit generalized-alpha (index 3 constraints, modified Newton) at
   spectral radius :data:`SPECTRAL_RADIUS` (0.9: Exudyn needs < 1 for index-3 constraints) and a
   fixed step (:meth:`FEMPlant.time_step`: the largest with ``omega h <= 0.25`` at the larger of
   the view's highest mode and the Nyquist frequency of the torque's samples, 80 us at 1 kHz;
@@ -117,9 +117,10 @@ class FEMPlant:
     axial_rigidity : (float, float), optional
         EA of the links, N (``axial_rigidities``; default: the rule of the module docstring).
     newton_tolerance : float
-        Tolerance of Newton's method on its increments (relative and absolute): the residual
-        of the stiff cables cannot be driven below round-off, which grows with ``EA`` and the
-        element count, while the increments can.
+        Tolerance of the (modified: Jacobian kept while it converges) Newton iteration on its
+        increments, relative and absolute: the residual of the stiff cables cannot be driven
+        below round-off, which grows with ``EA`` and the element count, while the increments
+        can. At 1e-9 the results equal those of full Newton iterations to 1e-7 of the motion.
     """
 
     parameters: ArmParameters
@@ -129,7 +130,7 @@ class FEMPlant:
     min_step: float | None = None
     spectral_radius: float = SPECTRAL_RADIUS
     axial_rigidity: tuple[float, float] | None = None
-    newton_tolerance: float = 1e-8
+    newton_tolerance: float = 1e-9
 
     def __post_init__(self):
         from flexcontrol.model.fem_build import require_exudyn

@@ -149,7 +149,7 @@ def _settings(exu, plant):
     ti.adaptiveStep = True  # a failed Newton iteration halves the step, down to the run's minimum step
     ti.generalizedAlpha.spectralRadius = plant.spectral_radius
     ti.generalizedAlpha.computeInitialAccelerations = True
-    ti.newton.useModifiedNewton = False
+    ti.newton.useModifiedNewton = True  # Jacobian kept while it converges (re-evaluated when it stalls)
     ti.newton.residualMode = 1  # converged when the increments are small (see FEMPlant.newton_tolerance)
     ti.newton.relativeTolerance = plant.newton_tolerance
     ti.newton.absoluteTolerance = plant.newton_tolerance

@@ -142,9 +142,10 @@ def hermite(xs: np.ndarray, elements: int, length: float, derivative: int = 0):
     return Hp, Hs
 
 
-def _to_root(vec: np.ndarray, c: float, s: float) -> np.ndarray:
-    """Components in a frame turned by angle psi (c, s = cos, sin psi) of base-frame vectors."""
-    return np.stack([c * vec[..., 0] + s * vec[..., 1], -s * vec[..., 0] + c * vec[..., 1]], axis=-1)
+def _to_root(vec: np.ndarray, c: float, s: float) -> tuple[float, float]:
+    """Components in a frame turned by angle psi (c, s = cos, sin psi) of a base-frame vector."""
+    x, y = float(vec[0]), float(vec[1])
+    return (c * x + s * y, -s * x + c * y)
 
 
 class Projector:
