@@ -169,3 +169,46 @@ def simulate_fem_spinup(beam: SpinupBeam | None = None, *, elements: int = 8, du
                                                                      f"{beam.length:g} m at t = {grid[k]:.4g} s", name)
     del container
     return SpinupResult(grid, w, "success", f"reached t = {duration:.6g} s", name)
+
+
+def held_frequencies(plant, count: int = 3) -> np.ndarray:
+    """The lowest ``count`` natural frequencies of the finite-element arm at rest, straight, with
+    both joints held (the Omega = 0 case of
+    :func:`flexcontrol.linear.rotation.rotating_frequencies`), Hz.
+
+    The arm of :func:`flexcontrol.model.fem_build.build_system` with two more constraints: hub 1's
+    angle tied to the ground and hub 2's to link 1's tip tangent; then Exudyn's constrained
+    eigenproblem at the reference configuration.
+
+    Parameters
+    ----------
+    plant : FEMPlant
+        The finite-element arm (:func:`flexcontrol.model.fem.fem_plant`).
+    count : int
+        Number of frequencies, 1 to ``2 plant.elements``.
+
+    Returns
+    -------
+    ndarray, shape (count,)
+    """
+    exu = _exudyn()
+    from exudyn import itemInterface as ii
+
+    from flexcontrol.model.fem_build import build_system
+
+    count = integer("count", count, low=1, high=2 * plant.elements)
+    sys_ = build_system(plant)
+    mbs, lay = sys_.mbs, sys_.layout
+    node_at = {int(mbs.GetNodeODE2Index(n)): n for n in range(mbs.systemData.NumberOfNodes())
+               if mbs.GetNodeODE2Index(n) >= 0}
+    hub1, hub2, tip1 = node_at[lay.hub1], node_at[lay.hub2], node_at[lay.tip(1)]
+    ground = mbs.AddNode(ii.NodePointGround(referenceCoordinates=[0.0, 0.0, 0.0]))
+    mbs.AddObject(ii.CoordinateConstraint(markerNumbers=[
+        mbs.AddMarker(ii.MarkerNodeCoordinate(nodeNumber=ground, coordinate=0)),
+        mbs.AddMarker(ii.MarkerNodeCoordinate(nodeNumber=hub1, coordinate=2))]))
+    mbs.AddObject(ii.ObjectJointGeneric(markerNumbers=[mbs.AddMarker(ii.MarkerNodeRigid(nodeNumber=tip1)),
+                                                       mbs.AddMarker(ii.MarkerNodeRigid(nodeNumber=hub2))],
+                                        constrainedAxes=[0, 0, 0, 0, 0, 1]))
+    mbs.Assemble()
+    freq, _ = mbs.ComputeODE2Eigenvalues(sys_.settings, convert2Frequencies=True)
+    return np.sort(np.abs(np.asarray(freq, dtype=float)))[:count]

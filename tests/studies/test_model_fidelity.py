@@ -1,5 +1,7 @@
-"""The model-fidelity study (quick mode): the axial shortening removes the spurious divergence."""
+"""The model-fidelity study (quick mode): the axial shortening removes the spurious divergence, in the
+arm and in the spin-up beam of Kane, Ryan & Banerjee."""
 
+import importlib.util
 import json
 
 import numpy as np
@@ -22,5 +24,18 @@ def test_quick_run(tmp_path):
     assert rows["exact"][4] == "none" and rows["exact-no-shortening"][4] != "none"
     m = doc["metrics"]
     assert m["first_mode_6_rad_s_hz"] > m["first_mode_rest_hz"] and np.isfinite(m["divergence_rate_no_shortening_rad_s"])
-    for stem in ("rotation", "spin", "pulse"):
+    for stem in ("rotation", "spin", "pulse", "beam"):
         assert (tmp_path / mf.NAME / f"{stem}.png").is_file()
+    # the spin-up beam: the linear model diverges (Kane, Ryan & Banerjee), the stiffened one stays bounded
+    beam = {r[0].split(":")[0]: r for r in next(t for t in doc["tables"] if t["id"] == "beam")["rows"]}
+    assert beam["linear"][1] == "diverged" and beam["stiffened"][1] == "success"
+    assert -1.0 < float(beam["stiffened"][3]) < 0.0   # lags, by well under the 10 m length
+    assert (tmp_path / mf.NAME / "beam.png").is_file()
+    rest = {r[0]: r for r in next(t for t in doc["tables"] if t["id"] == "rest")["rows"]}
+    if importlib.util.find_spec("exudyn") is not None:
+        assert "the stiffened spin-up beam follows the finite-element beam" in {r[0] for r in checks["rows"]}
+        assert beam["fem"][1] == "success" and m["beam_difference_from_fem_m"] <= m["beam_tolerance_m"]
+        # the finite-element arm at rest, joints held: the exact model's frequencies (cubic elements,
+        # 8 per link, resolve the first three modes to better than 1e-4)
+        fem_rest = next(v for k, v in rest.items() if k.startswith("fem:"))
+        assert np.allclose([float(v) for v in fem_rest[1:]], [float(v) for v in rest["exact"][1:]], rtol=1e-4)
