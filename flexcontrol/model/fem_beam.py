@@ -1,4 +1,5 @@
-"""The finite-element spin-up beam: the reference of :mod:`flexcontrol.model.spinup_beam`.
+"""Finite-element references with prescribed joints: the spin-up beam (the reference of
+:mod:`flexcontrol.model.spinup_beam`) and the arm's frequencies with its joints held.
 
 The beam is ``N`` planar ANCF cable elements (``ObjectANCFCable2D``: geometrically exact
 Euler-Bernoulli beams, axially elastic with ``EA`` = :attr:`SpinupBeam.axial_rigidity`) in
@@ -10,6 +11,9 @@ its rate for the velocity level), so no spring or servo stands between the profi
 beam. Exudyn's generalized-alpha integrator (index 3, spectral radius :data:`SPECTRAL_RADIUS`)
 runs at a fixed step; the tip deflection in the rotating frame is the tip node's coordinate
 perpendicular to the hub's x-axis, ``-sin(psi) x + cos(psi) y`` with the hub's angle ``psi``.
+
+:func:`held_frequencies` locks both joints of the finite-element arm and solves its eigenproblem
+at rest (the ``Omega = 0`` case of the steady-rotation analysis).
 
 Exudyn is the optional extra ``fem``; without it the functions raise
 :class:`~flexcontrol.model.fem_build.FEMUnavailableError`.
@@ -33,7 +37,7 @@ from flexcontrol.errors import InputError
 from flexcontrol.model.fem_build import _exudyn
 from flexcontrol.model.spinup_beam import SpinupBeam, SpinupResult
 
-__all__ = ["simulate_fem_spinup", "SPECTRAL_RADIUS", "STEP"]
+__all__ = ["simulate_fem_spinup", "held_frequencies", "SPECTRAL_RADIUS", "STEP", "NEWTON_TOLERANCE"]
 
 #: Spectral radius of generalized-alpha at infinite frequency (< 1 for index-3 constraints).
 SPECTRAL_RADIUS = 0.9
@@ -167,7 +171,6 @@ def simulate_fem_spinup(beam: SpinupBeam | None = None, *, elements: int = 8, du
         if abs(w[k]) > beam.length:
             return SpinupResult(grid[:k + 1], w[:k + 1], "diverged", f"the tip deflection exceeded the beam length "
                                                                      f"{beam.length:g} m at t = {grid[k]:.4g} s", name)
-    del container
     return SpinupResult(grid, w, "success", f"reached t = {duration:.6g} s", name)
 
 
