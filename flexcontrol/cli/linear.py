@@ -86,7 +86,7 @@ def design_cmd(
     margins = loop_margins(arm, d).as_dict()
     out = {"design": d.name, "target": d.x_ref[:2].tolist(), "rate_hz": d.rate, "gain": d.gain.tolist(),
            "closed_loop_poles": _cplx(d.poles), "sampled_spectral_radius": d.spectral_radius,
-           "stable": d.stable, "margins": margins}
+           "stable": d.stable, "margins": margins, "check_plant": _check_plant(d)}
     if plot is not None:
         from flexcontrol.viz.plotting import save_figure
         try:
@@ -108,6 +108,36 @@ def design_cmd(
     typer.echo("gain (rows: tau1, tau2; columns: " + ", ".join(names) + "; N m per rad, m, rad/s, m/s)")
     typer.echo(np.array2string(np.asarray(d.gain), precision=4, max_line_width=160))
     _print_margins(margins)
+    _print_check_plant(out["check_plant"])
+
+
+def _check_plant(d) -> dict:
+    """The design on its check plant (:mod:`flexcontrol.design.onplant`), for the output."""
+    from flexcontrol.design.onplant import CHECK_EXTRA_MODES, on_plant, plant_margins
+
+    try:
+        r = on_plant(d)
+    except ValueError as err:
+        return {"analysed": False, "reason": str(err)}
+    m = plant_margins(d)
+    return {"analysed": True, "modes_per_link": r.plant_modes, "extra_modes": CHECK_EXTRA_MODES, "damping": 0.0,
+            "stable": r.stable, "spectral_radius": r.radius, "growth_1_s": r.growth_1_s, "worst_hz": r.worst_hz,
+            "upper_gain_margin": {k: c.gain_margin_upper for k, c in m.channels.items()},
+            "phase_margin_deg": {k: c.phase_margin_deg for k, c in m.channels.items()}}
+
+
+def _print_check_plant(c: dict) -> None:
+    if not c.get("analysed"):
+        print_rows([("not analysed", c.get("reason", ""), "")], title="on the check plant")
+        return
+    rows = [("stable (sampled loop)", bool(c["stable"]), ""),
+            *((f"spectral radius, torques x {k}", f"{v:.6f}", "") for k, v in c["spectral_radius"].items()),
+            ("fastest growth (> 0) or slowest decay (< 0)", f"{c['growth_1_s']:.4g}", "1/s"),
+            ("at", f"{c['worst_hz']:.1f}", "Hz")]
+    rows += [(f"upper gain margin, {k}", v, "") for k, v in c["upper_gain_margin"].items()]
+    rows += [(f"phase margin, {k}", v, "deg") for k, v in c["phase_margin_deg"].items()]
+    print_rows(rows, title=f"on the check plant ({c['modes_per_link']} modes per link, undamped, the design's "
+                           "sensors; gain margins are factors on that torque)")
 
 
 def _print_margins(margins) -> None:
@@ -123,7 +153,7 @@ def _print_margins(margins) -> None:
             unit = "deg" if k.endswith("_deg") else "s" if k.endswith("_s") else ""
             label = k.removesuffix("_deg").removesuffix("_s").replace("_", " ")
             rows.append((label, v, unit))
-        print_rows(rows, title=f"margins, {channel} (loop broken at the plant input, other loop closed; gain margins "
+        print_rows(rows, title=f"margins on the design model, {channel} (loop broken at the plant input, other loop closed; gain margins "
                                "are factors on that torque)")
     if rest:
         print_rows(rest, title="multivariable")

@@ -165,3 +165,14 @@ def test_open_loop_plot_without_out(tmp_path):
     r = run(["simulate", "--duration", "0.2", "--torque", "const:0.1,0", "--plot", str(tmp_path / "p.png")], cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "p.png").stat().st_size > 1000
+
+
+def test_design_reports_the_check_plant_beside_the_design_model():
+    r = run(["design", "lqr", "--target", "0.2", "1.0", "--json"])
+    assert r.returncode == 0, r.stderr
+    c = json.loads(r.stdout)["check_plant"]
+    assert c["analysed"] and c["modes_per_link"] == 5 and c["damping"] == 0.0
+    assert set(c["spectral_radius"]) == {"1x1", "1.5x1", "1x1.5"}
+    assert c["stable"] == (max(c["spectral_radius"].values()) < 1 + 1e-9)
+    text = run(["design", "lqr", "--target", "0.2", "1.0"]).stdout
+    assert "margins on the design model, tau1" in text and "on the check plant (5 modes per link, undamped" in text
