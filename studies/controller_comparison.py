@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from flexcontrol.studies.framework import StudyResult, save_figure_pair, save_npz, save_table_csv
-from flexcontrol.studies.setup import PLANT_SPEC, plant_for, run_closed_loop, slug
+from flexcontrol.studies.setup import PLANT_SPEC, ROBUST_SAMPLES, plant_for, run_closed_loop, slug
 from flexcontrol.viz.plotting import color_for, figure_legend, pyplot, style_for
 
 NAME = "controller-comparison"
@@ -177,22 +177,39 @@ def metrics_table(label: str, man, runs) -> dict:
 
 
 def loop_table(runs_by_man) -> dict:
-    """Margins of the linear designs (large manoeuvre)."""
+    """Margins of the linear designs (large manoeuvre): on the design model, on the check plant
+    and over the plant set."""
+    from flexcontrol.design.onplant import PlantSpread
+
     rows = []
     for r in runs_by_man["large"]:
         mg = r["margins"]
         if mg is None:
             continue
         ok = mg.success
+        op, pm, rb = r.get("on_plant"), r.get("plant_margins"), r.get("robust")
         rows.append([r["label"], f"{r['rate_hz']:g}",
                      f"{min(c.gain_margin_upper for c in mg.channels.values()):.3g}" if ok else "-",
                      f"{min(c.phase_margin_deg for c in mg.channels.values()):.3g}" if ok else "-",
-                     ("yes" if mg.one_sample_delay_stable else "no") if ok else "-"])
-    return {"id": "loops", "title": "Loop robustness of the linear designs (large manoeuvre)",
+                     ("yes" if mg.one_sample_delay_stable else "no") if ok else "-",
+                     "-" if op is None else f"{max(op.radius.values()):.6f}" + ("" if op.stable else f" at {op.worst_hz:.0f} Hz"),
+                     f"{min(c.gain_margin_upper for c in pm.channels.values()):.3g}" if pm is not None and pm.success else "-",
+                     "-" if rb is None else f"{100 * rb.fraction_stable:.0f}"])
+    sp = PlantSpread()
+    modes = next((r["on_plant"].plant_modes for r in runs_by_man["large"] if r.get("on_plant") is not None), "-")
+    return {"id": "loops", "title": "Loop robustness of the linear designs (large manoeuvre): design model, check plant, plant set",
             "columns": ["controller", "rate (Hz)", "min upper gain margin (-)", "min phase margin (deg)",
-                        "stable with one sample of delay"],
+                        "stable with one sample of delay", "check plant: max |z| (torques x1, x1.5)",
+                        "check plant: min upper gain margin (-)", "plant set: stable (%)"],
             "rows": rows, "note": "Margins per torque channel of the sampled design loop, the smaller of the two "
-                                  "channels; gain margins are factors on that torque."}
+                                  "channels; gain margins are factors on that torque. Check plant: the arm with "
+                                  f"{modes} modes per link and no damping, the design's sensors (ideal-state designs "
+                                  "see it through the design model's coordinates, LQG through its encoders and root "
+                                  "gauges), the largest |z| with either torque scaled by 1 or 1.5 (stable below 1). "
+                                  f"Plant set: {ROBUST_SAMPLES} plants with payload x{sp.payload[0]:g}-{sp.payload[1]:g}, "
+                                  f"EI per link x{sp.stiffness[0]:g}-{sp.stiffness[1]:g}, {sp.modes[0]}-{sp.modes[1]} "
+                                  f"modes, damping {sp.damping[0]:g}-{100 * sp.damping[1]:g} %, {sp.delay[0]}-"
+                                  f"{sp.delay[1]} samples of delay."}
 
 
 def step_times(arm, plant, spec: tuple, records: list, limit) -> dict:
@@ -441,8 +458,15 @@ def _findings(runs_by_man: dict, merged_by_man: dict, reasons: list[str]) -> lis
     if linear:
         gm = min(min(c.gain_margin_upper for c in r["margins"].channels.values()) for r in linear)
         pm = min(min(c.phase_margin_deg for c in r["margins"].channels.values()) for r in linear)
-        out.append({"text": f"Every linear design keeps an upper gain margin of at least {gm:.3g} and a phase margin of at "
-                            f"least {pm:.3g} deg on each torque channel of its sampled loop", "refs": ["loops"]})
+        out.append({"text": f"On its design model every linear design keeps an upper gain margin of at least {gm:.3g} and a "
+                            f"phase margin of at least {pm:.3g} deg on each torque channel of its sampled loop", "refs": ["loops"]})
+        ops = [r for r in linear if r.get("on_plant") is not None]
+        bad = [r["label"] for r in ops if not r["on_plant"].stable]
+        if ops:
+            out.append({"text": (f"On the undamped check plant with {ops[0]['on_plant'].plant_modes} modes per link "
+                                 + (f"{len(bad)} of {len(ops)} linear designs are unstable ({', '.join(bad)}): spillover"
+                                    if bad else f"all {len(ops)} linear designs stay stable")),
+                        "refs": ["loops"], "headline": bool(bad)})
     rt = [r for r in merged_by_man["large"] if r["timing"]["feasible"] is not None]
     late = [r for r in rt if not r["timing"]["feasible"]]
     share = max((r for r in rt if r["timing"]["feasible"]), key=lambda r: r["timing"]["p99_s"] / r["timing"]["period_s"],

@@ -139,7 +139,7 @@ def run_closed_loop(arm, plant, name: str, man, *, torque_limit, label: str | No
         return {"name": name, "label": label or name, "trajectory": None, "status": "design-failed", "message": msg,
                 "metrics": dict.fromkeys(METRIC_KEYS, float("nan")) | {"tip_settling_time_s": float("inf")},
                 "outcome": "failed", "passed": False, "reason": f"design failed: {msg}", "margins": None,
-                "solver": None, "rate_hz": float("nan")}
+                "solver": None, "rate_hz": float("nan"), "on_plant": None, "plant_margins": None, "robust": None}
     q0 = np.zeros(plant.nq)
     q0[:2] = man.start
     tr = simulate(plant, q0, duration=man.duration, controller=ctrl)
@@ -150,4 +150,25 @@ def run_closed_loop(arm, plant, name: str, man, *, torque_limit, label: str | No
     ok, reason = verdict(metrics, tr.status, man, margins)
     return {"name": name, "label": label or name, "trajectory": tr, "metrics": metrics, "status": tr.status,
             "message": tr.message, "outcome": classify(tr.status, metrics), "passed": bool(ok), "reason": reason,
-            "margins": margins, "solver": ctrl.statistics(), "rate_hz": ctrl.rate}
+            "margins": margins, "solver": ctrl.statistics(), "rate_hz": ctrl.rate, **plant_analysis(ctrl.design)}
+
+
+#: Plants drawn for the robust-stability fraction of each linear design in the study tables.
+ROBUST_SAMPLES = 32
+
+
+def plant_analysis(design) -> dict:
+    """A linear design on its check plant and over the plant set (:mod:`flexcontrol.design.onplant`):
+    ``{"on_plant": OnPlantResult, "plant_margins": MarginsResult, "robust": RobustStability}``, each
+    None when the design is not a linear one the analysis models."""
+    from flexcontrol.design import Design
+    from flexcontrol.design.onplant import on_plant, plant_margins, robust_stability
+
+    none = {"on_plant": None, "plant_margins": None, "robust": None}
+    if not isinstance(design, Design) or design.loop is None:
+        return none
+    try:
+        return {"on_plant": on_plant(design), "plant_margins": plant_margins(design),
+                "robust": robust_stability(design, samples=ROBUST_SAMPLES)}
+    except ValueError:     # a controller with states the analysis does not model
+        return none
