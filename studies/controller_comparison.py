@@ -176,6 +176,12 @@ def metrics_table(label: str, man, runs) -> dict:
                     "mean over the last second; offset: distance of that mean from the target." + merged_note}
 
 
+def _damping(z) -> str:
+    if z is None:
+        return "-"
+    return "none" if z == 0 else (f"> {100 * 0.1:g}" if not math.isfinite(z) else f"{100 * z:g}")
+
+
 def loop_table(runs_by_man) -> dict:
     """Margins of the linear designs (large manoeuvre): on the design model, on the check plant
     and over the plant set."""
@@ -194,18 +200,21 @@ def loop_table(runs_by_man) -> dict:
                      ("yes" if mg.one_sample_delay_stable else "no") if ok else "-",
                      "-" if op is None else f"{max(op.radius.values()):.6f}" + ("" if op.stable else f" at {op.worst_hz:.0f} Hz"),
                      f"{min(c.gain_margin_upper for c in pm.channels.values()):.3g}" if pm is not None and pm.success else "-",
+                     _damping(r.get("damping_needed")),
                      "-" if rb is None else f"{100 * rb.fraction_stable:.0f}"])
     sp = PlantSpread()
     modes = next((r["on_plant"].plant_modes for r in runs_by_man["large"] if r.get("on_plant") is not None), "-")
     return {"id": "loops", "title": "Loop robustness of the linear designs (large manoeuvre): design model, check plant, plant set",
             "columns": ["controller", "rate (Hz)", "min upper gain margin (-)", "min phase margin (deg)",
                         "stable with one sample of delay", "check plant: max |z| (torques x1, x1.5)",
-                        "check plant: min upper gain margin (-)", "plant set: stable (%)"],
+                        "check plant: min upper gain margin (-)", "check plant: damping needed (%)",
+                        "plant set: stable (%)"],
             "rows": rows, "note": "Margins per torque channel of the sampled design loop, the smaller of the two "
                                   "channels; gain margins are factors on that torque. Check plant: the arm with "
                                   f"{modes} modes per link and no damping, the design's sensors (ideal-state designs "
                                   "see it through the design model's coordinates, LQG through its encoders and root "
-                                  "gauges), the largest |z| with either torque scaled by 1 or 1.5 (stable below 1). "
+                                  "gauges), the largest |z| with either torque scaled by 1 or 1.5 (stable below 1), "
+                                  "and the smallest modal damping ratio on every mode with which it is stable. "
                                   f"Plant set: {ROBUST_SAMPLES} plants with payload x{sp.payload[0]:g}-{sp.payload[1]:g}, "
                                   f"EI per link x{sp.stiffness[0]:g}-{sp.stiffness[1]:g}, {sp.modes[0]}-{sp.modes[1]} "
                                   f"modes, damping {sp.damping[0]:g}-{100 * sp.damping[1]:g} %, {sp.delay[0]}-"

@@ -48,7 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["CHECK_EXTRA_MODES", "CHECK_GAINS", "RADIUS_TOLERANCE", "CheckModel", "OnPlantResult",
-           "check_model", "rest_mass_matrix", "rest_model", "loop_matrix", "plant_loop", "plant_margins", "on_plant",
+           "check_model", "rest_mass_matrix", "rest_model", "loop_matrix", "plant_loop", "plant_margins", "on_plant", "damping_needed", "DAMPING_STEPS",
            "instantaneous_inertia", "PlantSpread", "RobustStability", "robust_stability"]
 
 #: Modes per link the check plant has beyond the design model's.
@@ -161,28 +161,32 @@ def rest_model(arm, theta, dt: float | None):
     return E[:n, :n], E[:n, n:]
 
 
-def _check_arm(arm, extra: int):
+def _check_arm(arm, extra: int, damping: float = 0.0):
     from flexcontrol.model.arm import Arm
     from flexcontrol.model.parameters import MAX_MODES
 
     p = arm.parameters
-    links = [dataclasses.replace(link, modes=min(MAX_MODES, link.modes + extra), damping=())
-             for link in (p.link1, p.link2)]
+    links = []
+    for link in (p.link1, p.link2):
+        n = min(MAX_MODES, link.modes + extra)
+        links.append(dataclasses.replace(link, modes=n, damping=(float(damping),) * n if damping else ()))
     return Arm(dataclasses.replace(p, link1=links[0], link2=links[1]), model="explicit")
 
 
 _CACHE: dict = {}
 
 
-def check_model(arm, theta, rate: float, *, extra: int = CHECK_EXTRA_MODES) -> CheckModel:
-    """The :class:`CheckModel` of ``arm`` at ``theta`` (rad) sampled at ``rate`` (Hz), cached."""
+def check_model(arm, theta, rate: float, *, extra: int = CHECK_EXTRA_MODES, damping: float = 0.0) -> CheckModel:
+    """The :class:`CheckModel` of ``arm`` at ``theta`` (rad) sampled at ``rate`` (Hz), cached;
+    ``damping`` (dimensionless) puts that modal damping ratio on every mode instead of none."""
     from flexcontrol.linear.system import root_curvature_matrix
     from flexcontrol.model.plant import state_map
 
-    key = (arm.parameters, tuple(m.n for m in arm.modes), float(theta[0]), float(theta[1]), float(rate), int(extra))
+    key = (arm.parameters, tuple(m.n for m in arm.modes), float(theta[0]), float(theta[1]), float(rate), int(extra),
+           float(damping))
     if key in _CACHE:
         return _CACHE[key]
-    plant = _check_arm(arm, extra)
+    plant = _check_arm(arm, extra, damping)
     dt = 1.0 / rate
     A, B = rest_model(plant, theta, dt)
     nq = plant.nq
@@ -233,6 +237,19 @@ def loop_matrix(design, model: CheckModel, gains=(1.0, 1.0)) -> np.ndarray:
     return np.block([[model.A + Bp @ Dc @ Cm, Bp @ Cc], [Bc @ Cm, Ac]])
 
 
+#: Damping ratios tried by :func:`damping_needed`, smallest first.
+DAMPING_STEPS = (0.0, 0.0025, 0.005, 0.01, 0.02, 0.05, 0.1)
+
+
+def damping_needed(design, *, extra: int = CHECK_EXTRA_MODES) -> float:
+    """The smallest modal damping ratio of :data:`DAMPING_STEPS` on every check-plant mode with
+    which the design's loop is stable (with either torque scaled by 1.5), or inf."""
+    for z in DAMPING_STEPS:
+        if on_plant(design, extra=extra, damping=z).stable:
+            return z
+    return math.inf
+
+
 def plant_loop(design, model: CheckModel):
     """The design's sampled loop on the check plant broken at the plant input, as a
     :class:`~flexcontrol.design.base.LoopModel` (plant states, then the controller's), for
@@ -258,7 +275,7 @@ def plant_margins(design, *, extra: int = CHECK_EXTRA_MODES):
                         peaks=False)
 
 
-def on_plant(design, *, extra: int = CHECK_EXTRA_MODES) -> OnPlantResult:
+def on_plant(design, *, extra: int = CHECK_EXTRA_MODES, damping: float = 0.0) -> OnPlantResult:
     """The design's loop on its check plant (see the module docstring).
 
     Parameters
@@ -267,12 +284,14 @@ def on_plant(design, *, extra: int = CHECK_EXTRA_MODES) -> OnPlantResult:
         A linear design (static state feedback or LQG).
     extra : int
         Modes per link beyond the design model's.
+    damping : float
+        Modal damping ratio of every check-plant mode (default none).
 
     Returns
     -------
     OnPlantResult
     """
-    model = check_model(design.arm, design.theta, design.rate, extra=extra)
+    model = check_model(design.arm, design.theta, design.rate, extra=extra, damping=damping)
     radius, worst = {}, math.nan
     for g in CHECK_GAINS:
         z = np.linalg.eigvals(loop_matrix(design, model, g))

@@ -139,7 +139,8 @@ def run_closed_loop(arm, plant, name: str, man, *, torque_limit, label: str | No
         return {"name": name, "label": label or name, "trajectory": None, "status": "design-failed", "message": msg,
                 "metrics": dict.fromkeys(METRIC_KEYS, float("nan")) | {"tip_settling_time_s": float("inf")},
                 "outcome": "failed", "passed": False, "reason": f"design failed: {msg}", "margins": None,
-                "solver": None, "rate_hz": float("nan"), "on_plant": None, "plant_margins": None, "robust": None}
+                "solver": None, "rate_hz": float("nan"), "on_plant": None, "plant_margins": None, "robust": None,
+                "damping_needed": None}
     q0 = np.zeros(plant.nq)
     q0[:2] = man.start
     tr = simulate(plant, q0, duration=man.duration, controller=ctrl)
@@ -159,16 +160,16 @@ ROBUST_SAMPLES = 32
 
 def plant_analysis(design) -> dict:
     """A linear design on its check plant and over the plant set (:mod:`flexcontrol.design.onplant`):
-    ``{"on_plant": OnPlantResult, "plant_margins": MarginsResult, "robust": RobustStability}``, each
-    None when the design is not a linear one the analysis models."""
+    ``{"on_plant": OnPlantResult, "plant_margins": MarginsResult, "robust": RobustStability,
+    "damping_needed": float}``, each None when the design is not a linear one the analysis models."""
     from flexcontrol.design import Design
-    from flexcontrol.design.onplant import on_plant, plant_margins, robust_stability
+    from flexcontrol.design.onplant import damping_needed, on_plant, plant_margins, robust_stability
 
-    none = {"on_plant": None, "plant_margins": None, "robust": None}
+    none = {"on_plant": None, "plant_margins": None, "robust": None, "damping_needed": None}
     if not isinstance(design, Design) or design.loop is None:
         return none
     try:
         return {"on_plant": on_plant(design), "plant_margins": plant_margins(design),
-                "robust": robust_stability(design, samples=ROBUST_SAMPLES)}
+                "robust": robust_stability(design, samples=ROBUST_SAMPLES), "damping_needed": damping_needed(design)}
     except ValueError:     # a controller with states the analysis does not model
         return none

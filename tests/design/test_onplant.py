@@ -145,3 +145,22 @@ def test_robust_stability_is_reproducible(designs):
     b = robust_stability(designs["pd"], samples=6, seed=3)
     assert a == b
     assert isinstance(CheckModel, type)
+
+
+def test_damping_needed_is_the_first_stable_step(designs):
+    from flexcontrol.design.onplant import DAMPING_STEPS, damping_needed
+
+    d = designs["lqr"]
+    z = damping_needed(d)
+    assert z in DAMPING_STEPS
+    assert on_plant(d, damping=z).stable
+    k = DAMPING_STEPS.index(z)
+    assert k == 0 or not on_plant(d, damping=DAMPING_STEPS[k - 1]).stable
+
+
+def test_damping_stabilises_what_spills_over(designs):
+    # modal damping on the check plant's modes can only help a loop that spills over into them:
+    # the largest |z| of the default LQR does not grow with the damping ratio
+    d = designs["lqr"]
+    r = [max(on_plant(d, damping=z).radius.values()) for z in (0.0, 0.005, 0.02, 0.05)]
+    assert all(a >= b - 1e-12 for a, b in zip(r, r[1:]))
