@@ -64,8 +64,9 @@ TITLE = "Robustness: Monte Carlo over plants and loops, and planned moves on pla
 START, TARGET = (0.0, 0.3), (0.2, 0.5)
 DURATION = (3.0, 4.0)
 SEED = 20241215
-#: Integrator of the Monte Carlo runs: fixed-step RK4, 4 steps per 1 ms sample (stable up to ~1.8 kHz modes, far
-#: above the plants' 4th modes; the runs compare controllers, not integrators).
+#: Integrator of the Monte Carlo runs: fixed-step RK4 with the plant's own step (at least 4 per sample, and as
+#: many as the plant's highest mode needs, :func:`flexcontrol.sim.simulator.rk4_substeps`), so that a 100 Hz MPC
+#: and a 1 kHz design are integrated alike: the runs compare controllers, not integrators.
 METHOD = "rk4"
 #: Torque limit of the simulator and the MPC constraints, N m.
 TORQUE_LIMIT = (2.0, 1.0)
@@ -165,9 +166,6 @@ def _one_run(ctrl, plant, man, rng) -> dict:
 def evaluate_case(case: dict) -> dict:
     """All draws of one controller on one plant (module level: runs in worker processes)."""
     from flexcontrol import Arm, ArmParameters, Manoeuvre
-
-    import warnings
-
     from flexcontrol.errors import FlexcontrolError
 
     try:
@@ -179,10 +177,7 @@ def evaluate_case(case: dict) -> dict:
     plant = Arm(ArmParameters.from_dict(case["plant"]), model=MC_MODEL)
     man = Manoeuvre(start=START, target=TARGET, duration=case["duration"], window=min(1.0, case["duration"] / 2))
     rng = np.random.default_rng(np.random.SeedSequence(case["seed"][0], spawn_key=tuple(case["seed"][1:]) + (1,)))
-    with warnings.catch_warnings():
-        # an MPC's rate cannot resolve the plant's highest (unmodelled) modes: that is the test, stated in the study
-        warnings.filterwarnings("ignore", message=".*cannot resolve the highest modelled mode")
-        runs = [_one_run(ctrl, plant, man, rng) for _ in range(case["draws"])]
+    runs = [_one_run(ctrl, plant, man, rng) for _ in range(case["draws"])]
     return {"controller": case["label"], "modes": case["plant"]["link1"]["modes"],
             "payload_kg": case["plant"]["payload"]["mass"], "runs": runs}
 

@@ -47,15 +47,20 @@ def test_breakdown_is_model_invalid_with_every_integrator(arm, method):
     assert tr.status == "model-invalid" and 0.62 < tr.t[-1] < 0.623, tr.message
 
 
-def test_fixed_step_too_large_is_step_size_not_model_invalid(arm):
+def test_fixed_step_follows_the_plant_not_the_controller_rate(arm):
     K = np.zeros((2, 12))
     K[0, 0] = K[1, 1] = 1.0
-    # one RK4 step of 0.1 s is unstable for the 100 rad/s mode (|lambda h| = 10 > 2.8); the
-    # same interval integrated adaptively is fine, so the integrator is named, not the model
-    with pytest.warns(UserWarning, match="cannot resolve"):
-        tr = simulate(arm, np.r_[0, 0, 0, 0, 0, 1e-3], duration=1.0, controller=LinearStateFeedback(K), rate=10.0,
-                      method="rk4", substeps=1)
-    assert tr.status == "step-size" and "RK4 step is too large" in tr.message
+    # one RK4 step of 0.1 s would be unstable for the 100 rad/s mode (|lambda h| = 10 > 2.8):
+    # the requested single substep is raised to the plant's need and the run matches DOP853
+    # (1e-5: DOP853's default tolerance accumulated over the run is about 1e-6)
+    runs = {}
+    for method in ("rk4", "dop853"):
+        with pytest.warns(UserWarning, match="cannot resolve"):
+            runs[method] = simulate(arm, np.r_[0, 0, 0, 0, 0, 1e-3], duration=1.0, controller=LinearStateFeedback(K),
+                                    rate=10.0, method=method, substeps=1)
+    tr = runs["rk4"]
+    assert tr.status == "success" and tr.info["substeps"] * 0.25 >= 0.1 * 2 * np.pi * arm.highest_frequency_hz
+    assert np.abs(np.asarray(tr.q) - np.asarray(runs["dop853"].q)).max() < 1e-5
 
 
 def test_plant_specs():
