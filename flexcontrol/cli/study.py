@@ -29,7 +29,9 @@ study_app = typer.Typer(help="Run the registered studies and store their results
 
 OutOpt = typer.Option(DEFAULT_RESULTS, "--out", help="Results directory (each study writes DIR/NAME/).")
 QuickOpt = typer.Option(False, "--quick", help="Small problem sizes (seconds; for CI).")
-ExecutorOpt = typer.Option("local", "--executor", help="Sweep executor: local (2 processes), dask or serial.")
+ExecutorOpt = typer.Option("local", "--executor", help="Sweep executor: local (a process pool), dask or serial.")
+WorkersOpt = typer.Option(None, "--workers", help="Processes of the local pool or workers of the built-in Dask cluster "
+                                                  "(default: this machine's cores); results do not depend on it.")
 SchedulerOpt = typer.Option(None, "--scheduler", help="Dask scheduler address (with --executor dask).")
 
 
@@ -67,10 +69,11 @@ def _known(name: str) -> None:
         fail(f"unknown study {name!r} (known: {', '.join(STUDIES)})")
 
 
-def _run(names: list[str], preset, params, out: Path, quick: bool, executor: str, scheduler) -> None:
-    from flexcontrol.studies.framework import check_executor, run_study
+def _run(names: list[str], preset, params, out: Path, quick: bool, executor: str, scheduler, workers=None) -> None:
+    from flexcontrol.studies.framework import check_executor, check_workers, run_study
 
     check_executor(executor, scheduler)
+    check_workers(workers)
     arm = load_arm(preset, params)
     failed = []
     import time
@@ -80,7 +83,7 @@ def _run(names: list[str], preset, params, out: Path, quick: bool, executor: str
             started = time.perf_counter()
             with heartbeat(f"study {name}"):
                 res = run_study(name, arm, out, quick=quick, progress=bar(name), executor=executor,
-                                scheduler=scheduler)
+                                scheduler=scheduler, workers=workers)
             typer.echo(f"{name}\t{res.status}\t{out / name}")
             info(f"{name}: {res.status}: {res.message} ({time.perf_counter() - started:.1f} s)")
             if not res.success:
@@ -106,23 +109,25 @@ def list_cmd(json_: bool = typer.Option(False, "--json", help="Print JSON.")):
 @study_app.command("run")
 def run_cmd(name: str = typer.Argument(..., help="Study name (see 'flexcontrol study list') or a study script PATH.py."),
             quick: bool = QuickOpt, out: Path = OutOpt, preset: Optional[str] = PresetOpt,
-            params: Optional[Path] = ParamsOpt, executor: str = ExecutorOpt, scheduler: Optional[str] = SchedulerOpt):
+            params: Optional[Path] = ParamsOpt, executor: str = ExecutorOpt, scheduler: Optional[str] = SchedulerOpt,
+            workers: Optional[int] = WorkersOpt):
     """Run one study (a registered name or your own script PATH.py) and write DIR/NAME/."""
     if name.endswith(".py"):
         from flexcontrol.studies.framework import load_study_file
 
         name = load_study_file(name).name
     _known(name)
-    _run([name], preset, params, out, quick, executor, scheduler)
+    _run([name], preset, params, out, quick, executor, scheduler, workers)
 
 
 @study_app.command("all")
 def all_cmd(quick: bool = QuickOpt, out: Path = OutOpt, preset: Optional[str] = PresetOpt,
-            params: Optional[Path] = ParamsOpt, executor: str = ExecutorOpt, scheduler: Optional[str] = SchedulerOpt):
+            params: Optional[Path] = ParamsOpt, executor: str = ExecutorOpt, scheduler: Optional[str] = SchedulerOpt,
+            workers: Optional[int] = WorkersOpt):
     """Run every registered study."""
     from flexcontrol.studies.framework import STUDIES
 
-    _run(list(STUDIES), preset, params, out, quick, executor, scheduler)
+    _run(list(STUDIES), preset, params, out, quick, executor, scheduler, workers)
 
 
 def report_cmd(study: Optional[List[str]] = typer.Option(None, "--study", help="Studies to include: --study A B ... or repeated (default: all in DIR)."),

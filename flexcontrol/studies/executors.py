@@ -10,13 +10,42 @@ propagates.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextvars
+import math
 import multiprocessing
+import os
 import time
 from typing import Callable
 
 from flexcontrol.errors import InputError
 
-__all__ = ["EXECUTORS", "check_executor"]
+__all__ = ["EXECUTORS", "check_executor", "check_workers", "default_workers", "WORKERS"]
+
+#: Processes of the local pool and workers of the built-in Dask cluster (None: :func:`default_workers`),
+#: set by :func:`flexcontrol.studies.framework.run_study` / ``run_cases`` for the duration of a sweep.
+WORKERS: contextvars.ContextVar[int | None] = contextvars.ContextVar("flexcontrol_sweep_workers", default=None)
+
+
+def default_workers() -> int:
+    """The cores this process may run on (its CPU affinity where the platform has one)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - platforms without sched_getaffinity
+        return max(1, os.cpu_count() or 1)
+
+
+def check_workers(workers) -> int | None:
+    """``workers`` as a positive int (None stays None), or :class:`InputError`."""
+    if workers is None:
+        return None
+    if isinstance(workers, bool) or not isinstance(workers, (int, float)) or not math.isfinite(workers) \
+            or workers != int(workers) or workers < 1:
+        raise InputError("workers", workers, "must be a whole number of processes >= 1")
+    return int(workers)
+
+
+def _n_workers(pending) -> int:
+    return max(1, min(WORKERS.get() or default_workers(), len(pending)))
 
 
 def _serial(fn, pending, scheduler, on_done):
@@ -45,10 +74,8 @@ def _kill_workers(pool) -> None:
 
 
 def _local(fn, pending, scheduler, on_done):
-    import os
-
     ctx = multiprocessing.get_context("spawn")
-    with cf.ProcessPoolExecutor(max_workers=min(2, len(pending)), mp_context=ctx, initializer=_watch_parent,
+    with cf.ProcessPoolExecutor(max_workers=_n_workers(pending), mp_context=ctx, initializer=_watch_parent,
                                 initargs=(os.getpid(),)) as pool:
         futs = {pool.submit(fn, case): i for i, case in pending}
         recorded = set()
@@ -78,7 +105,7 @@ def _dask(fn, pending, scheduler, on_done):
     from dask.distributed import Client, as_completed
 
     # the built-in cluster listens on loopback only and opens no dashboard
-    client = Client(scheduler) if scheduler else Client(processes=True, n_workers=2, threads_per_worker=1,
+    client = Client(scheduler) if scheduler else Client(processes=True, n_workers=_n_workers(pending), threads_per_worker=1,
                                                         host="127.0.0.1", dashboard_address=None)
     try:
         futs = {client.submit(fn, case, pure=False): i for i, case in pending}

@@ -44,7 +44,7 @@ import numpy as np
 
 from flexcontrol.errors import FlexcontrolError, InputError
 from flexcontrol.io import atomic_path, atomic_write_text
-from flexcontrol.studies.executors import EXECUTORS, check_executor  # noqa: F401  (part of the framework API)
+from flexcontrol.studies.executors import EXECUTORS, WORKERS, check_executor, check_workers  # noqa: F401  (framework API)
 
 __all__ = [
     "StudyResult", "Study", "STUDIES", "EXECUTORS", "get_study", "run_study", "run_cases", "case_key",
@@ -294,7 +294,7 @@ def get_study(name: str) -> Study:
 
 def run_study(name: str, arm, out_dir: str | Path, *, quick: bool = False,
               progress: Progress | None = None, executor: str = "local",
-              scheduler: str | None = None) -> StudyResult:
+              scheduler: str | None = None, workers: int | None = None) -> StudyResult:
     """Run a registered study and write ``OUT_DIR/NAME/results.json`` and ``timing.json``.
 
     Parameters
@@ -312,6 +312,9 @@ def run_study(name: str, arm, out_dir: str | Path, *, quick: bool = False,
     executor, scheduler : str
         Executor of the study's sweeps (:func:`run_cases` calls that do not name one) and the
         dask scheduler address.
+    workers : int, optional
+        Processes of the local pool (and workers of the built-in Dask cluster); default the
+        cores this process may use. Results do not depend on it (every case is seeded by itself).
 
     Returns
     -------
@@ -324,12 +327,14 @@ def run_study(name: str, arm, out_dir: str | Path, *, quick: bool = False,
     sdir = Path(out_dir) / name
     sdir.mkdir(parents=True, exist_ok=True)
     check_executor(executor, scheduler)
+    wtoken = WORKERS.set(check_workers(workers))
     started = time.perf_counter()
     token = _SWEEP.set((executor, scheduler))
     try:
         result = study.run(arm, sdir, quick=bool(quick), progress=progress or _no_progress)
     finally:
         _SWEEP.reset(token)
+        WORKERS.reset(wtoken)
     wall = time.perf_counter() - started
     if not isinstance(result, StudyResult):
         raise StudyError(f"study {name!r} returned {type(result).__name__}, not a StudyResult")
@@ -495,7 +500,8 @@ def run_cases(cases: Sequence[Mapping], fn: Callable[[Mapping], Any], *, out_dir
     out_dir : path
         Directory of the case files.
     executor : {"local", "dask", "serial"}, optional
-        Default: the one :func:`run_study` was given (``local`` outside a study). ``local``: a process pool of at most 2 workers; ``dask``: a dask.distributed cluster
+        Default: the one :func:`run_study` was given (``local`` outside a study). ``local``: a process pool of
+        :data:`~flexcontrol.studies.executors.WORKERS` processes (default: the cores available); ``dask``: a dask.distributed cluster
         (``scheduler`` address, or a local cluster); ``serial``: in this process.
     scheduler : str, optional
         Address of a dask scheduler (``tcp://host:8786``).
@@ -558,12 +564,14 @@ def main(name: str, argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--params", default=None, help="TOML parameter file (default: benchmark arm)")
     ap.add_argument("--executor", default="local", help="sweep executor: local, dask or serial")
     ap.add_argument("--scheduler", default=None, help="dask scheduler address (with --executor dask)")
+    ap.add_argument("--workers", type=int, default=None, help="processes of the local pool (default: the cores)")
     args = ap.parse_args(argv)
     from flexcontrol.model.arm import Arm
 
     try:
         arm = Arm.from_file(args.params) if args.params else Arm.from_preset()
-        res = run_study(name, arm, args.out, quick=args.quick, executor=args.executor, scheduler=args.scheduler)
+        res = run_study(name, arm, args.out, quick=args.quick, executor=args.executor, scheduler=args.scheduler,
+                        workers=args.workers)
     except FlexcontrolError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

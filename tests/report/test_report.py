@@ -157,3 +157,10 @@ def test_a_failed_check_opens_the_summary_and_the_conclusions(results, tmp_path)
                                        "undamped motion conserves energy: max |E - E0|/E0 = 3.1 × 10⁻⁵ > 10⁻⁷"), summary[:200]
     conclusions = text.split("Conclusions")[-1]
     assert "Failed check. Model validation did not succeed" in conclusions
+
+
+def test_study_workers_option_is_checked(tmp_path):
+    from flexcontrol.cli.app import main
+
+    assert main(["study", "run", "open-loop-response", "--workers", "0", "--out", str(tmp_path)]) == 2
+    assert not (tmp_path / "open-loop-response").exists()

@@ -110,3 +110,27 @@ def test_plan_comparison_table(study):
     # computed torque with the same feedback design by far: 1 mm RMS is the bar for the former
     inv, ct = rows[(rb.PLAN_METHODS[0], "nominal")], rows[(rb.PLAN_METHODS[1], "nominal")]
     assert inv[2] == "success" and float(inv[3]) < 1.0 and float(inv[3]) * 10 < float(ct[3])
+
+
+def test_results_do_not_depend_on_the_pool_size(study, arm, tmp_path):
+    from flexcontrol.studies.executors import WORKERS
+
+    cases = [c for c in rb.make_cases(arm, True) if c["controller"] in ("pd", "lqr", "dlqr")][:3]
+    cases = [dict(c, duration=0.5, draws=1) for c in cases]
+    a = run_cases(cases, rb.evaluate_case, out_dir=tmp_path / "a", executor="serial")
+    token = WORKERS.set(3)
+    try:
+        b = run_cases(cases, rb.evaluate_case, out_dir=tmp_path / "b", executor="local")
+    finally:
+        WORKERS.reset(token)
+    assert json.dumps(a) == json.dumps(b)
+
+
+def test_workers_must_be_a_positive_count():
+    from flexcontrol.errors import InputError
+    from flexcontrol.studies.executors import check_workers, default_workers
+
+    assert check_workers(None) is None and check_workers(4) == 4 and default_workers() >= 1
+    for bad in (0, -1, 1.5, True, float("nan")):
+        with pytest.raises(InputError, match="workers"):
+            check_workers(bad)
