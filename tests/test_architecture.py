@@ -4,7 +4,7 @@ the package list of ``pyproject.toml`` matches the tree.
 The layers, lowest first (a module may import its own layer or lower ones only; the package's
 ``__init__`` modules only name lazy exports and are exempt):
 
-    base (errors, io, checks, limits, _lazy) < model < sim < linear < design < planning < mpc < export
+    base (errors, io, checks, limits, _lazy) < model < sim < linear < identify < design < planning < mpc < export
     < controllers < viz < studies (and the built-in study scripts) < report < cli
 """
 
@@ -19,7 +19,7 @@ import pytest
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 PKG = ROOT / "flexcontrol"
 
-LAYERS = ["base", "model", "sim", "linear", "design", "planning", "mpc", "export", "controllers", "viz", "studies",
+LAYERS = ["base", "model", "sim", "linear", "identify", "design", "planning", "mpc", "export", "controllers", "viz", "studies",
           "report", "cli"]
 BASE = {"errors", "io", "checks", "limits", "_lazy"}
 #: Size limits of the restructuring issue (lines); the printed coefficient table is exempt.

@@ -1,0 +1,14 @@
+"""Identification of an arm from measurements: excitation design, records, grey-box fit."""
+
+from flexcontrol._lazy import lazy_exports
+
+__getattr__, __dir__, __all__ = lazy_exports(__name__, {
+    "Excitation": ".excitation",
+    "design_excitation": ".excitation",
+    "excitation_band": ".excitation",
+    "JointRecord": ".data",
+    "read_record": ".data",
+    "held": ".data",
+    "Identification": ".fit",
+    "identify": ".fit",
+})

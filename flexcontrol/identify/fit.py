@@ -1,0 +1,276 @@
+"""Grey-box identification of an arm from a record of its joint angles and torques.
+
+The unknowns are the flexural rigidity EI of each link, the payload mass and modal damping
+(one ratio for every mode, or one per link); everything else is taken from the start arm. The
+estimate minimises the sum of squared differences between the measured joint angles and those
+of the candidate arm simulated open loop from rest under the measured torques
+(:func:`scipy.optimize.least_squares`, trust-region reflective), in scaled unknowns: the
+logarithms of EI, payload mass and damping ratio, so that every unknown is relative and
+positive. Standard errors come from the Jacobian at the solution, ``cov = s^2 (J^T J)^-1`` with
+the residual variance ``s^2 = |r|^2 / (m - p)``, mapped to the physical unknowns.
+
+Model error. The candidate is simulated with the start arm's model and mode count (the
+explicit model, two modes per link, for a preset-like start): fast enough for the hundred or
+so simulations a fit takes. A record from a richer plant (the exact model, three modes per
+link) leaves the truncation of the explicit inertia matrix and the third modes unmodelled;
+they are small while the deflections are small (the excitation of
+:mod:`flexcontrol.identify.excitation` keeps the tips within 3 % of the link lengths), and the
+fit absorbs them into the estimates (measured on the identification scenario of the tests:
+within 1 % on EI, 2 % on the payload, 15 % on damping).
+
+Examples
+--------
+>>> import numpy as np
+>>> from flexcontrol import Arm
+>>> from flexcontrol.identify import design_excitation, JointRecord, identify
+>>> arm = Arm.from_preset()
+>>> exc = design_excitation(arm, 2.0)
+>>> from flexcontrol import simulate
+>>> tr = simulate(arm, np.zeros(6), duration=2.0, torque=held(exc.t, exc.u), dt=exc.step)
+>>> rec = JointRecord(tr.t, tr.q[:, :2], tr.u)
+>>> fit = identify(rec, arm, max_evaluations=3)
+>>> sorted(fit.estimates)
+['damping', 'link1.flexural_rigidity', 'link2.flexural_rigidity', 'payload.mass']
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from flexcontrol.checks import integer
+from flexcontrol.errors import InputError
+from flexcontrol.identify.data import JointRecord, held
+from flexcontrol.identify.excitation import excitation_band
+
+__all__ = ["Identification", "identify", "DAMPING_MODES"]
+
+#: How damping is estimated: one ratio for every mode, or one ratio per link.
+DAMPING_MODES = ("all", "per-link")
+#: Damping ratio a fit starts from when the start arm has none (a lightly damped structure).
+START_DAMPING = 0.005
+#: Bounds of the damping ratio estimated.
+DAMPING_BOUNDS = (1e-5, 0.5)
+#: Bounds on EI and payload mass, as factors of the start values.
+FACTOR_BOUNDS = (0.1, 10.0)
+#: Relative step of the finite-difference Jacobian in the scaled unknowns. The simulation is
+#: integrated to rtol 1e-10; a step of 1e-5 keeps the truncation and the integration noise of
+#: the difference quotient both below 1e-4 of a column.
+DIFF_STEP = 1e-5
+#: Integrator tolerance of every candidate simulation.
+SIM_RTOL = 1e-10
+#: Order of the Butterworth low-pass applied (forwards and backwards) to the angle error.
+FILTER_ORDER = 4
+#: The first stage fits this many periods of the arm's lowest free-joint frequency: short enough
+#: that a start 20 % off in EI is within a quarter period of phase on that mode.
+FIRST_PERIODS = 3.0
+#: Each stage's horizon over the previous one's.
+HORIZON_GROWTH = 2.5
+
+
+@dataclass(frozen=True)
+class Identification:
+    """The result of :func:`identify` (in the manner of SciPy's ``OptimizeResult``).
+
+    Attributes
+    ----------
+    parameters : ArmParameters
+        The start parameters with the estimates in place (damping: one ratio per mode).
+    estimates : dict
+        ``link1.flexural_rigidity``, ``link2.flexural_rigidity`` (N m^2), ``payload.mass`` (kg)
+        and ``damping`` (a ratio, or a pair: link 1, link 2).
+    standard_errors : dict
+        Their standard errors (same keys and units), from the Jacobian at the solution.
+    start : dict
+        The start values (same keys).
+    rms_rad : float
+        RMS of the joint-angle residual at the solution, rad.
+    success, status, message : bool, int, str
+        From the optimiser.
+    info : dict
+        ``evaluations`` (simulations), ``wall_time_s``, ``model``, ``samples``.
+    """
+
+    parameters: object
+    estimates: dict
+    standard_errors: dict
+    start: dict
+    rms_rad: float
+    success: bool
+    status: int
+    message: str
+    info: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        """The result as plain data (for JSON)."""
+        return {"estimates": self.estimates, "standard_errors": self.standard_errors, "start": self.start,
+                "rms_rad": self.rms_rad, "success": self.success, "status": self.status, "message": self.message,
+                **self.info}
+
+
+class _Problem:
+    """Scaled unknowns <-> arm, and the residual of one candidate."""
+
+    def __init__(self, arm, record: JointRecord, damping: str):
+        from flexcontrol.model.arm import Arm
+
+        self.arm, self.record, self.per_link = arm, record, damping == "per-link"
+        p = arm.parameters
+        self.base = p
+        z = [max(p.link1.damping), max(p.link2.damping)]
+        z = [zi if zi > 0 else START_DAMPING for zi in z]
+        self.zeta0 = z if self.per_link else [max(z)]
+        self.ref = np.array([p.link1.flexural_rigidity, p.link2.flexural_rigidity,
+                             max(p.payload.mass, 0.1 * p.link2.mass)])
+        self.x0 = np.concatenate([np.zeros(3), np.log(self.zeta0)])
+        lo = [math.log(FACTOR_BOUNDS[0])] * 3 + [math.log(DAMPING_BOUNDS[0])] * len(self.zeta0)
+        hi = [math.log(FACTOR_BOUNDS[1])] * 3 + [math.log(DAMPING_BOUNDS[1])] * len(self.zeta0)
+        self.bounds = (np.array(lo), np.array(hi))
+        self.x0 = np.clip(self.x0, self.bounds[0] + 1e-9, self.bounds[1] - 1e-9)
+        self.torque = held(record.t - record.t[0], record.u)
+        self.q0 = np.zeros(arm.nq)
+        self.q0[:2] = record.theta[0]
+        self.evaluations = 0
+        self._arm_cls = Arm
+        self.sos, self.cutoff, self.horizons = _filter(arm, record), None, _horizons(arm, record)
+        if self.sos is not None:
+            self.cutoff = excitation_band(arm)[1]
+
+    def values(self, x) -> np.ndarray:
+        """Physical unknowns: EI1, EI2 (N m^2), payload mass (kg), damping ratio(s)."""
+        return np.concatenate([self.ref * np.exp(x[:3]), np.exp(x[3:])])
+
+    def parameters(self, x):
+        v = self.values(x)
+        z = (v[3], v[4]) if self.per_link else (v[3], v[3])
+        p = self.base
+        links = [dataclasses.replace(lk, flexural_rigidity=float(ei), damping=(float(zi),) * lk.modes)
+                 for lk, ei, zi in zip(p.links, v[:2], z)]
+        return dataclasses.replace(p, link1=links[0], link2=links[1],
+                                   payload=dataclasses.replace(p.payload, mass=float(v[2])))
+
+    def residual(self, x, samples: int) -> np.ndarray:
+        """Low-passed joint-angle error (rad) of candidate ``x`` over the first ``samples``."""
+        from flexcontrol.sim.simulator import simulate
+
+        self.evaluations += 1
+        arm = self._arm_cls(self.parameters(x), model=self.arm.model)
+        rec = self.record
+        tr = simulate(arm, self.q0, duration=(samples - 1) * rec.step, torque=self.torque, dt=rec.step,
+                      rtol=SIM_RTOL, atol=1e-12)
+        th = np.asarray(tr.q[:, :2])
+        if len(th) < samples:  # a candidate the model cannot follow: hold its last state
+            th = np.vstack([th, np.repeat(th[-1:], samples - len(th), axis=0)])
+        err = th[:samples] - rec.theta[:samples]
+        if self.sos is not None:
+            from scipy.signal import sosfiltfilt
+
+            err = sosfiltfilt(self.sos, err, axis=0)
+        return err.ravel()
+
+    def names(self) -> list[str]:
+        return ["link1.flexural_rigidity", "link2.flexural_rigidity", "payload.mass"]
+
+    def as_dict(self, v) -> dict:
+        out = dict(zip(self.names(), (float(a) for a in v[:3])))
+        out["damping"] = [float(a) for a in v[3:]] if self.per_link else float(v[3])
+        return out
+
+
+def _filter(arm, record: JointRecord):
+    """Zero-phase low-pass (second-order sections) at the top of the band the model represents
+    (:func:`~flexcontrol.identify.excitation.excitation_band`), or None if the record's Nyquist
+    frequency lies below it."""
+    from scipy.signal import butter
+
+    fc = excitation_band(arm)[1]
+    if fc >= 0.8 * 0.5 / record.step:
+        return None
+    return butter(FILTER_ORDER, fc, btype="low", fs=1.0 / record.step, output="sos")
+
+
+def _horizons(arm, record: JointRecord) -> list[int]:
+    """Sample counts of the fit's stages: from :data:`FIRST_PERIODS` periods of the arm's lowest
+    free-joint frequency, growing by :data:`HORIZON_GROWTH`, to the whole record."""
+    from flexcontrol.linear.modal import modal_analysis
+
+    f1 = float(np.min(modal_analysis(arm, [0.0]).frequencies_hz))
+    n, h, out = len(record.t), FIRST_PERIODS / f1, []
+    while h < record.duration:
+        out.append(int(round(h / record.step)) + 1)
+        h *= HORIZON_GROWTH
+    return [k for k in out if k < n] + [n]
+
+
+def _standard_errors(prob: _Problem, sol) -> np.ndarray:
+    """Standard errors of the physical unknowns from the Jacobian at the solution."""
+    J, r = sol.jac, sol.fun
+    m, n = J.shape
+    s2 = float(r @ r) / max(m - n, 1)
+    try:
+        cov = s2 * np.linalg.inv(J.T @ J)
+    except np.linalg.LinAlgError:
+        return np.full(n, math.inf)
+    se_log = np.sqrt(np.clip(np.diag(cov), 0, None))
+    return prob.values(sol.x) * se_log   # d(value) = value d(log value)
+
+
+def identify(record: JointRecord, arm, *, damping: str = "all", max_evaluations: int = 200,
+             progress=None) -> Identification:
+    """Estimate EI per link, the payload mass and modal damping from a joint record.
+
+    Parameters
+    ----------
+    record : JointRecord
+        Measured joint angles (rad) and torques (N m); the arm is at rest at ``t[0]``.
+    arm : Arm
+        The start arm: its values start the fit and its other parameters, model kind and mode
+        counts are kept.
+    damping : {"all", "per-link"}
+        One damping ratio for every mode, or one per link.
+    max_evaluations : int
+        Most simulations the optimiser may run (>= 1).
+    progress : callable, optional
+        Called as ``progress(evaluations, values)`` after each simulation.
+
+    Returns
+    -------
+    Identification
+    """
+    from scipy.optimize import least_squares
+
+    if not isinstance(record, JointRecord):
+        raise InputError("record", type(record).__name__, "must be a JointRecord")
+    if damping not in DAMPING_MODES:
+        raise InputError("damping", damping, f"must be one of {', '.join(DAMPING_MODES)}")
+    max_evaluations = integer("max_evaluations", max_evaluations, low=1)
+    prob = _Problem(arm, record, damping)
+    started = time.perf_counter()
+
+    x, stages = prob.x0, []
+    for samples in prob.horizons:
+        def fun(x, samples=samples):
+            r = prob.residual(x, samples)
+            if progress is not None:
+                progress(prob.evaluations, prob.as_dict(prob.values(x)))
+            return r
+
+        budget = max(1, max_evaluations - prob.evaluations)
+        sol = least_squares(fun, x, bounds=prob.bounds, method="trf", x_scale=1.0, diff_step=DIFF_STEP,
+                            max_nfev=budget, xtol=1e-6, ftol=1e-8, gtol=1e-8)
+        x = sol.x
+        stages.append({"horizon_s": (samples - 1) * record.step, "evaluations": prob.evaluations,
+                       **prob.as_dict(prob.values(x))})
+    v = prob.values(sol.x)
+    se = _standard_errors(prob, sol)
+    rms = float(np.sqrt(np.mean(sol.fun ** 2)))
+    return Identification(prob.parameters(sol.x), prob.as_dict(v), prob.as_dict(se), prob.as_dict(prob.values(prob.x0)),
+                          rms, bool(sol.success), int(sol.status), str(sol.message),
+                          {"evaluations": prob.evaluations, "wall_time_s": time.perf_counter() - started,
+                           "model": f"{arm.model}, {'+'.join(str(m.n) for m in arm.modes)} modes",
+                           "samples": len(record.t),
+                           "cutoff_hz": prob.cutoff, "stages": stages})
