@@ -31,6 +31,8 @@ __all__ = ["JointRecord", "COLUMNS", "held", "read_record"]
 COLUMNS = ("t", "theta1", "theta2", "u1", "u2")
 #: Largest relative deviation of a sample interval from the mean interval.
 UNIFORM_RTOL = 1e-6
+#: Largest record file read, bytes (a 20 s record at 1 kHz is about 2 MB).
+MAX_FILE_BYTES = 500_000_000
 #: Fewest samples a record may have.
 MIN_SAMPLES = 10
 
@@ -73,7 +75,7 @@ class JointRecord:
         dt = np.diff(t)
         if np.any(dt <= 0):
             row = int(np.argmax(dt <= 0)) + 1
-            raise InputError(f"{self.source} t", f"row {row + 1}: {t[row]!r}", "must increase")
+            raise InputError(f"{self.source} t", f"{float(t[row])!r} s at row {row + 1}", "must increase")
         mean = float((t[-1] - t[0]) / (n - 1))
         worst = float(np.max(np.abs(dt - mean)))
         if worst > UNIFORM_RTOL * mean:
@@ -129,24 +131,29 @@ def read_record(path: str | Path) -> JointRecord:
         not finite, increasing and uniform in time.
     """
     p = Path(path)
-    name = str(p)
+    field = f"data {str(p)!r}"
     try:
-        with open(p, encoding="utf-8") as fh:
-            header = fh.readline()
+        size = p.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise InputError(field, f"{size} bytes", f"is larger than a record file may be ({MAX_FILE_BYTES} bytes)")
+        lines = p.read_text(encoding="utf-8").splitlines()
     except OSError as err:
-        raise InputError("data", name, f"cannot be read ({err.strerror})") from None
+        raise InputError(field, str(p), f"cannot be read ({err.strerror})") from None
     except UnicodeDecodeError:
-        raise InputError("data", name, "is not UTF-8 text") from None
+        raise InputError(field, str(p), "is not UTF-8 text") from None
+    header = lines[0] if lines else ""
     cols = tuple(c.strip().lower() for c in header.lstrip("#").split(","))
     if cols != COLUMNS:
-        raise InputError("data", f"{name}: header {header.strip()[:60]!r}", f"must start with the header "
-                                                                             f"line {','.join(COLUMNS)}")
+        raise InputError(field, header.strip()[:60], f"must start with the header line {','.join(COLUMNS)}")
+    rows = [ln for ln in lines[1:] if ln.strip() and not ln.lstrip().startswith("#")]
+    if not rows:
+        raise InputError(field, "a header only", "must hold samples below its header")
     try:
-        data = np.loadtxt(p, delimiter=",", skiprows=1, ndmin=2, comments="#")
+        data = np.loadtxt(rows, delimiter=",", ndmin=2)
     except ValueError as err:
-        raise InputError("data", name, f"must hold numbers only in {len(COLUMNS)} columns "
-                                       f"({' '.join(str(err).split())[:80]})") from None
-    if data.ndim != 2 or data.shape[1] != len(COLUMNS):
-        raise InputError("data", name, f"must have {len(COLUMNS)} columns {','.join(COLUMNS)} (got shape "
-                                       f"{data.shape})")
-    return JointRecord(data[:, 0], data[:, 1:3], data[:, 3:5], source=f"data {name}")
+        raise InputError(field, " ".join(str(err).split())[:80], f"must hold numbers only, in "
+                                                                 f"{len(COLUMNS)} columns") from None
+    if data.shape[1] != len(COLUMNS):
+        raise InputError(field, f"{data.shape[1]} columns", f"must have {len(COLUMNS)} columns "
+                                                            f"{','.join(COLUMNS)}")
+    return JointRecord(data[:, 0], data[:, 1:3], data[:, 3:5], source=field)

@@ -126,7 +126,7 @@ def _lines(band, duration: float) -> tuple[np.ndarray, np.ndarray]:
     df = 1.0 / duration
     k = np.unique(np.round(np.geomspace(band[0], band[1], 4 * LINES) / df).astype(int))
     k = k[k >= 1]
-    if len(k) < 4:
+    if len(k) < 8:  # four lines per joint at least
         raise InputError("duration", duration, f"is too short to resolve the band {band[0]:.3g}-{band[1]:.3g} Hz "
                                                "(needs several periods of its lowest frequency)")
     idx = np.round(np.linspace(0, len(k) - 1, min(len(k), 2 * LINES))).astype(int)

@@ -233,7 +233,9 @@ def identify(record: JointRecord, arm, *, damping: str = "all", max_evaluations:
     damping : {"all", "per-link"}
         One damping ratio for every mode, or one per link.
     max_evaluations : int
-        Most simulations the optimiser may run (>= 1).
+        Simulations allowed (>= 1): each stage may take as many iterations as the remaining
+        simulations allow at one plus the number of unknowns per iteration (its Jacobian), and
+        takes one at least.
     progress : callable, optional
         Called as ``progress(evaluations, values)`` after each simulation.
 
@@ -259,7 +261,7 @@ def identify(record: JointRecord, arm, *, damping: str = "all", max_evaluations:
                 progress(prob.evaluations, prob.as_dict(prob.values(x)))
             return r
 
-        budget = max(1, max_evaluations - prob.evaluations)
+        budget = max(1, (max_evaluations - prob.evaluations) // (len(x) + 1))  # iterations: 1 + len(x) runs each
         sol = least_squares(fun, x, bounds=prob.bounds, method="trf", x_scale=1.0, diff_step=DIFF_STEP,
                             max_nfev=budget, xtol=1e-6, ftol=1e-8, gtol=1e-8)
         x = sol.x

@@ -1,0 +1,127 @@
+"""``flexcontrol excite`` and ``flexcontrol identify``: identification of an arm from a record.
+
+``excite`` writes a torque profile for an identification run (``t,u1,u2`` rows, the ``csv:FILE``
+term of ``flexcontrol simulate --torque``); ``identify`` fits EI per link, the payload mass and
+modal damping to a record of joint angles and torques (``t,theta1,theta2,u1,u2``) and writes the
+fitted parameter file. Both are thin: the numbers come from :mod:`flexcontrol.identify`.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Optional, Tuple
+
+import typer
+
+from flexcontrol.cli.common import (JsonOpt, ParamsOpt, PresetOpt, fail, heartbeat, info, input_file, load_arm,
+                                    nonblank, output_file, print_rows, to_json)
+
+__all__ = ["register"]
+
+
+def register(app: typer.Typer) -> None:
+    app.command("excite")(excite_cmd)
+    app.command("identify")(identify_cmd)
+
+
+def _check_positive(option: str, value: Optional[float], unit: str) -> None:
+    if value is not None and (not math.isfinite(value) or value <= 0):
+        fail(f"{option} must be a finite number > 0 in {unit} (got {value})")
+
+
+def excite_cmd(
+    preset: Optional[str] = PresetOpt,
+    params: Optional[Path] = ParamsOpt,
+    duration: float = typer.Option(..., "--duration", help="Length of the profile, s."),
+    out: Path = typer.Option(..., "--out", help="Profile file (.csv: rows t,u1,u2 in s, N m)."),
+    band: Optional[Tuple[float, float]] = typer.Option(
+        None, "--band", help="Frequency band LOW HIGH, Hz (default: from the arm's modes)."),
+    max_angle: float = typer.Option(0.5, "--max-angle", help="Peak joint excursion on the start arm, rad."),
+    max_deflection: float = typer.Option(
+        0.03, "--max-deflection", help="Peak tip deflection on the start arm, fraction of the link length."),
+    step: float = typer.Option(1e-3, "--step", help="Sample interval of the held torque, s."),
+    json_: bool = JsonOpt,
+):
+    """Write an identification torque profile: a zero-impulse multisine per joint, sized on the arm.
+
+    Use it with 'flexcontrol simulate --torque csv:FILE' (or on the real arm); the open-loop start
+    arm stays within the angle and deflection budgets, its joint ranges and its torque limits.
+    """
+    from flexcontrol.identify.excitation import design_excitation
+
+    nonblank(preset=preset)
+    output_file("--out", out, (".csv",))
+    for opt, v, unit in (("--duration", duration, "s"), ("--max-angle", max_angle, "rad"),
+                         ("--max-deflection", max_deflection, "link lengths"), ("--step", step, "s")):
+        _check_positive(opt, v, unit)
+    if band is not None and not (all(math.isfinite(b) for b in band) and 0 < band[0] < band[1]):
+        fail(f"--band must be two frequencies 0 < LOW < HIGH in Hz (got {list(band)})")
+    arm = load_arm(preset, params)
+    with heartbeat("excite"):
+        exc = design_excitation(arm, duration, step=step, band=band, max_angle=max_angle,
+                                max_deflection=max_deflection)
+    exc.to_csv(out)
+    summary = {"out": str(out), "samples": len(exc.t), "duration_s": exc.duration, "band_hz": list(exc.band),
+               "peak_torque_nm": exc.peaks["torque_nm"], "peak_theta_rad": exc.peaks["theta_rad"],
+               "peak_deflection_ratio": exc.peaks["deflection_ratio"]}
+    if json_:
+        typer.echo(to_json(summary))
+        return
+    print_rows([("band", exc.band, "Hz"), ("peak torque", exc.peaks["torque_nm"], "N m"),
+                ("peak joint excursion", exc.peaks["theta_rad"], "rad"),
+                ("peak tip deflection", exc.peaks["deflection_ratio"], "of length"),
+                ("samples", len(exc.t), ""), ("out", str(out), "")], title="excitation (on the start arm, open loop)")
+
+
+def identify_cmd(
+    data: Path = typer.Argument(..., help="Record CSV with header t,theta1,theta2,u1,u2 (s, rad, N m)."),
+    preset: Optional[str] = PresetOpt,
+    params: Optional[Path] = ParamsOpt,
+    out: Path = typer.Option(..., "--out", "-o", help="Fitted parameter file (.toml)."),
+    damping: str = typer.Option("all", "--damping", help="Damping estimated: all (one ratio) or per-link."),
+    max_evaluations: int = typer.Option(300, "--max-evaluations", help="Most simulations of the fit."),
+    json_: bool = JsonOpt,
+):
+    """Fit EI per link, the payload mass and modal damping to a record; write the fitted parameters.
+
+    Starts from --params/--preset (all other parameters are kept), simulates the candidate arm open
+    loop under the recorded torques and fits its joint angles by least squares; prints the
+    estimates with their standard errors (from the Jacobian at the solution).
+    """
+    from flexcontrol.identify.data import read_record
+    from flexcontrol.identify.fit import DAMPING_MODES, identify
+    from flexcontrol.io import atomic_write_text
+
+    nonblank(preset=preset, damping=damping)
+    input_file("DATA", data)
+    output_file("--out", out, (".toml",))
+    if damping not in DAMPING_MODES:
+        fail(f"--damping must be one of {', '.join(DAMPING_MODES)} (got {damping!r})")
+    if max_evaluations < 1:
+        fail(f"--max-evaluations must be a whole number >= 1 (got {max_evaluations})")
+    record = read_record(data)
+    arm = load_arm(preset, params)
+    info(f"identify: {len(record.t)} samples over {record.duration:g} s on the {arm.model} model "
+         f"({'+'.join(str(m.n) for m in arm.modes)} modes) ...")
+    with heartbeat("identify"):
+        fit = identify(record, arm, damping=damping, max_evaluations=max_evaluations)
+    atomic_write_text(out, fit.parameters.to_toml())
+    if not fit.success:
+        info(f"warning: the fit did not converge ({fit.message})")
+    if json_:
+        typer.echo(to_json({**fit.to_dict(), "out": str(out)}))
+        return
+    units = {"link1.flexural_rigidity": "N m^2", "link2.flexural_rigidity": "N m^2", "payload.mass": "kg",
+             "damping": ""}
+    rows = [(f"{k} (start {_number(fit.start[k])})", f"{_number(v)} +- {_number(fit.standard_errors[k])}", units[k])
+            for k, v in fit.estimates.items()]
+    rows += [("rms angle residual", fit.rms_rad, "rad"), ("simulations", fit.info["evaluations"], ""),
+             ("wall time", fit.info["wall_time_s"], "s"), ("out", str(out), "")]
+    print_rows(rows, title=f"identified ({fit.info['model']}; +- standard error)")
+
+
+def _number(v) -> str:
+    from flexcontrol.cli.common import fmt
+
+    return fmt(v)

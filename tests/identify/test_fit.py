@@ -1,0 +1,77 @@
+"""The grey-box fit: recovers the parameters of a record from its own model, and (slow) the
+acceptance scenario from the exact model with three modes per link and encoder noise."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from flexcontrol import Arm, plant_from_spec, simulate
+from flexcontrol.errors import InputError
+from flexcontrol.identify import JointRecord, design_excitation, held, identify
+from flexcontrol.model.plant import with_modes
+
+
+def _truth(arm, *, ei2, payload, zeta, modes=2):
+    p = arm.parameters
+    l1 = dataclasses.replace(p.link1, modes=modes, damping=(zeta,) * modes)
+    l2 = dataclasses.replace(p.link2, modes=modes, damping=(zeta,) * modes, flexural_rigidity=ei2)
+    return dataclasses.replace(p, link1=l1, link2=l2, payload=dataclasses.replace(p.payload, mass=payload))
+
+
+def _record(plant, exc, noise=0.0, seed=7):
+    tr = simulate(plant, np.zeros(plant.nq), duration=exc.duration - exc.step, torque=held(exc.t, exc.u),
+                  dt=exc.step)
+    assert tr.success
+    th = tr.q[:, :2]
+    if noise:
+        res = 2 * np.pi / 2 ** 16  # a 16-bit encoder
+        th = np.round((th + np.random.default_rng(seed).normal(0, noise * res, th.shape)) / res) * res
+    return JointRecord(tr.t, th, tr.u)
+
+
+def test_recovers_its_own_model(arm):
+    """A noise-free record of the explicit model is fitted by the same model: the estimates are the
+    truth to within the optimiser's termination (xtol 1e-6 on the log-parameters) and the
+    integration error (rtol 1e-10), both far below the 1e-4 asserted; a few per cent from the start
+    (a 2 s record: one stage)."""
+    truth = _truth(arm, ei2=0.97, payload=0.103, zeta=0.01)
+    exc = design_excitation(arm, 2.0)
+    fit = identify(_record(Arm(truth), exc), arm)
+    est = fit.estimates
+    assert fit.success
+    assert est["link1.flexural_rigidity"] == pytest.approx(1.0, rel=1e-4)
+    assert est["link2.flexural_rigidity"] == pytest.approx(0.97, rel=1e-4)
+    assert est["payload.mass"] == pytest.approx(0.103, rel=1e-4)
+    assert est["damping"] == pytest.approx(0.01, rel=1e-3)  # damping is the least observable unknown
+    assert fit.parameters.link2.damping == (est["damping"],) * 2
+    assert all(v > 0 for v in fit.standard_errors.values())
+
+
+def test_per_link_damping_and_bad_options(arm):
+    exc = design_excitation(arm, 2.0)
+    rec = _record(arm, exc)
+    fit = identify(rec, arm, damping="per-link", max_evaluations=12)
+    assert len(fit.estimates["damping"]) == 2
+    assert fit.info["evaluations"] <= 12 + 6 * len(fit.info["stages"])  # an iteration is 1 + 5 runs
+    with pytest.raises(InputError, match="damping"):
+        identify(rec, arm, damping="each")
+    with pytest.raises(InputError, match="max_evaluations"):
+        identify(rec, arm, max_evaluations=0)
+    with pytest.raises(InputError, match="JointRecord"):
+        identify(rec.theta, arm)
+
+
+@pytest.mark.slow
+def test_acceptance_scenario(arm):
+    """Data from the exact model with 3 modes per link, 1 % damping, EI2 x0.85, payload 0.15 kg and
+    16-bit encoders, fitted from the preset with the explicit 2-mode model: within 3 % on both EIs,
+    5 % on the payload and 30 % on damping (the issue's tolerances)."""
+    truth = _truth(arm, ei2=0.85, payload=0.15, zeta=0.01, modes=3)
+    exc = design_excitation(arm, 20.0)
+    fit = identify(_record(Arm(truth, model="exact"), exc, noise=0.5), arm)
+    est = fit.estimates
+    assert abs(est["link1.flexural_rigidity"] / 1.0 - 1) <= 0.03
+    assert abs(est["link2.flexural_rigidity"] / 0.85 - 1) <= 0.03
+    assert abs(est["payload.mass"] / 0.15 - 1) <= 0.05
+    assert abs(est["damping"] / 0.01 - 1) <= 0.3
