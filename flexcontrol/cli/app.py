@@ -70,7 +70,8 @@ def _main(quiet_: bool = typer.Option(False, "--quiet", "-q", help="Only print r
 
 #: The command modules, in the order of ``flexcontrol --help`` (each defines ``register(app)``).
 COMMAND_MODULES = ("flexcontrol.cli.model", "flexcontrol.cli.simulate", "flexcontrol.cli.linear", "flexcontrol.cli.plan",
-                   "flexcontrol.cli.study", "flexcontrol.cli.animate", "flexcontrol.cli.export")
+                   "flexcontrol.cli.study", "flexcontrol.cli.animate", "flexcontrol.cli.export",
+                   "flexcontrol.cli.identify")
 
 
 def _eof_safe(fn):
