@@ -14,9 +14,14 @@ explicit model, two modes per link, for a preset-like start): fast enough for th
 so simulations a fit takes. A record from a richer plant (the exact model, three modes per
 link) leaves the truncation of the explicit inertia matrix and the third modes unmodelled;
 they are small while the deflections are small (the excitation of
-:mod:`flexcontrol.identify.excitation` keeps the tips within 3 % of the link lengths), and the
-fit absorbs them into the estimates (measured on the identification scenario of the tests:
-within 1 % on EI, 2 % on the payload, 15 % on damping).
+:mod:`flexcontrol.identify.excitation` keeps the tips within 3 % of the link lengths) and the
+band stays below the highest free-joint mode of the fitted model (the angle error is low-passed
+at the top of that band), and the fit absorbs the rest into the estimates. Measured on the
+identification scenario (exact model, 3 modes per link, 1 % damping, EI2 x0.85, payload
+0.15 kg, 16-bit encoders, 20 s): EI1 0.1 %, EI2 0.8 % and the payload 1.7 % low, damping
+within 0.1 %, in 120 simulations (about 55 s with nothing compiled yet). The standard errors
+assume white residuals; there the residual is mostly model error, and the errors of the
+estimates are 2 (damping) to 20 (EI1) times their standard errors.
 
 Examples
 --------
