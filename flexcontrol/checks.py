@@ -13,12 +13,20 @@ flexcontrol.errors.InputError: duration must be a finite number > 0 (got -1)
 from __future__ import annotations
 
 import math
+import stat
+from pathlib import Path
 
 import numpy as np
 
 from flexcontrol.errors import InputError
 
-__all__ = ["number", "positive", "nonnegative", "integer", "finite_vector"]
+__all__ = ["number", "positive", "nonnegative", "integer", "finite_vector", "regular_file", "joint_angles",
+           "MAX_ANGLE"]
+
+#: Largest joint angle accepted as a set-point, rad (about 160 000 turns). Beyond it the spacing
+#: of doubles exceeds 1e-10 rad, so a set-point can no longer be told apart from its neighbours
+#: to the precision the controllers settle to; a larger value is a typing error, not a target.
+MAX_ANGLE = 1e6
 
 
 def _is_number(v) -> bool:
@@ -66,3 +74,53 @@ def finite_vector(name: str, value, n: int, *, error=InputError) -> np.ndarray:
     if arr.shape != (n,) or not np.all(np.isfinite(arr)):
         raise error(name, arr.tolist() if arr.size < 20 else arr.shape, f"must be {n} finite numbers")
     return arr
+
+
+_KINDS = ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a named pipe"), (stat.S_ISCHR, "a character device"),
+          (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"))
+
+
+def regular_file(name: str, path, *, error=InputError) -> Path:
+    """``path`` as a :class:`~pathlib.Path` if it names an existing regular file (symbolic links
+    followed). A named pipe, a device or a socket is refused without being opened: reading one
+    may block for ever or never end.
+
+    Examples
+    --------
+    >>> regular_file("params", "/dev/null")
+    Traceback (most recent call last):
+    ...
+    flexcontrol.errors.InputError: params must be a regular file, not a character device (got '/dev/null')
+    """
+    p = Path(path)
+    try:
+        mode = p.stat().st_mode
+    except OSError as err:
+        raise error(name, str(p), f"cannot be read ({err.strerror or type(err).__name__})") from None
+    if not stat.S_ISREG(mode):
+        kind = next((what for test, what in _KINDS if test(mode)), "a special file")
+        raise error(name, str(p), f"must be a regular file, not {kind}")
+    return p
+
+
+def joint_angles(name: str, value, ranges, *, error=InputError) -> tuple[float, float]:
+    """``value`` as two joint angles (rad) if each is finite, within ``ranges`` (``[(lo, hi),
+    (lo, hi)]``, rad; infinite ends allowed) and at most :data:`MAX_ANGLE` in magnitude.
+
+    Examples
+    --------
+    >>> joint_angles("target", (0.5, 0.5), [(-math.inf, math.inf), (-math.pi, math.pi)])
+    (0.5, 0.5)
+    >>> joint_angles("target", (0.0, 4.0), [(-math.inf, math.inf), (-math.pi, math.pi)])
+    Traceback (most recent call last):
+    ...
+    flexcontrol.errors.InputError: target theta2 must lie within the joint range [-3.142, 3.142] rad (got 4.0)
+    """
+    vals = finite_vector(name, value, 2, error=error)
+    for j, (v, (lo, hi)) in enumerate(zip(vals, ranges), start=1):
+        if not lo <= v <= hi:
+            raise error(f"{name} theta{j}", float(v), f"must lie within the joint range [{lo:.4g}, {hi:.4g}] rad")
+        if abs(v) > MAX_ANGLE:
+            raise error(f"{name} theta{j}", float(v), f"must be at most {MAX_ANGLE:g} rad in magnitude (a set-point, "
+                                                       "not a count of turns)")
+    return float(vals[0]), float(vals[1])

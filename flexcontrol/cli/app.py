@@ -14,7 +14,8 @@ import sys
 import typer
 
 from flexcontrol.cli.common import (  # noqa: F401  (re-exported for the command modules)
-    _STATE, JsonOpt, ParamsOpt, PresetOpt, fail, floats, fmt, info, load_arm, pair, print_rows, quiet, to_json)
+    _STATE, MAX_MESSAGE, JsonOpt, ParamsOpt, PresetOpt, error_line, fail, floats, fmt, info, load_arm, one_line, pair,
+    print_rows, quiet, to_json)
 
 
 def _flags_without_value_type() -> None:
@@ -103,26 +104,8 @@ def _terminate(signum, frame):
     raise SystemExit(128 + signum)
 
 
-#: Longest error or warning line printed (characters); longer values are shortened.
-MAX_MESSAGE = 300
-
-
-def one_line(text: str, limit: int = MAX_MESSAGE) -> str:
-    """``text`` on one line of at most ``limit`` characters (the middle elided).
-
-    Examples
-    --------
-    >>> one_line("a\\nb   c")
-    'a b c'
-    >>> len(one_line("x" * 1000))
-    300
-    """
-    s = " ".join(str(text).split())
-    return s if len(s) <= limit else s[: limit // 2 - 3] + " ... " + s[-(limit - limit // 2 - 2):]
-
-
 def _warning_line(message, category, filename, lineno, file=None, line=None) -> str:
-    return f"warning: {one_line(message)}\n"
+    return f"warning: {one_line(message, MAX_MESSAGE - len('warning: '))}\n"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -168,13 +151,13 @@ def _error_status(err: Exception) -> int:
         return 130
     if isinstance(err, typer.TyperException):  # usage errors: unknown command, bad option value
         msg = err.format_message() if hasattr(err, "format_message") else str(err)
-        typer.echo(f"error: {one_line(msg)}", err=True)
+        typer.echo(error_line(msg), err=True)
         return 2
     if isinstance(err, (FlexcontrolError, ValueError, TypeError, OSError, MemoryError)):
         text = str(err).strip() or type(err).__name__
         if isinstance(err, MemoryError):
             text = "not enough memory for this request (reduce the duration, rate or horizon)"
-        typer.echo(f"error: {one_line(text)}", err=True)
+        typer.echo(error_line(text), err=True)
         return 2
     typer.echo(f"error: internal error ({type(err).__name__}: {one_line(err, 200)}); rerun with --debug for the "
                "traceback", err=True)

@@ -19,9 +19,33 @@ import typer
 _STATE = {"quiet": False}
 
 
+#: Longest error or warning line printed (characters, its ``error: `` prefix included); longer
+#: messages are shortened in the middle.
+MAX_MESSAGE = 300
+
+
+def one_line(text: str, limit: int = MAX_MESSAGE) -> str:
+    """``text`` on one line of at most ``limit`` characters (the middle elided).
+
+    Examples
+    --------
+    >>> one_line("a\\nb   c")
+    'a b c'
+    >>> len(one_line("x" * 1000))
+    300
+    """
+    s = " ".join(str(text).split())
+    return s if len(s) <= limit else s[: limit // 2 - 3] + " ... " + s[-(limit - limit // 2 - 2):]
+
+
+def error_line(message: str) -> str:
+    """``error: MESSAGE`` on one line of at most :data:`MAX_MESSAGE` characters."""
+    return "error: " + one_line(message, MAX_MESSAGE - len("error: "))
+
+
 def fail(message: str) -> None:
-    """Print a one-line error and exit with status 2."""
-    typer.echo(f"error: {message}", err=True)
+    """Print a one-line error (:func:`error_line`) and exit with status 2."""
+    typer.echo(error_line(message), err=True)
     raise typer.Exit(2)
 
 
@@ -160,6 +184,29 @@ def input_file(option: str, path: Optional[Path]) -> None:
         fail(f"{option} must be a file (got {str(path)!r}, a folder or an empty value)")
     if not path.exists():
         fail(f"{option} file {str(path)!r} cannot be read (it does not exist)")
+    from flexcontrol.checks import regular_file
+
+    regular_file(f"{option} file", path)  # a pipe or a device is refused before it is opened
+
+
+def distinct_files(outputs, inputs) -> None:
+    """Fail before any computation when an output file is one of the input files (each a list of
+    ``(option, path)``, path None for an option not given): writing it would replace the input.
+    Paths are compared as files (links followed) when both exist, else as resolved paths."""
+    for out_opt, out in outputs:
+        for in_opt, src in inputs:
+            if out is not None and src is not None and _same_file(Path(out), Path(src)):
+                fail(f"{out_opt} {str(out)!r} is the {in_opt} input file; write the result to another file "
+                     "(the input is left unchanged)")
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        if a.exists() and b.exists():
+            return os.path.samefile(a, b)
+        return a.resolve() == b.resolve()
+    except (OSError, RuntimeError):
+        return False
 
 
 def output_file(option: str, path: Optional[Path], suffixes: tuple[str, ...]) -> None:
@@ -201,6 +248,16 @@ def pair(values, field: str, *, positive: bool = False) -> tuple[float, float]:
     if positive and min(vals) <= 0:
         fail(f"{field} must be two numbers > 0 (got {list(vals)})")
     return vals
+
+
+def joint_target(arm, values, option: str = "--target") -> tuple[float, float]:
+    """A joint set-point option (theta1 theta2, rad): two finite angles within ``arm``'s joint
+    ranges and at most :data:`flexcontrol.checks.MAX_ANGLE` in magnitude (an InputError naming
+    the option otherwise)."""
+    from flexcontrol.checks import joint_angles
+
+    lim = arm.parameters.limits
+    return joint_angles(option, pair(values, option), (lim.theta1, lim.theta2))
 
 
 def fmt(v, digits: int = 4) -> str:

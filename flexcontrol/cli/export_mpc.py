@@ -17,6 +17,7 @@ from typing import Optional, Tuple
 import typer
 
 from flexcontrol.cli.app import ParamsOpt, PresetOpt, fail, info, load_arm
+from flexcontrol.cli.common import joint_target
 
 KINDS = ("lmpc", "nmpc-rti")
 
@@ -46,7 +47,7 @@ def export_mpc_cmd(
         fail(f"--torque-limit must be two torques > 0 in N m (got {list(torque_limit)})")
     arm = load_arm(preset, params)
     try:
-        ocp = MPCProblem.create(arm, target=target, horizon=horizon, rate=rate,
+        ocp = MPCProblem.create(arm, target=joint_target(arm, target), horizon=horizon, rate=rate,
                                 constraints=MPCConstraints(torque=torque_limit))
         files = export_lmpc(exportable_lmpc(ocp), out)
     except InputError as err:

@@ -12,7 +12,8 @@ from typing import Optional, Tuple
 import numpy as np
 import typer
 
-from flexcontrol.cli.common import JsonOpt, ParamsOpt, PresetOpt, fail, fmt, info, load_arm, pair, print_rows, to_json
+from flexcontrol.cli.common import (JsonOpt, ParamsOpt, PresetOpt, fail, fmt, info, joint_target, load_arm, pair,
+                                    print_rows, to_json)
 
 __all__ = ["register", "DESIGN_NAMES"]
 
@@ -82,7 +83,7 @@ def design_cmd(
     if plot is not None and plot.suffix not in (".png", ".pdf", ".svg"):
         fail(f"--plot must end in .png, .pdf or .svg (got {str(plot)!r})")
     arm = load_arm(preset, params)
-    d = build(name, arm, target=pair(target, "--target"), rate=rate).design
+    d = build(name, arm, target=joint_target(arm, target), rate=rate).design
     margins = loop_margins(arm, d).as_dict()
     out = {"design": d.name, "target": d.x_ref[:2].tolist(), "rate_hz": d.rate, "gain": d.gain.tolist(),
            "closed_loop_poles": _cplx(d.poles), "sampled_spectral_radius": d.spectral_radius,

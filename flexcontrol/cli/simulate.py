@@ -22,8 +22,9 @@ from typing import Optional, Tuple
 import numpy as np
 import typer
 
-from flexcontrol.cli.common import (JsonOpt, ParamsOpt, PresetOpt, fail, floats, heartbeat, info, input_file, load_arm,
-                                    nonblank, output_file, pair, print_rows, to_json)
+from flexcontrol.cli.common import (JsonOpt, ParamsOpt, PresetOpt, distinct_files, fail, floats, heartbeat, info,
+                                    input_file, joint_target, load_arm, nonblank, output_file, pair, print_rows,
+                                    to_json)
 
 __all__ = ["register", "DEFAULT_PLANT"]
 
@@ -43,6 +44,30 @@ def _check_paths(out: Optional[Path], plot: Optional[Path]) -> None:
     output_file("--plot", plot, (".png", ".pdf", ".svg"))
     if out is not None and plot is not None and out.resolve() == plot.resolve():
         fail(f"--out and --plot must be different files (got {str(out)!r} twice)")
+
+
+def _check_inputs(out, plot, *, params, plan, plant_spec, torque) -> None:
+    """Check the input files before any computation: each a regular file (a named pipe or a
+    device is refused, not read), none of them an output file; and the form of ``--plant``."""
+    input_file("--plan", plan)
+    csv = _torque_files(torque)
+    for path in csv:
+        input_file("--torque csv", Path(path))
+    if plant_spec is not None:
+        kind, colon, n = plant_spec.partition(":")
+        if colon and not n.strip():
+            fail(f"--plant must give a count after the colon, e.g. '{kind.strip() or 'exact'}:3' (got {plant_spec!r})")
+    plant_file = plant_spec if plant_spec is not None and plant_spec.endswith(".toml") else None
+    inputs = [("--params", params), ("--plan", plan), ("--plant", plant_file), *(("--torque csv", p) for p in csv)]
+    distinct_files([("--out", out), ("--plot", plot)], inputs)
+
+
+def _torque_files(torque: Optional[str]) -> list[str]:
+    """The files of the ``csv:FILE`` terms of a torque PROFILE."""
+    if not torque:
+        return []
+    terms = (t.strip().partition(":") for t in torque.split("+"))
+    return [path.strip() for kind, _, path in terms if kind.strip().lower() == "csv"]
 
 
 def _check_rate(duration, rate, dt, *, closed_loop: bool) -> None:
@@ -125,7 +150,7 @@ def simulate_cmd(
     """
     nonblank(preset=preset, plant=plant_spec, q0=q0, qd0=qd0, torque=torque, method=method, controller=controller)
     _check_paths(out, plot)
-    input_file("--plan", plan)
+    _check_inputs(out, plot, params=params, plan=plan, plant_spec=plant_spec, torque=torque)
     if duration is not None and (not math.isfinite(duration) or duration <= 0):
         fail(f"--duration must be a finite number > 0 in s (got {duration})")
     _check_rate(duration, rate, dt, closed_loop=controller is not None or plan is not None)
@@ -140,8 +165,9 @@ def simulate_cmd(
             _refuse(f"--controller {controller}", torque=torque, qd0=qd0, dt=dt)
             if duration is None or target is None:
                 fail("--duration and --target are required with --controller")
+            goal = joint_target(arm, target)
             plant = _plant(arm, plant_spec, DEFAULT_PLANT)
-            tr, summary = _run_controller(arm, plant, controller, pair(target, "--target"), _start_state(plant, q0),
+            tr, summary = _run_controller(arm, plant, controller, goal, _start_state(plant, q0),
                                           duration=duration, rate=rate, horizon=horizon, limit=lim, method=method,
                                           rtol=rtol)
         else:

@@ -63,6 +63,13 @@ HEAVY_PAYLOAD_RATIO = 10.0
 PRESETS = ("deluca-siciliano-1991",)
 
 
+#: Range of magnitudes of a dimensional parameter (length, density, flexural rigidity, a hub's or
+#: the payload's mass and inertia), SI units; 0 stays allowed where it is. Within it every derived
+#: quantity (rho l^3 / 3, m l^2, EI / (rho l^4), ...) is a normal double (between 1e-72 and 1e72);
+#: beyond it they overflow to inf or underflow to 0, and the model divides by them.
+MAGNITUDE_RANGE = (1e-12, 1e12)
+
+
 def _number(field_name: str, value: Any) -> float:
     return checks.number(field_name, value, error=ParameterError)
 
@@ -76,6 +83,15 @@ def _nonnegative(field_name: str, value: Any) -> float:
     x = _number(field_name, value)
     if x < 0.0:
         raise ParameterError(field_name, value, "must be >= 0")
+    return x
+
+
+def _physical(field_name: str, x: float) -> float:
+    """``x`` (a checked number >= 0) unless it is non-zero and outside :data:`MAGNITUDE_RANGE`."""
+    lo, hi = MAGNITUDE_RANGE
+    if x != 0.0 and not lo <= x <= hi:
+        raise ParameterError(field_name, x, f"must lie between {lo:g} and {hi:g} in SI units (beyond, the "
+                                            "model's derived quantities overflow or underflow)")
     return x
 
 
@@ -109,11 +125,8 @@ class Link:
     damping: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "length", _pos("length", self.length))
-        object.__setattr__(self, "density", _pos("density", self.density))
-        object.__setattr__(
-            self, "flexural_rigidity", _pos("flexural_rigidity", self.flexural_rigidity)
-        )
+        for name in ("length", "density", "flexural_rigidity"):
+            object.__setattr__(self, name, _physical(name, _pos(name, getattr(self, name))))
         if isinstance(self.modes, bool) or not isinstance(self.modes, int):
             raise ParameterError("modes", self.modes, "must be an integer")
         if not 1 <= self.modes <= MAX_MODES:
@@ -170,8 +183,8 @@ class Hub:
     inertia: float
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "mass", _nonnegative("mass", self.mass))
-        object.__setattr__(self, "inertia", _nonnegative("inertia", self.inertia))
+        object.__setattr__(self, "mass", _physical("mass", _nonnegative("mass", self.mass)))
+        object.__setattr__(self, "inertia", _physical("inertia", _nonnegative("inertia", self.inertia)))
 
 
 @dataclass(frozen=True)
@@ -182,8 +195,8 @@ class Payload:
     inertia: float
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "mass", _nonnegative("mass", self.mass))
-        object.__setattr__(self, "inertia", _nonnegative("inertia", self.inertia))
+        object.__setattr__(self, "mass", _physical("mass", _nonnegative("mass", self.mass)))
+        object.__setattr__(self, "inertia", _physical("inertia", _nonnegative("inertia", self.inertia)))
 
 
 def _pair(field_name: str, value: Any) -> tuple[float, float]:
@@ -357,7 +370,7 @@ class ArmParameters:
     @classmethod
     def from_file(cls, path: str | Path) -> "ArmParameters":
         """Load a TOML parameter file (at most :data:`MAX_FILE_BYTES`)."""
-        p = Path(path)
+        p = checks.regular_file("params", path, error=ParameterError)  # a pipe would block the read
         try:
             size = p.stat().st_size
             if size > MAX_FILE_BYTES:
@@ -454,10 +467,15 @@ def _toml_str(s: str) -> str:
     return '"' + s.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
 
 
+#: Longest unknown key echoed in an error, characters (a longer one is shortened).
+MAX_KEY_SHOWN = 60
+
+
 def _no_unknown(prefix: str, data: Mapping[str, Any], allowed: set[str]) -> None:
     for key in data:
         if key not in allowed:
-            where = f"{prefix}.{key}" if prefix else str(key)
+            name = str(key) if len(str(key)) <= MAX_KEY_SHOWN else str(key)[:MAX_KEY_SHOWN - 3] + "..."
+            where = f"{prefix}.{name}" if prefix else name
             raise ParameterError(where, data[key], f"is not a known key (known: {', '.join(sorted(allowed))})")
 
 
@@ -471,9 +489,9 @@ def _link_from(data: Any, key: str) -> Link:
     if "density" not in data and "mass" not in data:
         raise ParameterError(f"{key}.density", None, "is missing (give density or mass)")
     try:
-        length = _pos("length", data["length"])
+        length = _physical("length", _pos("length", data["length"]))  # bounded before any power of it
         if "density" in data:
-            density = _pos("density", data["density"])
+            density = _physical("density", _pos("density", data["density"]))
             if "mass" in data:
                 mass = _pos("mass", data["mass"])
                 _consistent("mass", mass, density * length, "density * length")

@@ -16,17 +16,27 @@ Examples
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from flexcontrol import checks
 from flexcontrol.errors import InputError
 from flexcontrol.io import atomic_path
 
 __all__ = ["FeedforwardPlan"]
 
 _ARRAYS = ("t", "u_ff", "x_ref", "tip_ref")
+
+#: Deepest nesting of lists and tables in a plan file's JSON metadata (a plan's is 3 deep).
+MAX_META_DEPTH = 32
+
+#: Relative tolerance of a plan's sample period: every step of its time grid equals the first to
+#: within it (the planners sample at ``k dt``; rounding leaves ~1e-12), and ``t[0] = 0`` to within
+#: it times the period.
+GRID_RTOL = 1e-6
 
 
 @dataclass(frozen=True, eq=False)
@@ -178,8 +188,8 @@ class FeedforwardPlan:
     @classmethod
     def load(cls, path: str | Path) -> "FeedforwardPlan":
         """Read a plan written by :meth:`save`; a damaged file is a one-line :class:`InputError`
-        naming the file and the defect (format, arrays, shapes, finiteness, time order)."""
-        import json
+        naming the file and the defect (format, arrays, shapes, finiteness, a uniform time grid from
+        0, metadata)."""
         import zipfile
 
         p = Path(path)
@@ -189,6 +199,7 @@ class FeedforwardPlan:
             return InputError(f"plan file {str(p)!r}", got[:60], defect)
 
         try:
+            checks.regular_file(f"plan file {str(p)!r}", p)  # a named pipe would block the read
             with open(p, "rb") as fh:
                 head = fh.read(4)
         except OSError as err:
@@ -203,7 +214,7 @@ class FeedforwardPlan:
                 if missing:
                     raise bad("lacks the arrays of a plan", f"missing {', '.join(missing)}")
                 arrays = {k: z[k] for k in _ARRAYS}
-                meta = json.loads(str(z["meta"]))
+                meta = _read_meta(z["meta"], bad)
         except InputError:
             raise
         except (zipfile.BadZipFile, EOFError) as err:
@@ -211,6 +222,7 @@ class FeedforwardPlan:
         except (OSError, ValueError, KeyError, TypeError) as err:
             raise bad("cannot be read as a plan", f"{type(err).__name__}: {err}") from None
         _check_plan_arrays(arrays, bad)
+        _check_grid(arrays["t"], meta, bad)
         try:
             return cls(**arrays, **meta)
         except TypeError as err:
@@ -237,3 +249,51 @@ def _check_plan_arrays(a: dict, bad) -> None:
     if not np.all(np.diff(t) > 0):
         i = int(np.argmax(~(np.diff(t) > 0)))
         raise bad("time must increase", f"t[{i + 1}] = {t[i + 1]:.6g} s after t[{i}] = {t[i]:.6g} s")
+
+
+def _read_meta(value: np.ndarray, bad) -> dict:
+    """The JSON table of a plan file's ``meta`` array; nesting deeper than :data:`MAX_META_DEPTH`
+    is refused before it is parsed (the parser recurses once per level)."""
+    import json
+    import re
+
+    if value.dtype.kind != "U" or value.shape != ():
+        raise bad("must hold its metadata as one JSON text (array meta)", f"dtype {value.dtype}, shape {value.shape}")
+    text = str(value)
+    bare = re.sub(r'"(?:[^"\\]|\\.)*"', '""', text)  # brackets inside strings do not nest
+    steps = np.frombuffer(bare.encode("utf-8"), dtype=np.uint8)
+    depth = np.cumsum(np.isin(steps, (ord("["), ord("{"))).astype(np.int64)
+                      - np.isin(steps, (ord("]"), ord("}"))))
+    deepest = int(depth.max()) if depth.size else 0
+    if deepest > MAX_META_DEPTH:
+        raise bad(f"has metadata nested deeper than {MAX_META_DEPTH} levels", f"{deepest} levels")
+    try:
+        meta = json.loads(text)
+    except (ValueError, RecursionError) as err:
+        raise bad("has metadata that is not JSON", f"{type(err).__name__}: {err}") from None
+    if not isinstance(meta, dict):
+        raise bad("must hold its metadata as a JSON table", type(meta).__name__)
+    return meta
+
+
+def _check_grid(t: np.ndarray, meta: dict, bad) -> None:
+    """A plan's phases (``t_pre``, ``move_duration``, ``t_post``: times >= 0) and its time grid:
+    uniform (every step the first to :data:`GRID_RTOL`), from 0 (the start of pre-actuation), and
+    covering ``t_pre + move_duration + t_post`` to within one step."""
+    for key in ("t_pre", "t_post", "move_duration"):
+        v = meta.get(key)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+            raise bad(f"metadata {key} must be a time >= 0 in s", repr(v))
+    t = t.astype(float)
+    dt = t[1] - t[0]
+    steps = np.diff(t)
+    off = np.abs(steps - dt) > GRID_RTOL * dt
+    if off.any():
+        i = int(np.argmax(off))
+        raise bad(f"time grid must be uniform (step {dt:.6g} s)", f"t[{i + 1}] - t[{i}] = {steps[i]:.6g} s")
+    if abs(t[0]) > GRID_RTOL * dt:
+        raise bad("time grid must start at 0 s, the start of its pre-actuation", f"t[0] = {t[0]:.6g} s")
+    total = meta["t_pre"] + meta["move_duration"] + meta["t_post"]
+    if not total - dt * (1 + GRID_RTOL) <= t[-1] <= total + dt * (1 + GRID_RTOL):
+        raise bad(f"time grid must end at t_pre + move_duration + t_post = {total:.6g} s (to within one step)",
+                  f"t[-1] = {t[-1]:.6g} s")
