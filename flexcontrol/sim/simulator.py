@@ -257,9 +257,7 @@ def simulate(arm: Arm, q0, qd0=None, *, duration: float, torque=None, controller
     rtol, atol, max_steps : float, float, int
         Tolerances and step budget of the adaptive integrators.
     substeps : int
-        Least RK4 steps per output interval (1 to 10000); more are taken when the plant's
-        highest natural frequency needs them (:func:`rk4_substeps`, recorded in
-        ``info["substeps"]``).
+        Least RK4 steps per interval (1 to 10000); more when the plant needs them (:func:`rk4_substeps`).
     max_deflection : float
         Declared range of the model: tip deflection of each link over its length.
     joint_limits : bool
@@ -292,8 +290,6 @@ def simulate(arm: Arm, q0, qd0=None, *, duration: float, torque=None, controller
     opts["joint_limits"] = bool(joint_limits)
     loop = _resolve_loop(arm, controller, rate, sensor, torque_limit)
     grid, rate, uff = _open_loop(arm, duration, dt, loop, torque, max_memory)
-    if opts["method"] == "rk4":
-        opts["substeps"] = rk4_substeps(arm, float(np.max(np.diff(grid))), opts["substeps"])
     started = time.perf_counter()
     if hasattr(loop.controller, "reset"):
         loop.controller.reset()
@@ -349,7 +345,10 @@ def _simulate_fem(plant, q0, qd0, *, duration, torque, controller, rate, dt, sen
 
 def _start(arm, grid, x0, uff, loop, opts):
     """The engine run, and whether it runs without Python between samples (open loop, or a
-    linear state feedback computed in C)."""
+    linear state feedback computed in C). A fixed-step run takes the plant's step
+    (:func:`rk4_substeps`, recorded in ``opts``)."""
+    if opts["method"] == "rk4":
+        opts["substeps"] = rk4_substeps(arm, float(np.max(np.diff(grid))), opts["substeps"])
     if opts["method"] == "bdf":
         from flexcontrol.sim.bdf import BdfRun
 
