@@ -20,10 +20,11 @@ def test_unbracketed_root_names_the_mode(monkeypatch):
         modes_module.frequency_roots(0.0, 0.0, 2)
 
 
-def test_time_step_far_too_large_is_a_status(arm):
+def test_diverging_sampled_loop_is_a_status(arm):
     K = np.zeros((2, 12))
-    K[0, 0] = K[1, 1] = 1.0
-    # RK4 at 0.1 s is unstable for the 100 rad/s mode (|lambda h| = 10 > 2.8)
+    K[0, 0] = K[1, 1] = -20.0
+    # positive joint feedback at 10 Hz: the loop diverges (RK4 takes the plant's step, so the
+    # integrator itself stays stable); the run must end with a status and finite arrays
     with pytest.warns(FlexcontrolWarning, match=r"rate = 10 Hz cannot resolve the highest modelled mode \(29.\d+ Hz; Nyquist rate 5"):
         tr = simulate(arm, np.r_[0, 0, 0, 0, 0, 1e-3], duration=20.0, controller=LinearStateFeedback(K), rate=10.0,
                       method="rk4", substeps=1)
