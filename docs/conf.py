@@ -27,6 +27,7 @@ from sphinx.errors import PycodeError  # noqa: E402
 import flexcontrol  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE / "_ext"))
 API = HERE / "api"
 GENERATED = API / "generated"
 
@@ -95,7 +96,7 @@ sphinx_gallery_conf = {
     "image_scrapers": ("matplotlib",),
     "matplotlib_animations": False,
     "remove_config_comments": True,
-    "within_subsection_order": "FileNameSortKey",
+    "within_subsection_order": "gallery_order.ExampleOrder",
     "download_all_examples": False,
     "show_memory": False,
     "reset_modules": ("matplotlib",),
