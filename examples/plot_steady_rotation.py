@@ -24,4 +24,4 @@ for kind, style in (("exact", "-"), ("exact-no-shortening", "--"), ("explicit", 
     print(f"{kind:20s} first mode {r.frequencies_hz[0, 0]:.3f} Hz at rest, "
           f"{r.frequencies_hz[-1, 0]:.3f} Hz at {omegas[-1]:.1f} rad/s; stable at all rates: {bool(r.stable.all())}")
 ax.set(xlabel="shoulder rate ω (rad/s)", ylabel="flexible frequency (Hz)", yscale="log")
-ax.legend()
+ax.legend(loc="center right")

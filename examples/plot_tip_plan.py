@@ -8,6 +8,7 @@ the exact plant with three modes per link, with the time-varying LQR along the p
 """
 
 import matplotlib.pyplot as plt
+import numpy as np
 
 import flexcontrol as fc
 from flexcontrol.planning import replay_plan
@@ -25,10 +26,10 @@ print(f"replay {tr.status}: tip RMS error during the move {errors['tip_rms_move'
 
 # %%
 fig, axes = plt.subplots(1, 2, figsize=(9, 3.6), layout="constrained")
-axes[0].plot(plan.tip_ref[:, 0], plan.tip_ref[:, 1], "k--", label="desired")
-axes[0].plot(tr.tip[:, 0], tr.tip[:, 1], label="replay on exact 3+3")
-axes[0].set(xlabel="x (m)", ylabel="y (m)", aspect="equal")
-axes[0].legend()
+# the desired tip position at the replay's times (held at the end point after the plan)
+desired = np.column_stack([np.interp(tr.t, plan.t, plan.tip_ref[:, k]) for k in range(2)])
+axes[0].plot(tr.t, 1e6 * np.linalg.norm(tr.tip - desired, axis=1))
+axes[0].set(xlabel="time (s)", ylabel="tip error on the exact 3+3 plant (µm)")
 axes[1].plot(plan.t, plan.u_ff)
 axes[1].set(xlabel="time (s)", ylabel="feedforward torque (N m)")
 axes[1].legend(["τ1", "τ2"])
