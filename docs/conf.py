@@ -41,7 +41,7 @@ version = ".".join(release.split(".")[:2])
 extensions = [
     "sphinx.ext.autodoc",
     "sphinx.ext.autosummary",
-    "sphinx.ext.napoleon",
+    "numpydoc",
     "sphinx.ext.mathjax",
     "sphinx.ext.viewcode",
     "myst_parser",
@@ -54,7 +54,7 @@ templates_path = ["_templates"]
 exclude_patterns = ["_build", "**.ipynb_checkpoints", "auto_examples/*.py", "auto_examples/*.ipynb",
                     "auto_examples/*.zip", "auto_examples/*.json"]
 
-# -- autodoc / autosummary / napoleon ------------------------------------------------------------
+# -- autodoc / autosummary / numpydoc ------------------------------------------------------------
 autosummary_generate = True
 autosummary_generate_overwrite = True
 autosummary_ignore_module_all = False
@@ -63,10 +63,10 @@ autodoc_typehints = "signature"
 autodoc_typehints_format = "short"
 autodoc_preserve_defaults = True
 autodoc_class_signature = "mixed"
-napoleon_google_docstring = False
-napoleon_numpy_docstring = True
-napoleon_use_rtype = False
-napoleon_use_ivar = True
+numpydoc_show_class_members = False      # the class template lists members with autodoc
+numpydoc_class_members_toctree = False
+numpydoc_xref_param_type = False
+numpydoc_validation_checks: set[str] = set()
 add_module_names = False
 
 # Docstrings write absolute values as |z|, |u1|, ... which reST reads as substitution references;
