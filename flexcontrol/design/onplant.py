@@ -2,11 +2,12 @@
 
 A linear design is computed on its design model (two assumed modes per link for the built-in
 arm). A real arm has infinitely many modes and little damping, and a loop that is stable on its
-own truncation can be unstable on the arm (spillover, Balas 1978). Every default design is
-therefore also required to be stable on a **check plant**: the same arm with
-:data:`CHECK_EXTRA_MODES` more modes per link and **no damping at all**, with either torque
-channel scaled by each factor of :data:`CHECK_GAINS` (an upper gain margin of 1.5 on the plant,
-not only on the model).
+own truncation can be unstable on the arm (spillover, Balas 1978). Every linear design is
+therefore also judged on a **check plant**: the same arm with :data:`CHECK_EXTRA_MODES` more
+modes per link and **no damping at all**, with either torque channel scaled by each factor of
+:data:`CHECK_GAINS` (an upper gain margin of 1.5 on the plant, not only on the model). On the
+built-in arm at 1 kHz none of the default designs passes it undamped (the elbow sees an inertia
+that falls with every added mode); ``docs/spillover.md`` has the measurements.
 
 The loop on the check plant is the sampled loop of the simulator (zero-order hold at the
 controller rate, the torque computed from the sample at the start of each period). What the
