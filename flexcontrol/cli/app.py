@@ -80,19 +80,30 @@ def _eof_safe(fn):
     the command-line layer would turn it into an abort."""
     import functools
 
+    if getattr(fn, "_eof_safe", False):  # main() may run many times in one process: wrap once
+        return fn
+
     @functools.wraps(fn)
     def wrapped(*args, **kwargs):
         try:
             return fn(*args, **kwargs)
         except EOFError as err:
             raise ValueError(f"an input file ended early ({err or 'truncated'})") from None
+    wrapped._eof_safe = True
     return wrapped
 
 
+_REGISTERED: list = []
+
+
 def _register_extensions() -> None:
-    """Add the command groups of the design, planning and study modules."""
+    """Add the command groups of the design, planning and study modules (once per process:
+    :func:`main` may run many times in one, e.g. from scripts and tests)."""
     from flexcontrol.cli.common import register_modules
 
+    if _REGISTERED:
+        return
+    _REGISTERED.append(True)
     register_modules(app, COMMAND_MODULES)
     for group in [app, *(g.typer_instance for g in app.registered_groups)]:
         for cmd in group.registered_commands:

@@ -42,3 +42,13 @@ def test_help_lists_boolean_options_as_flags(path, cmd, capsys, monkeypatch):
     assert "<bool>" not in out and "BOOLEAN" not in out, out
     for p in flags:
         assert p.opts[0] in out
+
+
+def test_main_registers_its_commands_once_per_process():
+    from flexcontrol.cli.app import app
+
+    for _ in range(3):
+        assert main(["--version"]) == 0
+    names = [c.name or c.callback.__name__ for c in app.registered_commands]
+    assert len(names) == len(set(names))
+    assert len(app.registered_groups) == len({g.name for g in app.registered_groups})

@@ -10,6 +10,8 @@ from flexcontrol.model.derivation import LagrangianModel
 from flexcontrol.model.parameters import HEAVY_PAYLOAD_RATIO, ArmParameters, Hub, Link, Payload
 
 pos = lambda lo, hi: st.floats(lo, hi, allow_nan=False, allow_infinity=False)
+# a mass or inertia that may vanish: zero, or within the parameters' physical range (>= 1e-12 SI)
+nonneg = lambda hi: st.one_of(st.just(0.0), pos(1e-9, hi))
 
 
 @st.composite
@@ -17,13 +19,13 @@ def arms(draw):
     links = [Link(length=draw(pos(0.2, 1.5)), density=draw(pos(0.05, 3.0)),
                   flexural_rigidity=draw(pos(0.2, 50.0))) for _ in range(2)]
     return ArmParameters(link1=links[0], link2=links[1],
-                         hub1=Hub(mass=0.0, inertia=draw(pos(0.0, 0.5))),
-                         hub2=Hub(mass=draw(pos(0.0, 3.0)), inertia=draw(pos(0.0, 0.5))),
+                         hub1=Hub(mass=0.0, inertia=draw(nonneg(0.5))),
+                         hub2=Hub(mass=draw(nonneg(3.0)), inertia=draw(nonneg(0.5))),
                          # payloads up to the heavy-payload bound of the parameters (beyond it they warn that the
                          # assumed-mode model may be poor, which the test configuration turns into an error)
-                         payload=Payload(mass=draw(st.one_of(st.just(0.0), pos(0.0, 1.0))) * min(
+                         payload=Payload(mass=draw(nonneg(1.0)) * min(
                              1.0, 0.99 * HEAVY_PAYLOAD_RATIO * sum(lk.length * lk.density for lk in links)),
-                                         inertia=draw(st.one_of(st.just(0.0), pos(0.0, 0.01)))),
+                                         inertia=draw(nonneg(0.01))),
                          name="random")
 
 
