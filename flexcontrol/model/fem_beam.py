@@ -84,13 +84,10 @@ def _build(exu, beam: SpinupBeam, elements: int):
 
 
 def _settings(exu, duration: float, step: float):
-    ss = exu.SimulationSettings()
-    ss.solution.file.write = False
-    ss.solution.sensors.active = False
-    ss.show.computationTime = False
-    ss.show.statistics = False
+    from flexcontrol.model.fem_build import quiet_settings
+
+    ss = quiet_settings(exu)
     ti = ss.timeIntegration
-    ti.verboseMode = ti.verboseModeFile = 0
     ti.startTime, ti.endTime = 0.0, duration
     ti.numberOfSteps = max(1, math.ceil(duration / step - 1e-9))
     ti.automaticStepSize = False

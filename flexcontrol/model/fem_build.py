@@ -135,16 +135,22 @@ def _check_layout(mbs, nodes: dict, lay: Layout) -> None:
                                f"is not the expected {want} (size {lay.size})")
 
 
-def _settings(exu, plant):
-    """Generalized-alpha (index 3) at fixed steps with Newton's method, no files, no console."""
+def quiet_settings(exu):
+    """Exudyn simulation settings that write no files and print nothing."""
     ss = exu.SimulationSettings()
     ss.solution.file.write = False
     ss.solution.sensors.active = False
     ss.show.computationTime = False
     ss.show.statistics = False
+    ss.timeIntegration.verboseMode = 0
+    ss.timeIntegration.verboseModeFile = 0
+    return ss
+
+
+def _settings(exu, plant):
+    """Generalized-alpha (index 3) at fixed steps with Newton's method, no files, no console."""
+    ss = quiet_settings(exu)
     ti = ss.timeIntegration
-    ti.verboseMode = 0
-    ti.verboseModeFile = 0
     ti.automaticStepSize = False
     ti.adaptiveStep = True  # a failed Newton iteration halves the step, down to the run's minimum step
     ti.generalizedAlpha.spectralRadius = plant.spectral_radius
