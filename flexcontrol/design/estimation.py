@@ -23,7 +23,7 @@ from flexcontrol.errors import InputError
 from flexcontrol.linear.system import OUTPUT_GROUPS, check_arm, check_configuration, linearize_matrices, root_curvature_matrix
 from flexcontrol.model.arm import Arm
 
-__all__ = ["DEFAULT_NOISE", "PROCESS_NOISE_LEVELS", "Estimator", "LQGController", "measurement_model", "design_lqe", "design_lqg"]
+__all__ = ["DEFAULT_NOISE", "PROCESS_NOISE_LEVELS", "Estimator", "LQGController", "MeasurementModel", "measurement_model", "design_lqe", "design_lqg"]
 
 
 class LQGController:
@@ -102,8 +102,8 @@ def measurement_model(arm: Arm, *, noise_std=DEFAULT_NOISE, seed: int = 0):
 
     Returns
     -------
-    callable
-        ``y = sensor(t, x)``, shape (4,).
+    MeasurementModel
+        ``y = sensor(t, x)``, shape (4,); ``sensor.reseed(n)`` draws the noise from seed ``n``.
 
     Examples
     --------
@@ -120,20 +120,66 @@ def measurement_model(arm: Arm, *, noise_std=DEFAULT_NOISE, seed: int = 0):
     s = _noise_vector(noise_std, 4)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise InputError("seed", seed, "must be an integer >= 0")
-    nq = arm.nq
-    Cq = np.vstack([np.eye(2, nq), root_curvature_matrix(arm)])
-    seed = int(seed)
-
-    def sensor(t, x, _C=Cq, _s=s, _seed=seed, _nq=nq):
-        y = _C @ np.asarray(x, dtype=float)[:_nq]
-        if np.any(_s > 0):
-            k = int(round(float(t) * 1e9))
-            y = y + _s * np.random.default_rng([_seed, abs(k), int(k < 0)]).standard_normal(4)
-        return y
-
-    sensor.noise_std = tuple(float(v) for v in s)
+    Cq = np.vstack([np.eye(2, arm.nq), root_curvature_matrix(arm)])
+    sensor = MeasurementModel(Cq, s, int(seed))
     sensor.outputs = ("theta1", "theta2", "kappa1", "kappa2")
     return sensor
+
+
+class MeasurementModel:
+    """``y = C q + noise``: a linear sensor with deterministic white Gaussian noise.
+
+    Sample ``k = round(t * 1e9)`` (t in s) gets the same draw for a given seed however often it
+    is called: the draw is a counter-based Philox block (key: the seed, counter: ``k``),
+    turned into normals by the Box-Muller transform, so a sample costs one block and no
+    seeding (a new ``Generator`` per sample costs three times as much).
+
+    Parameters
+    ----------
+    C : ndarray, shape (ny, nq)
+        Output matrix on the generalised coordinates (rad, m).
+    noise_std : ndarray, shape (ny,)
+        Standard deviations, in the outputs' units.
+    seed : int
+        Seed of the noise (:meth:`reseed` changes it).
+    """
+
+    def __init__(self, C, noise_std, seed: int):
+        self.C = np.array(C, dtype=float)
+        self._s = np.array(noise_std, dtype=float)
+        self._noisy = bool(np.any(self._s > 0))
+        self._nq = self.C.shape[1]
+        self._nblock = 2 * ((self.C.shape[0] + 1) // 2)
+        self.noise_std = tuple(float(v) for v in self._s)
+        self.reseed(seed)
+
+    def reseed(self, seed: int) -> None:
+        """Draw the noise from a new seed (an integer >= 0)."""
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise InputError("seed", seed, "must be an integer >= 0")
+        self.seed = int(seed)
+        self._bits = np.random.Philox(key=self.seed)
+        self._state = self._bits.state
+
+    def noise(self, t: float) -> np.ndarray:
+        """Standard normal draws of the sample at time ``t`` (s), one per output."""
+        k = int(round(float(t) * 1e9))
+        st = self._state
+        st["state"]["counter"][:] = (abs(k), int(k < 0), 0, 0)
+        st["buffer_pos"] = 4
+        self._bits.state = st
+        raw = self._bits.random_raw(self._nblock)
+        u = ((raw >> np.uint64(11)).astype(float) + 0.5) * 2.0 ** -53      # in (0, 1)
+        h = self._nblock // 2
+        r = np.sqrt(-2.0 * np.log(u[:h]))
+        z = np.concatenate([r * np.cos(2.0 * np.pi * u[h:]), r * np.sin(2.0 * np.pi * u[h:])])
+        return z[:self.C.shape[0]]
+
+    def __call__(self, t, x) -> np.ndarray:
+        y = self.C @ np.asarray(x, dtype=float)[:self._nq]
+        if self._noisy:
+            y = y + self._s * self.noise(t)
+        return y
 
 
 def _sensor_groups(sensors):

@@ -35,6 +35,12 @@ def _quintic(s):
     return s ** 3 * (10.0 - 15.0 * s + 6.0 * s * s)
 
 
+def _quintic_scalar(s: float) -> float:
+    """:func:`_quintic` of one float, in plain floating point (the per-sample path of the controllers)."""
+    s = 0.0 if s < 0.0 else 1.0 if s > 1.0 else s
+    return s ** 3 * (10.0 - 15.0 * s + 6.0 * s * s)
+
+
 @dataclass(frozen=True)
 class SetpointTransition:
     """A rest-to-rest set-point profile, optionally input-shaped.
@@ -106,12 +112,16 @@ class SetpointTransition:
         grid, rows = (np.asarray(v, dtype=float) for v in self.delay_table)
         return tuple(float(np.interp(theta2, grid, rows[:, i])) for i in range(rows.shape[1]))
 
-    def fraction(self, tau, duration: float | None = None, theta2: float | None = None) -> np.ndarray:
+    def fraction(self, tau, duration: float | None = None, theta2: float | None = None) -> np.ndarray | float:
         """Fraction of the move (0 to 1) at time ``tau`` (s) after the start (elbow ``theta2`` rad
-        for a configuration-dependent shaper)."""
-        tau = np.asarray(tau, dtype=float)
+        for a configuration-dependent shaper): a float for a float ``tau``, else an array."""
         T = self.duration if duration is None else duration
         delays = self.delays_at(theta2)
+        if type(tau) is float:      # one sample (the controllers' call, thousands per second): no arrays
+            if self.profile == "step":
+                return float(sum(A for A, d in zip(self.amplitudes, delays) if tau - d >= 0.0))
+            return float(sum(A * _quintic_scalar((tau - d) / T) for A, d in zip(self.amplitudes, delays)))
+        tau = np.asarray(tau, dtype=float)
         if self.profile == "step":
             return sum(A * (tau - d >= 0.0).astype(float) for A, d in zip(self.amplitudes, delays))
         return sum(A * _quintic((tau - d) / T) for A, d in zip(self.amplitudes, delays))
@@ -172,7 +182,7 @@ class MovingReference:
         r = self.x_ref.copy()
         if self._start is not None and self.transition is not None:
             t0, th0, T = self._start
-            r[:2] = th0 + (self.x_ref[:2] - th0) * float(self.transition.fraction(t - t0, T, self._elbow))
+            r[:2] = th0 + (self.x_ref[:2] - th0) * float(self.transition.fraction(float(t - t0), T, self._elbow))
             self._elbow = float(r[1])
         return r
 
