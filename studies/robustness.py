@@ -64,10 +64,12 @@ TITLE = "Robustness: Monte Carlo over plants and loops, and planned moves on pla
 START, TARGET = (0.0, 0.3), (0.2, 0.5)
 DURATION = (3.0, 4.0)
 SEED = 20241215
-#: Integrator of the Monte Carlo runs: fixed-step RK4 with the plant's own step (at least 4 per sample, and as
-#: many as the plant's highest mode needs, :func:`flexcontrol.sim.simulator.rk4_substeps`), so that a 100 Hz MPC
-#: and a 1 kHz design are integrated alike: the runs compare controllers, not integrators.
+#: Integrator of the Monte Carlo runs: fixed-step RK4 with the plant's own step (as many steps per sample as the
+#: plant's highest mode needs, :func:`flexcontrol.sim.simulator.rk4_substeps`, whatever the controller's rate), so
+#: that a 100 Hz MPC and a 1 kHz design are integrated alike: the runs compare controllers, not integrators.
 METHOD = "rk4"
+#: Fewest RK4 steps per controller sample: 1, so the plant's step rule alone sets the step.
+MIN_SUBSTEPS = 1
 #: Torque limit of the simulator and the MPC constraints, N m.
 TORQUE_LIMIT = (2.0, 1.0)
 #: (registry name, label, family); families set the Monte Carlo size.
@@ -129,6 +131,13 @@ class PerturbedLoop:
     def __init__(self, controller, gain, delay: bool):
         self.controller, self.gain, self.delay = controller, np.asarray(gain, dtype=float), bool(delay)
         self._held = np.zeros(2)
+        if not self.delay and hasattr(controller, "affine_schedule"):
+            self.affine_schedule = self._affine_schedule       # the simulator's compiled path
+
+    def _affine_schedule(self, times, y0):
+        """``(g K, g u0)``: the scaled affine feedback of the controller (no delay)."""
+        K, u0 = self.controller.affine_schedule(times, y0)
+        return self.gain[:, None] * np.asarray(K, dtype=float), np.asarray(u0, dtype=float) * self.gain
 
     def reset(self) -> None:
         if hasattr(self.controller, "reset"):
@@ -155,7 +164,8 @@ def _one_run(ctrl, plant, man, rng) -> dict:
     loop.reset()
     q0 = np.zeros(plant.nq)
     q0[:2] = START
-    tr = simulate(plant, q0, duration=man.duration, controller=dataclasses.replace(ctrl, controller=loop), method=METHOD)
+    tr = simulate(plant, q0, duration=man.duration, controller=dataclasses.replace(ctrl, controller=loop), method=METHOD,
+                  substeps=MIN_SUBSTEPS)
     m = manoeuvre_metrics(plant, tr, man)
     keep = ("tip_settling_time_s", "residual_vibration_m", "tip_rms_error_m", "tip_overshoot_pct", "peak_deflection_m",
             "steady_offset_m", "peak_torque1_nm", "peak_torque2_nm")

@@ -221,6 +221,15 @@ class SetpointFeedback:
             self.reference.start(t, x[:2])
         return -self.gain @ (x - self.reference(t))
 
+    def affine_schedule(self, times, y0):
+        """``(K, u0)`` with ``u_k = u0[k] - K y_k`` at the sample times ``times`` (s) of a run that
+        starts from the measurement ``y0``: ``u0[k] = K r(times[k])`` (the simulator's compiled
+        path; see :mod:`flexcontrol.sim.feedback`)."""
+        ref = MovingReference(self.x_ref, self.transition)
+        ref.start(float(times[0]), np.asarray(y0, dtype=float)[:2])
+        R = np.array([ref(t) for t in np.asarray(times, dtype=float).tolist()])
+        return self.gain, R @ self.gain.T
+
 
 #: Peak link tip deflection a default transition aims for, as a fraction of the link length.
 ALLOWED_DEFLECTION = 0.15

@@ -3,7 +3,14 @@
 A controller is any callable ``u = controller(t, y)`` returning the two joint torques (N m) at
 time ``t`` (s) from the measurement ``y`` (the full state ``x = (q, qd)`` unless a sensor model is
 given to :func:`flexcontrol.simulate`). Controllers with memory are objects with ``__call__`` and
-``reset()``; the simulator calls ``reset()`` once before the first sample. Design objects, MPC
+``reset()``; the simulator calls ``reset()`` once before the first sample.
+
+A controller that is an affine state feedback over a whole run may say so with
+``K, u0 = controller.affine_schedule(times, y0)``: from the first measurement ``y0`` (its
+coordinates, at ``times[0]``), its torque at sample ``k`` (time ``times[k]``, s) is
+``u0[k] - K @ y_k`` (``K`` shape (2, ny), ``u0`` shape (len(times), 2), N m). Without a sensor
+model the simulator then computes the feedback in compiled code, as for
+:class:`LinearStateFeedback` (a set-point transition on a static gain is such a controller). Design objects, MPC
 objects and plans expose the sampled-controller protocol instead (see
 :mod:`flexcontrol.sim.simulator`).
 """

@@ -345,7 +345,8 @@ def _simulate_fem(plant, q0, qd0, *, duration, torque, controller, rate, dt, sen
 
 def _start(arm, grid, x0, uff, loop, opts):
     """The engine run, and whether it runs without Python between samples (open loop, or a
-    linear state feedback computed in C). A fixed-step run takes the plant's step
+    linear state feedback computed in C: :class:`LinearStateFeedback`, or a controller whose
+    ``affine_schedule`` gives its torques over the run as ``u_k = u0_k - K y_k``). A fixed-step run takes the plant's step
     (:func:`rk4_substeps`, recorded in ``opts``)."""
     if opts["method"] == "rk4":
         opts["substeps"] = rk4_substeps(arm, float(np.max(np.diff(grid))), opts["substeps"])
@@ -354,16 +355,22 @@ def _start(arm, grid, x0, uff, loop, opts):
 
         return BdfRun(arm, grid, x0, uff, loop.umax, opts), False
     c = loop.controller
-    direct = c is None or (isinstance(c, LinearStateFeedback) and loop.sensor is None)
+    direct = c is None or (loop.sensor is None and (isinstance(c, LinearStateFeedback) or hasattr(c, "affine_schedule")))
     gain = None
     if c is not None and direct:
         S = np.eye(2 * arm.nq) if loop.S is None else loop.S
-        if c.gain.shape != (2, S.shape[0]):
-            raise InputError("controller.gain", c.gain.shape, f"must have shape (2, {S.shape[0]})")
-        # u = u_ff - K (S x - x_ref) = (u_ff + K x_ref) - (K S) x
-        gain = c.gain @ S
-        ff = c.u_ff + c.gain @ c.x_ref
-        uff = np.broadcast_to(ff[None, :] + (0.0 if uff is None else uff), (len(grid) - 1, 2))
+        if isinstance(c, LinearStateFeedback):
+            # u = u_ff - K (S x - x_ref) = (u_ff + K x_ref) - (K S) x
+            K, u0 = c.gain, (c.u_ff + c.gain @ c.x_ref)[None, :]
+        else:
+            K, u0 = c.affine_schedule(grid[:-1], S @ np.asarray(x0, dtype=float))
+            K, u0 = np.asarray(K, dtype=float), np.asarray(u0, dtype=float)
+            if u0.shape != (len(grid) - 1, 2) or not np.all(np.isfinite(u0)):
+                raise InputError("controller.affine_schedule", u0.shape, f"must give ({len(grid) - 1}, 2) finite torques")
+        if K.shape != (2, S.shape[0]):
+            raise InputError("controller.gain", K.shape, f"must have shape (2, {S.shape[0]})")
+        gain = K @ S
+        uff = np.broadcast_to(u0 + (0.0 if uff is None else uff), (len(grid) - 1, 2))
     run = engine_for(arm).start(grid, x0, uff, gain=gain, umax=loop.umax, method=opts["method"],
                                 rtol=opts["rtol"], atol=opts["atol"], substeps=opts["substeps"],
                                 max_deflection=opts["max_deflection"], max_steps=opts["max_steps"],

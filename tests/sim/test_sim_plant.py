@@ -183,3 +183,46 @@ def test_nyquist_warning_refers_to_the_design_model(arm, exact3):
                                                                                  arm=arm))
     with pytest.warns(FlexcontrolWarning, match="105"):
         simulate(exact3, np.zeros(8), duration=0.1, controller=zero, rate=100.0)
+
+
+class _PythonLoop:
+    """The same controller behind a plain callable: forces the per-sample Python loop."""
+
+    def __init__(self, controller):
+        self.controller = controller
+
+    def reset(self):
+        self.controller.reset()
+
+    def __call__(self, t, y):
+        return self.controller(t, y)
+
+
+@pytest.mark.parametrize("name", ["lqr", "shaped"])
+def test_affine_schedule_runs_in_compiled_code_and_matches_the_python_loop(name, monkeypatch):
+    """A set-point transition on a static gain (with an elbow-dependent shaper for "shaped") runs
+    without Python between samples, on a richer plant (state map) and with saturation, and gives
+    the per-sample loop's trajectory: the two paths differ only in the order of the floating-point
+    sums of ``K (x - r)`` (1e-12 rad: round-off on O(1) torques, integrated over 2000 samples)."""
+    import dataclasses
+
+    from flexcontrol import build_controller
+
+    arm = Arm.from_preset()
+    plant = plant_from_spec(arm, "exact:3")
+    c = build_controller(name, arm, target=(0.2, 0.5), torque_limit=(0.1, 0.05))
+    assert hasattr(c.controller, "affine_schedule")
+    q0 = np.zeros(plant.nq)
+    q0[:2] = (0.0, 0.3)
+    calls = []
+    cls = type(c.controller)
+    original = cls.__call__
+    monkeypatch.setattr(cls, "__call__", lambda self, t, y: calls.append(t) or original(self, t, y))
+    fast = simulate(plant, q0, duration=2.0, controller=c, method="rk4")
+    assert calls == []                                          # no Python between samples
+    slow = simulate(plant, q0, duration=2.0, controller=dataclasses.replace(c, controller=_PythonLoop(c.controller)),
+                    method="rk4")
+    assert len(calls) == 2000 and fast.status == slow.status == "success"
+    assert np.max(np.abs(fast.u)) == pytest.approx(0.1)       # the saturation is reached: it is exercised
+    assert np.max(np.abs(fast.q - slow.q)) < 1e-12
+    assert np.max(np.abs(fast.u - slow.u)) < 1e-12

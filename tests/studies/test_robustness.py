@@ -134,3 +134,20 @@ def test_workers_must_be_a_positive_count():
     for bad in (0, -1, 1.5, True, float("nan")):
         with pytest.raises(InputError, match="workers"):
             check_workers(bad)
+
+
+def test_undelayed_perturbed_loop_is_the_scaled_affine_feedback(arm):
+    """Without delay the perturbed loop of a set-point feedback is ``g (u0 - K y)`` (the compiled
+    path); with delay it has no affine schedule and runs sample by sample."""
+    from flexcontrol import build_controller
+
+    c = build_controller("lqr", arm, target=rb.TARGET)
+    g = np.array([1.08, 0.93])
+    times = np.arange(5) * 1e-3
+    y = np.linspace(-0.1, 0.1, 2 * arm.nq)
+    loop = rb.PerturbedLoop(c.controller, g, delay=False)
+    K, u0 = loop.affine_schedule(times, y)
+    loop.reset()
+    for k, t in enumerate(times):
+        assert np.allclose(u0[k] - K @ y, loop(float(t), y), rtol=0, atol=1e-13)   # round-off on O(1) N m
+    assert not hasattr(rb.PerturbedLoop(c.controller, g, delay=True), "affine_schedule")
