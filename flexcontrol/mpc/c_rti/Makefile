@@ -1,0 +1,35 @@
+# Builds mpc_loop (closed loop on the design model) and mpc_replay (torques for sampled states).
+# DAQP is compiled with the flags of its Python package (daqp 0.11.0's setup.py), so that the
+# generated controller and the Python one make the same floating-point operations.
+CC ?= cc
+CFLAGS ?= -O2
+STD = -std=c99
+DAQP_FLAGS = -O3 -fassociative-math -fno-signed-zeros -fno-trapping-math
+INC = -I. -Idaqp/include
+DAQP_OBJ = $(patsubst daqp/src/%.c,build/daqp_%.o,$(wildcard daqp/src/*.c))
+OBJ = build/fc_rti.o build/fc_model.o $(DAQP_OBJ)
+
+all: mpc_loop mpc_replay
+
+build:
+	mkdir -p build
+
+build/daqp_%.o: daqp/src/%.c | build
+	$(CC) $(STD) $(DAQP_FLAGS) $(INC) -c $< -o $@
+
+build/fc_model.o: fc_model.c fc_model.h | build
+	$(CC) $(STD) $(CFLAGS) $(INC) -c $< -o $@
+
+build/fc_rti.o: fc_rti.c fc_rti.h fc_rti_data.h fc_model.h | build
+	$(CC) $(STD) $(CFLAGS) $(INC) -c $< -o $@
+
+mpc_loop: mpc_loop.c $(OBJ)
+	$(CC) $(STD) $(CFLAGS) $(INC) mpc_loop.c $(OBJ) -o $@ -lm
+
+mpc_replay: mpc_replay.c $(OBJ)
+	$(CC) $(STD) $(CFLAGS) $(INC) mpc_replay.c $(OBJ) -o $@ -lm
+
+clean:
+	rm -rf build mpc_loop mpc_replay
+
+.PHONY: all clean

@@ -1,0 +1,207 @@
+"""Generated C code of the nonlinear MPC's real-time iteration (RTI) on DAQP.
+
+:func:`export_rti` writes a self-contained C99 project for a :class:`~flexcontrol.mpc.nonlinear.NonlinearMPC`
+in ``mode="rti"`` on the DAQP QP solver (:class:`~flexcontrol.mpc.dense.DenseQP`, the default):
+
+* ``fc_model.c`` / ``fc_model.h``: CasADi's generated code of the one-sample RK4 shooting map with
+  its exact Jacobians, ``(x, u) -> (x_next, A, B)`` (the same ``rk4_steps`` as the Python
+  controller), and of the model's explicit dynamics ``(x, u) -> dx/dt`` (the plant of ``mpc_loop``);
+* ``fc_rti.c`` / ``fc_rti.h``: condensing, QP data, DAQP solve, shift and fallback in plain C
+  (static memory; ``init``, ``prepare``, ``feedback``, ``shift``, ``step``);
+* ``fc_rti_data.h``: the problem's constants (weights, terminal weight, bounds, LQR gain,
+  reference and set-point transition, solver settings);
+* ``daqp/``: DAQP 0.11.0's C sources (MIT licence, ``daqp/LICENSE``), the solver the Python
+  controller runs, with the same settings and the same active-set warm start;
+* ``mpc_loop.c`` (closed loop on the design model with step-time statistics), ``mpc_replay.c``
+  (torques for a CSV of sampled states), a ``Makefile`` and a ``README.md``.
+
+The generated controller makes the same computation as the Python controller (same
+linearisation, condensing, QP layout, solver and warm start), so both give the same torques to
+round-off (about 1e-12 N m on the preset arm; ``tests/mpc/test_codegen_rti.py``).
+
+Examples
+--------
+>>> import tempfile
+>>> from flexcontrol import Arm
+>>> from flexcontrol.mpc.factory import build
+>>> mpc = build("nmpc-rti", Arm.from_preset(), target=(0.5, 0.5), horizon=5)
+>>> files = export_rti(mpc, tempfile.mkdtemp())
+>>> sorted(p.name for p in files if p.suffix == ".h")
+['fc_model.h', 'fc_rti.h', 'fc_rti_data.h']
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from flexcontrol.errors import InputError
+
+__all__ = ["check_exportable", "export_rti", "template_dir", "daqp_dir"]
+
+#: Hand-written C files of the project, copied as they are.
+TEMPLATES = ("fc_rti.c", "fc_rti.h", "mpc_loop.c", "mpc_replay.c", "Makefile", "README.md")
+#: Plant integration: RK4 steps of the closed loop's plant per controller RK4 step.
+PLANT_REFINEMENT = 4
+
+
+def template_dir() -> Path:
+    """Directory of the hand-written C templates (``fc_rti.c``, ``mpc_loop.c``, ...)."""
+    return Path(__file__).parent / "c_rti"
+
+
+def daqp_dir() -> Path:
+    """Directory of the vendored DAQP 0.11.0 sources (``src/``, ``include/``, ``LICENSE``)."""
+    return Path(__file__).parent / "c_daqp"
+
+
+def check_exportable(mpc) -> None:
+    """Raise :class:`InputError` unless :func:`export_rti` can translate ``mpc``.
+
+    It must be a :class:`NonlinearMPC` in ``"rti"`` mode with one SQP step per sample, on DAQP,
+    tracking the joints to a rest target, without a torque-rate limit, with a quintic or step
+    set-point transition (or none).
+    """
+    from flexcontrol.mpc.dense import DenseQP
+    from flexcontrol.mpc.nonlinear import NonlinearMPC
+
+    if not isinstance(mpc, NonlinearMPC) or mpc.mode != "rti":
+        raise InputError("mpc", type(mpc).__name__, "must be a NonlinearMPC in mode 'rti'")
+    if mpc.sqp_iterations != 1:
+        raise InputError("mpc.sqp_iterations", mpc.sqp_iterations, "must be 1 for export (one SQP step per sample)")
+    if not isinstance(mpc._qp, DenseQP):
+        raise InputError("qp_solver", type(mpc._qp).__name__, "must be DAQP (qp_solver='daqp' or 'auto') for export")
+    p = mpc.problem
+    if p.output != "joints":
+        raise InputError("output", p.output, "must be 'joints' for export")
+    if p.x_ref.shape[0] != 1:
+        raise InputError("x_ref", p.x_ref.shape, "must be one rest target for export")
+    if p.constraints.torque_rate is not None:
+        raise InputError("constraints.torque_rate", p.constraints.torque_rate, "must be None for export")
+    tr = p.transition
+    if tr is not None and (tr.delay_table is not None or tr.profile not in ("quintic", "step")):
+        raise InputError("transition", tr.profile, "must be a quintic or step profile without a delay table")
+
+
+def _array(name, a, ctype="double"):
+    a = np.asarray(a).ravel()
+
+    def fmt(v):
+        if ctype != "double":
+            return str(int(v))
+        return f"{v:.17g}" if math.isfinite(v) else ("HUGE_VAL" if v > 0 else "(-HUGE_VAL)")
+
+    body = ",\n  ".join(", ".join(fmt(v) for v in a[i:i + 6]) for i in range(0, len(a), 6)) or "0"
+    return f"static const {ctype} {name}[{max(1, len(a))}] = {{\n  {body}\n}};\n"
+
+
+def _bound_data(qp):
+    """Bound groups: (first row, rows per stage, first row of C) and the stacked C, lower, upper."""
+    row0, m, c0, C, lo, hi = [], [], [], [], [], []
+    n = 0
+    for nm, blo, bhi, _, Cg in qp.bounds:
+        row0.append(qp.row_of[nm])
+        m.append(Cg.shape[0])
+        c0.append(n)
+        n += Cg.shape[0]
+        C.append(Cg)
+        lo.append(blo)
+        hi.append(bhi)
+    if not C:
+        return [0], [0], [0], np.zeros((1, qp.nx)), [0.0], [0.0], 0
+    return row0, m, c0, np.vstack(C), np.concatenate(lo), np.concatenate(hi), len(row0)
+
+
+def _transition_data(p) -> str:
+    tr = p.transition
+    if tr is None:
+        return ("#define FC_HAS_TRANSITION 0\n#define FC_TR_QUINTIC 1\n#define FC_TR_NIMP 1\n#define FC_TR_STRETCH 0\n"
+                + _array("fc_tr_amp", [1.0]) + _array("fc_tr_delay", [0.0])
+                + "static const double fc_tr_duration = 1.0;\n" + _array("fc_tr_dpr", np.zeros(4))
+                + _array("fc_tr_allowed", np.ones(2)))
+    stretch = tr.profile != "step" and tr.deflection_per_rad is not None and tr.allowed_deflection is not None
+    dpr = np.asarray(tr.deflection_per_rad, float) if stretch else np.zeros((2, 2))
+    allowed = np.asarray(tr.allowed_deflection, float) if stretch else np.ones(2)
+    return (f"#define FC_HAS_TRANSITION 1\n#define FC_TR_QUINTIC {int(tr.profile == 'quintic')}\n"
+            f"#define FC_TR_NIMP {len(tr.amplitudes)}\n#define FC_TR_STRETCH {int(stretch)}\n"
+            + _array("fc_tr_amp", tr.amplitudes) + _array("fc_tr_delay", tr.delays)
+            + f"static const double fc_tr_duration = {float(tr.duration):.17g};\n"
+            + _array("fc_tr_dpr", dpr) + _array("fc_tr_allowed", allowed))
+
+
+def _data_header(mpc, sizes) -> str:
+    p, qp = mpc.problem, mpc._qp
+    c = p.constraints
+    row0, m, c0, Cb, blo, bhi, nbg = _bound_data(qp)
+    grp_row0, grp_m = zip(*[(r, k) for r, k in qp.groups if k])
+    umax = np.zeros(2) if qp.umax is None else qp.umax
+    rho = 0.5 / c.penalty_quadratic if c.penalty_quadratic else 1e6
+    parts = [
+        f"#define FC_NX {p.nx}\n#define FC_N {p.horizon}\n#define FC_NV {qp.nv}\n#define FC_NROWS {qp.nrows}\n"
+        f"#define FC_RATE {float(p.rate):.17g}\n#define FC_DT {float(p.dt):.17g}\n"
+        f"#define FC_REG {float(qp.reg):.17g}\n#define FC_HAS_UMAX {int(qp.umax is not None)}\n"
+        f"#define FC_NBG {nbg}\n#define FC_NGROUP {len(grp_row0)}\n"
+        f"#define FC_ITER_LIMIT {int(qp._iter_limit)}\n#define FC_TIME_LIMIT {float(qp._time_limit):.17g}\n"
+        f"#define FC_RK4_STEPS {mpc.rk4_steps}\n#define FC_PLANT_SUBSTEPS {PLANT_REFINEMENT * mpc.rk4_steps}\n",
+        "".join(f"#define FC_RK4_SZ_{k.upper()} {v}\n" for k, v in sizes.items()),
+        _array("fc_W", p.cost_weight), _array("fc_P", p.terminal), _array("fc_Hu", qp.Hu),
+        _array("fc_Fu", qp.Fu), _array("fc_Fd", qp.Fd),
+        _array("fc_Cb", Cb), _array("fc_blo", blo), _array("fc_bhi", bhi),
+        _array("fc_bg_row0", row0, "int"), _array("fc_bg_m", m, "int"), _array("fc_bg_c0", c0, "int"),
+        _array("fc_grp_row0", grp_row0, "int"), _array("fc_grp_m", grp_m, "int"),
+        _array("fc_sense0", qp.sense0, "int"),
+        f"static const double fc_rho_soft = {rho:.17g};\nstatic const double fc_w_soft = {float(c.penalty):.17g};\n",
+        _array("fc_K", p.lqr_gain), _array("fc_umax", umax),
+        _array("fc_xref", p.x_ref[-1]), _array("fc_uref", p.u_ref[-1]),
+        _transition_data(p),
+    ]
+    return ("/* Data of the RTI controller (generated by flexcontrol; see README.md). */\n"
+            "#ifndef FC_RTI_DATA_H\n#define FC_RTI_DATA_H\n#include <math.h>\n" + "".join(parts) + "#endif\n")
+
+
+def _model_code(mpc, out: Path) -> dict:
+    """Write ``fc_model.c``/``.h`` (RK4 map with dense Jacobians, explicit dynamics); work sizes."""
+    import casadi as ca
+
+    from flexcontrol.mpc.base import rk4_step_function
+
+    p = mpc.problem
+    F = rk4_step_function(p.arm, p.dt, mpc.rk4_steps)
+    x, u = ca.SX.sym("x", p.nx), ca.SX.sym("u", 2)
+    xn, A, B = F(x, u)
+    Fd = ca.Function("fc_rk4_step", [x, u], [xn, ca.densify(A), ca.densify(B)], ["x", "u"], ["x_next", "A", "B"])
+    ode = p.arm.casadi_function("ode")
+    fode = ca.Function("fc_ode", [x, u], [ode(x, u)], ["x", "u"], ["xdot"])
+    cg = ca.CodeGenerator("fc_model.c", {"with_header": True})
+    cg.add(Fd)
+    cg.add(fode)
+    cg.generate(str(out) + "/")
+    return {"arg": max(Fd.sz_arg(), fode.sz_arg()), "res": max(Fd.sz_res(), fode.sz_res()),
+            "iw": max(Fd.sz_iw(), fode.sz_iw()), "w": max(Fd.sz_w(), fode.sz_w())}
+
+
+def export_rti(mpc, out) -> list[Path]:
+    """Write the C project of ``mpc`` (see :func:`check_exportable`) to directory ``out``.
+
+    ``out`` is created (with its parents) if missing; existing files of the project are
+    overwritten. Returns the top-level files written (DAQP's sources are under ``daqp/``). The
+    Python controller ``mpc`` is reset, so that it and the generated code start alike.
+    """
+    check_exportable(mpc)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    sizes = _model_code(mpc, out)
+    (out / "fc_rti_data.h").write_text(_data_header(mpc, sizes))
+    src = template_dir()
+    for name in TEMPLATES:
+        shutil.copyfile(src / name, out / name)
+    dq = out / "daqp"
+    for sub in ("src", "include"):
+        shutil.copytree(daqp_dir() / sub, dq / sub, dirs_exist_ok=True,
+                        ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copyfile(daqp_dir() / "LICENSE", dq / "LICENSE")
+    mpc.reset()
+    return sorted(out / n for n in (*TEMPLATES, "fc_rti_data.h", "fc_model.c", "fc_model.h"))
