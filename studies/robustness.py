@@ -11,7 +11,7 @@ hub inertias               x U(0.8, 1.2), each hub on its own
 modal damping              zeta ~ U(0, 0.02) for every plant mode
 plant model                ``MC_MODEL``, 3 modes per link (p = 0.8) or 4 (p = 0.2)
 torque gain                x U(0.9, 1.1) on each actuator (the controller does not know)
-delay                      one sample of loop delay with p = 0.5
+delay                      ``DELAY_S`` of loop delay with p = 0.5 (1 ms, every controller)
 sensor noise (LQG)         a new noise seed per run
 =========================  =========================================================
 
@@ -26,6 +26,12 @@ exact model with the shortening.
 The plants are common to all controllers (plant k is the same draw for each: common random
 numbers). A case is one controller on one drawn plant (the plant parameters are the case), with
 ``DRAWS`` loop draws (torque gain, delay, noise seed) inside it; ``runs = cases x DRAWS``.
+
+Equal terms: every loop runs its input/output at ``LOOP_RATE`` (1 kHz), the rate of the linear
+designs; a slower controller (the MPCs, 100 Hz) is evaluated on every ``LOOP_RATE / rate``-th
+loop sample and its torque held in between. The delay is one loop sample, ``DELAY_S`` seconds,
+for every controller (not one sample of each controller's own period, which made it ten times
+longer for the MPCs).
 Every draw comes from ``numpy.random.SeedSequence(SEED)`` keyed by the case, so results are bit
 for bit the same from run to run, across executors and after a resumed sweep (no wall times are
 stored). Outcomes (:func:`flexcontrol.studies.setup.classify`): settled (tip within 1 mm of its
@@ -68,7 +74,10 @@ SEED = 20241215
 #: plant's highest mode needs, :func:`flexcontrol.sim.simulator.rk4_substeps`, whatever the controller's rate), so
 #: that a 100 Hz MPC and a 1 kHz design are integrated alike: the runs compare controllers, not integrators.
 METHOD = "rk4"
-#: Fewest RK4 steps per controller sample: 1, so the plant's step rule alone sets the step.
+#: Input/output rate of every Monte Carlo loop, Hz, and its delay (one loop sample), s.
+LOOP_RATE = 1000.0
+DELAY_S = 1.0 / LOOP_RATE
+#: Fewest RK4 steps per loop sample: 1, so the plant's step rule alone sets the step.
 MIN_SUBSTEPS = 1
 #: Torque limit of the simulator and the MPC constraints, N m.
 TORQUE_LIMIT = (2.0, 1.0)
@@ -126,12 +135,29 @@ def _design(params_json: str, name: str):
 
 
 class PerturbedLoop:
-    """``u = g * controller(t, y)`` with an optional one-sample delay (the actuator the design does not know)."""
+    """``u = g * controller(t, y)`` at the loop rate, with an optional delay of one loop sample
+    (the actuator the design does not know).
 
-    def __init__(self, controller, gain, delay: bool):
+    Parameters
+    ----------
+    controller : callable
+        ``u = controller(t, y)`` (N m).
+    gain : array_like, shape (2,)
+        Torque gain per actuator.
+    delay : bool
+        Apply each torque one loop sample late.
+    every : int
+        Evaluate the controller on every ``every``-th loop sample (its rate is the loop rate
+        over ``every``) and hold its torque in between.
+    """
+
+    def __init__(self, controller, gain, delay: bool, every: int = 1):
         self.controller, self.gain, self.delay = controller, np.asarray(gain, dtype=float), bool(delay)
+        self.every = int(every)
         self._held = np.zeros(2)
-        if not self.delay and hasattr(controller, "affine_schedule"):
+        self._command = np.zeros(2)
+        self._k = 0
+        if not self.delay and self.every == 1 and hasattr(controller, "affine_schedule"):
             self.affine_schedule = self._affine_schedule       # the simulator's compiled path
 
     def _affine_schedule(self, times, y0):
@@ -143,13 +169,27 @@ class PerturbedLoop:
         if hasattr(self.controller, "reset"):
             self.controller.reset()
         self._held = np.zeros(2)
+        self._command = np.zeros(2)
+        self._k = 0
 
     def __call__(self, t, y):
-        u = self.gain * np.asarray(self.controller(t, y), dtype=float)
+        if self._k % self.every == 0:
+            self._command = self.gain * np.asarray(self.controller(t, y), dtype=float)
+        self._k += 1
+        u = self._command
         if not self.delay:
             return u
         out, self._held = self._held, u
         return out
+
+
+def loop_controller(ctrl, gain, delay: bool):
+    """``ctrl`` (a :class:`~flexcontrol.controllers.Controller`) in the perturbed loop at :data:`LOOP_RATE`."""
+    every = LOOP_RATE / float(ctrl.rate)
+    if abs(every - round(every)) > 1e-9 or round(every) < 1:
+        raise ValueError(f"controller rate {ctrl.rate} Hz does not divide the loop rate {LOOP_RATE} Hz")
+    loop = PerturbedLoop(ctrl.controller, gain, delay, every=int(round(every)))
+    return dataclasses.replace(ctrl, controller=loop, rate=LOOP_RATE), loop
 
 
 def _one_run(ctrl, plant, man, rng) -> dict:
@@ -160,12 +200,11 @@ def _one_run(ctrl, plant, man, rng) -> dict:
     sensor = ctrl.sensor
     if hasattr(sensor, "reseed"):
         sensor.reseed(int(rng.integers(2**31)))
-    loop = PerturbedLoop(ctrl.controller, gain, delay)
+    looped, loop = loop_controller(ctrl, gain, delay)
     loop.reset()
     q0 = np.zeros(plant.nq)
     q0[:2] = START
-    tr = simulate(plant, q0, duration=man.duration, controller=dataclasses.replace(ctrl, controller=loop), method=METHOD,
-                  substeps=MIN_SUBSTEPS)
+    tr = simulate(plant, q0, duration=man.duration, controller=looped, method=METHOD, substeps=MIN_SUBSTEPS)
     m = manoeuvre_metrics(plant, tr, man)
     keep = ("tip_settling_time_s", "residual_vibration_m", "tip_rms_error_m", "tip_overshoot_pct", "peak_deflection_m",
             "steady_offset_m", "peak_torque1_nm", "peak_torque2_nm")
@@ -549,7 +588,8 @@ def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
     summary_text = (f"{n} closed-loop runs in all: each controller, designed once on the nominal explicit model, moves "
                     f"the arm from {START} to {TARGET} rad on plants drawn at random (payload, EI per link, hub "
                     "inertias, modal damping, 3 or 4 modes per link of the exact model without axial shortening) with random torque-gain errors, "
-                    f"one sample of delay in half the runs and fresh sensor noise; torques saturated at {TORQUE_LIMIT} N m. "
+                    f"{1e3 * DELAY_S:g} ms of loop delay in half the runs and fresh sensor noise, every loop's input and output at "
+                    f"{LOOP_RATE:g} Hz (the MPCs' torques held between their samples); torques saturated at {TORQUE_LIMIT} N m. "
                     f"Seed {SEED}; every run is reproducible from its case. Then a planned tip move "
                     f"({comp['path'].length:.3g} m in {PLAN_MOVE:g} s) on five plant corners (nominal, payload ±0.1 kg, "
                     "EI ±10 %, all with 3 modes per link): the nonlinear stable inversion and rigid computed torque, each "

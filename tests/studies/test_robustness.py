@@ -151,3 +151,20 @@ def test_undelayed_perturbed_loop_is_the_scaled_affine_feedback(arm):
     for k, t in enumerate(times):
         assert np.allclose(u0[k] - K @ y, loop(float(t), y), rtol=0, atol=1e-13)   # round-off on O(1) N m
     assert not hasattr(rb.PerturbedLoop(c.controller, g, delay=True), "affine_schedule")
+
+
+def test_slow_controllers_are_held_at_the_loop_rate_and_delayed_one_loop_sample():
+    """A 100 Hz controller in the 1 kHz loop: evaluated every tenth loop sample, held in between,
+    and (delayed) applied one loop sample, 1 ms, late: the same delay as a 1 kHz design's."""
+    calls = []
+
+    def law(t, y):
+        calls.append(t)
+        return np.array([float(len(calls)), 0.0])
+
+    loop = rb.PerturbedLoop(law, gain=(1.0, 1.0), delay=True, every=10)
+    loop.reset()
+    u = [loop(k * 1e-3, None)[0] for k in range(21)]
+    assert calls == [0.0, 0.01, 0.02]
+    assert u[0] == 0.0 and u[1:11] == [1.0] * 10 and u[11:21] == [2.0] * 10
+    assert rb.DELAY_S == 1.0 / rb.LOOP_RATE
