@@ -3,6 +3,9 @@
 # generated controller and the Python one make the same floating-point operations.
 CC ?= cc
 CFLAGS ?= -O2
+# the generated model (about 2 MB of straight-line arithmetic): -O1 compiles in a third of the time
+# of -O2 for nearly its speed; any level gives the same results (no -ffast-math, no FMA contraction)
+MODEL_CFLAGS ?= -O1
 STD = -std=c99
 DAQP_FLAGS = -O3 -fassociative-math -fno-signed-zeros -fno-trapping-math
 INC = -I. -Idaqp/include
@@ -18,7 +21,7 @@ build/daqp_%.o: daqp/src/%.c | build
 	$(CC) $(STD) $(DAQP_FLAGS) $(INC) -c $< -o $@
 
 build/fc_model.o: fc_model.c fc_model.h | build
-	$(CC) $(STD) $(CFLAGS) $(INC) -c $< -o $@
+	$(CC) $(STD) $(MODEL_CFLAGS) $(INC) -c $< -o $@
 
 build/fc_rti.o: fc_rti.c fc_rti.h fc_rti_data.h fc_model.h | build
 	$(CC) $(STD) $(CFLAGS) $(INC) -c $< -o $@

@@ -1,0 +1,158 @@
+"""The generated C of the nonlinear MPC's real-time iteration (flexcontrol.mpc.codegen_rti): the
+same torques as the Python controller, a closed loop that reaches the target, no allocation in the
+step, and the command line's refusals."""
+
+import dataclasses
+import re
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+import flexcontrol as fc
+from flexcontrol import Arm
+from flexcontrol.cli.app import main
+from flexcontrol.errors import InputError
+from flexcontrol.mpc.codegen_rti import check_exportable, export_rti
+from flexcontrol.mpc.factory import build
+
+pytestmark = pytest.mark.skipif(shutil.which("cc") is None or shutil.which("make") is None,
+                                reason="needs a C compiler and make")
+
+# The replay bar. Both controllers make the same floating-point operations up to the order of a
+# few sums (numpy's matrix products against plain loops), i.e. they differ by rounding, ~1e-16
+# relative; the condensed Hessian's condition number (~1e5) lifts that to ~1e-11 relative on the
+# QP solution, and the same DAQP sources and flags take the same active-set steps. 1e-8 N m (the
+# requirement) leaves three orders of magnitude for that; a different active set or a different
+# linearisation shows up as 1e-4 N m or more.
+REPLAY_BAR = 1e-8
+
+
+def _other_arm():
+    """The preset with twice the payload and a 20 % softer second link."""
+    p = Arm.from_preset().parameters
+    l2 = dataclasses.replace(p.link2, flexural_rigidity=0.8 * p.link2.flexural_rigidity)
+    return Arm(dataclasses.replace(p, link2=l2, payload=dataclasses.replace(p.payload, mass=2 * p.payload.mass)))
+
+
+def _export_and_make(mpc, out):
+    export_rti(mpc, out)
+    # the generated model at -O0: compiles in seconds and gives the same results as the default -O1
+    # (no -ffast-math, no FMA contraction: every level keeps IEEE arithmetic)
+    subprocess.run(["make", "-s", "-j2", "-C", str(out), "MODEL_CFLAGS=-O0"], check=True, capture_output=True)
+    return out
+
+
+def _sampled_states(arm, make, duration):
+    """States at the controller samples of a Python closed loop from rest (the check's procedure)."""
+    ctrl = make()
+    tr = fc.simulate(arm, np.zeros(arm.nq), duration=duration, controller=ctrl)
+    t = np.asarray(tr.t)
+    x = np.column_stack([np.asarray(tr.q), np.asarray(tr.qd)])
+    k = np.round(t * ctrl.rate)
+    keep = np.abs(t * ctrl.rate - k) < 1e-6
+    return t[keep], x[keep]
+
+
+def _replay_error(arm, make, out, duration, tmp_path):
+    ts, xs = _sampled_states(arm, make, duration)
+    ctrl = make()
+    upy = np.array([np.asarray(ctrl.controller(ti, xi), float) for ti, xi in zip(ts, xs)])
+    assert not np.any(ctrl.design.statistics().fallback)
+    csv = tmp_path / "states.csv"
+    np.savetxt(csv, np.column_stack([ts, xs]), delimiter=",")
+    r = subprocess.run([str(out / "mpc_replay"), str(csv)], capture_output=True, text=True, timeout=60, check=True)
+    uc = np.loadtxt(r.stdout.splitlines(), delimiter=",", ndmin=2)
+    assert uc.shape == upy.shape
+    assert np.max(np.abs(upy)) > 0.1            # the manoeuvre drives the arm
+    return float(np.max(np.abs(uc - upy)))
+
+
+@pytest.fixture(scope="module")
+def preset_build(tmp_path_factory):
+    """The default controller of the acceptance check (horizon 30, 100 Hz), exported and built."""
+    arm = Arm.from_preset()
+    ctrl = fc.build_controller("nmpc-rti", arm, target=(0.5, 0.5))
+    return arm, _export_and_make(ctrl.design, tmp_path_factory.mktemp("rti_preset"))
+
+
+def test_replay_matches_python_on_the_preset(preset_build, tmp_path):
+    arm, out = preset_build
+    make = lambda: fc.build_controller("nmpc-rti", arm, target=(0.5, 0.5))  # noqa: E731
+    assert _replay_error(arm, make, out, 1.0, tmp_path) <= REPLAY_BAR
+
+
+def test_replay_matches_python_on_another_arm(tmp_path, monkeypatch):
+    # the Python controller on CasADi's virtual machine (compiling a new arm's RK4 map takes over a
+    # minute; the results are the same to rounding)
+    monkeypatch.setenv("FLEXCONTROL_NO_COMPILE", "1")
+    arm = _other_arm()
+    make = lambda: fc.build_controller("nmpc-rti", arm, target=(0.4, -0.3), horizon=12)  # noqa: E731
+    out = _export_and_make(make().design, tmp_path / "c")
+    assert _replay_error(arm, make, out, 0.6, tmp_path) <= REPLAY_BAR
+
+
+def test_closed_loop_reaches_the_target(preset_build):
+    _, out = preset_build
+    r = subprocess.run([str(out / "mpc_loop")], capture_output=True, text=True, timeout=120, check=True)
+    lines = r.stdout.strip().splitlines()
+    err = float(re.search(r"final joint error ([0-9.eE+-]+) rad", lines[-1]).group(1))
+    assert err <= 0.01
+    assert "fallbacks: 0 of 300" in r.stdout
+    assert re.search(r"feedback: median [0-9.]+ us, p99 [0-9.]+ us, max", r.stdout)
+
+
+_NOALLOC = r"""
+#include <stdio.h>
+#include <stddef.h>
+#include "fc_rti.h"
+static int counting = 0; static long calls = 0;
+void *__real_malloc(size_t); void *__real_calloc(size_t, size_t); void *__real_realloc(void *, size_t);
+void *__wrap_malloc(size_t n) { calls += counting; return __real_malloc(n); }
+void *__wrap_calloc(size_t n, size_t m) { calls += counting; return __real_calloc(n, m); }
+void *__wrap_realloc(void *p, size_t n) { calls += counting; return __real_realloc(p, n); }
+int main(void) {
+  double x[64] = {0}, u[2];
+  if (fc_rti_init() != 0) return 1;
+  counting = 1;
+  for (int k = 0; k < 50; ++k) { fc_rti_step(k / fc_rti_rate(), x, u); x[0] += 0.01; x[1] += 0.01; }
+  fc_rti_init();
+  fc_rti_step(0.0, x, u);
+  printf("%ld\n", calls);
+  return 0;
+}
+"""
+
+
+def test_the_step_does_not_allocate(preset_build, tmp_path):
+    _, out = preset_build
+    (tmp_path / "noalloc.c").write_text(_NOALLOC)
+    objs = [str(p) for p in sorted((out / "build").glob("*.o"))]
+    exe = tmp_path / "noalloc"
+    subprocess.run(["cc", "-std=c99", "-I", str(out), str(tmp_path / "noalloc.c"), *objs, "-o", str(exe), "-lm",
+                    "-Wl,--wrap=malloc,--wrap=calloc,--wrap=realloc"], check=True, capture_output=True)
+    r = subprocess.run([str(exe)], capture_output=True, text=True, timeout=60, check=True)
+    assert r.stdout.strip() == "0"
+
+
+def test_unsupported_controllers_are_refused():
+    arm = Arm.from_preset()
+    with pytest.raises(InputError, match="torque_rate"):
+        check_exportable(build("nmpc-rti", arm, target=(0.5, 0.5), horizon=5, torque_rate_limit=(10.0, 10.0)))
+    with pytest.raises(InputError, match="mode 'rti'"):
+        check_exportable(build("lmpc", arm, target=(0.5, 0.5), horizon=5))
+
+
+def test_cli_refuses_bad_output_and_leaves_nothing_behind(tmp_path, capsys):
+    f = tmp_path / "taken"
+    f.write_text("x")
+    assert main(["export", "mpc", "nmpc-rti", "--out", str(f)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--out" in err[0] and "not a directory" in err[0]
+    assert main(["export", "mpc", "nmpc-rti", "--out", str(tmp_path / "c"), "--horizon", "0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--horizon" in err[0] and "(got 0)" in err[0]
+    assert main(["export", "mpc", "nmpc-rti", "--out", str(tmp_path / "c"), "--target", "nan", "0"]) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["taken"]      # no project, no temporary sibling
