@@ -17,8 +17,9 @@ Metrics per run (:func:`flexcontrol.design.manoeuvre_metrics`): tip settling tim
 1 mm of its target and staying), tip overshoot, steady offset, residual vibration (RMS about the
 final mean), peak and RMS torque, peak deflection, energy. Verdict
 (:func:`flexcontrol.design.metrics.verdict`): a run passes only if it succeeds on the plant, the
-tip settles, tip overshoot is within the manoeuvre's bound and, for linear designs, the loop
-margins meet the robustness rule. Outcomes: settled / not settled / unstable / model-invalid.
+tip settles, tip overshoot is within the manoeuvre's bound and the loop margins meet the
+robustness rule: a linear design's own loop, an MPC's law with no constraint active
+(:func:`flexcontrol.mpc.analysis.unconstrained_design`). Outcomes: settled / not settled / unstable / model-invalid.
 
 Real time: each controller's median and 99th-percentile step time against its sample period (the
 MPCs' solver statistics of the run; the linear designs' controller call, timed on the run's states).
@@ -183,8 +184,8 @@ def _damping(z) -> str:
 
 
 def loop_table(runs_by_man) -> dict:
-    """Margins of the linear designs (large manoeuvre): on the design model, on the check plant
-    and over the plant set."""
+    """Margins of the linear designs and of the MPCs' unconstrained laws (large manoeuvre): on the
+    design model, on the check plant and over the plant set."""
     from flexcontrol.design.onplant import PlantSpread
 
     rows = []
@@ -204,12 +205,13 @@ def loop_table(runs_by_man) -> dict:
                      "-" if rb is None else f"{100 * rb.fraction_stable:.0f}"])
     sp = PlantSpread()
     modes = next((r["on_plant"].plant_modes for r in runs_by_man["large"] if r.get("on_plant") is not None), "-")
-    return {"id": "loops", "title": "Loop robustness of the linear designs (large manoeuvre): design model, check plant, plant set",
+    return {"id": "loops", "title": "Loop robustness (large manoeuvre): design model, check plant, plant set",
             "columns": ["controller", "rate (Hz)", "min upper gain margin (-)", "min phase margin (deg)",
                         "stable with one sample of delay", "check plant: max |z| (torques x1, x1.5)",
                         "check plant: min upper gain margin (-)", "check plant: damping needed (%)",
                         "plant set: stable (%)"],
-            "rows": rows, "note": "Margins per torque channel of the sampled design loop, the smaller of the two "
+            "rows": rows, "note": "Margins per torque channel of the sampled design loop (for the MPCs: their law with no "
+                                  "constraint active, the first torque of the unconstrained QP), the smaller of the two "
                                   "channels; gain margins are factors on that torque. Check plant: the arm with "
                                   f"{modes} modes per link and no damping, the design's sensors (ideal-state designs "
                                   "see it through the design model's coordinates, LQG through its encoders and root "
@@ -467,14 +469,15 @@ def _findings(runs_by_man: dict, merged_by_man: dict, reasons: list[str]) -> lis
     if linear:
         gm = min(min(c.gain_margin_upper for c in r["margins"].channels.values()) for r in linear)
         pm = min(min(c.phase_margin_deg for c in r["margins"].channels.values()) for r in linear)
-        out.append({"text": f"On its design model every linear design keeps an upper gain margin of at least {gm:.3g} and a "
+        out.append({"text": "On its design model every linear loop (the linear designs, the MPCs' unconstrained laws) "
+                            f"keeps an upper gain margin of at least {gm:.3g} and a "
                             f"phase margin of at least {pm:.3g} deg on each torque channel of its sampled loop", "refs": ["loops"]})
         ops = [r for r in linear if r.get("on_plant") is not None]
         bad = [r["label"] for r in ops if not r["on_plant"].stable]
         if ops:
             out.append({"text": (f"On the undamped check plant with {ops[0]['on_plant'].plant_modes} modes per link "
-                                 + (f"{len(bad)} of {len(ops)} linear designs are unstable ({', '.join(bad)}): spillover"
-                                    if bad else f"all {len(ops)} linear designs stay stable")),
+                                 + (f"{len(bad)} of {len(ops)} linear loops are unstable ({', '.join(bad)}): spillover"
+                                    if bad else f"all {len(ops)} linear loops stay stable")),
                         "refs": ["loops"], "headline": bool(bad)})
     rt = [r for r in merged_by_man["large"] if r["timing"]["feasible"] is not None]
     late = [r for r in rt if not r["timing"]["feasible"]]
@@ -528,6 +531,11 @@ def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
                for k in ("tip_settling_time_s", "residual_vibration_m", "tip_overshoot_pct", "peak_deflection_m")}
     metrics.update({f"{label}_passed": sum(r["passed"] for r in runs) for label, runs in runs_by_man.items()})
     metrics.update({f"{slug(lb)}_step_p99_s": t["p99_s"] for lb, t in timing.items()})
+    # per controller, for the recommendation that weighs these against the Monte Carlo (flexcontrol.studies.recommend)
+    metrics.update({f"{label}_{slug(r['label'])}_passed": int(bool(r["passed"])) for label, runs in runs_by_man.items()
+                    for r in runs})
+    metrics.update({f"{slug(lb)}_period_s": t["period_s"] for lb, t in timing.items()})
+    metrics.update({f"{slug(lb)}_real_time": int(t["feasible"]) for lb, t in timing.items() if t["feasible"] is not None})
     progress(1, 1, "done")
     same = "; ".join(" and ".join(CONTROLLERS[i][1] for i in g) for g in groups if len(g) > 1)
     summary = (f"{len(CONTROLLERS)} controllers, each designed on the explicit {'+'.join(str(m.n) for m in arm.modes)}-mode "

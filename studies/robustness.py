@@ -61,6 +61,7 @@ from pathlib import Path
 import numpy as np
 
 from flexcontrol.studies.framework import StudyResult, run_cases, save_figure_pair, save_table_csv
+from flexcontrol.studies.recommend import wilson_interval
 from flexcontrol.studies.setup import OUTCOMES, classify, slug
 from flexcontrol.viz.plotting import PALETTE, figure_legend, pyplot, style_for
 
@@ -257,10 +258,11 @@ def outcome_table(summary: dict) -> dict:
         st, vb = s["settling_p"], s["vibration_p"]
         rows.append([label, s["runs"], *[f"{100 * s[o] / s['runs']:.3g}" for o in OUTCOMES],
                      "-" if st is None else f"{st[0]:.3g} / {st[1]:.3g} / {st[2]:.3g}",
-                     "-" if vb is None else f"{1e3 * vb[1]:.3g} / {1e3 * vb[2]:.3g}"])
+                     "-" if vb is None else f"{1e3 * vb[1]:.3g} / {1e3 * vb[2]:.3g}",
+                     "{:.3g}-{:.3g}".format(*(100 * v for v in wilson_interval(s["settled"], s["runs"])))])
     return {"id": "outcomes", "title": "Monte Carlo outcomes per controller (percent of runs) and metric distributions",
             "columns": ["controller", "runs", *[f"{o} (%)" for o in OUTCOMES], "tip settling p5 / p50 / p95 (s)",
-                        "residual vibration p50 / p95 (mm)"],
+                        "residual vibration p50 / p95 (mm)", "settled, 95 % CI (%)"],
             "rows": rows,
             "note": "runs: closed-loop runs of the controller (plants x loop draws). The outcome columns are percentages "
                     "of those runs and sum to 100: settled, the tip within 1 mm of its target and staying there before "
@@ -268,7 +270,8 @@ def outcome_table(summary: dict) -> dict:
                     "diverged on a valid model; model-invalid, the plant left its model's validity region (not counted "
                     "as instability); failed, the solver or integrator failed or no design met its rule. Tip settling: "
                     "5th, 50th and 95th percentiles over the settled runs; residual vibration: RMS of the tip about its "
-                    "final mean over the last second, median and 95th percentile over the runs that completed."}
+                    "final mean over the last second, median and 95th percentile over the runs that completed. Settled, 95 % CI: "
+                    "the Wilson score interval of the settled fraction."}
 
 
 def figure(summary: dict):

@@ -189,6 +189,7 @@ class CondensedQP:
         H = np.matmul(G[1:N].transpose(0, 2, 1), QG).sum(axis=0) + GN.T @ PG + self.Hu
         H = 0.5 * (H + H.T)
         H[np.diag_indices(nv)] += self.reg * max(1.0, float(np.max(np.diag(H))))
+        self.H = H      # the cost is v' H v + q' v (the solvers get 2 H)
         self.Fx = 2 * (np.matmul(QG.transpose(0, 2, 1), Phi[1:N]).sum(axis=0) + PG.T @ Phi[N])
         Fz = 2 * (G[1:N].transpose(0, 2, 1) @ CzW)                             # (N-1, nv, nz)
         self.Fz2 = Fz.transpose(1, 0, 2).reshape(nv, -1)

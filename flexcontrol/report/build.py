@@ -3,7 +3,8 @@
 :func:`build_report` reads ``RESULTS/NAME/results.json`` of each study, writes a Typst document
 and its data into a temporary directory and compiles it to PDF: a title page, the arm's
 parameters and modal table, the model equation, the coefficient errata, one section per study
-(summary, metrics, tables, figures), the conclusions and a reproducibility section (package
+(summary, metrics, tables, figures), the recommendation (:mod:`flexcontrol.studies.recommend`, when
+the controller comparison and the robustness study are both present), the conclusions and a reproducibility section (package
 versions, git commit, machine, wall time of each study, parameter SHA-256, date). A study whose
 status is not ``success`` opens the executive summary and the conclusions, with the detail of its
 failed checks.
@@ -34,6 +35,7 @@ from typing import Sequence
 from flexcontrol.errors import FlexcontrolError, InputError
 from flexcontrol.io import atomic_write_bytes
 from flexcontrol.studies.framework import RESULTS_FILE, STUDIES, load_results
+from flexcontrol.studies.recommend import recommendation_results
 
 __all__ = ["build_report", "find_results", "ReportError", "template", "typeset", "format_number", "git_commit",
            "machine"]
@@ -415,6 +417,9 @@ def build_report(study_names: Sequence[str] | None, results_dir: str | Path, out
     with tempfile.TemporaryDirectory(prefix="flexcontrol-report-") as tmp:
         build = Path(tmp)
         sections = [_study_section(n, results[n], results_dir, build, timings[n]) for n in names]
+        rec = recommendation_results(results)
+        if rec is not None:      # nominal figures weighed by the Monte Carlo, after the studies it draws on
+            sections.append(_study_section(rec["name"], rec, results_dir, build, None))
         data = _document(names, results, params, arm, sections, today, title, repro)
         (build / "data.json").write_text(json.dumps(data, ensure_ascii=False), "utf-8")
         (build / "report.typ").write_text(template(), "utf-8")

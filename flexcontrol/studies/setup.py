@@ -125,7 +125,7 @@ def run_closed_loop(arm, plant, name: str, man, *, torque_limit, label: str | No
     linear designs their loop margins, for MPC the solver statistics.
     """
     from flexcontrol import build_controller, simulate
-    from flexcontrol.design import Design, loop_margins, manoeuvre_metrics
+    from flexcontrol.design import loop_margins, manoeuvre_metrics
     from flexcontrol.design.metrics import verdict
     from flexcontrol.design.verdicts import torque_chatter
 
@@ -147,11 +147,27 @@ def run_closed_loop(arm, plant, name: str, man, *, torque_limit, label: str | No
     metrics = manoeuvre_metrics(plant, tr, man)
     # saturation over the final window (the residual-vibration window) and limit-to-limit switching
     metrics |= torque_chatter(tr.t, tr.u, torque_limit, after=float(tr.t[-1]) - man.window)
-    margins = loop_margins(arm, ctrl.design) if isinstance(ctrl.design, Design) else None
+    linear = linear_law(ctrl.design)
+    margins = loop_margins(arm, linear) if linear is not None else None
     ok, reason = verdict(metrics, tr.status, man, margins)
     return {"name": name, "label": label or name, "trajectory": tr, "metrics": metrics, "status": tr.status,
             "message": tr.message, "outcome": classify(tr.status, metrics), "passed": bool(ok), "reason": reason,
-            "margins": margins, "solver": ctrl.statistics(), "rate_hz": ctrl.rate, **plant_analysis(ctrl.design)}
+            "margins": margins, "solver": ctrl.statistics(), "rate_hz": ctrl.rate, **plant_analysis(linear)}
+
+
+def linear_law(design):
+    """The linear loop a controller's margins and plant checks are computed on: a linear design
+    itself, an MPC's unconstrained law (:func:`flexcontrol.mpc.analysis.unconstrained_design`),
+    else None."""
+    from flexcontrol.design import Design
+
+    if isinstance(design, Design):
+        return design
+    if hasattr(design, "problem") and hasattr(design, "statistics"):
+        from flexcontrol.mpc.analysis import unconstrained_design
+
+        return unconstrained_design(design)
+    return None
 
 
 #: Plants drawn for the robust-stability fraction of each linear design in the study tables.
