@@ -164,7 +164,7 @@ static void hessian(double *H) {
     int nc = NU * k;                                   /* columns of G_k that can be non-zero */
     matmul(M, G[k], QGk, NX, NX, nc, NV);
     for (int i = 0; i < nc; ++i) {
-      for (int j = 0; j < nc; ++j) {
+      for (int j = i; j < nc; ++j) {                  /* upper triangle (H is symmetric) */
         double s = 0.0;
         for (int l = 0; l < NX; ++l) s += G[k][l * NV + i] * QGk[l * NV + j];
         H[i * NV + j] += s;
@@ -177,8 +177,8 @@ static void hessian(double *H) {
     }
   }
   double dmax = 1.0;
-  for (int i = 0; i < NV; ++i)
-    for (int j = 0; j < i; ++j) H[i * NV + j] = H[j * NV + i] = 0.5 * (H[i * NV + j] + H[j * NV + i]);
+  for (int i = 0; i < NV; ++i)                        /* the lower triangle: Hu's part averaged in */
+    for (int j = 0; j < i; ++j) H[i * NV + j] = H[j * NV + i] = H[j * NV + i] + 0.5 * (fc_Hu[i * NV + j] - fc_Hu[j * NV + i]);
   for (int i = 0; i < NV; ++i) dmax = H[i * NV + i] > dmax ? H[i * NV + i] : dmax;
   for (int i = 0; i < NV; ++i) H[i * NV + i] += FC_REG * dmax;
   for (int i = 0; i < NV * NX; ++i) Fx[i] *= 2.0;
@@ -197,15 +197,12 @@ static void constraint_rows(void) {
         const double *c = fc_Cb + (fc_bg_c0[g] + i) * NX;
         int row = fc_bg_row0[g] + s * m + i;
         double *a = qpA + (row - NV) * NV, *l = Lx + row * NX;
-        for (int j = 0; j < NV; ++j) {
-          double v = 0.0;
-          for (int p = 0; p < NX; ++p) v += c[p] * G[s + 1][p * NV + j];
-          a[j] = v;
-        }
-        for (int j = 0; j < NX; ++j) {
-          double v = 0.0;
-          for (int p = 0; p < NX; ++p) v += c[p] * Phi[s + 1][p * NX + j];
-          l[j] = v;
+        /* C is sparse (selections, modal peaks): skip its zeros; G_(s+1) has 2 (s + 1) columns */
+        memset(a, 0, sizeof(double) * NV);
+        for (int p = 0; p < NX; ++p) {
+          if (c[p] == 0.0) continue;
+          for (int j = 0; j < NU * (s + 1); ++j) a[j] += c[p] * G[s + 1][p * NV + j];
+          for (int j = 0; j < NX; ++j) l[j] += c[p] * Phi[s + 1][p * NX + j];
         }
       }
   }
