@@ -61,6 +61,7 @@ from pathlib import Path
 import numpy as np
 
 from flexcontrol.studies.framework import StudyResult, run_cases, save_figure_pair, save_table_csv
+from flexcontrol.studies.loops import DELAY_S, LOOP_RATE, PerturbedLoop, loop_controller  # noqa: F401 (re-exported)
 from flexcontrol.studies.recommend import wilson_interval
 from flexcontrol.studies.setup import OUTCOMES, classify, slug
 from flexcontrol.viz.plotting import PALETTE, figure_legend, pyplot, style_for
@@ -75,9 +76,6 @@ SEED = 20241215
 #: plant's highest mode needs, :func:`flexcontrol.sim.simulator.rk4_substeps`, whatever the controller's rate), so
 #: that a 100 Hz MPC and a 1 kHz design are integrated alike: the runs compare controllers, not integrators.
 METHOD = "rk4"
-#: Input/output rate of every Monte Carlo loop, Hz, and its delay (one loop sample), s.
-LOOP_RATE = 1000.0
-DELAY_S = 1.0 / LOOP_RATE
 #: Fewest RK4 steps per loop sample: 1, so the plant's step rule alone sets the step.
 MIN_SUBSTEPS = 1
 #: Torque limit of the simulator and the MPC constraints, N m.
@@ -133,64 +131,6 @@ def _design(params_json: str, name: str):
 
     arm = Arm(ArmParameters.from_dict(json.loads(params_json)))
     return build_controller(name, arm, target=TARGET, torque_limit=TORQUE_LIMIT)
-
-
-class PerturbedLoop:
-    """``u = g * controller(t, y)`` at the loop rate, with an optional delay of one loop sample
-    (the actuator the design does not know).
-
-    Parameters
-    ----------
-    controller : callable
-        ``u = controller(t, y)`` (N m).
-    gain : array_like, shape (2,)
-        Torque gain per actuator.
-    delay : bool
-        Apply each torque one loop sample late.
-    every : int
-        Evaluate the controller on every ``every``-th loop sample (its rate is the loop rate
-        over ``every``) and hold its torque in between.
-    """
-
-    def __init__(self, controller, gain, delay: bool, every: int = 1):
-        self.controller, self.gain, self.delay = controller, np.asarray(gain, dtype=float), bool(delay)
-        self.every = int(every)
-        self._held = np.zeros(2)
-        self._command = np.zeros(2)
-        self._k = 0
-        if not self.delay and self.every == 1 and hasattr(controller, "affine_schedule"):
-            self.affine_schedule = self._affine_schedule       # the simulator's compiled path
-
-    def _affine_schedule(self, times, y0):
-        """``(g K, g u0)``: the scaled affine feedback of the controller (no delay)."""
-        K, u0 = self.controller.affine_schedule(times, y0)
-        return self.gain[:, None] * np.asarray(K, dtype=float), np.asarray(u0, dtype=float) * self.gain
-
-    def reset(self) -> None:
-        if hasattr(self.controller, "reset"):
-            self.controller.reset()
-        self._held = np.zeros(2)
-        self._command = np.zeros(2)
-        self._k = 0
-
-    def __call__(self, t, y):
-        if self._k % self.every == 0:
-            self._command = self.gain * np.asarray(self.controller(t, y), dtype=float)
-        self._k += 1
-        u = self._command
-        if not self.delay:
-            return u
-        out, self._held = self._held, u
-        return out
-
-
-def loop_controller(ctrl, gain, delay: bool):
-    """``ctrl`` (a :class:`~flexcontrol.controllers.Controller`) in the perturbed loop at :data:`LOOP_RATE`."""
-    every = LOOP_RATE / float(ctrl.rate)
-    if abs(every - round(every)) > 1e-9 or round(every) < 1:
-        raise ValueError(f"controller rate {ctrl.rate} Hz does not divide the loop rate {LOOP_RATE} Hz")
-    loop = PerturbedLoop(ctrl.controller, gain, delay, every=int(round(every)))
-    return dataclasses.replace(ctrl, controller=loop, rate=LOOP_RATE), loop
 
 
 def _one_run(ctrl, plant, man, rng) -> dict:
