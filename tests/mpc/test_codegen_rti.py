@@ -66,7 +66,7 @@ def _replay_error(arm, make, out, duration, tmp_path):
     uc = np.loadtxt(r.stdout.splitlines(), delimiter=",", ndmin=2)
     assert uc.shape == upy.shape
     assert np.max(np.abs(upy)) > 0.1            # the manoeuvre drives the arm
-    return float(np.max(np.abs(uc - upy)))
+    return float(np.max(np.abs(uc - upy))), upy
 
 
 @pytest.fixture(scope="module")
@@ -80,7 +80,7 @@ def preset_build(tmp_path_factory):
 def test_replay_matches_python_on_the_preset(preset_build, tmp_path):
     arm, out = preset_build
     make = lambda: fc.build_controller("nmpc-rti", arm, target=(0.5, 0.5))  # noqa: E731
-    assert _replay_error(arm, make, out, 1.0, tmp_path) <= REPLAY_BAR
+    assert _replay_error(arm, make, out, 1.0, tmp_path)[0] <= REPLAY_BAR
 
 
 def test_replay_matches_python_on_another_arm(tmp_path, monkeypatch):
@@ -88,9 +88,12 @@ def test_replay_matches_python_on_another_arm(tmp_path, monkeypatch):
     # minute; the results are the same to rounding)
     monkeypatch.setenv("FLEXCONTROL_NO_COMPILE", "1")
     arm = _other_arm()
-    make = lambda: fc.build_controller("nmpc-rti", arm, target=(0.4, -0.3), horizon=12)  # noqa: E731
+    make = lambda: fc.build_controller("nmpc-rti", arm, target=(0.4, -0.3), horizon=12,  # noqa: E731
+                                       torque_limit=(0.3, 0.15))
     out = _export_and_make(make().design, tmp_path / "c")
-    assert _replay_error(arm, make, out, 0.6, tmp_path) <= REPLAY_BAR
+    err, u = _replay_error(arm, make, out, 0.6, tmp_path)
+    assert err <= REPLAY_BAR
+    assert np.max(np.abs(u[:, 0])) == pytest.approx(0.3, abs=1e-12)    # the torque limit binds
 
 
 def test_closed_loop_reaches_the_target(preset_build):
