@@ -96,6 +96,32 @@ def test_replay_matches_python_on_another_arm(tmp_path, monkeypatch):
     assert np.max(np.abs(u[:, 0])) == pytest.approx(0.3, abs=1e-12)    # the torque limit binds
 
 
+def test_fallbacks_match_python(tmp_path):
+    """A QP iteration limit of 2 with binding torque limits: failed solves, the shifted previous plan,
+    the saturated LQR and the cold restarts after them take the same course in C as in Python."""
+    from flexcontrol.mpc.nonlinear import NonlinearMPC
+    from flexcontrol.mpc.settings import OSQPSettings
+
+    arm = Arm.from_preset()
+    p = build("nmpc-rti", arm, target=(0.5, 0.5), horizon=10, torque_limit=(0.3, 0.15)).problem
+    make = lambda: NonlinearMPC(p, mode="rti", settings=OSQPSettings(max_iter=2))  # noqa: E731
+    out = _export_and_make(make(), tmp_path / "c")
+    ctrl = make()
+    tr = fc.simulate(arm, np.zeros(arm.nq), duration=0.6, controller=ctrl)
+    kinds = set(ctrl.statistics().fallback_kind)
+    assert {"lqr", "shifted-plan"} <= kinds
+    t = np.asarray(tr.t)
+    keep = np.abs(t * 100.0 - np.round(t * 100.0)) < 1e-6
+    xs = np.column_stack([np.asarray(tr.q), np.asarray(tr.qd)])[keep]
+    ctrl = make()
+    upy = np.array([ctrl(ti, xi) for ti, xi in zip(t[keep], xs)])
+    np.savetxt(tmp_path / "s.csv", np.column_stack([t[keep], xs]), delimiter=",")
+    r = subprocess.run([str(out / "mpc_replay"), str(tmp_path / "s.csv")], capture_output=True, text=True,
+                       timeout=60, check=True)
+    uc = np.loadtxt(r.stdout.splitlines(), delimiter=",", ndmin=2)
+    assert np.max(np.abs(uc - upy)) <= REPLAY_BAR
+
+
 def test_closed_loop_reaches_the_target(preset_build):
     _, out = preset_build
     r = subprocess.run([str(out / "mpc_loop")], capture_output=True, text=True, timeout=120, check=True)
