@@ -166,7 +166,7 @@ def mpc_reference(plan, rate: float, duration: float):
 def build_controller(arm, name: str, P: dict, quick: bool) -> dict:
     """``dict(controller, sensor, rate, plan, q0, info[, mpc])`` of one controller."""
     from flexcontrol.design import design_lqg, design_pd, design_place, design_scheduled
-    from flexcontrol.planning.tracking import LQGPlanTracker, ScheduledPlanTracker
+    from flexcontrol.planning.tracking import LQGPlanTracker, PlanTracker, ScheduledPlanTracker
 
     i = 0 if quick else 1
     plans, K = P["plans"], P["gain"]
@@ -175,14 +175,14 @@ def build_controller(arm, name: str, P: dict, quick: bool) -> dict:
     rigid_q0 = ref.q0
     if name == "joint PD":
         d = design_pd(arm, kp=PD_GAINS[0], kd=PD_GAINS[1], theta_ref=th_mid, rate=SIM_RATE)
-        return {"controller": ref.tracker(d.gain), "sensor": None, "rate": SIM_RATE, "plan": ref, "q0": rigid_q0,
+        return {"controller": PlanTracker(ref, d.gain), "sensor": None, "rate": SIM_RATE, "plan": ref, "q0": rigid_q0,
                 "info": f"rigid IK path, kp = {PD_GAINS[0]}, kd = {PD_GAINS[1]}"}
     if name == "pole placement":
         d = design_place(arm, theta_ref=th_mid, flexible=PLACE_FLEXIBLE, rate=SIM_RATE)
-        return {"controller": ref.tracker(d.gain), "sensor": None, "rate": SIM_RATE, "plan": ref, "q0": rigid_q0,
+        return {"controller": PlanTracker(ref, d.gain), "sensor": None, "rate": SIM_RATE, "plan": ref, "q0": rigid_q0,
                 "info": f"rigid IK path, discrete placement at mid-path, flexible damping {PLACE_FLEXIBLE}"}
     if name == "DLQR":
-        return {"controller": ref.tracker(K), "sensor": None, "rate": SIM_RATE, "plan": ref, "q0": rigid_q0,
+        return {"controller": PlanTracker(ref, K), "sensor": None, "rate": SIM_RATE, "plan": ref, "q0": rigid_q0,
                 "info": "rigid IK path, DLQR at mid-path"}
     if name == "scheduled LQR":
         s = design_scheduled(arm, SCHEDULE_GRID, theta_ref=th_mid, discrete=True, rate=SIM_RATE)
@@ -195,11 +195,11 @@ def build_controller(arm, name: str, P: dict, quick: bool) -> dict:
                 + ", ".join(f"{float(v):g}" for v in d.info["noise_std"]) + f" (rad, 1/m), seed {SEED}"}
     if name == "computed torque + DLQR":
         p = plans["computed torque"]
-        return {"controller": p.tracker(K), "sensor": None, "rate": SIM_RATE, "plan": p, "q0": p.q0,
+        return {"controller": PlanTracker(p, K), "sensor": None, "rate": SIM_RATE, "plan": p, "q0": p.q0,
                 "info": "rigid-arm inverse dynamics along the rigid IK path + DLQR at mid-path"}
     if name == "inversion + DLQR":
         p = plans["inversion"]
-        return {"controller": p.tracker(K), "sensor": None, "rate": SIM_RATE, "plan": p, "q0": p.q0,
+        return {"controller": PlanTracker(p, K), "sensor": None, "rate": SIM_RATE, "plan": p, "q0": p.q0,
                 "info": f"nonlinear stable inversion (t_pre = {p.t_pre:.3g} s) + DLQR at mid-path"}
     if name in ("linear MPC", "NMPC-RTI"):
         from flexcontrol.mpc import MPCConstraints, MPCProblem

@@ -77,10 +77,12 @@ from flexcontrol.checks import finite_vector, integer, positive
 from flexcontrol.errors import InputError
 from flexcontrol.model.arm import Arm
 from flexcontrol.model.fem_field import Layout, Projector, initial_coordinates
-from flexcontrol.model.parameters import MAX_MODES, ArmParameters
-from flexcontrol.model.plant import FEM_MAX_ELEMENTS, with_modes
+from flexcontrol.model.parameters import MAX_MODES, ArmParameters, with_modes
 
-__all__ = ["FEMPlant", "fem_plant", "AXIAL_FREQUENCY_RATIO", "SPECTRAL_RADIUS", "STEP_RESOLUTION"]
+__all__ = ["FEMPlant", "fem_plant", "FEM_MAX_ELEMENTS", "AXIAL_FREQUENCY_RATIO", "SPECTRAL_RADIUS", "STEP_RESOLUTION"]
+
+#: Most finite-element cable elements per link of a ``fem:N`` plant.
+FEM_MAX_ELEMENTS = 64
 
 #: First axial frequency of each link over the view's highest bending frequency.
 AXIAL_FREQUENCY_RATIO = 10.0

@@ -26,6 +26,7 @@ import hashlib
 import math
 import tomllib
 import warnings
+import dataclasses
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -44,6 +45,7 @@ __all__ = [
     "PRESETS",
     "CONSISTENCY_RTOL",
     "MAX_MODES",
+    "with_modes",
 ]
 
 #: Largest parameter file read, bytes (a parameter file is a few hundred bytes).
@@ -528,3 +530,13 @@ def _hub_from(data: Any, key: str, cls: type) -> Any:
         return cls(mass=data["mass"], inertia=data["inertia"])
     except ParameterError as err:
         raise _prefixed(key, err) from None
+
+
+def with_modes(parameters, n: int):
+    """Parameters with ``n`` modes per link; damping ratios are kept per mode, a new mode gets
+    the ratio of the link's last one."""
+    links = []
+    for lk in parameters.links:
+        z = tuple(lk.damping[:n]) + (lk.damping[-1],) * max(0, n - lk.modes)
+        links.append(dataclasses.replace(lk, modes=n, damping=z))
+    return dataclasses.replace(parameters, link1=links[0], link2=links[1])

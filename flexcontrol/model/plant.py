@@ -18,7 +18,6 @@ Examples
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from pathlib import Path
 
@@ -27,23 +26,10 @@ import numpy as np
 from flexcontrol.errors import InputError
 from flexcontrol.model.arm import MODELS, Arm
 from flexcontrol.model.modes import quadrature
-from flexcontrol.model.parameters import MAX_MODES
+from flexcontrol.model.fem import FEM_MAX_ELEMENTS, fem_plant
+from flexcontrol.model.parameters import MAX_MODES, with_modes
 
 __all__ = ["plant_from_spec", "state_map", "with_modes", "FEM_MAX_ELEMENTS"]
-
-#: Most finite-element cable elements per link of a ``fem:N`` plant.
-FEM_MAX_ELEMENTS = 64
-
-
-def with_modes(parameters, n: int):
-    """Parameters with ``n`` modes per link; damping ratios are kept per mode, a new mode gets
-    the ratio of the link's last one."""
-    links = []
-    for lk in parameters.links:
-        z = tuple(lk.damping[:n]) + (lk.damping[-1],) * max(0, n - lk.modes)
-        links.append(dataclasses.replace(lk, modes=n, damping=z))
-    return dataclasses.replace(parameters, link1=links[0], link2=links[1])
-
 
 def plant_from_spec(arm: Arm, spec: str) -> Arm:
     """The plant of specification ``spec``, built from ``arm``'s parameters.
@@ -70,8 +56,6 @@ def plant_from_spec(arm: Arm, spec: str) -> Arm:
         return Arm.from_file(spec, model="exact")
     kind, _, n = spec.partition(":")
     if kind == "fem":     # the finite-element arm (optional extra 'fem'): N elements per link
-        from flexcontrol.model.fem import fem_plant
-
         if not n.isdigit() or not 1 <= int(n) <= FEM_MAX_ELEMENTS:
             raise InputError("plant", spec, f"needs N between 1 and {FEM_MAX_ELEMENTS} elements per link after 'fem:'")
         return fem_plant(arm, int(n))

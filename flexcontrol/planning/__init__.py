@@ -4,7 +4,7 @@ Modules: :mod:`~flexcontrol.planning.paths` (tip paths, rigid inverse kinematics
 :mod:`~flexcontrol.planning.plan` (the plan object), :mod:`~flexcontrol.planning.linear_inversion`,
 :mod:`~flexcontrol.planning.inversion` (nonlinear stable inversion; the problem in
 :mod:`~flexcontrol.planning.problem`, steps in :mod:`~flexcontrol.planning.shooting`, the iteration in
-:mod:`~flexcontrol.planning.solver`), :mod:`~flexcontrol.planning.min_time` (continuation and the
+:mod:`~flexcontrol.planning.solver`), :mod:`~flexcontrol.planning.min_time` (the
 shortest feasible duration), :mod:`~flexcontrol.planning.baselines` (rigid computed torque, joint PD)
 and :mod:`~flexcontrol.planning.tracking` (time-varying LQR around a plan, replay on other plants).
 """

@@ -55,6 +55,7 @@ Examples
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -70,7 +71,7 @@ from flexcontrol.planning.problem import ShootingProblem, spline_basis
 from flexcontrol.planning.shooting import discrete_model
 from flexcontrol.planning.solver import SOLVERS
 
-__all__ = ["InversionOptions", "plan_inversion", "deflection_matrix", "DEFLECTION_MARGIN"]
+__all__ = ["InversionOptions", "plan_inversion", "continuation", "deflection_matrix", "DEFLECTION_MARGIN"]
 
 #: Default deflection bound of a plan as a fraction of the simulator's validity bound
 #: (:data:`flexcontrol.model.arm.DEFAULT_MAX_DEFLECTION` x link length): a plan at the validity
@@ -401,7 +402,34 @@ def plan_inversion(arm, path: TipPath, *, initial: FeedforwardPlan | None = None
     res = _solve(arm, s, path, o, initial)
     plan = _make_plan(arm, path, s, o, res, started)
     if not plan.success and plan.status != "infeasible" and o.continuation and initial is None:
-        from flexcontrol.planning.min_time import continuation
-
         plan = continuation(arm, path, o, started) or plan
     return plan
+
+
+def _plan(arm, path, o, initial=None):
+    """:func:`plan_inversion` of ``path`` with ``o`` but no continuation (one attempt)."""
+    return plan_inversion(arm, path, initial=initial, options=dataclasses.replace(o, continuation=False))
+
+
+def continuation(arm, path: TipPath, options, started: float | None = None, *, factor: float = 1.25,
+                 max_slower: int = 4):
+    """Plan ``path`` by continuation from slower moves; the plan, or None if no slower move
+    (up to ``factor ** max_slower`` times longer) converges either."""
+    started = time.perf_counter() if started is None else started
+    T = path.duration
+    durations, plan = [], None
+    for k in range(1, max_slower + 1):
+        durations.append(T * factor ** k)
+        plan = _plan(arm, path.retimed(durations[-1]), options)
+        if plan.success:
+            break
+    if plan is None or not plan.success:
+        return None
+    for Tk in [T * factor ** j for j in range(len(durations) - 1, 0, -1)] + [T]:
+        nxt = _plan(arm, path.retimed(Tk), options, initial=plan)
+        durations.append(Tk)
+        if not nxt.success:
+            return nxt if Tk == T else None
+        plan = nxt
+    info = dict(plan.info, continuation=[round(d, 6) for d in durations])
+    return dataclasses.replace(plan, solve_time=time.perf_counter() - started, info=info)

@@ -1,7 +1,7 @@
 """Continuation in the move time and the shortest feasible duration of a move.
 
 A fast move is a harder inversion than a slow one (deflections and torques grow with the square
-of the speed). :func:`continuation` reaches it from a slower move of the same path: it solves
+of the speed). :func:`~flexcontrol.planning.inversion.continuation` reaches it from a slower move of the same path: it solves
 the path at longer durations until one converges, then walks back to the requested one,
 starting each solve from the previous plan retimed. :func:`shortest_duration` bisects the move
 time between an infeasible and a feasible duration.
@@ -22,44 +22,14 @@ Examples
 from __future__ import annotations
 
 import dataclasses
-import time
 from dataclasses import dataclass, field
 
 from flexcontrol.errors import InputError
 from flexcontrol.planning._checks import positive
+from flexcontrol.planning.inversion import _plan, continuation  # noqa: F401 (continuation re-exported: it lived here)
 from flexcontrol.planning.paths import TipPath
 
-__all__ = ["continuation", "shortest_duration", "MinTimeResult"]
-
-
-def _plan(arm, path, o, initial=None):
-    from flexcontrol.planning.inversion import plan_inversion
-
-    return plan_inversion(arm, path, initial=initial, options=dataclasses.replace(o, continuation=False))
-
-
-def continuation(arm, path: TipPath, options, started: float | None = None, *, factor: float = 1.25,
-                 max_slower: int = 4):
-    """Plan ``path`` by continuation from slower moves; the plan, or None if no slower move
-    (up to ``factor ** max_slower`` times longer) converges either."""
-    started = time.perf_counter() if started is None else started
-    T = path.duration
-    durations, plan = [], None
-    for k in range(1, max_slower + 1):
-        durations.append(T * factor ** k)
-        plan = _plan(arm, path.retimed(durations[-1]), options)
-        if plan.success:
-            break
-    if plan is None or not plan.success:
-        return None
-    for Tk in [T * factor ** j for j in range(len(durations) - 1, 0, -1)] + [T]:
-        nxt = _plan(arm, path.retimed(Tk), options, initial=plan)
-        durations.append(Tk)
-        if not nxt.success:
-            return nxt if Tk == T else None
-        plan = nxt
-    info = dict(plan.info, continuation=[round(d, 6) for d in durations])
-    return dataclasses.replace(plan, solve_time=time.perf_counter() - started, info=info)
+__all__ = ["shortest_duration", "MinTimeResult"]
 
 
 @dataclass(frozen=True)

@@ -151,23 +151,6 @@ class FeedforwardPlan:
             ratio = np.sqrt(np.where(total > 0, high / total, 0.0))
         return float(np.max(ratio))
 
-    def tracker(self, gain=None, *, arm=None, **options):
-        """Feedforward plus feedback around the plan (:class:`~flexcontrol.planning.tracking.PlanTracker`):
-        ``u = u_ff(t) - K_k (x - x_ref[k])``.
-
-        ``gain`` is a (2, 2 nq) matrix, a (n, 2, 2 nq) gain sequence or None: a time-varying LQR
-        designed along the plan on ``arm`` by :func:`~flexcontrol.planning.tracking.plan_lqr`
-        (with ``options``).
-        """
-        from flexcontrol.errors import InputError
-        from flexcontrol.planning.tracking import PlanTracker, plan_lqr
-
-        if gain is None:
-            if arm is None:
-                raise InputError("arm", None, "is needed to design the gain along the plan")
-            gain = plan_lqr(arm, self, **options)
-        return PlanTracker(self, gain, arm=arm)
-
     # ------------------------------------------------------------------ files
     def save(self, path: str | Path) -> Path:
         """Write to NPZ (data only, atomic)."""

@@ -269,17 +269,24 @@ class PlanTracker:
     Parameters
     ----------
     plan : FeedforwardPlan
-    gain : array_like, shape (2, 2 nq) or (n, 2, 2 nq)
-        A fixed gain or one per plan sample (e.g. :func:`plan_lqr`); the last is held after the plan.
+    gain : array_like, shape (2, 2 nq) or (n, 2, 2 nq), optional
+        A fixed gain or one per plan sample; the last is held after the plan. Default: the
+        time-varying LQR designed along the plan on ``arm`` by :func:`plan_lqr` (with ``options``).
     arm : Arm, optional
         The plan's design model (the simulator maps a different plant's state onto it).
     torque_limit : (2,), optional
         Saturation, N m.
+    **options
+        Options of :func:`plan_lqr` (with ``gain`` None).
     """
 
     sensor = None
 
-    def __init__(self, plan: FeedforwardPlan, gain, *, arm=None, torque_limit=None):
+    def __init__(self, plan: FeedforwardPlan, gain=None, *, arm=None, torque_limit=None, **options):
+        if gain is None:       # the time-varying LQR along the plan on ``arm`` (plan_lqr, with ``options``)
+            if arm is None:
+                raise InputError("arm", None, "is needed to design the gain along the plan")
+            gain = plan_lqr(arm, plan, **options)
         K = np.array(gain, dtype=float)
         nx = plan.x_ref.shape[1]
         n = len(plan.t)

@@ -115,7 +115,9 @@ def test_replay_on_other_plants_beats_rigid_computed_torque(exact, diagonal, pla
 
 
 def test_tracker_protocol(exact, plan):
-    t = plan.tracker(arm=exact)
+    from flexcontrol.planning.tracking import PlanTracker
+
+    t = PlanTracker(plan, arm=exact)
     assert t.rate == plan.rate and t.sensor is None and t.arm is exact
     loop = t.loop()
     assert not callable(loop) and loop.arm is exact and loop.rate == plan.rate
