@@ -47,7 +47,8 @@ sys.path.insert(0, os.path.dirname(__file__))
 from _util import fmt_time, machine_info, print_header, print_table, section, write_json  # noqa: E402
 
 from flexcontrol import Arm, simulate  # noqa: E402
-from flexcontrol.mpc.problem import MPCConstraints, MPCProblem, closed_loop_cost, constraint_violation  # noqa: E402
+from flexcontrol.mpc.metrics import closed_loop_cost, constraint_violation  # noqa: E402
+from flexcontrol.mpc.problem import MPCConstraints, MPCProblem  # noqa: E402
 from flexcontrol.mpc.linear import LinearMPC, rk4_step_function  # noqa: E402
 from flexcontrol.mpc.nonlinear import NonlinearMPC  # noqa: E402
 

@@ -123,3 +123,82 @@ def test_one_of_each_helper(helper):
     """Small helpers live once, in the layer that owns them, and are imported elsewhere."""
     where = [str(p.relative_to(ROOT)) for p in _sources() if helper in p.read_text()]
     assert len(where) <= 1, where
+
+
+def _module_graph() -> dict[str, set[str]]:
+    """``module -> modules it imports`` (every import, at module level or inside a function; an
+    import of a name from a package resolves to the package's lazy target, of a name from a module
+    to the module), over the package and the built-in study scripts; ``__init__`` modules are left
+    out (they only name lazy exports)."""
+    names = {_module_name(p): p for p in _sources() if p.name != "__init__.py"}
+    graph = {}
+    for me, path in names.items():
+        out = set()
+        for _, target in _imports(path):
+            while target and target not in names:      # a name inside a module: its module
+                target = target.rpartition(".")[0]
+            if target and target != me:
+                out.add(target)
+        graph[me] = out
+    return graph
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Strongly connected components with more than one module (Tarjan)."""
+    index, low, stack, on, out, counter = {}, {}, [], set(), [], [0]
+
+    def visit(v):
+        index[v] = low[v] = counter[0]
+        counter[0] += 1
+        stack.append(v)
+        on.add(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_cycle_finder_finds_a_cycle():
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    assert _cycles({"a": {"b"}, "b": set()}) == []
+
+
+def test_no_import_cycles_even_inside_functions():
+    """A deferred import inside a function still ties two modules together: none may form a cycle."""
+    cycles = _cycles(_module_graph())
+    assert not cycles, "\n".join(" <-> ".join(c) for c in cycles)
+
+
+def test_no_relative_imports_and_no_imports_by_string():
+    """Imports are absolute, so the layer test sees them; ``import_module`` is used only by the lazy
+    exports of the packages, the study registry and the CLI's plug-in loading (and for names that moved)."""
+    allowed = {"flexcontrol/__init__.py", "flexcontrol/_lazy.py", "flexcontrol/studies/framework.py",
+               "flexcontrol/cli/common.py", "flexcontrol/linear/system.py"}
+    bad = []
+    for path in _sources():
+        rel = str(path.relative_to(ROOT))
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and node.level > 0:
+                bad.append(f"{rel}:{node.lineno} relative import")
+            name = getattr(node, "attr", None) or getattr(node, "id", None)
+            if name in ("import_module", "__import__") and rel not in allowed:
+                bad.append(f"{rel}:{node.lineno} {name}")
+    assert not bad, "\n".join(bad)

@@ -4,7 +4,7 @@ from flexcontrol._lazy import lazy_exports
 
 __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "MPCProblem": ".problem",
-    "MPCWeights": ".problem",
+    "MPCWeights": ".weights",
     "MPCConstraints": ".problem",
     "OSQPSettings": ".problem",
     "MPCStatistics": ".metrics",

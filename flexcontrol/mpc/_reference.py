@@ -53,7 +53,7 @@ def _terminal_weight(arm, x, u, rate, output, weights, tau):
     lm = linearize_matrices(arm, x=x, u=u, dt=dt, outputs=(output,))
     nx = 2 * arm.nq
     Cz = np.vstack([lm.C, np.eye(nx)[2:]])
-    from flexcontrol.mpc.problem import _stage_weight
+    from flexcontrol.mpc.weights import _stage_weight
 
     W = _stage_weight(weights)
     Q = Cz.T @ W @ Cz * dt + 1e-9 * np.eye(nx)

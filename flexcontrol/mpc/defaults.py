@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from flexcontrol.mpc.problem import MPCWeights
+from flexcontrol.mpc.weights import MPCWeights
 from flexcontrol.errors import InputError
 
 __all__ = ["lqr_defaults", "fit_transition"]

@@ -42,7 +42,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from importlib import import_module
 from typing import Any
 
 import numpy as np
@@ -58,11 +57,6 @@ __all__ = [
     "MPCConstraints",
     "OSQPSettings",
     "MPCProblem",
-    "MPCStatistics",
-    "LinearMPC",
-    "NonlinearMPC",
-    "closed_loop_cost",
-    "constraint_violation",
 ]
 
 #: Cost outputs ``y``: joint angles (rad) or tip position (m).
@@ -72,86 +66,14 @@ SOFT_GROUPS = ("theta", "deflection", "modal_deflection", "deflection_rate")
 #: Default tip-deflection bound of the predictions, as a fraction of each link's length.
 DEFAULT_DEFLECTION_FRACTION = 0.05
 
-_LAZY = {"LinearMPC": "flexcontrol.mpc.linear", "NonlinearMPC": "flexcontrol.mpc.nonlinear",
-         "MPCStatistics": "flexcontrol.mpc.metrics", "closed_loop_cost": "flexcontrol.mpc.metrics",
-         "constraint_violation": "flexcontrol.mpc.metrics", "_StatsMixin": "flexcontrol.mpc.metrics"}
-
-
-def __getattr__(name: str):
-    if name in _LAZY:
-        return getattr(import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'flexcontrol.mpc.problem' has no attribute {name!r}")
-
-
-from flexcontrol.mpc._checks import _matrix, _pair_or_none, _positive, _range_or_none  # noqa: E402
+from flexcontrol.mpc._checks import _pair_or_none, _positive, _range_or_none  # noqa: E402
 from flexcontrol.mpc.settings import OSQPSettings  # noqa: E402,F401 (re-exported)
+from flexcontrol.mpc.weights import MPCWeights, _stage_weight  # noqa: E402,F401 (re-exported)
 from flexcontrol.mpc._reference import (_check_transition, _default_weights, _reference,  # noqa: E402
                                         _terminal_weight)
 
 
 # ---------------------------------------------------------------------- value objects
-@dataclass(frozen=True)
-class MPCWeights:
-    """Weights of the stage cost (all per second of the manoeuvre).
-
-    Parameters
-    ----------
-    output : float, 2 values or 2 x 2 matrix
-        Weight of the output error: 1/(rad^2 s) for joints, 1/(m^2 s) for the tip.
-    deflection : float or nq - 2 values
-        Diagonal weight of the modal deflections delta_ij, 1/(m^2 s).
-    rates : float or nq values
-        Diagonal weight of the joint rates (s/rad^2) and deflection rates (s/m^2).
-    torque : float, 2 values or 2 x 2 matrix
-        Torque weight R, 1/((N m)^2 s); positive definite.
-    torque_rate : float, 2 values or 2 x 2 matrix
-        Torque-rate weight S, s/(N m)^2 (applied to ``(u_k - u_(k-1)) / dt``).
-    state : 2 nq x 2 nq matrix, optional
-        Full weight W of the cost outputs ``z = (y, delta, qd)`` (symmetric PSD, units of the
-        three groups above); when given it replaces ``output``, ``deflection`` and ``rates``
-        (e.g. an LQR state weight, :func:`lqr_weights`).
-
-    Examples
-    --------
-    >>> MPCWeights(output=(100.0, 50.0)).output.diagonal().tolist()
-    [100.0, 50.0]
-    """
-
-    output: Any = 1000.0
-    deflection: Any = 1000.0
-    rates: Any = 1.0
-    torque: Any = 1.0
-    torque_rate: Any = 1e-5
-    state: Any = None
-
-    def __post_init__(self):
-        if self.state is not None:
-            n = np.shape(self.state)[0] if np.ndim(self.state) == 2 else -1
-            if n < 4:
-                raise InputError("weights.state", np.shape(self.state), "must be a square 2 nq x 2 nq matrix")
-            W = _matrix("weights.state", self.state, n, definite=False)
-            W.setflags(write=False)
-            object.__setattr__(self, "state", W)
-        object.__setattr__(self, "output", _matrix("weights.output", self.output, 2, definite=False))
-        for nm in ("deflection", "rates"):
-            v = getattr(self, nm)
-            try:
-                r = np.atleast_1d(np.array(v, dtype=float))
-            except (TypeError, ValueError):
-                raise InputError(f"weights.{nm}", v, "must be finite diagonal weights >= 0") from None
-            if r.ndim == 2:
-                r = _matrix(f"weights.{nm}", r, r.shape[0], definite=False)
-                if np.any(r != np.diag(r.diagonal())):
-                    raise InputError(f"weights.{nm}", v, "must be diagonal (give the diagonal entries)")
-                r = r.diagonal().copy()
-            if r.ndim != 1 or not np.all(np.isfinite(r)) or np.any(r < 0):
-                raise InputError(f"weights.{nm}", v, "must be finite diagonal weights >= 0")
-            r.setflags(write=False)
-            object.__setattr__(self, nm, r)
-        object.__setattr__(self, "torque", _matrix("weights.torque", self.torque, 2, definite=True))
-        object.__setattr__(self, "torque_rate", _matrix("weights.torque_rate", self.torque_rate, 2, definite=False))
-
-
 @dataclass(frozen=True)
 class MPCConstraints:
     """Constraints of the OCP.
@@ -536,15 +458,6 @@ class MPCProblem:
                     what = "joint" if name == "theta" else name.replace("_", " ")
                     raise InputError(f"x0[{label}]", float(v[i]),
                                      f"must lie in the hard {what} range [{lo[i]:g}, {hi[i]:g}] {units[name]}")
-
-
-def _stage_weight(w: MPCWeights) -> np.ndarray:
-    """W of the cost outputs: ``w.state``, else blkdiag(output, diag(deflection), diag(rates))."""
-    from scipy.linalg import block_diag
-
-    if w.state is not None:
-        return np.array(w.state)
-    return block_diag(w.output, np.diag(w.deflection), np.diag(w.rates))
 
 
 def _check_weights(weights, nq) -> MPCWeights:

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from flexcontrol import Arm, InputError, simulate
-from flexcontrol.mpc.problem import (MPCConstraints, MPCProblem, MPCWeights, OSQPSettings, closed_loop_cost,
-                             constraint_violation)
+from flexcontrol.mpc.metrics import closed_loop_cost, constraint_violation
+from flexcontrol.mpc.problem import MPCConstraints, MPCProblem, MPCWeights, OSQPSettings
 from flexcontrol.mpc.linear import LinearMPC
 from flexcontrol.mpc.nonlinear import NonlinearMPC
 
