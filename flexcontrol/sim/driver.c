@@ -7,7 +7,8 @@
  *
  * The model is reached through function pointers (the arm's compiled library): ode(x, u) ->
  * xdot and mass(q) -> B (column-major). On each interval [t_k, t_k+1] the torque is held:
- * u = sat(U[k] + uff[k] - gain (x(t_k) - xref[k])), where U[k] is the caller's controller output
+ * u = sat(U[k] + uff[k] + ufb[k - d] - gain (x(t_(k-d)) - xref[k - d])) (d = delay; no feedback term
+ * for k < d; ufb NULL: 0), where U[k] is the caller's controller output
  * (zero without one); the applied torque is written back to U[k].
  *
  * Model validity: every accepted step checks finiteness, the joint ranges (if enabled), the tip
@@ -63,6 +64,8 @@ typedef struct {
   double xfail[FC_MAXX]; /* state at which the failure was found */
   int n_done;          /* rows of X filled */
   int partial;         /* 1 if the last row of X is the state at t_last inside an interval */
+  const double* ufb;   /* (n_out - 1) x 2 or NULL: affine part of the feedback, delayed with it */
+  int delay;           /* samples between a state and the feedback torque computed from it */
 } fc_run;
 
 static const double FC_A[] = {
@@ -297,8 +300,13 @@ static int fc_torque(fc_run* r, int k, const double* x, double* u) {
   int i, j;
   for (j = 0; j < 2; ++j) {
     double uj = r->U[k * 2 + j] + (r->uff ? r->uff[k * 2 + j] : 0.0);
-    if (r->gain)
-      for (i = 0; i < o->nx; ++i) uj -= r->gain[j * o->nx + i] * (x[i] - (r->xref ? r->xref[k * o->nx + i] : 0.0));
+    int kk = k - r->delay;   /* the sample whose state the feedback acts on (none yet: no feedback) */
+    if (r->gain && kk >= 0) {
+      const double* xs = r->delay ? r->X + (long)kk * o->nx : x;
+      double fb = r->ufb ? r->ufb[kk * 2 + j] : 0.0;
+      for (i = 0; i < o->nx; ++i) fb -= r->gain[j * o->nx + i] * (xs[i] - (r->xref ? r->xref[kk * o->nx + i] : 0.0));
+      uj += fb;
+    }
     if (!isfinite(uj)) return FC_BAD_TORQUE;
     if (r->umax) { if (uj > r->umax[j]) uj = r->umax[j]; if (uj < -r->umax[j]) uj = -r->umax[j]; }
     u[j] = uj;

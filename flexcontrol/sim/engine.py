@@ -59,7 +59,7 @@ class _Run(ctypes.Structure):
     _fields_ = [("o", _VP), ("n_out", ctypes.c_int), ("tgrid", _VP), ("X", _VP), ("U", _VP),
                 ("uff", _VP), ("gain", _VP), ("xref", _VP), ("umax", _VP), ("h", _D),
                 ("stats", ctypes.c_long * 3), ("t_last", _D), ("xfail", _D * MAX_STATES),
-                ("n_done", ctypes.c_int), ("partial", ctypes.c_int)]
+                ("n_done", ctypes.c_int), ("partial", ctypes.c_int), ("ufb", _VP), ("delay", ctypes.c_int)]
 
 
 _DRIVER = []
@@ -105,18 +105,22 @@ class Engine:
 
     def start(self, tgrid, x0, uff=None, *, gain=None, xref=None, umax=None, method="dop853",
               rtol=1e-8, atol=1e-10, substeps=1, max_deflection=0.25, max_steps=10_000_000,
-              joint_limits=False):
+              joint_limits=False, ufb=None, delay=0):
         """A run over ``tgrid`` (s) from ``x0``; see the module docstring.
 
         ``uff`` (n - 1, 2) N m is added to the torque of each interval, ``gain`` (2, nx) and
         ``xref`` (n - 1, nx) give the feedback ``- gain (x(t_k) - xref_k)``, ``umax`` (2,) N m
-        saturates. ``method``: "dop853" (``rtol``, ``atol``) or "rk4" (``substeps`` per interval).
+        saturates. With ``delay`` d (samples) the feedback of interval k acts on the state of sample
+        k - d, ``ufb`` (n - 1, 2) N m is its affine part (delayed with it), and the first d intervals
+        have none. ``method``: "dop853" (``rtol``, ``atol``) or "rk4" (``substeps`` per interval).
         ``joint_limits``: end the run when a joint angle leaves the arm's declared range.
         """
         opts = dict(method=method, rtol=rtol, atol=atol, substeps=substeps,
                     lim=max_deflection * self.lengths, max_steps=max_steps, joint_limits=bool(joint_limits))
         cls = _CRun if self.compiled else _PyRun
-        return cls(self, np.ascontiguousarray(tgrid, dtype=float), x0, uff, gain, xref, umax, opts)
+        run = cls(self, np.ascontiguousarray(tgrid, dtype=float), x0, uff, gain, xref, umax, opts)
+        run.set_delay(ufb, delay)
+        return run
 
 
 class _RunBase:
@@ -130,6 +134,11 @@ class _RunBase:
         self.gain = None if gain is None else np.ascontiguousarray(gain, dtype=float).reshape(2, nx)
         self.xref = None if xref is None else np.ascontiguousarray(np.broadcast_to(xref, (n - 1, nx)), dtype=float)
         self.umax = None if umax is None else np.ascontiguousarray(umax, dtype=float).reshape(2)
+
+    def set_delay(self, ufb, delay: int) -> None:
+        """Delay the feedback by ``delay`` samples, with its affine part ``ufb`` (see :meth:`Engine.start`)."""
+        self.delay = int(delay)
+        self.ufb = None if ufb is None else np.ascontiguousarray(ufb, dtype=float).reshape(self.n - 1, 2)
 
     def interval_function(self):
         return self.interval
@@ -170,6 +179,10 @@ class _CRun(_RunBase):
         self._fast = eng._driver["fc_interval"]  # own function object without argtypes (cheaper calls)
         self._fast.restype = ctypes.c_int
         self.kind = "compiled"
+
+    def set_delay(self, ufb, delay: int) -> None:
+        super().set_delay(ufb, delay)
+        self._r.ufb, self._r.delay = _addr(self.ufb), self.delay
 
     def begin(self) -> int:
         return self.eng._driver.fc_begin(self._ptr)
@@ -219,8 +232,10 @@ class _PyRun(_RunBase):
 
     def _torque(self, k, x):
         u = self.U[k] + (0.0 if self.uff is None else self.uff[k])
-        if self.gain is not None:
-            u = u - self.gain @ (x - (0.0 if self.xref is None else self.xref[k]))
+        kk = k - self.delay
+        if self.gain is not None and kk >= 0:
+            xs = self.X[kk] if self.delay else x
+            u = u + (0.0 if self.ufb is None else self.ufb[kk]) - self.gain @ (xs - (0.0 if self.xref is None else self.xref[kk]))
         if not np.all(np.isfinite(u)):
             return None
         return u if self.umax is None else np.clip(u, -self.umax, self.umax)

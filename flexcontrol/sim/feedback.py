@@ -8,9 +8,11 @@ given to :func:`flexcontrol.simulate`). Controllers with memory are objects with
 A controller that is an affine state feedback over a whole run may say so with
 ``K, u0 = controller.affine_schedule(times, y0)``: from the first measurement ``y0`` (its
 coordinates, at ``times[0]``), its torque at sample ``k`` (time ``times[k]``, s) is
-``u0[k] - K @ y_k`` (``K`` shape (2, ny), ``u0`` shape (len(times), 2), N m). Without a sensor
-model the simulator then computes the feedback in compiled code, as for
-:class:`LinearStateFeedback` (a set-point transition on a static gain is such a controller). Design objects, MPC
+``u0[k] - K @ y_k`` (``K`` shape (2, ny), ``u0`` shape (len(times), 2), N m); a third value
+``d`` (an integer >= 0) delays it by ``d`` samples: the torque at sample ``k`` is then
+``u0[k - d] - K @ y_(k - d)``, and none before sample ``d``. Without a sensor model the simulator
+then computes the feedback in compiled code, as for :class:`LinearStateFeedback` (a set-point
+transition on a static gain is such a controller). Design objects, MPC
 objects and plans expose the sampled-controller protocol instead (see
 :mod:`flexcontrol.sim.simulator`).
 """

@@ -356,26 +356,38 @@ def _start(arm, grid, x0, uff, loop, opts):
         return BdfRun(arm, grid, x0, uff, loop.umax, opts), False
     c = loop.controller
     direct = c is None or (loop.sensor is None and (isinstance(c, LinearStateFeedback) or hasattr(c, "affine_schedule")))
-    gain = None
+    gain, ufb, delay = None, None, 0
     if c is not None and direct:
         S = np.eye(2 * arm.nq) if loop.S is None else loop.S
         if isinstance(c, LinearStateFeedback):
             # u = u_ff - K (S x - x_ref) = (u_ff + K x_ref) - (K S) x
             K, u0 = c.gain, (c.u_ff + c.gain @ c.x_ref)[None, :]
         else:
-            K, u0 = c.affine_schedule(grid[:-1], S @ np.asarray(x0, dtype=float))
-            K, u0 = np.asarray(K, dtype=float), np.asarray(u0, dtype=float)
-            if u0.shape != (len(grid) - 1, 2) or not np.all(np.isfinite(u0)):
-                raise InputError("controller.affine_schedule", u0.shape, f"must give ({len(grid) - 1}, 2) finite torques")
+            K, u0, delay = _affine_schedule(c, grid, S @ np.asarray(x0, dtype=float))
         if K.shape != (2, S.shape[0]):
             raise InputError("controller.gain", K.shape, f"must have shape (2, {S.shape[0]})")
         gain = K @ S
-        uff = np.broadcast_to(u0 + (0.0 if uff is None else uff), (len(grid) - 1, 2))
+        if delay:       # the affine part is delayed with the feedback; the open-loop torque is not
+            ufb = u0
+        else:
+            uff = np.broadcast_to(u0 + (0.0 if uff is None else uff), (len(grid) - 1, 2))
     run = engine_for(arm).start(grid, x0, uff, gain=gain, umax=loop.umax, method=opts["method"],
                                 rtol=opts["rtol"], atol=opts["atol"], substeps=opts["substeps"],
                                 max_deflection=opts["max_deflection"], max_steps=opts["max_steps"],
-                                joint_limits=opts["joint_limits"])
+                                joint_limits=opts["joint_limits"], ufb=ufb, delay=delay)
     return run, direct
+
+
+def _affine_schedule(c, grid, y0):
+    """``(K, u0, delay)`` of a controller's ``affine_schedule`` (see :mod:`flexcontrol.sim.feedback`), checked."""
+    out = c.affine_schedule(grid[:-1], y0)
+    K, u0 = np.asarray(out[0], dtype=float), np.asarray(out[1], dtype=float)
+    delay = out[2] if len(out) > 2 else 0
+    if u0.shape != (len(grid) - 1, 2) or not np.all(np.isfinite(u0)):
+        raise InputError("controller.affine_schedule", u0.shape, f"must give ({len(grid) - 1}, 2) finite torques")
+    if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or not 0 <= delay < len(grid):
+        raise InputError("controller.affine_schedule", delay, "must give a delay of 0 or more whole samples")
+    return K, u0, int(delay)
 
 
 def _sample_loop(run, grid, loop: _Loop, progress) -> int:

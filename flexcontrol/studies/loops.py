@@ -42,13 +42,15 @@ class PerturbedLoop:
         self._held = np.zeros(2)
         self._command = np.zeros(2)
         self._k = 0
-        if not self.delay and self.every == 1 and hasattr(controller, "affine_schedule"):
+        if self.every == 1 and hasattr(controller, "affine_schedule"):
             self.affine_schedule = self._affine_schedule       # the simulator's compiled path
 
     def _affine_schedule(self, times, y0):
-        """``(g K, g u0)``: the scaled affine feedback of the controller (no delay)."""
-        K, u0 = self.controller.affine_schedule(times, y0)
-        return self.gain[:, None] * np.asarray(K, dtype=float), np.asarray(u0, dtype=float) * self.gain
+        """``(g K, g u0, delay)``: the scaled affine feedback of the controller, one sample late
+        with the delay (see :mod:`flexcontrol.sim.feedback`)."""
+        K, u0 = self.controller.affine_schedule(times, y0)[:2]
+        return (self.gain[:, None] * np.asarray(K, dtype=float), np.asarray(u0, dtype=float) * self.gain,
+                int(self.delay))
 
     def reset(self) -> None:
         if hasattr(self.controller, "reset"):

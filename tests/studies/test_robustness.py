@@ -146,11 +146,41 @@ def test_undelayed_perturbed_loop_is_the_scaled_affine_feedback(arm):
     times = np.arange(5) * 1e-3
     y = np.linspace(-0.1, 0.1, 2 * arm.nq)
     loop = rb.PerturbedLoop(c.controller, g, delay=False)
-    K, u0 = loop.affine_schedule(times, y)
+    K, u0, d0 = loop.affine_schedule(times, y)
+    assert d0 == 0
     loop.reset()
     for k, t in enumerate(times):
         assert np.allclose(u0[k] - K @ y, loop(float(t), y), rtol=0, atol=1e-13)   # round-off on O(1) N m
-    assert not hasattr(rb.PerturbedLoop(c.controller, g, delay=True), "affine_schedule")
+    K1, u1, d = rb.PerturbedLoop(c.controller, g, delay=True).affine_schedule(times, y)
+    assert d == 1 and np.array_equal(K1, K) and np.array_equal(u1, u0)
+
+
+@pytest.mark.parametrize("delay", [False, True])
+def test_perturbed_loop_runs_compiled_as_it_runs_sample_by_sample(arm, delay):
+    """The compiled path of the perturbed loop (gain errors, and the one-sample delay applied to the
+    state the feedback acts on) gives the per-sample Python loop's run on a Monte Carlo plant, to
+    round-off (1e-12: the two paths sum K (x - r) in another order)."""
+    import dataclasses
+
+    from flexcontrol import Arm, ArmParameters, build_controller, simulate
+
+    c = build_controller("lqr", arm, target=rb.TARGET, torque_limit=rb.TORQUE_LIMIT)
+    plant = Arm(ArmParameters.from_dict(rb.make_cases(arm, True)[0]["plant"]), model=rb.MC_MODEL)
+    q0 = np.zeros(plant.nq)
+    q0[:2] = rb.START
+    g = np.array([1.08, 0.93])
+    runs = []
+    for compiled in (True, False):
+        loop = rb.PerturbedLoop(c.controller, g, delay)
+        if not compiled:
+            del loop.affine_schedule
+        loop.reset()
+        runs.append(simulate(plant, q0, duration=1.0, controller=dataclasses.replace(c, controller=loop),
+                             method=rb.METHOD, substeps=rb.MIN_SUBSTEPS))
+    fast, slow = runs
+    assert fast.status == slow.status == "success"
+    assert np.max(np.abs(fast.q - slow.q)) < 1e-12 and np.max(np.abs(fast.u - slow.u)) < 1e-12
+    assert np.array_equal(fast.u[0], [0.0, 0.0]) == delay          # nothing applied before the first sample's torque
 
 
 def test_slow_controllers_are_held_at_the_loop_rate_and_delayed_one_loop_sample():
