@@ -131,6 +131,23 @@ CONTROLLERS: dict[str, _Entry] = {
 
 #: Longest MPC horizon (samples); longer ones are refused before anything is built.
 MAX_HORIZON = 2000
+#: Longest sample period of a controller, s: no control loop of an arm samples more slowly.
+MAX_PERIOD_S = 1000.0
+
+
+def _check_rate(arm, rate: float) -> None:
+    """A rate whose period exceeds :data:`MAX_PERIOD_S` is refused; one below twice the design
+    model's highest natural frequency gets a warning (the sampled loop aliases those modes)."""
+    import warnings
+
+    from flexcontrol.errors import FlexcontrolWarning
+
+    if 1.0 / rate > MAX_PERIOD_S:
+        raise InputError("rate", rate, f"must give a sample period of at most {MAX_PERIOD_S:g} s (its period is {1.0 / rate:.3g} s)")
+    f = float(arm.highest_frequency_hz)
+    if rate < 2.0 * f:
+        warnings.warn(f"rate {rate:g} Hz is below twice the design model's highest natural frequency ({f:.4g} Hz): "
+                      "the sampled loop aliases its modes", FlexcontrolWarning, stacklevel=3)
 #: Longest horizon of the nonlinear MPCs: their NLP (IPOPT) or condensed QP (RTI) is built symbolically,
 #: and the build time grows quickly with the horizon (minutes beyond this).
 MAX_NLP_HORIZON = 400
@@ -223,6 +240,8 @@ def build(name: str, arm, *, target, rate: float | None = None, horizon: int | N
         raise InputError("target", target, "must be two finite joint angles in rad")
     if rate is not None and (not math.isfinite(rate) or rate <= 0):
         raise InputError("rate", rate, "must be a rate > 0 in Hz")
+    if rate is not None:
+        _check_rate(arm, float(rate))
     lim = _check_limit(torque_limit)
     if horizon is not None:
         _check_horizon(name, arm, horizon)

@@ -126,6 +126,10 @@ def main(argv: list[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in args
     args = [a for a in args if a != "--debug"]
+    if _stdout_closed() and not {"--help", "-h"} & set(args):
+        print("error: standard output is closed: the command's results and messages would be lost "
+              "(redirect it to a file or /dev/null instead)", file=sys.stderr)
+        return 2
     _register_extensions()
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, _terminate)
@@ -147,6 +151,20 @@ def main(argv: list[str] | None = None) -> int:
     if rc == 130:  # Ctrl-C, turned into an abort status by the command-line layer
         typer.echo("interrupted", err=True)
     return rc if isinstance(rc, int) else 0
+
+
+def _stdout_closed() -> bool:
+    """True when file descriptor 1 is closed (``>&-``): Python then sets ``sys.stdout`` to None
+    and every print is silently dropped."""
+    import os
+
+    if sys.stdout is None:
+        return True
+    try:
+        os.fstat(sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):
+        return not hasattr(sys.stdout, "write")     # a replaced stream without a descriptor still works
+    return False
 
 
 def _error_status(err: Exception) -> int:

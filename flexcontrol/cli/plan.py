@@ -162,6 +162,8 @@ def register(app: typer.Typer) -> None:
                             torque_limit=None if torque_limit is None else tuple(torque_limit))
         if fastest and method != "inversion":
             fail(f"--fastest applies to --method inversion only (got {method!r})")
+        if fastest and min_time:
+            fail("--min-time and --fastest: choose one (--fastest already plans at the shortest feasible duration)")
         with heartbeat("plan"):
             plan, extra, shortest = _run(arm, path, method, dict(settings, dt=dt, elbow=elbow), fastest, min_time)
         if plan is None:

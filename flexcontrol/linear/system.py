@@ -315,7 +315,10 @@ def linearize_matrices(arm: Arm, theta=None, *, x=None, u=None, dt: float | None
         M = np.zeros((nx + 2, nx + 2))
         M[:nx, :nx] = A
         M[:nx, nx:] = B
-        E = expm(M * dt)
+        with np.errstate(all="ignore"):
+            E = expm(M * dt) if np.all(np.isfinite(M * dt)) else np.full_like(M, np.nan)
+        if not np.all(np.isfinite(E)):
+            raise InputError("dt", dt, "gives a non-finite sampled model (the period is far beyond the model's time scales)")
         A, B = E[:nx, :nx], E[:nx, nx:]
     states, inputs, outputs_ = _signal_names(arm, groups)
     return LinearModel(A=A, B=B, C=C, D=D, x=x0, u=u0, xdot=f0, y=y0, dt=dt, state_names=tuple(states),

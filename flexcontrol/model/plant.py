@@ -56,14 +56,14 @@ def plant_from_spec(arm: Arm, spec: str) -> Arm:
         return Arm.from_file(spec, model="exact")
     kind, _, n = spec.partition(":")
     if kind == "fem":     # the finite-element arm (optional extra 'fem'): N elements per link
-        if not n.isdigit() or not 1 <= int(n) <= FEM_MAX_ELEMENTS:
+        if not (n.isascii() and n.isdigit()) or not 1 <= int(n) <= FEM_MAX_ELEMENTS:
             raise InputError("plant", spec, f"needs N between 1 and {FEM_MAX_ELEMENTS} elements per link after 'fem:'")
         return fem_plant(arm, int(n))
     if kind not in MODELS:
         raise InputError("plant", spec, f"must be KIND[:N] with KIND in {'/'.join(MODELS)} or a .toml file")
     if not n:
         return Arm(arm.parameters, model=kind)
-    if not n.isdigit() or not 1 <= int(n) <= MAX_MODES:
+    if not (n.isascii() and n.isdigit()) or not 1 <= int(n) <= MAX_MODES:
         raise InputError("plant", spec, f"needs N between 1 and {MAX_MODES} modes per link after the colon")
     return Arm(with_modes(arm.parameters, int(n)), model=kind)
 

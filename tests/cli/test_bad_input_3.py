@@ -235,3 +235,33 @@ def test_a_long_unknown_key_is_shortened_in_the_error(tmp_path, capsys):
 
 def test_every_error_line_fits_the_limit_with_its_prefix():
     assert len(error_line("y" * 5000)) == MAX_MESSAGE
+
+
+# ------------------------------------------------------------------ found in round 3, fixed since
+@pytest.mark.parametrize("args, expected", [
+    (["plan", "--from", "0.5", "0.5", "--to", "0.1", "0.6", "--duration", "1.0", "--min-time", "--fastest"],
+     "--min-time and --fastest: choose one"),
+    (["simulate", "--plant", "exact:³", "--controller", "lqr", "--target", "0.1", "0.1", "--duration", "0.1"],
+     "error: plant needs N between 1 and 8 modes per link"),
+    (["linearize", "--theta", "0", "0", "--dt", "1e300"], "error: dt gives a non-finite sampled model"),
+    (["design", "lqr", "--rate", "1e-9"], "error: rate must give a sample period of at most 1000 s"),
+])
+def test_refused_with_the_field_named(args, expected, capsys):
+    assert main(args) == 2
+    line = one_error_line(capsys.readouterr().err)
+    assert line.startswith(expected) or expected in line, line
+
+
+def test_a_rate_that_aliases_the_modes_is_designed_with_a_warning():
+    from flexcontrol.errors import FlexcontrolWarning
+
+    with pytest.warns(FlexcontrolWarning, match="rate 10 Hz is below twice the design model's highest natural"):
+        assert main(["design", "lqr", "--rate", "10"]) == 0
+
+
+def test_closed_standard_output_is_an_error_not_lost_output(tmp_path):
+    """``flexcontrol modes >&-``: Python drops every print to a closed descriptor; the CLI says so."""
+    r = subprocess.run(EXE + ["modes"], stdout=None, stderr=subprocess.PIPE, text=True, cwd=tmp_path, timeout=60,
+                       pass_fds=(), close_fds=True, preexec_fn=lambda: os.close(1))
+    assert r.returncode == 2
+    assert one_error_line(r.stderr).startswith("error: standard output is closed")
