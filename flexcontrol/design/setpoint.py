@@ -225,9 +225,16 @@ class SetpointFeedback:
         """``(K, u0)`` with ``u_k = u0[k] - K y_k`` at the sample times ``times`` (s) of a run that
         starts from the measurement ``y0``: ``u0[k] = K r(times[k])`` (the simulator's compiled
         path; see :mod:`flexcontrol.sim.feedback`)."""
+        times = np.asarray(times, dtype=float)
         ref = MovingReference(self.x_ref, self.transition)
         ref.start(float(times[0]), np.asarray(y0, dtype=float)[:2])
-        R = np.array([ref(t) for t in np.asarray(times, dtype=float).tolist()])
+        tr = self.transition
+        if tr is None or tr.delay_table is not None:    # elbow-dependent delays: sample by sample
+            R = np.array([ref(t) for t in times.tolist()])
+        else:                                           # the same profile, all samples at once
+            t0, th0, T = ref._start
+            R = np.repeat(self.x_ref[None], len(times), axis=0)
+            R[:, :2] = th0 + (self.x_ref[:2] - th0) * np.asarray(tr.fraction(times - t0, T), dtype=float)[:, None]
         return self.gain, R @ self.gain.T
 
 
