@@ -85,11 +85,11 @@ def _noise_vector(noise_std, n, field_name="noise_std"):
 DEFAULT_NOISE = (1e-4, 1e-4, 1e-3, 1e-3)
 
 
-def measurement_model(arm: Arm, *, noise_std=DEFAULT_NOISE, seed: int = 0):
+def measurement_model(arm: Arm, *, noise_std=DEFAULT_NOISE, seed: int = 0, rate: float | None = None):
     """Joint encoders and root strain gauges: ``y = (theta1, theta2, kappa1, kappa2) + noise``.
 
-    The noise is Gaussian, white, and deterministic: sample ``k = round(t * 1e9)`` (t in s)
-    always gets the same draw for a given seed, however often the sensor is called.
+    The noise is Gaussian, white, and deterministic: a sample always gets the same draw for a
+    given seed, however often the sensor is called (:class:`MeasurementModel`).
 
     Parameters
     ----------
@@ -99,6 +99,8 @@ def measurement_model(arm: Arm, *, noise_std=DEFAULT_NOISE, seed: int = 0):
         Standard deviations: encoders (rad), root curvatures (1/m).
     seed : int
         Seed of the noise.
+    rate : float, optional
+        Sample rate of the loop, Hz: the draws of its samples are generated in blocks.
 
     Returns
     -------
@@ -121,7 +123,7 @@ def measurement_model(arm: Arm, *, noise_std=DEFAULT_NOISE, seed: int = 0):
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise InputError("seed", seed, "must be an integer >= 0")
     Cq = np.vstack([np.eye(2, arm.nq), root_curvature_matrix(arm)])
-    sensor = MeasurementModel(Cq, s, int(seed))
+    sensor = MeasurementModel(Cq, s, int(seed), rate=rate)
     sensor.outputs = ("theta1", "theta2", "kappa1", "kappa2")
     return sensor
 
@@ -129,10 +131,12 @@ def measurement_model(arm: Arm, *, noise_std=DEFAULT_NOISE, seed: int = 0):
 class MeasurementModel:
     """``y = C q + noise``: a linear sensor with deterministic white Gaussian noise.
 
-    Sample ``k = round(t * 1e9)`` (t in s) gets the same draw for a given seed however often it
-    is called: the draw is a counter-based Philox block (key: the seed, counter: ``k``),
-    turned into normals by the Box-Muller transform, so a sample costs one block and no
-    seeding (a new ``Generator`` per sample costs three times as much).
+    Every sample gets the same draw for a given seed however often it is called. With a
+    ``rate``, the samples on its grid (``t * rate`` within 1e-6 of an integer ``k >= 0``) take
+    their draws from a counter-based Philox stream (key from the seed) at sample index ``k``,
+    generated a block of :attr:`BLOCK` samples at a time (a fraction of a microsecond per
+    sample); any other time ``t`` takes one Philox block at counter ``round(t * 1e9)`` under
+    another key. Uniforms become normals by the Box-Muller transform.
 
     Parameters
     ----------
@@ -142,15 +146,21 @@ class MeasurementModel:
         Standard deviations, in the outputs' units.
     seed : int
         Seed of the noise (:meth:`reseed` changes it).
+    rate : float, optional
+        Sample rate of the loop the sensor serves, Hz.
     """
 
-    def __init__(self, C, noise_std, seed: int):
+    #: Samples drawn at once on the rate's grid.
+    BLOCK = 1024
+
+    def __init__(self, C, noise_std, seed: int, rate: float | None = None):
         self.C = np.array(C, dtype=float)
         self._s = np.array(noise_std, dtype=float)
         self._noisy = bool(np.any(self._s > 0))
         self._nq = self.C.shape[1]
         self._nblock = 2 * ((self.C.shape[0] + 1) // 2)
         self.noise_std = tuple(float(v) for v in self._s)
+        self.rate = None if rate is None else float(rate)
         self.reseed(seed)
 
     def reseed(self, seed: int) -> None:
@@ -158,22 +168,38 @@ class MeasurementModel:
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise InputError("seed", seed, "must be an integer >= 0")
         self.seed = int(seed)
-        self._bits = np.random.Philox(key=self.seed)
+        self._bits = np.random.Philox(key=2 * self.seed)
         self._state = self._bits.state
+        self._block_index, self._block = None, None
+
+    def _normals(self, raw: np.ndarray) -> np.ndarray:
+        """Box-Muller normals from raw 64-bit draws, ``(n, nblock)`` -> ``(n, ny)``."""
+        u = ((raw >> np.uint64(11)).astype(float) + 0.5) * 2.0 ** -53      # in (0, 1)
+        h = self._nblock // 2
+        r = np.sqrt(-2.0 * np.log(u[:, :h]))
+        z = np.concatenate([r * np.cos(2.0 * np.pi * u[:, h:]), r * np.sin(2.0 * np.pi * u[:, h:])], axis=1)
+        return z[:, :self.C.shape[0]]
 
     def noise(self, t: float) -> np.ndarray:
         """Standard normal draws of the sample at time ``t`` (s), one per output."""
-        k = int(round(float(t) * 1e9))
+        t = float(t)
+        if self.rate is not None:
+            x = t * self.rate
+            k = int(round(x))
+            if k >= 0 and abs(x - k) < 1e-6:
+                b, j = divmod(k, self.BLOCK)
+                if b != self._block_index:
+                    bits = np.random.Philox(key=2 * self.seed + 1)
+                    bits.advance(b * self.BLOCK * self._nblock)
+                    raw = bits.random_raw(self.BLOCK * self._nblock).reshape(self.BLOCK, self._nblock)
+                    self._block_index, self._block = b, self._normals(raw)
+                return self._block[j].copy()
+        k = int(round(t * 1e9))
         st = self._state
         st["state"]["counter"][:] = (abs(k), int(k < 0), 0, 0)
         st["buffer_pos"] = 4
         self._bits.state = st
-        raw = self._bits.random_raw(self._nblock)
-        u = ((raw >> np.uint64(11)).astype(float) + 0.5) * 2.0 ** -53      # in (0, 1)
-        h = self._nblock // 2
-        r = np.sqrt(-2.0 * np.log(u[:h]))
-        z = np.concatenate([r * np.cos(2.0 * np.pi * u[h:]), r * np.sin(2.0 * np.pi * u[h:])])
-        return z[:self.C.shape[0]]
+        return self._normals(self._bits.random_raw(self._nblock)[None])[0]
 
     def __call__(self, t, x) -> np.ndarray:
         y = self.C @ np.asarray(x, dtype=float)[:self._nq]
@@ -424,7 +450,7 @@ def design_lqg(arm: Arm, *, theta_ref=(0.0, 0.0), theta=None, Q=None, R=None,
                dt=dt, states=list(lmall.state_names) + [f"{n}_est" for n in lmall.state_names],
                inputs=["theta1_ref", "theta2_ref"], outputs=list(lmall.output_names) + ["u_tau1", "u_tau2"])
     poles = np.linalg.eigvals(Acl)
-    sensor = measurement_model(arm, noise_std=noise_std, seed=seed)
+    sensor = measurement_model(arm, noise_std=noise_std, seed=seed, rate=rate)
     info = dict(reg.info, transition_s=None if tr is None else tr.total_time, process_noise=process_noise, state_noise=state_noise,
                 noise_std=list(_noise_vector(noise_std, 4)), seed=seed, sensors=list(_SENSOR_GROUPS))
     return Design(name="lqg", controller=ctrl, gain=K, closed_loop=cl, poles=poles, sampled_poles=poles,
