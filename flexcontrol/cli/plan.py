@@ -88,6 +88,15 @@ def _min_time_text(arm, path, settings) -> tuple[str, dict, object]:
              "trials": [[d, s] for d, s in r.trials]}, r)
 
 
+def _check_fastest(fastest: bool, min_time: bool, method: str) -> None:
+    from flexcontrol.cli.common import fail
+
+    if fastest and method != "inversion":
+        fail(f"--fastest applies to --method inversion only (got {method!r})")
+    if fastest and min_time:
+        fail("--min-time and --fastest: choose one (--fastest already plans at the shortest feasible duration)")
+
+
 def _run(arm, path, method, settings, fastest, min_time):
     """The plan (at the shortest feasible duration with ``fastest``; None if there is none), the
     shortest-duration line and its summary (or None)."""
@@ -160,10 +169,7 @@ def register(app: typer.Typer) -> None:
         if method == "inversion":
             settings = dict(max_iter=max_iter, tip_tol=tip_tol, defect_tol=defect_tol, retime=not fixed_timing,
                             torque_limit=None if torque_limit is None else tuple(torque_limit))
-        if fastest and method != "inversion":
-            fail(f"--fastest applies to --method inversion only (got {method!r})")
-        if fastest and min_time:
-            fail("--min-time and --fastest: choose one (--fastest already plans at the shortest feasible duration)")
+        _check_fastest(fastest, min_time, method)
         with heartbeat("plan"):
             plan, extra, shortest = _run(arm, path, method, dict(settings, dt=dt, elbow=elbow), fastest, min_time)
         if plan is None:

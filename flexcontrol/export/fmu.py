@@ -41,6 +41,7 @@ import numpy as np
 
 from flexcontrol.errors import FlexcontrolError, InputError
 from flexcontrol.model.arm import DEFAULT_MAX_DEFLECTION
+from flexcontrol.sim.status import with_status_enum
 
 __all__ = ["build_fmu", "generate_source", "FMUBuild", "FMUBuildError", "HEADERS"]
 
@@ -171,7 +172,7 @@ def generate_source(arm, *, x0, max_deflection: float) -> str:
     from flexcontrol.model.native import casadi_source
 
     ode, out, mass = _functions(arm)
-    driver = resources.files("flexcontrol.sim").joinpath("driver.c").read_text()
+    driver = with_status_enum(resources.files("flexcontrol.sim").joinpath("driver.c").read_text())
     phie = np.concatenate([arm.modes[0].phi_e, arm.modes[1].phi_e])
     consts = [
         f"#define FC_NQ {arm.nq}", f"#define FC_NX {2 * arm.nq}", f"#define FC_NY {len(OUTPUTS)}",

@@ -7,4 +7,6 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "Trajectory": ".trajectory",
     "TorqueProfile": ".profiles",
     "LinearStateFeedback": ".feedback",
+    "RunStatus": ".status",
+    "DriverCode": ".status",
 })

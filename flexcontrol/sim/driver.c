@@ -29,9 +29,7 @@
  * of a double's 16 digits and the model has broken down numerically. */
 #define FC_PD_TOL 1e-8
 
-enum { FC_OK = 0, FC_NONFINITE = 1, FC_DEFLECTION = 2, FC_MAXSTEPS = 3, FC_STEPSIZE = 4,
-       FC_MODEL_ERROR = 5, FC_NOT_PD = 6, FC_BAD_TORQUE = 7, FC_JOINT_LIMIT = 8,
-       FC_RK4_STEP = 9 };
+/* @FC_STATUS_ENUM@ (generated from flexcontrol.sim.status.DriverCode) */
 
 typedef int (*fc_ode_t)(const double* x, const double* u, double* xdot);
 typedef int (*fc_mass_t)(const double* q, double* B);

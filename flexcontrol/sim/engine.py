@@ -23,23 +23,12 @@ import numpy as np
 
 from flexcontrol.model.native import load_library
 from flexcontrol.model.validity import is_definite
+from flexcontrol.sim.status import OUTCOME, with_status_enum
 
 __all__ = ["Engine", "engine_for", "STATUS", "MAX_STATES"]
 
-#: Driver status codes -> (trajectory status, description).
-STATUS = {
-    0: ("success", "integration finished"),
-    1: ("diverged", "state became non-finite"),
-    2: ("model-invalid", "tip deflection left the declared range"),
-    3: ("max-steps", "maximum number of steps reached"),
-    4: ("step-size", "step size fell below the minimum"),
-    5: ("model-error", "model evaluation failed"),
-    6: ("model-invalid", "B(q) is no longer positive definite"),
-    7: ("controller-error", "torque became non-finite"),
-    8: ("joint-limit", "a joint angle left its declared range"),
-    9: ("step-size", "the fixed RK4 step is too large for the motion (its state failed the checks; "
-                     "an adaptive step integrates it)"),
-}
+#: Driver status codes -> (trajectory status, description) (:mod:`flexcontrol.sim.status`).
+STATUS = {int(code): (status.value, what) for code, (status, what) in OUTCOME.items()}
 #: Largest state dimension of the compiled driver (``FC_MAXX`` in driver.c).
 MAX_STATES = 64
 
@@ -68,7 +57,7 @@ _DRIVER = []
 def _driver():
     """The compiled driver library (None without a compiler)."""
     if not _DRIVER:
-        src = resources.files("flexcontrol.sim").joinpath("driver.c").read_text()
+        src = with_status_enum(resources.files("flexcontrol.sim").joinpath("driver.c").read_text())
         lib = load_library("fc_driver", src)
         if lib is not None:
             for name in ("fc_interval", "fc_simulate", "fc_begin"):

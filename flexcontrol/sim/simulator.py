@@ -62,6 +62,7 @@ from flexcontrol.limits import check_samples
 from flexcontrol.model.arm import DEFAULT_MAX_DEFLECTION, Arm
 from flexcontrol.model.plant import state_map
 from flexcontrol.sim.engine import STATUS, engine_for
+from flexcontrol.sim.status import DriverCode, RunStatus
 from flexcontrol.sim.feedback import LinearStateFeedback
 from flexcontrol.sim.profiles import TorqueProfile
 from flexcontrol.sim.trajectory import Trajectory
@@ -438,11 +439,11 @@ def _two_torques(uc) -> np.ndarray:
 def _message(arm: Arm, status: int, out: dict, opts: dict) -> tuple[str, str]:
     name, what = STATUS[status]
     t = out["t_last"]
-    if name == "joint-limit":
+    if name == RunStatus.JOINT_LIMIT:
         th, lim = out["xfail"][:2], arm.parameters.limits
         return name, (f"{what} at t = {t:.6g} s: theta = ({th[0]:.4g}, {th[1]:.4g}) rad, ranges "
                       f"theta1 {list(lim.theta1)}, theta2 [{lim.theta2[0]:.4g}, {lim.theta2[1]:.4g}] rad")
-    if name != "model-invalid":
+    if name != RunStatus.MODEL_INVALID:
         return name, f"{what} at t = {t:.6g} s"
     xf = out["xfail"]
     q = xf[:arm.nq]
@@ -468,16 +469,16 @@ def _trajectory(arm, grid, run, status, wall, opts, rate, umax) -> Trajectory:
     # u[j] acts from t[j]; the row of the last state holds the torque applied then
     nU = len(run.U)
     U = np.vstack([run.U[:min(k, nU)], run.U[nU - 1:nU] if k > nU else np.zeros((0, 2))])[:k]
-    if status in (7, RAISED) or out["partial"]:  # the last state is inside the last interval: its torque
+    if status in (DriverCode.BAD_TORQUE, RAISED) or out["partial"]:  # the last state is inside the last interval: its torque
         U[-1] = U[-2] if k >= 2 else 0.0
     if status == 0:
-        name, msg = "success", f"reached t = {t[-1]:.6g} s"
+        name, msg = RunStatus.SUCCESS.value, f"reached t = {t[-1]:.6g} s"
     elif status == RAISED:
         t_err, err = run.raised
         out["t_last"] = t_err
         text = " ".join(str(err).split()) or "no message"
         text = text if len(text) <= 200 else text[:197] + "..."
-        name, msg = "controller-error", f"the controller raised {type(err).__name__} at t = {t_err:.6g} s: {text}"
+        name, msg = RunStatus.CONTROLLER_ERROR.value, f"the controller raised {type(err).__name__} at t = {t_err:.6g} s: {text}"
     else:
         name, msg = _message(arm, status, out, opts)
     q, qd = X[:, :arm.nq], X[:, arm.nq:]
