@@ -52,7 +52,8 @@ def wilson_interval(k: int, n: int, z: float = Z95) -> tuple[float, float]:
     d = 1.0 + z * z / n
     c = (p + z * z / (2 * n)) / d
     h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return max(0.0, c - h), min(1.0, c + h)
+    # the bounds at k = 0 and k = n are exactly 0 and 1 (the formula leaves round-off there)
+    return (0.0 if k == 0 else max(0.0, c - h)), (1.0 if k == n else min(1.0, c + h))
 
 
 def _row(label: str, man: str, cc: dict, mc: dict) -> dict:
