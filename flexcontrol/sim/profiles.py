@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -128,12 +127,26 @@ class TorqueProfile:
         return u[0] if np.ndim(t) == 0 else u
 
 
+#: Largest torque CSV read, bytes (a million samples of three numbers).
+MAX_CSV_BYTES = 100_000_000
+
+
 def _read_csv(term: str, path: str) -> tuple[tuple[float, float, float], ...]:
-    p = Path(path)
+    from flexcontrol.checks import regular_file
+
+    p = regular_file("torque", path)          # no pipe, device or socket: those may never end
     try:
-        data = np.loadtxt(p, delimiter=",", ndmin=2, comments="#")
+        size = p.stat().st_size
+        if size > MAX_CSV_BYTES:
+            raise InputError("torque", term, f"names a file of {size} bytes, above the {MAX_CSV_BYTES} bytes a torque "
+                                             "profile may have")
+        text = p.read_text(encoding="utf-8", errors="replace")
     except OSError:
         raise InputError("torque", term, "names a file that cannot be read") from None
+    if not any(ln.strip() and not ln.lstrip().startswith("#") for ln in text.splitlines()):
+        raise InputError("torque", term, "names a file with no data rows (expected t,u1,u2)")
+    try:
+        data = np.loadtxt(text.splitlines(), delimiter=",", ndmin=2, comments="#")
     except ValueError:
         raise InputError("torque", term, "names a file that is not numeric CSV 't,u1,u2'") from None
     if data.shape[1] != 3 or len(data) == 0:

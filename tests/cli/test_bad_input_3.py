@@ -265,3 +265,20 @@ def test_closed_standard_output_is_an_error_not_lost_output(tmp_path):
                        pass_fds=(), close_fds=True, preexec_fn=lambda: os.close(1))
     assert r.returncode == 2
     assert one_error_line(r.stderr).startswith("error: standard output is closed")
+
+
+def test_a_torque_profile_from_a_pipe_is_refused_in_the_library_too(tmp_path):
+    """Not only the command line: TorqueProfile.parse refuses a named pipe without opening it (opening
+    one blocks until a writer comes)."""
+    from flexcontrol.sim.profiles import TorqueProfile
+
+    fifo = tmp_path / "u.csv"
+    os.mkfifo(fifo)
+    with pytest.raises(InputError, match="must be a regular file, not a named pipe"):
+        TorqueProfile.parse(f"csv:{fifo}")
+
+
+def test_an_empty_torque_file_is_one_error_line_without_a_warning_first(tmp_path, capsys):
+    (tmp_path / "empty.csv").write_text("# t,u1,u2\n")
+    assert main(["simulate", "--torque", f"csv:{tmp_path / 'empty.csv'}", "--duration", "0.1"]) == 2
+    assert "no data rows" in one_error_line(capsys.readouterr().err)
