@@ -13,7 +13,6 @@ exit status 2; a study whose checks fail ends with status 1.
 from __future__ import annotations
 
 import contextlib
-import json
 from pathlib import Path
 from typing import List, Optional
 
@@ -62,6 +61,27 @@ def _progress():
         yield for_study
 
 
+@contextlib.contextmanager
+def _compile_messages():
+    """Print this process's compilations (what, how big, how long) while the studies run."""
+    import logging
+
+    from flexcontrol.model.native import LOGGER
+
+    class _Info(logging.Handler):
+        def emit(self, record):
+            info(record.getMessage())
+
+    handler, level = _Info(), LOGGER.level
+    LOGGER.addHandler(handler)
+    LOGGER.setLevel(logging.INFO)
+    try:
+        yield
+    finally:
+        LOGGER.removeHandler(handler)
+        LOGGER.setLevel(level)
+
+
 def _known(name: str) -> None:
     from flexcontrol.studies.framework import STUDIES
 
@@ -78,7 +98,7 @@ def _run(names: list[str], preset, params, out: Path, quick: bool, executor: str
     failed = []
     import time
 
-    with _progress() as bar:
+    with _progress() as bar, _compile_messages():
         for name in names:
             started = time.perf_counter()
             with heartbeat(f"study {name}"):

@@ -26,16 +26,21 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
+import logging
 import os
 import shutil
 import subprocess
 import tempfile
+import time
 import warnings
 from pathlib import Path
 
 __all__ = ["cache_dir", "compiler_available", "build_library", "load_library", "casadi_source",
            "compile_function", "COMPILE_TIMEOUT_S", "MAX_CACHED"]
 
+#: Logger of the compilations (INFO: what is compiled, its size and level, and how long it took;
+#: the study commands print it).
+LOGGER = logging.getLogger("flexcontrol.compile")
 #: Time allowed for one compilation, s.
 COMPILE_TIMEOUT_S = 300.0
 #: Largest number of libraries kept in the cache directory.
@@ -165,7 +170,10 @@ def build_library(name: str, source: str, *, opt: str | None = None) -> Path | N
             _remove(lib)
             _remove(lib.with_suffix(".sha256"))
         if not lib.exists():
+            started = time.perf_counter()
+            LOGGER.info("compiling %s (%d kB of C, %s)", name, len(source) // 1024, opt)
             _compile(cc, source, lib, opt)
+            LOGGER.info("compiled %s in %.1f s", name, time.perf_counter() - started)
         else:
             os.utime(lib)
     except (OSError, subprocess.SubprocessError) as err:
