@@ -10,14 +10,15 @@ warm start and the fallback behind ``int fc_mpc_step(const double *x, const doub
 (see :mod:`flexcontrol.mpc.codegen`). ``nmpc-rti`` writes the real-time iteration of the default
 nonlinear MPC (``flexcontrol.build_controller("nmpc-rti", ...)``): CasADi-generated RK4 map and
 model, condensing and DAQP's sources, a Makefile building ``mpc_loop`` and ``mpc_replay`` (see
-:mod:`flexcontrol.mpc.codegen_rti`). The project is written into a temporary sibling directory
-and moved to ``--out`` when complete, so a failure leaves no partial project behind.
+:mod:`flexcontrol.mpc.codegen_rti`). ``lmpc`` is the default linear MPC
+(``flexcontrol.mpc.factory.build("lmpc", ..., transition=None)``, horizon 20) on OSQP with fixed rho
+(:data:`~flexcontrol.mpc.codegen.EXPORT_RHO`); its Makefile builds ``mpc_loop``, the controller on
+the arm's generated model for 10 s. The project is written into a temporary sibling directory and
+moved to ``--out`` when complete, so a failure leaves no partial project behind.
 """
 
 from __future__ import annotations
 
-import shutil
-import tempfile
 from pathlib import Path
 from typing import Optional, Tuple
 
@@ -40,11 +41,7 @@ def export_mpc_cmd(
     preset: Optional[str] = PresetOpt,
     params: Optional[Path] = ParamsOpt,
 ):
-    """Generate C code of an MPC controller (OSQP's embedded solver, data and a step function)."""
-    from flexcontrol.errors import InputError
-    from flexcontrol.mpc.codegen import export_lmpc, exportable_lmpc
-    from flexcontrol.mpc.problem import MPCConstraints, MPCProblem
-
+    """Generate C code of an MPC controller (the solver's sources, data, step function, closed loop)."""
     if kind not in KINDS:
         fail(f"MPC kind must be one of {', '.join(KINDS)} (got {kind!r})")
     if out.exists() and not out.is_dir():
@@ -54,46 +51,58 @@ def export_mpc_cmd(
     if torque_limit is not None and min(torque_limit) <= 0:
         fail(f"--torque-limit must be two torques > 0 in N m (got {list(torque_limit)})")
     arm = load_arm(preset, params)
-    if kind == "nmpc-rti":
-        _export_rti(arm, out, target, horizon, rate, torque_limit)
-        return
+    write = _write_rti if kind == "nmpc-rti" else _write_lmpc
+    _export(write, arm, out, joint_target(arm, target), horizon, rate, torque_limit)
+
+
+def _write_lmpc(arm, target, horizon, rate, torque_limit):
+    """``export mpc lmpc``: the default linear MPC without a set-point transition, on OSQP."""
+    from flexcontrol.mpc.codegen import export_lmpc, exportable_lmpc
+    from flexcontrol.mpc.factory import build
+
     horizon = 20 if horizon is None else horizon
-    try:
-        ocp = MPCProblem.create(arm, target=joint_target(arm, target), horizon=horizon, rate=rate,
-                                constraints=MPCConstraints(torque=torque_limit))
-        files = export_lmpc(exportable_lmpc(ocp), out)
-    except InputError as err:
-        fail(str(err))
-    info(f"wrote {len(files)} files and OSQP's sources to {out}: N = {horizon}, {rate:g} Hz; "
-         f"API int fc_mpc_step(const double *x, const double *x_ref, double *u) (see {out / 'README.md'})")
+    design = build("lmpc", arm, target=target, horizon=horizon, rate=rate, torque_limit=torque_limit, transition=None)
+    mpc = exportable_lmpc(design.problem)
+
+    def write(tmp: Path):
+        files = export_lmpc(mpc, tmp)
+        return files, (f"OSQP's sources: N = {horizon}, {rate:g} Hz; API int fc_mpc_step(const double *x, "
+                       f"const double *x_ref, double *u); closed loop: make, then mpc_loop")
+    return write
 
 
-def _export_rti(arm, out: Path, target, horizon, rate, torque_limit) -> None:
-    """``export mpc nmpc-rti``: the default RTI controller's C project, written atomically to ``out``."""
+def _write_rti(arm, target, horizon, rate, torque_limit):
+    """``export mpc nmpc-rti``: the default RTI controller."""
     from flexcontrol.controllers import build
-    from flexcontrol.errors import FlexcontrolError
     from flexcontrol.mpc.codegen_rti import export_rti
 
-    out = out.absolute()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    try:
-        ctrl = build("nmpc-rti", arm, target=joint_target(arm, target), horizon=horizon, rate=rate, torque_limit=torque_limit)
+    ctrl = build("nmpc-rti", arm, target=target, horizon=horizon, rate=rate, torque_limit=torque_limit)
+
+    def write(tmp: Path):
         files = export_rti(ctrl.design, tmp)
-        if out.exists():
-            shutil.copytree(tmp, out, dirs_exist_ok=True)
-            shutil.rmtree(tmp)
-        else:
-            tmp.rename(out)
+        p = ctrl.design.problem
+        return files, (f"DAQP's sources: N = {p.horizon}, {p.rate:g} Hz, {ctrl.design.rk4_steps} RK4 steps "
+                       f"per sample; build with make")
+    return write
+
+
+def _export(make_writer, arm, out: Path, target, horizon, rate, torque_limit) -> None:
+    """Build the controller and write its project into a temporary sibling of ``out``, moved there
+    when complete (a failure leaves no partial project behind)."""
+    from flexcontrol.errors import FlexcontrolError
+    from flexcontrol.mpc.codegen_common import write_atomically
+
+    note = []
+
+    def write(tmp: Path):
+        files, msg = make_writer(arm, target, horizon, rate, torque_limit)(tmp)
+        note.append(msg)
+        return files
+    try:
+        files = write_atomically(out, write)
     except FlexcontrolError as err:
-        shutil.rmtree(tmp, ignore_errors=True)
         fail(str(err))
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    p = ctrl.design.problem
-    info(f"wrote {len(files)} files and DAQP's sources to {out}: N = {p.horizon}, {p.rate:g} Hz, "
-         f"{ctrl.design.rk4_steps} RK4 steps per sample; build with 'make -C {out}' (see {out / 'README.md'})")
+    info(f"wrote {len(files)} files and {note[0]} (see {out.absolute() / 'README.md'})")
 
 
 def register(export_app: typer.Typer) -> None:

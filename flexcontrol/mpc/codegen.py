@@ -9,6 +9,12 @@ primal/dual warm start and the fallback (shifted previous plan, then the saturat
     int fc_mpc_step(const double *x, const double *x_ref, double *u);   /* 0: solved, 1: fallback */
     void fc_mpc_reset(void);
 
+The project also holds a closed loop, ``mpc_loop`` (``make`` builds it): the controller stepping the
+design model's CasADi-generated explicit dynamics (RK4, the plant's own substeps) from rest for
+10 s (``mpc_loop DURATION_S [TRACE.csv]``), printing the step-time distribution, the tip error
+and last ``final joint error E rad`` (the plant and its helpers are shared with the RTI export:
+:mod:`flexcontrol.mpc.codegen_common`).
+
 The generated controller makes the same computation as the Python controller it came from
 (same settings, same warm start), so both give the same torques to round-off. The Python
 controller must run OSQP without adaptive rho (embedded OSQP keeps rho fixed).
@@ -21,31 +27,51 @@ Examples
 >>> ocp = MPCProblem.create(Arm.from_preset(), target=(0.5, 0.5), horizon=10,
 ...                         constraints=MPCConstraints(torque=(1.0, 0.5)))
 >>> files = export_lmpc(exportable_lmpc(ocp), tempfile.mkdtemp())
->>> sorted(p.name for p in files)
-['README.md', 'fc_mpc.c', 'fc_mpc.h', 'fc_mpc_data.h', 'fc_workspace.c', 'fc_workspace.h']
+>>> sorted(p.name for p in files)  # doctest: +NORMALIZE_WHITESPACE
+['Makefile', 'README.md', 'fc_loop.h', 'fc_model.c', 'fc_model.h', 'fc_mpc.c', 'fc_mpc.h',
+ 'fc_mpc_data.h', 'fc_plant_data.h', 'fc_workspace.c', 'fc_workspace.h', 'mpc_loop.c']
 """
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import numpy as np
 
 from flexcontrol.errors import InputError
+from flexcontrol.mpc.codegen_common import (c_array, copy_loop_header, plant_functions, plant_header, plant_substeps,
+                                            write_model)
 
-__all__ = ["exportable_lmpc", "export_lmpc", "c_sources"]
+__all__ = ["exportable_lmpc", "export_lmpc", "c_sources", "loop_template_dir", "EXPORT_RHO"]
+
+#: Files of the closed loop (``flexcontrol/mpc/c_lmpc/``), copied as they are.
+LOOP_TEMPLATES = ("mpc_loop.c", "Makefile")
 
 _BIG = 1e29
 
 
+#: OSQP's step size of the exported controller when no settings are given. Embedded OSQP keeps rho
+#: fixed; at OSQP's default 0.1 the condensed QP with torque-limit rows stops on its residual test
+#: after 5 iterations with a plan far from optimal, and the closed loop (Python and C alike) ends
+#: 0.1-1.3 rad from the target at 10 s (preset, twice the payload with a 20 % softer link 2, half the
+#: payload with a 50 % stiffer link 1; limits (1, 0.5) and (0.3, 0.15) N m). At 0.01 all nine runs
+#: end within 5e-4 rad, with no fallback.
+EXPORT_RHO = 0.01
+
+
 def exportable_lmpc(problem, *, settings=None):
-    """A :class:`LinearMPC` that :func:`export_lmpc` can translate (condensed, OSQP, fixed rho)."""
+    """A :class:`LinearMPC` that :func:`export_lmpc` can translate (condensed, OSQP, fixed rho).
+
+    ``settings`` default: :class:`~flexcontrol.mpc.settings.OSQPSettings` with ``rho`` =
+    :data:`EXPORT_RHO`; given settings keep their ``rho``. Adaptive rho is switched off either way.
+    """
     from dataclasses import replace
 
     from flexcontrol.mpc.linear import LinearMPC
     from flexcontrol.mpc.settings import OSQPSettings
 
-    settings = replace(settings or OSQPSettings(), adaptive_rho=False)
+    settings = replace(settings or OSQPSettings(rho=EXPORT_RHO), adaptive_rho=False)
     return LinearMPC(problem, formulation="condensed", qp_solver="osqp", settings=settings)
 
 
@@ -82,13 +108,6 @@ def _shift_maps(qp):
     return np.rint(ix).astype(int), np.rint(iy).astype(int)
 
 
-def _array(name, a, ctype="double"):
-    a = np.asarray(a).ravel()
-    fmt = (lambda v: f"{v:.17g}") if ctype == "double" else (lambda v: str(int(v)))
-    body = ",\n  ".join(", ".join(fmt(v) for v in a[i:i + 6]) for i in range(0, len(a), 6)) or "0"
-    return f"static const {ctype} {name}[{max(1, len(a))}] = {{\n  {body}\n}};\n"
-
-
 def _data_header(mpc, maps, ix, iy) -> str:
     p, qp = mpc.problem, mpc._qp
     (q0, Q), (l0, L), (u0, U) = maps
@@ -96,11 +115,11 @@ def _data_header(mpc, maps, ix, iy) -> str:
     umax = np.full(2, np.inf) if lim is None else np.asarray(lim, float)
     parts = [f"#define FC_NX {p.nx}\n#define FC_N {p.horizon}\n#define FC_NVAR {qp.nvar}\n"
              f"#define FC_NROWS {qp.nrows}\n#define FC_NIN {2 * p.nx + 2}\n"
-             f"#define FC_HAS_UMAX {0 if lim is None else 1}\n",
-             _array("fc_q0", q0), _array("fc_Q", Q), _array("fc_l0", np.clip(l0, -_BIG * 10, _BIG * 10)), _array("fc_L", L),
-             _array("fc_u0", np.clip(u0, -_BIG * 10, _BIG * 10)), _array("fc_U", U),
-             _array("fc_ix", ix, "int"), _array("fc_iy", iy, "int"),
-             _array("fc_K", p.lqr_gain), _array("fc_umax", np.where(np.isfinite(umax), umax, 0.0))]
+             f"#define FC_HAS_UMAX {0 if lim is None else 1}\n#define FC_RATE {float(p.rate):.17g}\n",
+             c_array("fc_q0", q0), c_array("fc_Q", Q), c_array("fc_l0", np.clip(l0, -_BIG * 10, _BIG * 10)), c_array("fc_L", L),
+             c_array("fc_u0", np.clip(u0, -_BIG * 10, _BIG * 10)), c_array("fc_U", U),
+             c_array("fc_ix", ix, "int"), c_array("fc_iy", iy, "int"),
+             c_array("fc_K", p.lqr_gain), c_array("fc_umax", np.where(np.isfinite(umax), umax, 0.0))]
     return "/* Data of the MPC QP (generated). */\n#ifndef FC_MPC_DATA_H\n#define FC_MPC_DATA_H\n" + "".join(parts) + "#endif\n"
 
 
@@ -132,7 +151,19 @@ KKT factorisation fixed at generation), the first planned torque, clipped to the
 If the solve fails, the previous plan's next torque is used, and beyond the plan the saturated
 LQR `u = -K (x - x_ref)`.
 
-## Build
+## Closed loop
+
+```sh
+make                   # builds mpc_loop (CC, CFLAGS as usual)
+./mpc_loop             # 10 s from rest on the design model: step times, tip error, final joint error
+./mpc_loop 5 run.csv   # 5 s, and one row t, x, u per sample into run.csv
+```
+
+`mpc_loop.c` steps `fc_mpc_step` on the arm's generated explicit model (`fc_model.c`: `fc_ode`,
+`fc_tip`), integrated by RK4 with `FC_PLANT_SUBSTEPS` steps per sample (`fc_plant_data.h`,
+`fc_loop.h`).
+
+## Build into your own program
 
 ```sh
 cc -O2 -std=c99 -I. -Iinc/public -Iinc/private src/*.c fc_workspace.c fc_mpc.c your_main.c -lm
@@ -143,6 +174,22 @@ cc -O2 -std=c99 -I. -Iinc/public -Iinc/private src/*.c fc_workspace.c fc_mpc.c y
 def c_sources() -> Path:
     """Directory of the hand-written C sources of the generated controller (``fc_mpc.c``, ``fc_mpc.h``)."""
     return Path(__file__).parent
+
+
+def loop_template_dir() -> Path:
+    """Directory of the closed loop's templates (``mpc_loop.c``, ``Makefile``)."""
+    return Path(__file__).parent / "c_lmpc"
+
+
+def _write_loop(mpc, out: Path) -> None:
+    """The closed loop on the design model: ``fc_model.c``/``.h``, ``fc_plant_data.h``, ``fc_loop.h``, templates."""
+    p = mpc.problem
+    sizes = write_model(out, plant_functions(p.arm))
+    (out / "fc_plant_data.h").write_text(plant_header(p.arm, x_ref=p.x_ref[-1], rate=p.rate,
+                                                      substeps=plant_substeps(p.arm, p.dt), sizes=sizes))
+    copy_loop_header(out)
+    for name in LOOP_TEMPLATES:
+        shutil.copyfile(loop_template_dir() / name, out / name)
 
 
 def export_lmpc(mpc, out, *, x0=None) -> list[Path]:
@@ -184,5 +231,7 @@ def export_lmpc(mpc, out, *, x0=None) -> list[Path]:
     for name in ("fc_mpc.c", "fc_mpc.h"):
         (out / name).write_text((src / name).read_text())
     (out / "README.md").write_text(README)
+    _write_loop(mpc, out)
     return sorted(out / n for n in ("README.md", "fc_mpc.c", "fc_mpc.h", "fc_mpc_data.h", "fc_workspace.c",
-                                    "fc_workspace.h"))
+                                    "fc_workspace.h", "fc_model.c", "fc_model.h", "fc_plant_data.h", "fc_loop.h",
+                                    *LOOP_TEMPLATES))

@@ -5,7 +5,9 @@ in ``mode="rti"`` on the DAQP QP solver (:class:`~flexcontrol.mpc.dense.DenseQP`
 
 * ``fc_model.c`` / ``fc_model.h``: CasADi's generated code of the one-sample RK4 shooting map with
   its exact Jacobians, ``(x, u) -> (x_next, A, B)`` (the same ``rk4_steps`` as the Python
-  controller), and of the model's explicit dynamics ``(x, u) -> dx/dt`` (the plant of ``mpc_loop``);
+  controller), and of the model's explicit dynamics ``(x, u) -> dx/dt`` and tip position (the plant
+  of ``mpc_loop``; ``fc_plant_data.h`` and ``fc_loop.h``, shared with the linear MPC's export:
+  :mod:`flexcontrol.mpc.codegen_common`);
 * ``fc_rti.c`` / ``fc_rti.h``: condensing, QP data, DAQP solve, shift and fallback in plain C
   (static memory; ``init``, ``prepare``, ``feedback``, ``shift``, ``step``);
 * ``fc_rti_data.h``: the problem's constants (weights, terminal weight, bounds, LQR gain,
@@ -27,18 +29,18 @@ Examples
 >>> mpc = build("nmpc-rti", Arm.from_preset(), target=(0.5, 0.5), horizon=5)
 >>> files = export_rti(mpc, tempfile.mkdtemp())
 >>> sorted(p.name for p in files if p.suffix == ".h")
-['fc_model.h', 'fc_rti.h', 'fc_rti_data.h']
+['fc_loop.h', 'fc_model.h', 'fc_plant_data.h', 'fc_rti.h', 'fc_rti_data.h']
 """
 
 from __future__ import annotations
 
-import math
 import shutil
 from pathlib import Path
 
 import numpy as np
 
 from flexcontrol.errors import InputError
+from flexcontrol.mpc.codegen_common import c_array, copy_loop_header, plant_functions, plant_header, write_model
 
 __all__ = ["check_exportable", "export_rti", "template_dir", "daqp_dir"]
 
@@ -86,18 +88,6 @@ def check_exportable(mpc) -> None:
         raise InputError("transition", tr.profile, "must be a quintic or step profile without a delay table")
 
 
-def _array(name, a, ctype="double"):
-    a = np.asarray(a).ravel()
-
-    def fmt(v):
-        if ctype != "double":
-            return str(int(v))
-        return f"{v:.17g}" if math.isfinite(v) else ("HUGE_VAL" if v > 0 else "(-HUGE_VAL)")
-
-    body = ",\n  ".join(", ".join(fmt(v) for v in a[i:i + 6]) for i in range(0, len(a), 6)) or "0"
-    return f"static const {ctype} {name}[{max(1, len(a))}] = {{\n  {body}\n}};\n"
-
-
 def _bound_data(qp):
     """Bound groups: (first row, rows per stage, first row of C) and the stacked C, lower, upper."""
     row0, m, c0, C, lo, hi = [], [], [], [], [], []
@@ -119,17 +109,17 @@ def _transition_data(p) -> str:
     tr = p.transition
     if tr is None:
         return ("#define FC_HAS_TRANSITION 0\n#define FC_TR_QUINTIC 1\n#define FC_TR_NIMP 1\n#define FC_TR_STRETCH 0\n"
-                + _array("fc_tr_amp", [1.0]) + _array("fc_tr_delay", [0.0])
-                + "static const double fc_tr_duration = 1.0;\n" + _array("fc_tr_dpr", np.zeros(4))
-                + _array("fc_tr_allowed", np.ones(2)))
+                + c_array("fc_tr_amp", [1.0]) + c_array("fc_tr_delay", [0.0])
+                + "static const double fc_tr_duration = 1.0;\n" + c_array("fc_tr_dpr", np.zeros(4))
+                + c_array("fc_tr_allowed", np.ones(2)))
     stretch = tr.profile != "step" and tr.deflection_per_rad is not None and tr.allowed_deflection is not None
     dpr = np.asarray(tr.deflection_per_rad, float) if stretch else np.zeros((2, 2))
     allowed = np.asarray(tr.allowed_deflection, float) if stretch else np.ones(2)
     return (f"#define FC_HAS_TRANSITION 1\n#define FC_TR_QUINTIC {int(tr.profile == 'quintic')}\n"
             f"#define FC_TR_NIMP {len(tr.amplitudes)}\n#define FC_TR_STRETCH {int(stretch)}\n"
-            + _array("fc_tr_amp", tr.amplitudes) + _array("fc_tr_delay", tr.delays)
+            + c_array("fc_tr_amp", tr.amplitudes) + c_array("fc_tr_delay", tr.delays)
             + f"static const double fc_tr_duration = {float(tr.duration):.17g};\n"
-            + _array("fc_tr_dpr", dpr) + _array("fc_tr_allowed", allowed))
+            + c_array("fc_tr_dpr", dpr) + c_array("fc_tr_allowed", allowed))
 
 
 def _data_header(mpc, sizes) -> str:
@@ -145,17 +135,17 @@ def _data_header(mpc, sizes) -> str:
         f"#define FC_REG {float(qp.reg):.17g}\n#define FC_HAS_UMAX {int(qp.umax is not None)}\n"
         f"#define FC_NBG {nbg}\n#define FC_NGROUP {len(grp_row0)}\n"
         f"#define FC_ITER_LIMIT {int(qp._iter_limit)}\n#define FC_TIME_LIMIT {float(qp._time_limit):.17g}\n"
-        f"#define FC_RK4_STEPS {mpc.rk4_steps}\n#define FC_PLANT_SUBSTEPS {PLANT_REFINEMENT * mpc.rk4_steps}\n",
+        f"#define FC_RK4_STEPS {mpc.rk4_steps}\n",
         "".join(f"#define FC_RK4_SZ_{k.upper()} {v}\n" for k, v in sizes.items()),
-        _array("fc_W", p.cost_weight), _array("fc_P", p.terminal), _array("fc_Hu", qp.Hu),
-        _array("fc_Fu", qp.Fu), _array("fc_Fd", qp.Fd),
-        _array("fc_Cb", Cb), _array("fc_blo", blo), _array("fc_bhi", bhi),
-        _array("fc_bg_row0", row0, "int"), _array("fc_bg_m", m, "int"), _array("fc_bg_c0", c0, "int"),
-        _array("fc_grp_row0", grp_row0, "int"), _array("fc_grp_m", grp_m, "int"),
-        _array("fc_sense0", qp.sense0, "int"),
+        c_array("fc_W", p.cost_weight), c_array("fc_P", p.terminal), c_array("fc_Hu", qp.Hu),
+        c_array("fc_Fu", qp.Fu), c_array("fc_Fd", qp.Fd),
+        c_array("fc_Cb", Cb), c_array("fc_blo", blo), c_array("fc_bhi", bhi),
+        c_array("fc_bg_row0", row0, "int"), c_array("fc_bg_m", m, "int"), c_array("fc_bg_c0", c0, "int"),
+        c_array("fc_grp_row0", grp_row0, "int"), c_array("fc_grp_m", grp_m, "int"),
+        c_array("fc_sense0", qp.sense0, "int"),
         f"static const double fc_rho_soft = {rho:.17g};\nstatic const double fc_w_soft = {float(c.penalty):.17g};\n",
-        _array("fc_K", p.lqr_gain), _array("fc_umax", umax),
-        _array("fc_xref", p.x_ref[-1]), _array("fc_uref", p.u_ref[-1]),
+        c_array("fc_K", p.lqr_gain), c_array("fc_umax", umax),
+        c_array("fc_xref", p.x_ref[-1]), c_array("fc_uref", p.u_ref[-1]),
         _transition_data(p),
     ]
     return ("/* Data of the RTI controller (generated by flexcontrol; see README.md). */\n"
@@ -163,7 +153,7 @@ def _data_header(mpc, sizes) -> str:
 
 
 def _model_code(mpc, out: Path) -> dict:
-    """Write ``fc_model.c``/``.h`` (RK4 map with dense Jacobians, explicit dynamics); work sizes."""
+    """Write ``fc_model.c``/``.h`` (RK4 map with dense Jacobians; the plant's model and tip); work sizes."""
     import casadi as ca
 
     from flexcontrol.mpc.base import rk4_step_function
@@ -173,14 +163,7 @@ def _model_code(mpc, out: Path) -> dict:
     x, u = ca.SX.sym("x", p.nx), ca.SX.sym("u", 2)
     xn, A, B = F(x, u)
     Fd = ca.Function("fc_rk4_step", [x, u], [xn, ca.densify(A), ca.densify(B)], ["x", "u"], ["x_next", "A", "B"])
-    ode = p.arm.casadi_function("ode")
-    fode = ca.Function("fc_ode", [x, u], [ode(x, u)], ["x", "u"], ["xdot"])
-    cg = ca.CodeGenerator("fc_model.c", {"with_header": True})
-    cg.add(Fd)
-    cg.add(fode)
-    cg.generate(str(out) + "/")
-    return {"arg": max(Fd.sz_arg(), fode.sz_arg()), "res": max(Fd.sz_res(), fode.sz_res()),
-            "iw": max(Fd.sz_iw(), fode.sz_iw()), "w": max(Fd.sz_w(), fode.sz_w())}
+    return write_model(out, [Fd, *plant_functions(p.arm)])
 
 
 def export_rti(mpc, out) -> list[Path]:
@@ -195,6 +178,10 @@ def export_rti(mpc, out) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     sizes = _model_code(mpc, out)
     (out / "fc_rti_data.h").write_text(_data_header(mpc, sizes))
+    p = mpc.problem
+    (out / "fc_plant_data.h").write_text(plant_header(p.arm, x_ref=p.x_ref[-1], rate=p.rate,
+                                                      substeps=PLANT_REFINEMENT * mpc.rk4_steps, sizes=sizes))
+    copy_loop_header(out)
     src = template_dir()
     for name in TEMPLATES:
         shutil.copyfile(src / name, out / name)
@@ -204,4 +191,5 @@ def export_rti(mpc, out) -> list[Path]:
                         ignore=shutil.ignore_patterns("__pycache__"))
     shutil.copyfile(daqp_dir() / "LICENSE", dq / "LICENSE")
     mpc.reset()
-    return sorted(out / n for n in (*TEMPLATES, "fc_rti_data.h", "fc_model.c", "fc_model.h"))
+    return sorted(out / n for n in (*TEMPLATES, "fc_rti_data.h", "fc_model.c", "fc_model.h", "fc_plant_data.h",
+                                    "fc_loop.h"))

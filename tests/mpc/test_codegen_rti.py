@@ -36,6 +36,13 @@ def _other_arm():
     return Arm(dataclasses.replace(p, link2=l2, payload=dataclasses.replace(p.payload, mass=2 * p.payload.mass)))
 
 
+def _light_arm():
+    """The preset with half the payload and a 50 % stiffer first link."""
+    p = Arm.from_preset().parameters
+    l1 = dataclasses.replace(p.link1, flexural_rigidity=1.5 * p.link1.flexural_rigidity)
+    return Arm(dataclasses.replace(p, link1=l1, payload=dataclasses.replace(p.payload, mass=0.5 * p.payload.mass)))
+
+
 def _export_and_make(mpc, out):
     export_rti(mpc, out)
     # the generated model at -O0: compiles in seconds and gives the same results as the default -O1
@@ -94,6 +101,25 @@ def test_replay_matches_python_on_another_arm(tmp_path, monkeypatch):
     err, u = _replay_error(arm, make, out, 0.6, tmp_path)
     assert err <= REPLAY_BAR
     assert np.max(np.abs(u[:, 0])) == pytest.approx(0.3, abs=1e-12)    # the torque limit binds
+    assert _loop_error(out, 6.0) <= 0.01                                # slower with the limit
+
+
+def test_replay_and_closed_loop_on_a_third_arm(tmp_path, monkeypatch):
+    monkeypatch.setenv("FLEXCONTROL_NO_COMPILE", "1")                  # as above
+    arm = _light_arm()
+    make = lambda: fc.build_controller("nmpc-rti", arm, target=(-0.3, 0.6), horizon=20)  # noqa: E731
+    out = _export_and_make(make().design, tmp_path / "c")
+    assert _replay_error(arm, make, out, 0.5, tmp_path)[0] <= REPLAY_BAR
+    assert _loop_error(out) <= 0.01
+
+
+def _loop_error(out, duration=None):
+    """Final joint error of the generated closed loop (its last line), rad; no fallback on the way."""
+    r = subprocess.run([str(out / "mpc_loop")] + ([] if duration is None else [str(duration)]), capture_output=True,
+                       text=True, timeout=120, check=True)
+    assert re.search(r"^fallbacks: 0 of \d+ samples$", r.stdout, re.M)
+    assert re.search(r"^tip error: final \S+ m, RMS \S+ m$", r.stdout, re.M)
+    return float(re.fullmatch(r"final joint error (\S+) rad at t = \S+ s", r.stdout.strip().splitlines()[-1]).group(1))
 
 
 def test_fallbacks_match_python(tmp_path):

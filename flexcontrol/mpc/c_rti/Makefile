@@ -26,7 +26,7 @@ build/fc_model.o: fc_model.c fc_model.h | build
 build/fc_rti.o: fc_rti.c fc_rti.h fc_rti_data.h fc_model.h | build
 	$(CC) $(STD) $(CFLAGS) $(INC) -c $< -o $@
 
-mpc_loop: mpc_loop.c $(OBJ)
+mpc_loop: mpc_loop.c fc_loop.h fc_plant_data.h $(OBJ)
 	$(CC) $(STD) $(CFLAGS) $(INC) mpc_loop.c $(OBJ) -o $@ -lm
 
 mpc_replay: mpc_replay.c $(OBJ)
