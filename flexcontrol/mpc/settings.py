@@ -46,6 +46,7 @@ class OSQPSettings:
             raise InputError("osqp.check_termination", self.check_termination, "must be an integer >= 0")
 
     def as_dict(self) -> dict:
+        """The settings as OSQP's keyword arguments (``time_limit`` None is left out: no limit)."""
         d = {f.name: getattr(self, f.name) for f in fields(self)}
         if d["time_limit"] is None:
             del d["time_limit"]

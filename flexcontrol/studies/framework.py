@@ -175,6 +175,7 @@ class StudyResult:
         object.__setattr__(self, "captions", {str(k): str(v) for k, v in self.captions.items()})
 
     def to_dict(self) -> dict:
+        """The result as the JSON-ready dict of ``results.json`` (without the arm, which the runner adds)."""
         return {"name": self.name, "title": self.title, "summary": self.summary,
                 "figures": list(self.figures), "tables": [dict(t) for t in self.tables],
                 "metrics": dict(self.metrics), "success": self.success, "status": self.status,
