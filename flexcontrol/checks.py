@@ -124,3 +124,38 @@ def joint_angles(name: str, value, ranges, *, error=InputError) -> tuple[float, 
             raise error(f"{name} theta{j}", float(v), f"must be at most {MAX_ANGLE:g} rad in magnitude (a set-point, "
                                                        "not a count of turns)")
     return float(vals[0]), float(vals[1])
+
+
+def npz_shapes(path) -> dict:
+    """``{member: (shape, dtype)}`` of an ``.npz`` archive, read from each ``.npy`` header alone
+    (a few hundred bytes decompressed per member): an archive whose arrays would unpack to more
+    than it should is refused before its data is decompressed.
+
+    Raises
+    ------
+    OSError, ValueError, zipfile.BadZipFile
+        If the archive or a header cannot be read.
+
+    Examples
+    --------
+    >>> import io, tempfile, os
+    >>> f = os.path.join(tempfile.mkdtemp(), "a.npz")
+    >>> np.savez_compressed(f, t=np.zeros(5), x=np.zeros((5, 4), dtype=np.float32))
+    >>> {k: (s, str(d)) for k, (s, d) in sorted(npz_shapes(f).items())}
+    {'t': ((5,), 'float64'), 'x': ((5, 4), 'float32')}
+    """
+    import zipfile
+
+    out = {}
+    with zipfile.ZipFile(path) as zf:
+        for info in zf.infolist():
+            if not info.filename.endswith(".npy"):
+                continue
+            with zf.open(info) as fh:
+                version = np.lib.format.read_magic(fh)
+                if version == (1, 0):
+                    shape, _, dtype = np.lib.format.read_array_header_1_0(fh)
+                else:
+                    shape, _, dtype = np.lib.format.read_array_header_2_0(fh)
+            out[info.filename[:-4]] = (tuple(int(v) for v in shape), dtype)
+    return out

@@ -192,6 +192,7 @@ class FeedforwardPlan:
         if head not in (b"PK\x03\x04", b"PK\x05\x06"):
             raise bad("is not an .npz archive (a zip file)", f"first bytes {head!r}")
         try:
+            _check_plan_shapes(checks.npz_shapes(p), bad)   # before any array is decompressed
             with np.load(p, allow_pickle=False) as z:
                 missing = [k for k in (*_ARRAYS, "meta") if k not in z.files]
                 if missing:
@@ -212,19 +213,34 @@ class FeedforwardPlan:
             raise bad("has unknown plan metadata", err) from None
 
 
-def _check_plan_arrays(a: dict, bad) -> None:
-    """Numbers, shapes (t (n,), u_ff (n, 2), x_ref (n, nx), tip_ref (n, 2)), finiteness and increasing time."""
+def _check_plan_shapes(shapes: dict, bad) -> None:
+    """Numbers and shapes (t (n,), u_ff (n, 2), x_ref (n, nx), tip_ref (n, 2)) from ``{name: (shape,
+    dtype)}``; missing members are left to the caller."""
+    if any(k not in shapes for k in _ARRAYS):
+        return
     for k in _ARRAYS:
-        if a[k].dtype.kind not in "fiu":
-            raise bad(f"array {k} must hold numbers", f"dtype {a[k].dtype}")
-    t = a["t"]
-    n = t.shape[0] if t.ndim == 1 else -1
+        if np.dtype(shapes[k][1]).kind not in "fiu":
+            raise bad(f"array {k} must hold numbers", f"dtype {shapes[k][1]}")
+    ts = shapes["t"][0]
+    n = ts[0] if len(ts) == 1 else -1
     if n < 2:
-        raise bad("array t must have shape (n,) with n >= 2", f"shape {t.shape}")
-    nx = a["x_ref"].shape[1] if a["x_ref"].ndim == 2 else -1
+        raise bad("array t must have shape (n,) with n >= 2", f"shape {ts}")
+    xs = shapes["x_ref"][0]
+    nx = xs[1] if len(xs) == 2 else -1
     for k, shape in (("u_ff", (n, 2)), ("x_ref", (n, nx)), ("tip_ref", (n, 2))):
-        if a[k].shape != shape or nx < 4:
-            raise bad(f"array {k} must have shape {shape}", f"shape {a[k].shape}")
+        if tuple(shapes[k][0]) != shape or nx < 4 or nx > 256:
+            raise bad(f"array {k} must have shape {shape}", f"shape {tuple(shapes[k][0])}")
+    from flexcontrol.limits import memory_budget
+
+    total = sum(int(np.prod(sh)) * np.dtype(dt).itemsize for sh, dt in shapes.values())
+    if total > memory_budget():
+        raise bad(f"would unpack to {total / 2**30:.3g} GiB, above the memory limit", f"{n} samples")
+
+
+def _check_plan_arrays(a: dict, bad) -> None:
+    """Numbers, shapes (:func:`_check_plan_shapes`), finiteness and increasing time."""
+    _check_plan_shapes({k: (a[k].shape, a[k].dtype) for k in _ARRAYS}, bad)
+    t = a["t"]
     for k in _ARRAYS:
         nonfinite = ~np.isfinite(a[k].astype(float))
         if nonfinite.any():

@@ -163,6 +163,7 @@ def _read_npz(p: Path) -> tuple[dict, dict]:
     if head not in (b"PK\x03\x04", b"PK\x05\x06"):  # a zip file (the second: an empty one)
         raise _bad(p, "is not an .npz archive (a zip file)", f"first bytes {head!r}")
     try:
+        _check_shapes(p, _npz_shapes(p))          # before any array is decompressed
         with np.load(p, allow_pickle=False) as z:
             missing = [k for k in _ARRAYS if k not in z.files]
             if missing:
@@ -177,6 +178,36 @@ def _read_npz(p: Path) -> tuple[dict, dict]:
         # ValueError covers numpy's pickled or malformed arrays and json's JSONDecodeError
         raise _bad(p, "cannot be read as a trajectory", f"{type(err).__name__}: {err}") from None
     return arrays, meta
+
+
+def _npz_shapes(p: Path) -> dict:
+    from flexcontrol.checks import npz_shapes
+
+    return npz_shapes(p)
+
+
+def _check_shapes(p: Path, shapes: dict) -> None:
+    """Numbers and shapes (t (n,), q and qd (n, nq), u and tip (n, 2), energy (n,)) from ``{name:
+    (shape, dtype)}``, and the memory budget of all of them; missing members are left to the caller."""
+    from flexcontrol.limits import memory_budget
+
+    if any(k not in shapes for k in _ARRAYS):
+        return
+    for k in _ARRAYS:
+        if np.dtype(shapes[k][1]).kind not in "fiu":
+            raise _bad(p, f"array {k} must hold numbers", f"dtype {shapes[k][1]}")
+    ts, qs = tuple(shapes["t"][0]), tuple(shapes["q"][0])
+    n = ts[0] if len(ts) == 1 else -1
+    if n < 1:
+        raise _bad(p, "array t must have shape (n,) with n >= 1", f"shape {ts}")
+    nq = qs[1] if len(qs) == 2 else -1
+    want = dict(q=(n, nq), qd=(n, nq), u=(n, 2), tip=(n, 2), energy=(n,))
+    for k, shape in want.items():
+        if tuple(shapes[k][0]) != shape or nq < 2:
+            raise _bad(p, f"array {k} must have shape {shape} ({n} samples, nq >= 2)", f"shape {tuple(shapes[k][0])}")
+    total = sum(int(np.prod(sh)) * np.dtype(dt).itemsize for sh, dt in shapes.values())
+    if total > memory_budget():
+        raise _bad(p, f"would unpack to {total / 2**30:.3g} GiB, above the memory limit", f"{n} samples")
 
 
 def _read_csv(p: Path) -> tuple[dict, dict]:
@@ -198,20 +229,11 @@ def _read_csv(p: Path) -> tuple[dict, dict]:
 
 
 def _check_arrays(p: Path, a: dict) -> None:
-    """Shapes (t (n,), q and qd (n, nq), u and tip (n, 2), energy (n,)), numeric finite values,
-    at least one sample and strictly increasing time."""
-    for k in _ARRAYS:
-        if a[k].dtype.kind not in "fiu":
-            raise _bad(p, f"array {k} must hold numbers", f"dtype {a[k].dtype}")
+    """Shapes (:func:`_check_shapes`), numeric finite values, at least one sample and strictly
+    increasing time."""
+    _check_shapes(p, {k: (a[k].shape, a[k].dtype) for k in _ARRAYS})
     t = a["t"]
-    n = t.shape[0] if t.ndim == 1 else -1
-    if n < 1:
-        raise _bad(p, "array t must have shape (n,) with n >= 1", f"shape {t.shape}")
-    nq = a["q"].shape[1] if a["q"].ndim == 2 else -1
-    want = dict(q=(n, nq), qd=(n, nq), u=(n, 2), tip=(n, 2), energy=(n,))
-    for k, shape in want.items():
-        if a[k].shape != shape or nq < 2:
-            raise _bad(p, f"array {k} must have shape {shape} ({n} samples, nq >= 2)", f"shape {a[k].shape}")
+    n = t.shape[0]
     for k in _ARRAYS:
         bad = ~np.isfinite(a[k].astype(float))
         if bad.any():

@@ -282,3 +282,39 @@ def test_an_empty_torque_file_is_one_error_line_without_a_warning_first(tmp_path
     (tmp_path / "empty.csv").write_text("# t,u1,u2\n")
     assert main(["simulate", "--torque", f"csv:{tmp_path / 'empty.csv'}", "--duration", "0.1"]) == 2
     assert "no data rows" in one_error_line(capsys.readouterr().err)
+
+
+def _npz_with_headers(path, members):
+    """An .npz whose members carry the given ``{name: (shape, data bytes)}``: the header declares the
+    shape, the data may be short (an archive that would unpack to far more than it holds)."""
+    import io
+    import zipfile
+
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for name, (shape, data) in members.items():
+            buf = io.BytesIO()
+            np.lib.format.write_array_header_1_0(buf, {"descr": "<f8", "fortran_order": False, "shape": shape})
+            zf.writestr(f"{name}.npy", buf.getvalue() + data)
+    return path
+
+
+def test_a_plan_that_would_unpack_to_gigabytes_is_refused_from_its_headers(tmp_path, capsys):
+    """The shape check runs on the .npy headers before any array is decompressed: the archive's
+    x_ref declares 30 million rows (1.9 GB) against a 1000-sample time grid."""
+    n = 1000
+    members = {"t": ((n,), np.arange(n, dtype="<f8").tobytes()), "u_ff": ((n, 2), bytes(16 * n)),
+               "x_ref": ((30_000_000, 8), b""), "tip_ref": ((n, 2), bytes(16 * n))}
+    p = _npz_with_headers(tmp_path / "bomb.npz", members)
+    assert main(["simulate", "--plan", str(p), "--controller", "none"]) == 2
+    assert "array x_ref must have shape (1000, 8) (got 'shape (30000000, 8)')" in one_error_line(capsys.readouterr().err)
+
+
+def test_a_trajectory_that_would_unpack_beyond_the_memory_budget_is_refused_from_its_headers(tmp_path):
+    from flexcontrol.sim.trajectory import Trajectory
+
+    n = 200_000_000      # consistent shapes, 4.8 GB declared: above the default 2 GiB budget
+    members = {k: (shape, b"") for k, shape in (("t", (n,)), ("q", (n, 6)), ("qd", (n, 6)), ("u", (n, 2)),
+                                                   ("tip", (n, 2)), ("energy", (n,)))}
+    p = _npz_with_headers(tmp_path / "bomb.npz", members)
+    with pytest.raises(InputError, match="would unpack to .* GiB, above the memory limit"):
+        Trajectory.load(p)
