@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from flexcontrol.mpc.base import rk4_step_function
+from flexcontrol.mpc.shooting_batch import rk4_batch
 from flexcontrol.mpc.problem import MPCProblem, OSQPSettings
 
 __all__ = ["RealTimeIteration"]
@@ -48,6 +49,7 @@ class RealTimeIteration:
         self.problem = p
         self.F = rk4_step_function(p.arm, p.dt, rk4_steps, compiled=True)
         self.Fmap = self.F.map(p.horizon)
+        self._batch = rk4_batch(p.arm, p.dt, rk4_steps)      # the same map in one compiled call (None: Fmap)
         self.qp = condensed_qp(p, qp_solver=qp_solver, settings=settings, regularisation=regularisation)
         self._tipjac = p.arm.casadi_function("tip_jacobian").map(p.horizon) if p.output == "tip" else None
         #: ``window(k, n) -> (Xr, Ur, zref)``: the reference from sample ``k`` (the controller's,
@@ -95,9 +97,13 @@ class RealTimeIteration:
         p = self.problem
         N, nx, nq = p.horizon, p.nx, p.arm.nq
         Xg, Ug = self.Xg, self.Ug
-        xn, A, B = (np.asarray(v) for v in self.Fmap(Xg[:-1].T, Ug.T))
-        A = A.reshape(nx, N, nx).transpose(1, 0, 2)
-        B = B.reshape(nx, N, 2).transpose(1, 0, 2)
+        if self._batch is not None:
+            xn, A, B = self._batch(Xg[:-1], Ug)
+            xn = xn.T
+        else:
+            xn, A, B = (np.asarray(v) for v in self.Fmap(Xg[:-1].T, Ug.T))
+            A = A.reshape(nx, N, nx).transpose(1, 0, 2)
+            B = B.reshape(nx, N, 2).transpose(1, 0, 2)
         r = xn.T - Xg[1:]
         if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B)) and np.all(np.isfinite(r))):
             self.k_prepared = None
