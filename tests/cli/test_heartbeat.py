@@ -100,12 +100,15 @@ def test_interruption_is_unchanged(tmp_path, sig, method, status, last):
                    cwd=tmp_path, env=_env(0), timeout=600)
     proc = subprocess.Popen(EXE + ["simulate", "--duration", "500", "--method", method, "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path, env=_env(0.2))
-    # signal once the run is under way (its first heartbeat), however long start-up takes
+    # signal once the run is under way (a heartbeat at 1 s or later: start-up, which builds the model
+    # functions in CasADi, is over; a SIGINT that lands inside CasADi's own handler is consumed there),
+    # however long start-up takes
     head, deadline = [], time.monotonic() + 240
     while time.monotonic() < deadline:
         line = proc.stderr.readline()
         head.append(line)
-        if not line or LINE.match(line.rstrip("\n")):
+        m = LINE.match(line.rstrip("\n"))
+        if not line or (m and int(m.group("s")) >= 1):
             break
     proc.send_signal(sig)
     _, rest = proc.communicate(timeout=60)
