@@ -12,6 +12,7 @@ __all__ = [
     "ModeSolveError",
     "ModelValidityError",
     "InputError",
+    "CompileError",
     "FlexcontrolWarning",
     "StabilityWarning",
 ]
@@ -39,6 +40,11 @@ class InputError(FlexcontrolError, ValueError):
         self.value = value
         self.reason = reason
         super().__init__(f"{field} {reason} (got {_short(value)})")
+
+
+class CompileError(FlexcontrolError, RuntimeError):
+    """Generated C code could not be compiled, or its compilation exceeded the time the user set
+    (``FLEXCONTROL_COMPILE_TIMEOUT``): the run stops rather than continue on a different path."""
 
 
 class ModeSolveError(FlexcontrolError, RuntimeError):

@@ -32,7 +32,6 @@ import platform
 import re
 import time
 import uuid
-import warnings
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -200,12 +199,14 @@ def _compile(name: str, src: str) -> Path:
 
     if compiler_available() is None:
         raise FMUBuildError("no C compiler (set CC, or unset FLEXCONTROL_NO_COMPILE): the FMU needs a binary")
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
+    from flexcontrol.errors import CompileError
+
+    try:
         lib = build_library(name, src)
-    if lib is None:
-        why = str(caught[-1].message) if caught else "no library"
-        raise FMUBuildError(f"C compilation of the FMU failed: {why}")
+    except CompileError as err:
+        raise FMUBuildError(f"the FMU's binary: {err}") from None
+    if lib is None:  # pragma: no cover - compiler_available() said there is one
+        raise FMUBuildError("C compilation of the FMU failed: no library")
     return lib
 
 

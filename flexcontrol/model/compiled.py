@@ -79,7 +79,7 @@ class CompiledModel:
             nq = f.nnz_in(0)
             fns["fd"] = ca.Function("fcm_fd", sym, [fns["ode"](ca.vertcat(sym[0], sym[1]), sym[2])[nq:]])
         src = casadi_source(*fns.values()) + "\n".join(_wrapper(f, k) for k, f in fns.items())
-        lib = load_library(name, src)
+        lib = load_library(name, src, [f"fc_{k}{x}" for k in fns for x in ("", "_batch")])
         if lib is None:
             raise OSError("no compiled model library")
         self.lib = lib

@@ -38,7 +38,7 @@ def rk4_batch(arm, dt: float, steps: int):
     """
     import casadi as ca
 
-    from flexcontrol.model.native import build_library, casadi_source
+    from flexcontrol.model.native import casadi_source, load_library
     from flexcontrol.mpc.base import rk4_step_function
 
     cache = _CACHE.setdefault(arm, {})
@@ -56,8 +56,8 @@ def rk4_batch(arm, dt: float, steps: int):
             f"    arg[0] = X + (long)k * {nx}; arg[1] = U + (long)k * 2;\n"
             f"    res[0] = xn + (long)k * {nx}; res[1] = A + (long)k * {nx * nx}; res[2] = B + (long)k * {2 * nx};\n"
             f"    if (fc_rk4_stage(arg, res, iw, w, 0)) return 1;\n  }}\n  return 0;\n}}\n")
-    path = build_library("fc_rk4_batch", casadi_source(G) + loop, opt="-O2")
-    cache[key] = None if path is None else _caller(ctypes.CDLL(str(path)), nx)
+    lib = load_library("fc_rk4_batch", casadi_source(G) + loop, ("fc_rk4_batch",), opt="-O2")
+    cache[key] = None if lib is None else _caller(lib, nx)
     return cache[key]
 
 

@@ -51,14 +51,14 @@ class _Run(ctypes.Structure):
                 ("n_done", ctypes.c_int), ("partial", ctypes.c_int), ("ufb", _VP), ("delay", ctypes.c_int)]
 
 
-_DRIVER = []
+_DRIVER: list = []
 
 
 def _driver():
     """The compiled driver library (None without a compiler)."""
     if not _DRIVER:
         src = with_status_enum(resources.files("flexcontrol.sim").joinpath("driver.c").read_text())
-        lib = load_library("fc_driver", src)
+        lib = load_library("fc_driver", src, ("fc_interval", "fc_simulate", "fc_begin"))
         if lib is not None:
             for name in ("fc_interval", "fc_simulate", "fc_begin"):
                 getattr(lib, name).restype = ctypes.c_int
@@ -128,6 +128,14 @@ class _RunBase:
         """Delay the feedback by ``delay`` samples, with its affine part ``ufb`` (see :meth:`Engine.start`)."""
         self.delay = int(delay)
         self.ufb = None if ufb is None else np.ascontiguousarray(ufb, dtype=float).reshape(self.n - 1, 2)
+
+    def begin(self) -> int:
+        """Start the run: 0, or the status code of a run that cannot start."""
+        raise NotImplementedError
+
+    def interval(self, k: int) -> int:
+        """Integrate sample interval ``k``: 0, or the status code that ends the run."""
+        raise NotImplementedError
 
     def interval_function(self):
         return self.interval

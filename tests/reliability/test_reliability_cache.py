@@ -1,5 +1,6 @@
 """A corrupted compiled-library cache never crashes a run: the next run finds the damage by the
-library's SHA-256 (not by loading it), rebuilds it with one warning line and simulates."""
+library's SHA-256 and its own key (not by loading it), rebuilds it with one warning line and
+simulates."""
 
 import hashlib
 import os
@@ -23,7 +24,7 @@ def seeded(tmp_path_factory):
     """A cache holding the model and driver libraries of one open-loop run."""
     cache = tmp_path_factory.mktemp("cache")
     r = _run(cache)
-    if "uncompiled path" in r.stderr or not list(cache.glob("fc_model_*.so")):
+    if not list(cache.glob("fc_model_*.so")):
         pytest.skip("no C compiler")
     assert r.returncode == 0, r.stderr
     return cache
@@ -54,6 +55,12 @@ DAMAGE = {
 }
 
 
+#: the reason each kind of damage is reported with
+REASON = {"truncated": "its bytes do not match their SHA-256", "flipped": "its bytes do not match their SHA-256",
+          "empty": "its bytes do not match their SHA-256", "text": "its bytes do not match their SHA-256",
+          "folder": "it is not a regular file", "hash-missing": "its hash file is missing",
+          "hash-folder": "its hash file is missing", "hash-wrong": "its bytes do not match their SHA-256"}
+
 #: every kind on the model's library; the driver goes through the same code, two kinds suffice.
 #: ~1.7 s each (two runs, one compiling): the quick set covers bytes, folders and the hash file.
 QUICK = {("fc_model", "truncated"), ("fc_model", "folder"), ("fc_model", "hash-wrong"), ("fc_driver", "flipped")}
@@ -71,8 +78,8 @@ def test_damaged_library_is_rebuilt_with_one_warning(seeded, tmp_path, library, 
     r = _run(cache)
     assert r.returncode == 0, r.stderr
     lines = r.stderr.strip().splitlines()
-    assert lines == [f"warning: cached library {lib.name} failed its integrity check; rebuilding it",
-                     "success: reached t = 0.1 s"], r.stderr
+    assert lines == [f"warning: cached library {lib.name} failed its integrity check ({REASON[kind]}); "
+                     "rebuilding it", "success: reached t = 0.1 s"], r.stderr
     # rebuilt from the same source: the same bytes, with its hash beside it
     assert lib.is_file() and lib.read_bytes() == original
     assert lib.with_suffix(".sha256").read_text().strip() == hashlib.sha256(original).hexdigest()
@@ -100,3 +107,24 @@ def test_concurrent_first_runs_share_one_cache(tmp_path):
     for lib in libs:
         assert lib.with_suffix(".sha256").read_text().strip() == hashlib.sha256(lib.read_bytes()).hexdigest()
     assert not [p for p in cache.iterdir() if p.suffix == ".tmp"]
+
+
+def test_swapped_libraries_are_both_rebuilt_with_one_warning(seeded, tmp_path):
+    # the model's and the driver's libraries exchanged, each with its own (matching) hash file:
+    # the hashes agree, the keys in the bytes do not; both are rebuilt, the command warns once
+    cache = tmp_path / "cache"
+    shutil.copytree(seeded, cache)
+    (model,) = cache.glob("fc_model_*.so")
+    (driver,) = cache.glob("fc_driver_*.so")
+    originals = {p: p.read_bytes() for p in (model, driver)}
+    for a, b in ((model, driver), (model.with_suffix(".sha256"), driver.with_suffix(".sha256"))):
+        tmp = a.with_name("swap")
+        a.rename(tmp)
+        b.rename(a)
+        tmp.rename(b)
+    r = _run(cache)
+    assert r.returncode == 0, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 2 and "it was built from another source" in lines[0], r.stderr
+    assert lines[1] == "success: reached t = 0.1 s"
+    assert all(p.read_bytes() == data for p, data in originals.items())
