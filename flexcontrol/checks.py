@@ -21,12 +21,16 @@ import numpy as np
 from flexcontrol.errors import InputError
 
 __all__ = ["number", "positive", "nonnegative", "integer", "finite_vector", "regular_file", "joint_angles",
-           "MAX_ANGLE"]
+           "json_text", "MAX_ANGLE", "MAX_JSON_DEPTH"]
 
 #: Largest joint angle accepted as a set-point, rad (about 160 000 turns). Beyond it the spacing
 #: of doubles exceeds 1e-10 rad, so a set-point can no longer be told apart from its neighbours
 #: to the precision the controllers settle to; a larger value is a typing error, not a target.
 MAX_ANGLE = 1e6
+#: Deepest nesting of arrays and tables accepted in a JSON text read from a file (plans,
+#: trajectories, results, timings). The files flexcontrol writes nest at most 5 levels; Python's
+#: parser recurses once per level, so an unbounded depth ends in a RecursionError.
+MAX_JSON_DEPTH = 32
 
 
 def _is_number(v) -> bool:
@@ -159,3 +163,52 @@ def npz_shapes(path) -> dict:
                     shape, _, dtype = np.lib.format.read_array_header_2_0(fh)
             out[info.filename[:-4]] = (tuple(int(v) for v in shape), dtype)
     return out
+
+
+def json_text(field: str, text: str, *, error=InputError, kind: type | None = dict):
+    """Parse the JSON ``text`` read from ``field`` (a file, an array), bounded in depth.
+
+    Nesting deeper than :data:`MAX_JSON_DEPTH` is refused before the text is parsed (counted
+    outside strings, in one vectorised pass), so no input reaches the parser's recursion limit.
+
+    Parameters
+    ----------
+    field : str
+        What the text is, for the error (e.g. ``"results file 'r/x/results.json'"``).
+    text : str
+        The JSON text.
+    error : type
+        Exception class raised, constructed as ``error(field, value, reason)``.
+    kind : type or None
+        Type the parsed value must have (default a table, ``dict``); None accepts any.
+
+    Returns
+    -------
+    object
+        The parsed value.
+
+    Examples
+    --------
+    >>> json_text("meta", '{"a": [1, 2]}')
+    {'a': [1, 2]}
+    >>> json_text("meta", "[" * 100 + "]" * 100)
+    Traceback (most recent call last):
+    ...
+    flexcontrol.errors.InputError: meta must nest JSON at most 32 levels deep (got '100 levels')
+    """
+    import json
+    import re
+
+    bare = re.sub(r'"(?:[^"\\]|\\.)*"', '""', text)  # brackets inside strings do not nest
+    steps = np.frombuffer(bare.encode("utf-8", errors="replace"), dtype=np.uint8)
+    depth = np.cumsum(np.isin(steps, (ord("["), ord("{"))).astype(np.int64) - np.isin(steps, (ord("]"), ord("}"))))
+    deepest = int(depth.max()) if depth.size else 0
+    if deepest > MAX_JSON_DEPTH:
+        raise error(field, f"{deepest} levels", f"must nest JSON at most {MAX_JSON_DEPTH} levels deep")
+    try:
+        value = json.loads(text)
+    except (ValueError, RecursionError) as err:
+        raise error(field, f"{type(err).__name__}: {str(err)[:120]}", "is not valid JSON") from None
+    if kind is not None and not isinstance(value, kind):
+        raise error(field, type(value).__name__, f"must be a JSON {'table' if kind is dict else kind.__name__}")
+    return value

@@ -69,6 +69,9 @@ def memory_budget(max_memory: float | None = None) -> int:
     value = float(m.group(1)) * _SUFFIX[m.group(2).upper()] if m else 0.0
     if not (math.isfinite(value) and value > 0):
         raise InputError(ENV_MAX_MEMORY, text, "must be a number of bytes > 0, optionally with K, M, G or T")
+    if value < 1024:
+        # 0.5 is half a byte, not half a gigabyte: a budget below a kilobyte refuses every request
+        raise InputError(ENV_MAX_MEMORY, text, "must be at least 1K bytes (a unit is K, M, G or T, as in 0.5G)")
     return int(value)
 
 

@@ -213,8 +213,9 @@ def output_file(option: str, path: Optional[Path], suffixes: tuple[str, ...]) ->
     """Check an output path before any computation: its suffix, an existing folder, not a folder."""
     if path is None:
         return
-    if path.suffix.lower() not in suffixes:
-        fail(f"{option} must end in {', '.join(suffixes[:-1])} or {suffixes[-1]} (got {str(path)!r})")
+    if path.suffix not in suffixes:  # as written: numpy adds .npz to a name ending in .NPZ
+        listed = f"{', '.join(suffixes[:-1])} or {suffixes[-1]}" if len(suffixes) > 1 else suffixes[0]
+        fail(f"{option} must end in {listed} (got {str(path)!r})")
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
         fail(f"{option} folder {str(folder)!r} does not exist")

@@ -19,6 +19,7 @@ from typing import Optional
 import typer
 
 from flexcontrol.cli.app import ParamsOpt, PresetOpt, fail, info, load_arm
+from flexcontrol.cli.common import output_file
 
 
 def fmu_arm(preset: Optional[str], params: Optional[Path], model: str, modes: Optional[int]):
@@ -60,10 +61,7 @@ def export_fmu_cmd(
     from flexcontrol.errors import InputError
     from flexcontrol.export.fmu import FMUBuildError, build_fmu
 
-    if out.suffix != ".fmu":
-        fail(f"--out must end in .fmu (got {str(out)!r})")
-    if not out.parent.is_dir():
-        fail(f"--out folder {str(out.parent)!r} does not exist")
+    output_file("--out", out, (".fmu",))
     arm = fmu_arm(preset, params, model, modes)
     try:
         res = build_fmu(arm, out, model_identifier=identifier)

@@ -19,6 +19,7 @@ moved to ``--out`` when complete, so a failure leaves no partial project behind.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Optional, Tuple
 
@@ -46,6 +47,11 @@ def export_mpc_cmd(
         fail(f"MPC kind must be one of {', '.join(KINDS)} (got {kind!r})")
     if out.exists() and not out.is_dir():
         fail(f"--out {str(out)!r} exists and is not a directory")
+    folder = out.absolute().parent
+    if not folder.is_dir():
+        fail(f"--out folder {str(folder)!r} does not exist")
+    if not os.access(folder, os.W_OK):
+        fail(f"--out {str(out)!r} is not writable (its folder {str(folder)!r} is not)")
     if horizon is not None and horizon < 1:
         fail(f"--horizon must be an integer >= 1 sample (got {horizon})")
     if torque_limit is not None and min(torque_limit) <= 0:
@@ -102,7 +108,22 @@ def _export(make_writer, arm, out: Path, target, horizon, rate, torque_limit) ->
         files = write_atomically(out, write)
     except FlexcontrolError as err:
         fail(str(err))
+    except OSError as err:  # a full disk, a quota: nothing of the new project is left behind
+        fail(f"--out {str(out)!r} could not be written ({_reason(err)}); "
+             f"{'the existing project is unchanged' if out.exists() else 'nothing was written'}")
     info(f"wrote {len(files)} files and {note[0]} (see {out.absolute() / 'README.md'})")
+
+
+def _reason(err: OSError) -> str:
+    """The operating system's reason in a few words (a copy of many files reports a list)."""
+    import re
+    import shutil
+
+    if isinstance(err, shutil.Error) and err.args and isinstance(err.args[0], list) and err.args[0]:
+        text = str(err.args[0][0][-1])
+        m = re.match(r"\[Errno \d+\] ([^:]+)", text)
+        return m.group(1) if m else text[:80]
+    return err.strerror or type(err).__name__
 
 
 def register(export_app: typer.Typer) -> None:

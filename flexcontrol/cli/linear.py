@@ -12,8 +12,8 @@ from typing import Optional, Tuple
 import numpy as np
 import typer
 
-from flexcontrol.cli.common import (JsonOpt, ParamsOpt, PresetOpt, fail, fmt, info, joint_target, load_arm, pair,
-                                    print_rows, to_json)
+from flexcontrol.cli.common import (JsonOpt, ParamsOpt, PresetOpt, fail, fmt, info, joint_target, load_arm,
+                                    output_file, pair, print_rows, to_json)
 
 __all__ = ["register", "DESIGN_NAMES"]
 
@@ -80,8 +80,7 @@ def design_cmd(
 
     if name not in DESIGN_NAMES:
         fail(f"NAME must be one of {', '.join(DESIGN_NAMES)} (got {name!r}); MPC runs with 'simulate --controller'")
-    if plot is not None and plot.suffix not in (".png", ".pdf", ".svg"):
-        fail(f"--plot must end in .png, .pdf or .svg (got {str(plot)!r})")
+    output_file("--plot", plot, (".png", ".pdf", ".svg"))  # suffix, folder, writability: before the design
     arm = load_arm(preset, params)
     d = build(name, arm, target=joint_target(arm, target), rate=rate).design
     margins = loop_margins(arm, d).as_dict()

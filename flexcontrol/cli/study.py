@@ -19,7 +19,7 @@ from typing import List, Optional
 import typer
 
 from flexcontrol.cli.app import ParamsOpt, PresetOpt, fail, info, load_arm, quiet, to_json
-from flexcontrol.cli.common import heartbeat
+from flexcontrol.cli.common import heartbeat, output_file
 
 DEFAULT_RESULTS = Path("results")
 
@@ -159,8 +159,8 @@ def report_cmd(study: Optional[List[str]] = typer.Option(None, "--study", help="
     from flexcontrol.report.build import build_report, find_results
     from flexcontrol.studies.framework import STUDIES
 
-    if out.suffix.lower() != ".pdf":
-        fail(f"-o must end in .pdf (got {str(out)!r})")
+    default_folder = out.parent == Path("reports") and not out.parent.exists()  # created once all checks pass
+    output_file("-o", Path(out.name) if default_folder else out, (".pdf",))
     if more and not study:
         fail(f"study names must follow --study (got {' '.join(more)!r})")
     study = list(dict.fromkeys(list(study or []) + list(more or []))) or None
@@ -172,11 +172,8 @@ def report_cmd(study: Optional[List[str]] = typer.Option(None, "--study", help="
             fail(f"no results of study {name!r} in {str(results)!r} (run 'flexcontrol study run {name} --out {results}')")
     if not study and not found:
         fail(f"no study results in {str(results)!r} (run 'flexcontrol study all --out {results}' first)")
-    if not out.parent.is_dir():
-        if out.parent == Path("reports"):
-            out.parent.mkdir()
-        else:
-            fail(f"-o folder {str(out.parent)!r} does not exist")
+    if default_folder:
+        out.parent.mkdir()
     build_report(study, results, out, title=title)
     info(f"wrote {out}")
 

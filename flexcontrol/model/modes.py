@@ -179,6 +179,13 @@ class LinkModes:
     v: np.ndarray
     w: np.ndarray
 
+    def __post_init__(self):
+        # a value object: its arrays are read-only copies (``modes.omega[0] = ...`` raises)
+        for name in ("beta_l", "omega", "coefficients", "phi_e", "dphi_e", "v", "w"):
+            a = np.array(getattr(self, name), dtype=float)
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+
     @property
     def n(self) -> int:
         """Number of modes."""

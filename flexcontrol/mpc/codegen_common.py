@@ -20,6 +20,7 @@ static const double fc_v[2] = {
 from __future__ import annotations
 
 import math
+import os
 import shutil
 import tempfile
 from pathlib import Path
@@ -97,22 +98,31 @@ def copy_loop_header(out: Path) -> Path:
 
 
 def write_atomically(out: Path, write) -> list:
-    """Run ``write(tmp)`` on a temporary sibling of ``out`` and move the result to ``out``.
+    """Run ``write(tmp)`` on a temporary sibling of ``out`` and put the result at ``out``.
 
-    A failure (any exception) removes the temporary directory and leaves ``out`` as it was; the
-    exception propagates. Returns what ``write`` returns, with paths under ``out``.
+    A complete project replaces ``out`` by renames only (an existing ``out`` is moved aside
+    first and removed once the new one is in place), so ``out`` is at every moment either the
+    old project or the new one, never a mixture. A failure (any exception, a full disk
+    included) removes the temporary directory and leaves ``out`` as it was; the exception
+    propagates. Returns what ``write`` returns, with paths under ``out``. ``out``'s folder must
+    exist.
     """
     out = Path(out).absolute()
-    out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    old = None
     try:
         files = write(tmp)
         if out.exists():
-            shutil.copytree(tmp, out, dirs_exist_ok=True)
-            shutil.rmtree(tmp)
-        else:
-            tmp.rename(out)
+            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old.", dir=out.parent))
+            os.replace(out, old / "project")
+        os.replace(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
+        if old is not None and (old / "project").exists() and not out.exists():
+            os.replace(old / "project", out)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
         raise
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
     return [out / Path(f).relative_to(tmp) for f in files]

@@ -261,10 +261,22 @@ def _failure(res: dict, tables: list) -> dict | None:
 def _timing(results_dir: Path, name: str) -> dict | None:
     from flexcontrol.studies.framework import TIMING_FILE
 
+    from flexcontrol.checks import json_text
+
+    path = results_dir / name / TIMING_FILE
     try:
-        return json.loads((results_dir / name / TIMING_FILE).read_text("utf-8"))
-    except (OSError, ValueError):
+        text = path.read_text("utf-8")
+    except (OSError, ValueError):  # no timing recorded (or unreadable): the report says so
         return None
+    field = f"timing file {str(path)!r}"
+    doc = json_text(field, text)
+    wall = doc.get("wall_time_s")
+    if wall is not None and (isinstance(wall, bool) or not isinstance(wall, (int, float)) or not wall >= 0
+                             or wall == float("inf")):
+        raise InputError(f"{field} wall_time_s", wall, "must be a wall time >= 0 in s")
+    if not isinstance(doc.get("finished", ""), str):
+        raise InputError(f"{field} finished", doc["finished"], "must be a date and time (ISO 8601 text)")
+    return doc
 
 
 def _executive_intro(names, results: dict) -> str:

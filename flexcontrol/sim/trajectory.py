@@ -169,7 +169,7 @@ def _read_npz(p: Path) -> tuple[dict, dict]:
             if missing:
                 raise _bad(p, "lacks arrays of a trajectory", f"missing {', '.join(missing)}")
             arrays = {k: z[k] for k in _ARRAYS}
-            meta = json.loads(str(z["meta"])) if "meta" in z.files else {}
+            meta = _meta(p, z["meta"]) if "meta" in z.files else {}
     except InputError:
         raise
     except (zipfile.BadZipFile, EOFError) as err:
@@ -178,6 +178,21 @@ def _read_npz(p: Path) -> tuple[dict, dict]:
         # ValueError covers numpy's pickled or malformed arrays and json's JSONDecodeError
         raise _bad(p, "cannot be read as a trajectory", f"{type(err).__name__}: {err}") from None
     return arrays, meta
+
+
+def _meta(p: Path, value: np.ndarray) -> dict:
+    """The JSON table of a trajectory file's ``meta`` array (a text, bounded in depth)."""
+    from flexcontrol.checks import json_text
+
+    if value.dtype.kind != "U" or value.shape != ():
+        raise _bad(p, "must hold its metadata as one JSON text (array meta)", f"dtype {value.dtype}, shape {value.shape}")
+    return json_text(f"trajectory file {str(p)!r} metadata", str(value))
+
+
+def _csv_meta(p: Path, text: str) -> dict:
+    from flexcontrol.checks import json_text
+
+    return json_text(f"trajectory file {str(p)!r} metadata", text)
 
 
 def _npz_shapes(p: Path) -> dict:
@@ -214,9 +229,11 @@ def _read_csv(p: Path) -> tuple[dict, dict]:
     try:
         text = p.read_text()
         first, rest = text.split("\n", 1)
-        meta = json.loads(first[2:]) if first.startswith("# ") else {}
+        meta = _csv_meta(p, first[2:]) if first.startswith("# ") else {}
         header, body = rest.split("\n", 1) if first.startswith("# ") else (first, rest)
         data = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2)
+    except InputError:
+        raise
     except (OSError, ValueError, UnicodeDecodeError) as err:
         raise _bad(p, "cannot be read as a trajectory CSV", f"{type(err).__name__}: {err}") from None
     ncol = data.shape[1]

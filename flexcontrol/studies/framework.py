@@ -42,6 +42,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
+from flexcontrol.checks import json_text
 from flexcontrol.errors import FlexcontrolError, InputError
 from flexcontrol.io import atomic_path, atomic_write_text
 from flexcontrol.studies.executors import EXECUTORS, WORKERS, check_executor, check_workers  # noqa: F401  (framework API)
@@ -362,10 +363,12 @@ def load_results(results_dir: str | Path, name: str) -> dict:
         raise InputError(f"results file {str(path)!r}", "a folder" if path.is_dir() else "0 bytes",
                          "must be a study's results JSON")
     try:
-        data = json.loads(path.read_text("utf-8"))
+        data = json_text(f"results file {str(path)!r}", path.read_text("utf-8"), kind=None)
     except FileNotFoundError:
         raise InputError("results", str(path.parent), f"has no results of study {name!r} "
                          f"(run 'flexcontrol study run {name}')") from None
+    except InputError:
+        raise
     except (OSError, ValueError) as err:  # ValueError: JSONDecodeError and UnicodeDecodeError
         raise InputError(f"results file {str(path)!r}", f"{type(err).__name__}: {err}",
                          "is not readable JSON") from None
@@ -468,8 +471,8 @@ def _fn_name(fn: Callable) -> str:
 
 def _load_case(path: Path, case: Any) -> tuple[bool, Any]:
     try:
-        doc = json.loads(path.read_text("utf-8"))
-    except (OSError, ValueError):
+        doc = json_text(str(path), path.read_text("utf-8"))
+    except (OSError, ValueError):  # InputError is a ValueError: a damaged case is computed again
         return False, None
     if not isinstance(doc, dict) or doc.get("case") != _plain(case) or "result" not in doc:
         return False, None
