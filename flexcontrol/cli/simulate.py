@@ -30,6 +30,8 @@ __all__ = ["register", "DEFAULT_PLANT"]
 
 #: The plant every controller is evaluated on unless ``--plant`` says otherwise.
 DEFAULT_PLANT = "exact:3"
+#: Lower bound of every controller's default rate, Hz (linear designs 1 kHz, MPCs 100 Hz).
+MIN_DEFAULT_RATE = 10.0
 #: Largest ``--horizon`` passed on (a C int; the MPC's own memory budget applies below it).
 MAX_HORIZON = 2 ** 31 - 1
 
@@ -78,7 +80,13 @@ def _check_rate(duration, rate, dt, *, closed_loop: bool) -> None:
     for opt, v in (("--rate", rate), ("--dt", dt)):
         if v is not None and (not math.isfinite(v) or v <= 0):
             fail(f"{opt} must be a finite number > 0 (got {v})")
-    if duration is None or (closed_loop and rate is None):  # the design's rate: simulate checks it
+    if duration is None:
+        return
+    if closed_loop and rate is None:
+        # the design's rate is known once it is designed; every default rate is >= 10 Hz, so that
+        # bound refuses a grid far beyond the budget before the design (simulate checks the rest)
+        check_samples(duration * MIN_DEFAULT_RATE + 1, nx=8,
+                      cause=f" (duration {duration:g} s at {MIN_DEFAULT_RATE:g} Hz or more)")
         return
     if rate is not None:
         n = duration * rate

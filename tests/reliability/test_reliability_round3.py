@@ -119,6 +119,8 @@ def test_results_with_an_absurd_arm_are_a_parameter_error(results_dir, tmp_path,
     (["export", "fmu", "--out", "OUT/missing/a.fmu"], "--out folder"),
     (["export", "mpc", "lmpc", "--out", "OUT/missing/code"], "--out folder"),
     (["report", "-o", "OUT/missing/r.pdf"], "-o folder"),
+    (["simulate", "--duration", "1e9", "--controller", "lqg", "--target", "0.1", "0.1", "--out", "OUT/o.npz"],
+     "more than 2147483646 output samples (duration 1e+09 s at 10 Hz or more)"),
 ])
 def test_outputs_are_checked_before_any_work_and_no_folder_is_created(args, expected, tmp_path, capsys):
     args = [a.replace("OUT", str(tmp_path)) for a in args]
