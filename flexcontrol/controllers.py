@@ -1,8 +1,8 @@
 """One string registry of the toolbox's closed-loop controllers, for scripts, studies and the CLI.
 
 ``build(name, arm, target=...)`` designs the controller ``name`` on the design model ``arm`` and
-returns a :class:`Controller`: the sampled controller, its rate, its sensor model and its design
-model, the attributes :func:`flexcontrol.simulate` takes from it (so ``simulate(plant, q0,
+returns a :class:`Controller` (a :class:`~flexcontrol.sim.protocols.SampledController`): the
+sampled controller, its rate, its sensor model and its design model, the attributes :func:`flexcontrol.simulate` takes from it (so ``simulate(plant, q0,
 controller=build("lqr", arm, target=(0.5, 0.5)))`` runs it on a plant that is not its design
 model). Each entry says which options apply to it: an option that does not apply is an error,
 never silently ignored.
@@ -32,11 +32,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
 from flexcontrol.errors import InputError
+from flexcontrol.model.arm import Arm
+from flexcontrol.sim.protocols import ControlLaw, Sensor
 
 __all__ = ["CONTROLLERS", "Controller", "build", "options_for"]
 
@@ -73,10 +76,10 @@ class Controller:
     """
 
     name: str
-    controller: Any
+    controller: ControlLaw
     rate: float
-    sensor: Any
-    arm: Any
+    sensor: Sensor | None
+    arm: Arm
     torque_limit: tuple[float, float] | None
     design: Any
     info: dict = field(default_factory=dict)

@@ -6,7 +6,8 @@ and returns a frozen :class:`Design`: the controller in the simulator's calling 
 its poles, the poles of the loop sampled at the controller rate (zero-order hold) and the loop
 broken at the plant input (for :func:`flexcontrol.design.margins.loop_margins`).
 
-A :class:`Design` follows the sampled-controller protocol of :func:`flexcontrol.simulate`: it has
+A :class:`Design` follows the sampled-controller protocol of :func:`flexcontrol.simulate`
+(:class:`~flexcontrol.sim.protocols.SampledController`, with a feedforward): it has
 ``controller``, ``rate`` (Hz), ``sensor`` (or None for full state), ``arm`` (the design model),
 ``feedforward`` (or None) and ``torque_limit`` (or None), so ``simulate(plant, q0,
 controller=design)`` runs it, on its design model or on another plant.
@@ -27,7 +28,9 @@ import numpy as np
 from flexcontrol.checks import positive as _positive
 from flexcontrol.errors import InputError
 from flexcontrol.linear.system import LinearModel, check_arm, check_configuration, linearize_matrices
+from flexcontrol.model.arm import Arm
 from flexcontrol.sim.feedback import LinearStateFeedback
+from flexcontrol.sim.protocols import ControlLaw, Sensor, StatefulControlLaw
 
 __all__ = ["Design", "ScheduledDesign", "LoopModel", "DEFAULT_RATE"]
 
@@ -104,7 +107,7 @@ class Design:
     """
 
     name: str
-    controller: Any
+    controller: ControlLaw
     gain: np.ndarray
     closed_loop: Any
     poles: np.ndarray
@@ -114,9 +117,9 @@ class Design:
     rate: float
     lqr: tuple | None = None
     estimator: tuple | None = None
-    sensor: Any = None
+    sensor: Sensor | None = None
     info: dict = field(default_factory=dict)
-    arm: Any = None
+    arm: Arm | None = None
     loop: Any = None
     feedforward: Any = None
     torque_limit: tuple | None = None
@@ -161,12 +164,12 @@ class ScheduledDesign:
     theta2_grid: np.ndarray
     gains: np.ndarray
     designs: tuple
-    controller: Any
+    controller: ControlLaw
     x_ref: np.ndarray
     rate: float
     name: str = "scheduled"
-    arm: Any = None
-    sensor: Any = None
+    arm: Arm | None = None
+    sensor: Sensor | None = None
     feedforward: Any = None
     torque_limit: tuple | None = None
 
@@ -293,6 +296,7 @@ def _static_design(name, arm, th, th_ref, rate, K, *, discrete, info, lqr=None, 
     Kr = np.vstack([lm.B @ K @ Nx, K @ Nx])
     cl = _closed_loop(lm, Acl, Kr, K, dt=lm.dt)
     sampled = np.linalg.eigvals(lmd.A - lmd.B @ K)
+    ctrl: StatefulControlLaw
     if transition is None:
         ctrl = LinearStateFeedback(K, x_ref=_x_ref(arm, th_ref))
     else:

@@ -49,6 +49,7 @@ import numpy as np
 from flexcontrol.errors import InputError
 from flexcontrol.linear.system import check_configuration
 from flexcontrol.model.arm import Arm
+from flexcontrol.sim.protocols import ControlLaw, SampledController, Sensor, StatefulControlLaw
 
 __all__ = ["Manoeuvre", "MetricsResult", "evaluate", "manoeuvre_metrics", "verdict", "settling_time", "METRIC_KEYS"]
 
@@ -291,23 +292,24 @@ def verdict(metrics: dict, status: str, manoeuvre: Manoeuvre, margins=None) -> t
     return True, "pass"
 
 
-def _controller_time(controller, sensor, trajectory, n: int = 200) -> float:
+def _controller_time(controller: ControlLaw, sensor: Sensor | None, trajectory, n: int = 200) -> float:
     """Mean wall time of one controller call on recorded states (memory reset before and after)."""
     X = trajectory.x
     k = min(n, len(X))
-    if hasattr(controller, "reset"):
+    if isinstance(controller, StatefulControlLaw):
         controller.reset()
     ys = [X[i] if sensor is None else sensor(float(trajectory.t[i]), X[i].copy()) for i in range(k)]
     start = time.perf_counter()
     for i in range(k):
         controller(float(trajectory.t[i]), ys[i])
     elapsed = (time.perf_counter() - start) / max(k, 1)
-    if hasattr(controller, "reset"):
+    if isinstance(controller, StatefulControlLaw):
         controller.reset()
     return elapsed
 
 
-def evaluate(arm: Arm, controller, manoeuvre: Manoeuvre, *, name: str | None = None, sensor=None,
+def evaluate(arm: Arm, controller: ControlLaw | SampledController, manoeuvre: Manoeuvre, *, name: str | None = None,
+             sensor: Sensor | None = None,
              rate: float = 1000.0, method: str = "dop853", plant: Arm | None = None) -> MetricsResult:
     """Run a controller through a manoeuvre on the nonlinear simulator and compute its metrics.
 
@@ -345,7 +347,7 @@ def evaluate(arm: Arm, controller, manoeuvre: Manoeuvre, *, name: str | None = N
     check_configuration(arm, manoeuvre.start, field_name="manoeuvre.start")
     check_configuration(arm, manoeuvre.target, field_name="manoeuvre.target")
     label = name
-    design = None
+    design: Any = None       # a Design (or another sampled controller with a reference state)
     if hasattr(controller, "controller") and hasattr(controller, "x_ref"):
         design = controller
         label = label or design.name

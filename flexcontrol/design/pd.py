@@ -20,6 +20,7 @@ Examples
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -28,6 +29,7 @@ from flexcontrol.errors import InputError
 from flexcontrol.linear.modal import modal_controllability
 from flexcontrol.linear.system import linearize_matrices
 from flexcontrol.model.arm import Arm
+from flexcontrol.sim.feedback import LinearStateFeedback
 
 __all__ = ["design_pd", "tune_pd", "MIN_DAMPING"]
 
@@ -129,7 +131,7 @@ def tune_pd(arm: Arm, theta=(0.0, 0.0), *, rate: float = DEFAULT_RATE, min_phase
         K = _pd_gain(arm.nq, (kp1, kp2), (kd1, kd2), output)
         if not _admissible(lm.A, lm.B, K, 1.0 / rate, refined):
             continue
-        trial = Design(name="pd", controller=None, gain=K, closed_loop=None, poles=np.zeros(0),
+        trial = Design(name="pd", controller=LinearStateFeedback(K), gain=K, closed_loop=None, poles=np.zeros(0),
                        sampled_poles=np.zeros(0), theta=np.asarray(theta), x_ref=np.zeros(2 * arm.nq), rate=rate,
                        arm=arm, loop=LoopModel(A=lm.A, B=lm.B, C=K, dt=1.0 / rate))
         m = loop_margins(arm, trial, disk=False, peaks=False)
@@ -175,7 +177,7 @@ def design_pd(arm: Arm, *, kp=None, kd=None, theta_ref=(0.0, 0.0), theta=None, t
     from flexcontrol.design.setpoint import resolve_transition
 
     th, th_ref, rate = _setup(arm, theta, theta_ref, rate)
-    info = {"rule": "given"}
+    info: dict[str, Any] = {"rule": "given"}
     if kp is None and kd is None:
         kp, kd, tuned = tune_pd(arm, th, rate=rate)
         info = {"rule": "tuned", **tuned}

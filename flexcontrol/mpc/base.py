@@ -15,14 +15,16 @@ import numpy as np
 
 from flexcontrol.errors import InputError
 from flexcontrol.mpc.metrics import _StatsMixin
+from flexcontrol.model.arm import Arm
 from flexcontrol.mpc.problem import MPCProblem
+from flexcontrol.sim.protocols import Sensor, StatefulControlLaw
 
 __all__ = ["rk4_step_function", "MPCBase", "solver_output_to_log", "LOGGER"]
 
 #: Logger that receives the solvers' own console output (CasADi, IPOPT) at DEBUG level.
 LOGGER = logging.getLogger("flexcontrol.mpc")
 
-_RK4_CACHE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+_RK4_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def rk4_step_function(arm, dt: float, steps: int, *, jacobians: bool = True, compiled: bool = False):
@@ -113,10 +115,24 @@ class MPCBase(_StatsMixin):
     """Sample bookkeeping, fallback policy, statistics and the sampled-controller attributes.
 
     The attributes ``controller``, ``rate``, ``sensor``, ``arm`` and ``torque_limit`` let
-    :func:`flexcontrol.simulate` run the object at its own rate on its design model.
+    :func:`flexcontrol.simulate` run the object at its own rate on its design model (it is a
+    :class:`~flexcontrol.sim.protocols.SampledController`, and its own control law: a
+    :class:`~flexcontrol.sim.protocols.StatefulControlLaw`).
     """
 
-    sensor = None
+    sensor: Sensor | None = None
+    # set by the subclasses' reset() and solves: the last plan (torques from sample _plan_k on)
+    _plan: np.ndarray | None
+    _plan_k: int
+    _u_prev: np.ndarray
+
+    def __call__(self, t: float, x) -> np.ndarray:
+        """The torque (2,) in N m at sample time ``t`` (s) for the full state ``x``."""
+        raise NotImplementedError
+
+    def reset(self) -> None:
+        """Forget the previous run (plans, warm starts, statistics)."""
+        raise NotImplementedError
 
     def _init_common(self, problem):
         if not isinstance(problem, MPCProblem):
@@ -149,17 +165,17 @@ class MPCBase(_StatsMixin):
         return self.problem.rate
 
     @property
-    def arm(self):
+    def arm(self) -> Arm:
         """The design model."""
         return self.problem.arm
 
     @property
-    def torque_limit(self):
+    def torque_limit(self) -> tuple[float, float] | None:
         """Torque limits (2,) in N m, or None."""
         return self.problem.constraints.torque
 
     @property
-    def controller(self):
+    def controller(self) -> StatefulControlLaw:
         """The control law ``u = controller(t, x)``: this object (callable, with ``reset``)."""
         return self
 
@@ -216,4 +232,5 @@ class MPCBase(_StatsMixin):
     @property
     def setup_count(self) -> int:
         """How many times the underlying solver was set up (1 after the first sample)."""
-        return self._qp.setup_count if getattr(self, "_qp", None) is not None else 0
+        qp = getattr(self, "_qp", None)
+        return qp.setup_count if qp is not None else 0

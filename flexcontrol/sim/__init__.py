@@ -9,4 +9,11 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "LinearStateFeedback": ".feedback",
     "RunStatus": ".status",
     "DriverCode": ".status",
+    "ControlLaw": ".protocols",
+    "StatefulControlLaw": ".protocols",
+    "AffineScheduledLaw": ".protocols",
+    "Sensor": ".protocols",
+    "SampledController": ".protocols",
+    "FeedforwardController": ".protocols",
+    "Plant": ".protocols",
 })

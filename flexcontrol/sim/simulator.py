@@ -12,10 +12,12 @@ compiled (see :mod:`flexcontrol.sim.engine`):
 * ``"bdf"``: stiff-capable variable-order BDF (SUNDIALS CVODES through CasADi), for models with
   many or heavily damped modes.
 
-Controllers follow the sampled-controller protocol: a callable ``u = controller(t, y)``, a
+Controllers follow the sampled-controller protocol (declared in :mod:`flexcontrol.sim.protocols`):
+a callable ``u = controller(t, y)`` (:class:`~flexcontrol.sim.protocols.ControlLaw`), a
 :class:`~flexcontrol.sim.feedback.LinearStateFeedback` (run in C), or an object with attributes
-``controller``, ``rate`` (Hz), ``sensor``, ``arm`` (its design model) and optionally
-``feedforward`` (``t -> u``) and ``torque_limit``. When the design model differs from the plant,
+``controller``, ``rate`` (Hz), ``sensor``, ``arm`` (its design model), ``torque_limit`` and
+optionally ``feedforward`` (``t -> u``) (:class:`~flexcontrol.sim.protocols.SampledController`,
+of which only ``controller`` is required here). When the design model differs from the plant,
 the plant state is mapped onto the design model's coordinates
 (:func:`flexcontrol.model.plant.state_map`) before the sensor and the controller see it.
 
@@ -52,7 +54,8 @@ import math
 import time
 import warnings
 from dataclasses import dataclass
-from typing import Callable
+from typing import Any
+from collections.abc import Callable
 
 import numpy as np
 
@@ -62,9 +65,11 @@ from flexcontrol.limits import check_samples
 from flexcontrol.model.arm import DEFAULT_MAX_DEFLECTION, Arm
 from flexcontrol.model.plant import state_map
 from flexcontrol.sim.engine import STATUS, engine_for
-from flexcontrol.sim.status import DriverCode, RunStatus
 from flexcontrol.sim.feedback import LinearStateFeedback
 from flexcontrol.sim.profiles import TorqueProfile
+from flexcontrol.sim.protocols import (AffineScheduledLaw, ControlLaw, Plant, SampledController, Sensor,
+                                       StatefulControlLaw)
+from flexcontrol.sim.status import DriverCode, RunStatus
 from flexcontrol.sim.trajectory import Trajectory
 
 __all__ = ["simulate", "METHODS"]
@@ -79,9 +84,9 @@ RAISED = 100
 class _Loop:
     """The resolved sampled-data loop (controller protocol with overrides applied)."""
 
-    controller: Callable | None
+    controller: ControlLaw | None
     rate: float | None
-    sensor: Callable | None
+    sensor: Sensor | None
     feedforward: Callable | None
     umax: np.ndarray | None
     S: np.ndarray | None  # plant state -> design state, None if the same coordinates
@@ -129,12 +134,13 @@ def _limit(torque_limit, arm: Arm):
     return umax
 
 
-def _resolve_loop(plant: Arm, controller, rate, sensor, torque_limit) -> _Loop:
+def _resolve_loop(plant: Arm, controller: ControlLaw | SampledController | None, rate: float | None,
+                  sensor: Sensor | None, torque_limit) -> _Loop:
     """Apply the sampled-controller protocol: attributes of ``controller``, overridden by the
     explicit keyword arguments of :func:`simulate`."""
     feedforward, S, design = None, None, None
     if controller is not None and not isinstance(controller, LinearStateFeedback) and hasattr(controller, "controller"):
-        obj = controller
+        obj: Any = controller      # a SampledController, or an object with some of its attributes
         controller = obj.controller
         rate = getattr(obj, "rate", None) if rate is None else rate
         sensor = getattr(obj, "sensor", None) if sensor is None else sensor
@@ -202,7 +208,7 @@ def _open_loop(arm, duration, dt, loop, torque, max_memory):
 RK4_OMEGA_H = 0.25
 
 
-def rk4_substeps(plant, interval: float, requested: int = 1) -> int:
+def rk4_substeps(plant: Plant, interval: float, requested: int = 1) -> int:
     """RK4 steps per sample ``interval`` (s): at least ``requested`` and enough that every step
     keeps ``omega h <= RK4_OMEGA_H`` on the plant's highest natural frequency (the plant's, not
     the controller's: a richer plant's extra modes must be integrated stably whatever the rate
@@ -220,8 +226,9 @@ def _options(method, rtol, atol, substeps, max_deflection, max_steps) -> dict:
                 max_steps=integer("max_steps", max_steps, low=1))
 
 
-def simulate(arm: Arm, q0, qd0=None, *, duration: float, torque=None, controller=None,
-             rate: float | None = None, dt: float | None = None, sensor: Callable | None = None,
+def simulate(arm: Plant, q0, qd0=None, *, duration: float, torque=None,
+             controller: ControlLaw | SampledController | None = None,
+             rate: float | None = None, dt: float | None = None, sensor: Sensor | None = None,
              torque_limit=None, method: str = "dop853", rtol: float = 1e-8, atol: float = 1e-10,
              substeps: int = 4, max_deflection: float = DEFAULT_MAX_DEFLECTION, max_steps: int = 10_000_000,
              joint_limits: bool = False, progress: Callable[[float], None] | None = None,
@@ -292,7 +299,7 @@ def simulate(arm: Arm, q0, qd0=None, *, duration: float, torque=None, controller
     loop = _resolve_loop(arm, controller, rate, sensor, torque_limit)
     grid, rate, uff = _open_loop(arm, duration, dt, loop, torque, max_memory)
     started = time.perf_counter()
-    if hasattr(loop.controller, "reset"):
+    if isinstance(loop.controller, StatefulControlLaw):
         loop.controller.reset()
     run, direct = _start(arm, grid, x0, uff, loop, opts)
     status = run.run_all() if direct else _sample_loop(run, grid, loop, progress)
@@ -327,7 +334,7 @@ def _simulate_fem(plant, q0, qd0, *, duration, torque, controller, rate, dt, sen
     loop = _resolve_loop(view, controller, rate, sensor, torque_limit)
     grid, rate, uff = _open_loop(view, duration, dt, loop, torque, max_memory)
     started = time.perf_counter()
-    if hasattr(loop.controller, "reset"):
+    if isinstance(loop.controller, StatefulControlLaw):
         loop.controller.reset()
     out = plant.run(grid, x0, uff=uff, controller=loop.controller, sensor=loop.sensor, umax=loop.umax,
                     design=loop.design, joint_limits=bool(joint_limits),
@@ -356,7 +363,7 @@ def _start(arm, grid, x0, uff, loop, opts):
 
         return BdfRun(arm, grid, x0, uff, loop.umax, opts), False
     c = loop.controller
-    direct = c is None or (loop.sensor is None and (isinstance(c, LinearStateFeedback) or hasattr(c, "affine_schedule")))
+    direct = c is None or (loop.sensor is None and (isinstance(c, LinearStateFeedback) or isinstance(c, AffineScheduledLaw)))
     gain, ufb, delay = None, None, 0
     if c is not None and direct:
         S = np.eye(2 * arm.nq) if loop.S is None else loop.S
@@ -364,6 +371,7 @@ def _start(arm, grid, x0, uff, loop, opts):
             # u = u_ff - K (S x - x_ref) = (u_ff + K x_ref) - (K S) x
             K, u0 = c.gain, (c.u_ff + c.gain @ c.x_ref)[None, :]
         else:
+            assert isinstance(c, AffineScheduledLaw)
             K, u0, delay = _affine_schedule(c, grid, S @ np.asarray(x0, dtype=float))
         if K.shape != (2, S.shape[0]):
             raise InputError("controller.gain", K.shape, f"must have shape (2, {S.shape[0]})")
@@ -379,7 +387,7 @@ def _start(arm, grid, x0, uff, loop, opts):
     return run, direct
 
 
-def _affine_schedule(c, grid, y0):
+def _affine_schedule(c: AffineScheduledLaw, grid: np.ndarray, y0: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
     """``(K, u0, delay)`` of a controller's ``affine_schedule`` (see :mod:`flexcontrol.sim.feedback`), checked."""
     out = c.affine_schedule(grid[:-1], y0)
     K, u0 = np.asarray(out[0], dtype=float), np.asarray(out[1], dtype=float)
