@@ -17,4 +17,6 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "with_modes": ".plant",
     "definite_range": ".validity",
     "LagrangianModel": ".derivation",
+    "JointFriction": ".loads",
+    "static_equilibrium": ".loads",
 })

@@ -162,6 +162,14 @@ class Arm:
         x[:2] = th
         return x
 
+    def equilibrium(self, theta=(0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
+        """State and holding torques at rest at ``theta`` (rad) under gravity: deflected links
+        and the torques (N m) that hold them (:func:`flexcontrol.model.loads.static_equilibrium`);
+        without gravity :meth:`rest_state` and zero torques."""
+        from flexcontrol.model.loads import static_equilibrium
+
+        return static_equilibrium(self, theta)
+
     @property
     def coefficients(self) -> dict[str, float]:
         """The explicit model's b-, t- and h-coefficients (corrected); only for 2 + 2 modes."""
@@ -347,6 +355,10 @@ class Arm:
     def _numpy_forward_dynamics(self, q, qd, u):
         B = self.mass_matrix(q)
         rhs = u @ self.input_matrix.T - self.bias_forces(q, qd) - q @ self.stiffness_matrix - qd @ self.damping_matrix
+        if not self.ideal_loads:
+            qq, qqd = np.broadcast_arrays(np.atleast_2d(q), np.atleast_2d(qd))
+            f = np.asarray(self._loads.map(qq.shape[0])(qq.T, qqd.T)).T
+            rhs = rhs + (f[0] if q.ndim == 1 and qd.ndim == 1 else f)
         try:
             L = np.linalg.cholesky(B)
         except np.linalg.LinAlgError:
@@ -357,12 +369,14 @@ class Arm:
         return np.linalg.solve(np.swapaxes(L, -1, -2), y)[..., 0]
 
     def energy(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """Total energy 1/2 qd^T B qd + 1/2 q^T K q, J."""
+        """Total energy 1/2 qd^T B qd + 1/2 q^T K q + U(q), J (U: gravity's potential)."""
         q = self._check_q(q)
         qd = self._check_q(qd, "qd")
         B = self.mass_matrix(q)
         kin = 0.5 * np.einsum("...i,...ij,...j->...", qd, B, qd)
         pot = 0.5 * np.einsum("...i,i,...i->...", q, np.diag(self.stiffness_matrix), q)
+        if self._parameters.gravity != (0.0, 0.0):
+            pot = pot + self.potential_energy(q)
         return kin + pot
 
     def joint2_position(self, q: np.ndarray) -> np.ndarray:
@@ -452,8 +466,51 @@ class Arm:
         K = np.diag(self.stiffness_matrix)
         D = np.diag(self.damping_matrix)
         rhs = [(u[i] if i < 2 else 0.0) - hl[i] - K[i] * q[i] - D[i] * qd[i] for i in range(nq)]
+        if not self.ideal_loads:
+            f = self._loads(q, qd)
+            rhs = [rhs[i] + f[i] for i in range(nq)]
         qdd = ca.vertcat(*equations.cholesky_solve(Bent, rhs, nq, ns))
         return B, h, qdd
+
+    @property
+    def ideal_loads(self) -> bool:
+        """True without gravity and joint friction (:mod:`flexcontrol.model.loads`)."""
+        p = self._parameters
+        return p.gravity == (0.0, 0.0) and p.joint1.ideal and p.joint2.ideal
+
+    @cached_property
+    def _loads(self):
+        """CasADi function ``(q, qd) -> -(dU/dq) - f(qd)``: the generalised forces of gravity and
+        joint friction on the right-hand side (N m on joints, N on deflections)."""
+        import casadi as ca
+
+        from flexcontrol.model import loads
+
+        p, nq, ns = self._parameters, self.nq, equations.CASADI
+        q, qd = ca.SX.sym("q", nq), ca.SX.sym("qd", nq)
+        U = loads.potential(p, self._modes, q, ns, exact=self.exact, shortening=self.shortening)
+        fric = [loads.friction_torque(p.joint1, qd[0], ns), loads.friction_torque(p.joint2, qd[1], ns)]
+        f = -ca.gradient(U, q) - ca.vertcat(*fric, ca.SX.zeros(nq - 2))
+        return ca.Function("loads", [q, qd], [f], ["q", "qd"], ["f"])
+
+    def potential_energy(self, q: np.ndarray) -> np.ndarray:
+        """Potential of gravity ``U(q) = -g . c(q)``, J (0 without gravity; elastic energy apart).
+
+        Parameters
+        ----------
+        q : ndarray, shape (nq,) or (N, nq)
+            Coordinates (rad, m).
+
+        Returns
+        -------
+        ndarray, shape () or (N,)
+            J.
+        """
+        from flexcontrol.model import loads
+
+        q = self._check_q(q)
+        return np.asarray(loads.potential(self._parameters, self._modes, q, equations.NUMPY, exact=self.exact,
+                                          shortening=self.shortening), dtype=float)
 
     @cached_property
     def _casadi(self) -> dict:
@@ -470,7 +527,10 @@ class Arm:
         joint2 = ca.vertcat(*kinematics.joint2_position(self._modes, self.lengths, q, equations.CASADI,
                                                         shortening=self.shortening))
         K = ca.DM(self.stiffness_matrix)
-        energy = 0.5 * ca.dot(qd, B @ qd) + 0.5 * ca.dot(q, K @ q)
+        from flexcontrol.model.loads import potential
+
+        U = potential(self._parameters, self._modes, q, equations.CASADI, exact=self.exact, shortening=self.shortening)
+        energy = 0.5 * ca.dot(qd, B @ qd) + 0.5 * ca.dot(q, K @ q) + U
         fns = {
             "mass_matrix": ca.Function("mass_matrix", [q], [B], ["q"], ["B"]),
             "bias_forces": ca.Function("bias_forces", [q, qd], [h], ["q", "qd"], ["h"]),

@@ -1,7 +1,7 @@
 """The explicit model's equations, written once for numpy (batched) and CasADi (symbolic).
 
 Every function takes a namespace ``ns`` (:data:`NUMPY` or :data:`CASADI`) providing ``sin``,
-``cos``, ``sqrt``; states are indexed along the *last* axis for numpy (``q[..., i]``) and as
+``cos``, ``sqrt``, ``exp``, ``tanh``; states are indexed along the *last* axis for numpy (``q[..., i]``) and as
 column entries for CasADi. Coefficients come from :func:`flexcontrol.model.coefficients.model_coefficients`.
 """
 
@@ -13,13 +13,13 @@ import numpy as np
 
 __all__ = ["NUMPY", "CASADI", "inertia_entries", "bias_entries", "cholesky_solve"]
 
-NUMPY = SimpleNamespace(name="numpy", sin=np.sin, cos=np.cos, sqrt=np.sqrt)
+NUMPY = SimpleNamespace(name="numpy", sin=np.sin, cos=np.cos, sqrt=np.sqrt, exp=np.exp, tanh=np.tanh)
 
 
 def _casadi_ns():
     import casadi as ca
 
-    return SimpleNamespace(name="casadi", sin=ca.sin, cos=ca.cos, sqrt=ca.sqrt)
+    return SimpleNamespace(name="casadi", sin=ca.sin, cos=ca.cos, sqrt=ca.sqrt, exp=ca.exp, tanh=ca.tanh)
 
 
 class _Lazy:

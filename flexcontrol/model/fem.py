@@ -140,6 +140,10 @@ class FEMPlant:
         require_exudyn()
         if not isinstance(self.parameters, ArmParameters):
             raise InputError("parameters", type(self.parameters).__name__, "must be an ArmParameters")
+        for key in ("joint1", "joint2"):
+            if not getattr(self.parameters, key).ideal:
+                raise InputError(f"parameters.{key}", "friction", "is not modelled by the finite-element arm (its "
+                                 "joints are ideal); simulate friction on an exact:N plant")
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 - frozen dataclass
         set_("elements", integer("elements", self.elements, low=1, high=FEM_MAX_ELEMENTS))
         set_("view_modes", integer("view_modes", self.view_modes, low=1, high=MAX_MODES))

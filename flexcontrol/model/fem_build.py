@@ -13,6 +13,7 @@ Bodies and constraints, in the order of :class:`flexcontrol.model.fem_field.Layo
   tip node (a torque on a cable node turns its slope);
 * link 2: ``N`` cable elements;
 * the payload: a rigid body (``payload.mass``, ``payload.inertia``) clamped to link 2's tip.
+* gravity (``parameters.gravity``): a mass-proportional load on every body with mass.
 
 A rigid body's rotation is tied to a cable's tangent by a constraint whose roots repeat every
 half turn; it needs inertia of its own to stay on its branch, so an inertia of zero is replaced
@@ -85,9 +86,11 @@ def build_system(plant) -> System:
     m_ground = mbs.AddMarker(ii.MarkerBodyRigid(bodyNumber=ground, localPosition=[0.0, 0.0, 0.0]))
     nodes = {}
 
+    bodies = []  # (object, mass) of every body, for gravity
+
     def rigid(name, x, mass, inertia):
         n = mbs.AddNode(ii.NodeRigidBody2D(referenceCoordinates=[x, 0.0, 0.0]))
-        mbs.AddObject(ii.ObjectRigidBody2D(nodeNumber=n, mass=mass, inertia=inertia))
+        bodies.append((mbs.AddObject(ii.ObjectRigidBody2D(nodeNumber=n, mass=mass, inertia=inertia)), mass))
         nodes[name] = n
         return mbs.AddMarker(ii.MarkerNodeRigid(nodeNumber=n))
 
@@ -96,9 +99,10 @@ def build_system(plant) -> System:
         ns = [mbs.AddNode(ii.NodePoint2DSlope1(referenceCoordinates=[x0 + j * h, 0.0, 1.0, 0.0]))
               for j in range(plant.elements + 1)]
         for a, b in zip(ns[:-1], ns[1:]):
-            mbs.AddObject(ii.ObjectANCFCable2D(
+            bodies.append((mbs.AddObject(ii.ObjectANCFCable2D(
                 nodeNumbers=[a, b], length=h, massPerLength=link.density, bendingStiffness=link.flexural_rigidity,
-                axialStiffness=EA, bendingDamping=damping * link.flexural_rigidity, axialDamping=damping * EA))
+                axialStiffness=EA, bendingDamping=damping * link.flexural_rigidity, axialDamping=damping * EA)),
+                link.density * h))
         nodes[name] = ns[0]
         return (mbs.AddMarker(ii.MarkerNodeRigid(nodeNumber=ns[0])),
                 mbs.AddMarker(ii.MarkerNodeRigid(nodeNumber=ns[-1])))
@@ -121,6 +125,11 @@ def build_system(plant) -> System:
     clamp(tip2, m_payload)
     loads = tuple(mbs.AddLoad(ii.LoadTorqueVector(markerNumber=m, loadVector=[0.0, 0.0, 0.0]))
                   for m in (m_hub1, m_hub2, tip1))
+    if p.gravity != (0.0, 0.0):  # the weight of every body with mass (cable elements, hubs, payload)
+        for obj, mass in bodies:
+            if mass > 0:
+                mbs.AddLoad(ii.LoadMassProportional(markerNumber=mbs.AddMarker(ii.MarkerBodyMass(bodyNumber=obj)),
+                                                    loadVector=[p.gravity[0], p.gravity[1], 0.0]))
     mbs.Assemble()
     _check_layout(mbs, nodes, lay)
     return System(container, mbs, loads, _settings(exu, plant), lay)

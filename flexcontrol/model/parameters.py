@@ -35,6 +35,7 @@ from typing import Any, Mapping
 from flexcontrol import checks
 from flexcontrol.checks import positive
 from flexcontrol.errors import FlexcontrolWarning, ParameterError
+from flexcontrol.model.loads import JointFriction, friction_from, gravity_from
 
 __all__ = [
     "Link",
@@ -249,7 +250,8 @@ class Limits:
 _LINK_KEYS = {"length", "density", "mass", "com", "joint_inertia", "flexural_rigidity", "modes", "damping"}
 _HUB_KEYS = {"mass", "inertia"}
 _LIMIT_KEYS = {"torque", "theta1", "theta2"}
-_TOP_KEYS = {"name", "description", "link1", "link2", "hub1", "hub2", "payload", "limits"}
+_TOP_KEYS = {"name", "description", "link1", "link2", "hub1", "hub2", "payload", "limits", "joint1", "joint2",
+             "gravity"}
 
 
 @dataclass(frozen=True)
@@ -268,6 +270,12 @@ class ArmParameters:
         Torque and joint limits.
     name : str
         A label, shown in reports (plain text; it is escaped when typeset).
+    description : str
+        A longer description.
+    joint1, joint2 : JointFriction
+        Friction of each joint (:mod:`flexcontrol.model.loads`; default frictionless).
+    gravity : tuple of float
+        Gravity vector in the base frame, m/s^2 (default ``(0, 0)``: a horizontal arm).
     """
 
     link1: Link
@@ -278,16 +286,21 @@ class ArmParameters:
     limits: Limits = field(default_factory=Limits)
     name: str = "custom"
     description: str = ""
+    joint1: JointFriction = field(default_factory=JointFriction)
+    joint2: JointFriction = field(default_factory=JointFriction)
+    gravity: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self) -> None:
         for nm, cls in (("link1", Link), ("link2", Link), ("hub1", Hub), ("hub2", Hub),
-                        ("payload", Payload), ("limits", Limits)):
+                        ("payload", Payload), ("limits", Limits), ("joint1", JointFriction),
+                        ("joint2", JointFriction)):
             if not isinstance(getattr(self, nm), cls):
                 raise ParameterError(nm, getattr(self, nm), f"must be a {cls.__name__}")
         if not isinstance(self.name, str):
             raise ParameterError("name", self.name, "must be a string")
         if not isinstance(self.description, str):
             raise ParameterError("description", self.description, "must be a string")
+        object.__setattr__(self, "gravity", gravity_from(self.gravity))
         total = self.link1.mass + self.link2.mass
         if self.payload.mass > HEAVY_PAYLOAD_RATIO * total:
             warnings.warn(
@@ -357,8 +370,10 @@ class ArmParameters:
                 if not isinstance(data[key], str):
                     raise ParameterError(key, data[key], "must be a string")
                 kwargs[key] = data[key]
-        return cls(link1=link1, link2=link2, hub1=hub1, hub2=hub2, payload=payload,
-                   limits=limits, **kwargs)
+        return cls(link1=link1, link2=link2, hub1=hub1, hub2=hub2, payload=payload, limits=limits,
+                   joint1=friction_from(data.get("joint1"), "joint1"),
+                   joint2=friction_from(data.get("joint2"), "joint2"), gravity=gravity_from(data.get("gravity")),
+                   **kwargs)
 
     @classmethod
     def from_toml(cls, text: str, *, source: str = "parameters") -> "ArmParameters":
@@ -418,6 +433,11 @@ class ArmParameters:
                 lim[key] = [lo, hi]
         if lim:
             out["limits"] = lim
+        for key in ("joint1", "joint2"):   # only what differs from the ideal arm
+            if not getattr(self, key).ideal:
+                out[key] = getattr(self, key).to_dict()
+        if self.gravity != (0.0, 0.0):
+            out["gravity"] = list(self.gravity)
         return out
 
     def to_toml(self) -> str:
@@ -454,11 +474,28 @@ class ArmParameters:
                 lines.append(f"{key} = [{lo!r}, {hi!r}]  # rad")
             else:
                 lines.append(f"# {key} = [min, max]  # rad (omitted: unlimited)")
-        return "\n".join(lines) + "\n"
+        return "\n".join(_loads_toml(self, lines)) + "\n"
 
     def digest(self) -> str:
         """SHA-256 of the canonical TOML text (for reproducibility footers)."""
         return hashlib.sha256(self.to_toml().encode()).hexdigest()
+
+
+def _loads_toml(p: "ArmParameters", lines: list) -> list:
+    """Friction and gravity lines of a parameter file, written only when not ideal (the ideal
+    arm's file, and its digest, stay as they were)."""
+    if p.gravity != (0.0, 0.0):
+        # a top-level key must come before the first table: put it after the name lines
+        at = 3 if p.description else 2
+        lines = lines[:at] + [f"gravity = [{p.gravity[0]!r}, {p.gravity[1]!r}]  # m/s^2, base frame"] + lines[at:]
+    for key in ("joint1", "joint2"):
+        f: JointFriction = getattr(p, key)
+        if not f.ideal:
+            lines += ["", f"# friction of {key.replace('joint', 'joint ')} (smooth viscous + Coulomb + Stribeck law)",
+                      f"[{key}]", f"viscous = {f.viscous!r}  # N m s/rad", f"coulomb = {f.coulomb!r}  # N m",
+                      f"stiction = {f.stiction!r}  # N m", f"stribeck_velocity = {f.stribeck_velocity!r}  # rad/s",
+                      f"smoothing_velocity = {f.smoothing_velocity!r}  # rad/s"]
+    return lines
 
 
 def _first_line(text: str) -> str:
