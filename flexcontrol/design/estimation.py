@@ -123,8 +123,7 @@ def measurement_model(arm: Arm, *, noise_std=DEFAULT_NOISE, seed: int = 0, rate:
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise InputError("seed", seed, "must be an integer >= 0")
     Cq = np.vstack([np.eye(2, arm.nq), root_curvature_matrix(arm)])
-    sensor = MeasurementModel(Cq, s, int(seed), rate=rate)
-    sensor.outputs = ("theta1", "theta2", "kappa1", "kappa2")
+    sensor = MeasurementModel(Cq, s, int(seed), rate=rate, outputs=("theta1", "theta2", "kappa1", "kappa2"))
     return sensor
 
 
@@ -148,12 +147,14 @@ class MeasurementModel:
         Seed of the noise (:meth:`reseed` changes it).
     rate : float, optional
         Sample rate of the loop the sensor serves, Hz.
+    outputs : tuple of str, optional
+        Names of the outputs (kept as ``outputs``).
     """
 
     #: Samples drawn at once on the rate's grid.
     BLOCK = 1024
 
-    def __init__(self, C, noise_std, seed: int, rate: float | None = None):
+    def __init__(self, C, noise_std, seed: int, rate: float | None = None, outputs: tuple[str, ...] | None = None):
         self.C = np.array(C, dtype=float)
         self._s = np.array(noise_std, dtype=float)
         self._noisy = bool(np.any(self._s > 0))
@@ -161,6 +162,9 @@ class MeasurementModel:
         self._nblock = 2 * ((self.C.shape[0] + 1) // 2)
         self.noise_std = tuple(float(v) for v in self._s)
         self.rate = None if rate is None else float(rate)
+        self.outputs = None if outputs is None else tuple(outputs)
+        self._block_index: int | None = None
+        self._block: np.ndarray | None = None
         self.reseed(seed)
 
     def reseed(self, seed: int) -> None:
@@ -188,12 +192,14 @@ class MeasurementModel:
             k = int(round(x))
             if k >= 0 and abs(x - k) < 1e-6:
                 b, j = divmod(k, self.BLOCK)
-                if b != self._block_index:
+                block = self._block
+                if b != self._block_index or block is None:
                     bits = np.random.Philox(key=2 * self.seed + 1)
                     bits.advance(b * self.BLOCK * self._nblock)
                     raw = bits.random_raw(self.BLOCK * self._nblock).reshape(self.BLOCK, self._nblock)
-                    self._block_index, self._block = b, self._normals(raw)
-                return self._block[j].copy()
+                    block = self._normals(raw)
+                    self._block_index, self._block = b, block
+                return block[j].copy()
         k = int(round(t * 1e9))
         st = self._state
         st["state"]["counter"][:] = (abs(k), int(k < 0), 0, 0)

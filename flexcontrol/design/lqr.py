@@ -330,8 +330,8 @@ def _integral_design(name, arm, th, th_ref, rate, Kfull, *, integral, discrete, 
         def err(x, r):
             return x[:2] - r[:2]
     else:
-        def err(x, r, _arm=arm, _nq=nq):
-            return _arm.tip_position(x[:_nq]) - _arm.tip_position(r[:_nq])
+        def err(x, r):
+            return arm.tip_position(x[:nq]) - arm.tip_position(r[:nq])
     ctrl = IntegralStateFeedback(Kx, Ki, x_ref, period=dt, error=err, transition=transition)
     return Design(name=f"{name}+int-{integral}", controller=ctrl, gain=Kfull, closed_loop=cl,
                   poles=np.linalg.eigvals(Acl), sampled_poles=np.linalg.eigvals(Aad - Bad @ Kfull), theta=th,

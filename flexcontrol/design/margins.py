@@ -115,7 +115,7 @@ class MarginsResult:
     success: bool = True
     status: str = "success"
     message: str = ""
-    omega: np.ndarray = field(default=None, repr=False)
+    omega: np.ndarray | None = field(default=None, repr=False)
 
     def __getitem__(self, channel: str) -> ChannelMargins:
         return self.channels[channel]

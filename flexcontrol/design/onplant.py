@@ -45,8 +45,12 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from flexcontrol.model.arm import Arm
 
 __all__ = ["CHECK_EXTRA_MODES", "CHECK_GAINS", "RADIUS_TOLERANCE", "CheckModel", "OnPlantResult",
            "check_model", "rest_mass_matrix", "rest_model", "loop_matrix", "plant_loop", "plant_margins", "on_plant", "damping_needed", "DAMPING_STEPS",
@@ -80,7 +84,7 @@ class CheckModel:
         Sample period, s.
     """
 
-    arm: object
+    arm: Arm
     A: np.ndarray
     B: np.ndarray
     S: np.ndarray

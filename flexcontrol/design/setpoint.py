@@ -154,8 +154,8 @@ class MovingReference:
     def __init__(self, x_ref, transition: SetpointTransition | None):
         self.x_ref = np.array(x_ref, dtype=float)
         self.transition = transition
-        self._start = None
-        self._elbow = None
+        self._start: tuple[float, np.ndarray, float | None] | None = None      # (t0, theta0, duration)
+        self._elbow: float | None = None
 
     def reset(self) -> None:
         """Forget the start."""
@@ -232,6 +232,7 @@ class SetpointFeedback:
         if tr is None or tr.delay_table is not None:    # elbow-dependent delays: sample by sample
             R = np.array([ref(t) for t in times.tolist()])
         else:                                           # the same profile, all samples at once
+            assert ref._start is not None                   # set by start() above
             t0, th0, T = ref._start
             R = np.repeat(self.x_ref[None], len(times), axis=0)
             R[:, :2] = th0 + (self.x_ref[:2] - th0) * np.asarray(tr.fraction(times - t0, T), dtype=float)[:, None]

@@ -189,11 +189,12 @@ def design_shaped(arm, *, base: str = "lqr", kind: str = "zvd", theta_ref=(0.0, 
         lo, hi = arm.parameters.limits.theta2
         grid = np.linspace(max(lo, -math.pi), min(hi, math.pi), 25)
         table = (tuple(grid.tolist()), tuple(map(tuple, _delay_table(d, modes, kind, grid).tolist())))
-    quintic = profile == "quintic" and auto is not None
-    tr = SetpointTransition(duration=auto.duration if quintic else 0.0, profile="quintic" if quintic else "step",
+    quintic = auto if profile == "quintic" else None
+    tr = SetpointTransition(duration=quintic.duration if quintic is not None else 0.0,
+                            profile="quintic" if quintic is not None else "step",
                             amplitudes=tuple(A.tolist()), delays=tuple(t.tolist()), delay_table=table,
-                            deflection_per_rad=auto.deflection_per_rad if quintic else None,
-                            allowed_deflection=auto.allowed_deflection if quintic else None)
+                            deflection_per_rad=quintic.deflection_per_rad if quintic is not None else None,
+                            allowed_deflection=quintic.allowed_deflection if quintic is not None else None)
     info = dict(d.info, shaper={"kind": kind, "modes": modes, "configuration_dependent": configuration_dependent,
                                 "profile": tr.profile},
                 transition_s=tr.total_time)

@@ -31,6 +31,7 @@ Examples
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -123,7 +124,7 @@ def design_redefined_output(arm, *, theta_ref=(0.0, 0.0), theta=None, alpha=None
     rhp = _rhp_zeros(linearize_matrices(arm, th), C)
     if rhp.size:
         raise InputError("alpha", a, f"gives right-half-plane zeros {np.round(rhp, 3).tolist()} 1/s (critical {a_crit:.2f})")
-    info = {"rule": "given"}
+    info: dict[str, Any] = {"rule": "given"}
     if kp is None and kd is None:
         kp, kd, tuned = tune_pd(arm, th, rate=rate, output=C)
         info = {"rule": "tuned", **tuned}

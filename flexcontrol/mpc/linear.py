@@ -222,9 +222,9 @@ class LinearMPC(MPCBase):
         self.stats = []
         self._plan = None
         self._plan_k = 0
-        self._plan_X = None
-        self._prev_y = None
-        self._prev_z = None
+        self._plan_X: np.ndarray | None = None
+        self._prev_y: np.ndarray | None = None
+        self._prev_z: np.ndarray | None = None
         self._u_prev = np.zeros(2)
         self._ref_start = None
 
@@ -278,7 +278,7 @@ class LinearMPC(MPCBase):
             A, B, Cz = self._As[ix], self._Bs[ix], self._Cs[ix]
             zbar, r = zref, self._defect[ix]
         warm_x = warm_y = None
-        if self.warm and self._plan_X is not None:
+        if self.warm and self._plan_X is not None and self._plan is not None:
             s = k - self._plan_k
             Xs = self._plan_X[np.minimum(np.arange(s, s + N + 1), N)]
             Us = self._plan[np.minimum(np.arange(s, s + N), N - 1)]

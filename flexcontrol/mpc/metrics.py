@@ -89,6 +89,9 @@ class MPCStatistics:
 class _StatsMixin:
     """Per-step statistics kept by the controllers (``stats``: list of dicts)."""
 
+    stats: list[dict]
+    problem: MPCProblem
+
     def _record(self, **row):
         self.stats.append(row)
 

@@ -164,7 +164,7 @@ class MPCConstraints:
     def resolved(self, arm: Arm) -> "MPCConstraints":
         """The constraints with ``"arm"`` and ``"model"`` defaults replaced by the arm's values."""
         lim = arm.parameters.limits
-        out = {}
+        out: dict[str, Any] = {}
         if isinstance(self.torque, str):
             out["torque"] = lim.torque
         for nm in ("theta1", "theta2"):
@@ -451,13 +451,13 @@ class MPCProblem:
             if soft:
                 continue
             v = self.bound_matrix(name) @ x0
-            lo, hi = self.bound_limits(name, lo, hi)
+            low, high = self.bound_limits(name, lo, hi)
             for i in range(len(v)):
-                if not lo[i] <= v[i] <= hi[i]:
+                if not low[i] <= v[i] <= high[i]:
                     label = ("theta1", "theta2")[i] if name == "theta" else f"{name}{i + 1}"
                     what = "joint" if name == "theta" else name.replace("_", " ")
                     raise InputError(f"x0[{label}]", float(v[i]),
-                                     f"must lie in the hard {what} range [{lo[i]:g}, {hi[i]:g}] {units[name]}")
+                                     f"must lie in the hard {what} range [{low[i]:g}, {high[i]:g}] {units[name]}")
 
 
 def _check_weights(weights, nq) -> MPCWeights:

@@ -155,4 +155,4 @@ def _read_csv(term: str, path: str) -> tuple[tuple[float, float, float], ...]:
         raise InputError("torque", term, "file has non-finite values")
     if np.any(np.diff(data[:, 0]) <= 0):
         raise InputError("torque", term, "file times must increase")
-    return tuple(tuple(map(float, r)) for r in data)
+    return tuple((float(t), float(u1), float(u2)) for t, u1, u2 in data)
