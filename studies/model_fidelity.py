@@ -214,7 +214,7 @@ def beam_figure(S):
     plt = pyplot()
     fig, ax = plt.subplots(1, 2, figsize=(6.7, 2.8), layout="constrained")
     runs_ = [(k, S[k]) for k in ("linear", "stiffened", "fem", "fem-fine") if k in S]
-    for k, (kind, r) in enumerate(runs_):
+    for k, (_kind, r) in enumerate(runs_):
         ax[0].plot(r.t, r.tip_deflection, label=r.model, **style_at(k, n=len(r.t)))
     peak = abs(S["stiffened"].largest_deflection)
     ax[0].set(xlabel="time (s)", ylabel="tip deflection, rotating frame (m)", ylim=(-2.0 * peak, 0.5 * peak))

@@ -75,7 +75,7 @@ def manoeuvre_runs(arm, models, profile: str, theta2: float) -> dict:
         tr = simulate(plant, plant.rest_state((0.0, theta2))[:plant.nq], duration=DURATION, torque=profile, rtol=RTOL)
         runs[spec] = {"trajectory": tr, "arm": plant}
     ref = runs[models[-1]]["trajectory"]
-    for spec, r in runs.items():
+    for r in runs.values():
         tr = r["trajectory"]
         n = min(len(tr.t), len(ref.t))
         d = np.hypot(*(tr.tip[:n] - ref.tip[:n]).T)

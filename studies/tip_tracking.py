@@ -52,6 +52,7 @@ from flexcontrol.viz.plotting import PAGE_WIDTH_IN, figure_legend, pyplot, style
 from flexcontrol.studies.framework import StudyResult, save_figure_pair, save_npz, save_table_csv
 from flexcontrol.studies.setup import (MPC_RATE, PD_GAINS, PLACE_FLEXIBLE, PLANT_SPEC, SEED, SIM_RATE, TORQUE_LIMIT,
                                       HeldController)
+from flexcontrol.design.verdicts import PerformanceRules
 
 NAME = "tip-tracking"
 TITLE = "Tip tracking of a planned manoeuvre by every controller"
@@ -310,10 +311,8 @@ def run_controller(arm, name: str, P: dict, quick: bool) -> dict:
     return r
 
 
-def rules() -> "PerformanceRules":
+def rules() -> PerformanceRules:
     """The performance rules of this study's runs (:class:`flexcontrol.design.PerformanceRules`)."""
-    from flexcontrol.design import PerformanceRules
-
     size = TRACKING_FRACTION * math.dist(START_TIP, END_TIP)
     return PerformanceRules(max_tip_rms_m=size, max_residual_m=size)
 

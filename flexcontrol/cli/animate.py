@@ -33,7 +33,7 @@ def _mode_counts(names) -> tuple[int, int] | None:
     if names[:2] != ("theta1", "theta2"):
         return None
     counts = [0, 0]
-    for k, name in enumerate(names[2:]):
+    for name in names[2:]:
         m = re.fullmatch(r"delta([12])([1-9][0-9]*)", name)
         if m is None:
             return None

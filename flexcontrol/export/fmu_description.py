@@ -170,7 +170,7 @@ def model_description(variables, *, model_name: str, model_identifier: str, guid
         '<?xml version="1.0" encoding="UTF-8"?>',
         f'<fmiModelDescription fmiVersion="2.0" modelName={quoteattr(model_name)} guid="{guid}"',
         f'  description={quoteattr(description)} generationTool="flexcontrol {version}"',
-        f'  variableNamingConvention="structured" numberOfEventIndicators="0">',
+        '  variableNamingConvention="structured" numberOfEventIndicators="0">',
         f'  <ModelExchange {common} completedIntegratorStepNotNeeded="false">{src}</ModelExchange>',
         f'  <CoSimulation {common} canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false"'
         f' maxOutputDerivativeOrder="0">{src}</CoSimulation>',

@@ -125,7 +125,6 @@ class LagrangianModel:
         B_full = ca.hessian(T, qd)[0]
         if self.truncate:
             delta = q[2:]
-            theta = q[:2]
             B0 = ca.substitute(B_full, delta, ca.DM.zeros(nq - 2))
             B_lin = B0
             for i in range(nq - 2):

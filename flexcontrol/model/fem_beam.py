@@ -191,7 +191,7 @@ def held_frequencies(plant, count: int = 3) -> np.ndarray:
     -------
     ndarray, shape (count,)
     """
-    exu = _exudyn()
+    _exudyn()       # FEMUnavailableError without the optional extra
     from exudyn import itemInterface as ii
 
     from flexcontrol.model.fem_build import build_system

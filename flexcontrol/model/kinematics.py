@@ -98,7 +98,7 @@ def link_points(modes, lengths, q: np.ndarray, n_points: int = 41, *, exact: boo
     q = np.asarray(q, dtype=float)
     single = q.ndim == 1
     qq = np.atleast_2d(q)
-    n1, n2 = modes[0].n, modes[1].n
+    n1 = modes[0].n
     x1 = np.linspace(0.0, lengths[0], n_points)
     x2 = np.linspace(0.0, lengths[1], n_points)
     w1 = qq[:, 2:2 + n1] @ modes[0].shape(x1)  # (N, P)

@@ -249,7 +249,7 @@ class CondensedQP:
         ``zref`` (N, nz) cost-output references of stages 0..N-1, ``xref`` (N + 1, nx),
         ``uref`` (N, nu), ``u_prev`` (nu,) the torque applied before the first stage.
         """
-        p, N, nu, nv = self.problem, self.N, self.nu, self.nv
+        N, nv = self.N, self.nv
         ubar = self.ubar
         d0 = np.diff(np.vstack([np.asarray(u_prev, float)[None], ubar]), axis=0).ravel()
         ez = self.zc - zref[1:N]
@@ -318,7 +318,7 @@ class CondensedQP:
         N = self.N
         idx = np.minimum(np.arange(s, s + N), N - 1)
         zs = np.zeros(self.nvar)
-        for nm, _, _, soft, C in self.bounds:
+        for nm, _, _, _soft, C in self.bounds:
             if nm in self.slack_of:
                 i_s, m = self.slack_of[nm], C.shape[0]
                 zs[i_s:i_s + m * N] = z[i_s:i_s + m * N].reshape(N, m)[idx].ravel()

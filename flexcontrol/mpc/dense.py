@@ -95,7 +95,7 @@ class DenseQP(CondensedQP):
 
     def prepare(self, u_prev, zref, xref, uref) -> None:
         """As :meth:`CondensedQP.prepare`, with DAQP's row layout (soft rows are single rows)."""
-        N, nu, nv = self.N, self.nu, self.nv
+        N, nv = self.N, self.nv
         ubar = self.ubar
         d0 = np.diff(np.vstack([np.asarray(u_prev, float)[None], ubar]), axis=0).ravel()
         ez = self.zc - zref[1:N]

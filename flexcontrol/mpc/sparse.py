@@ -53,8 +53,6 @@ class _Pattern:
         return len(self.batches) - 1
 
     def finalize(self):
-        import scipy.sparse as sp
-
         r = np.concatenate(self._r) if self._r else np.zeros(0, int)
         c = np.concatenate(self._c) if self._c else np.zeros(0, int)
         order = np.lexsort((r, c))  # CSC: by column, then row
@@ -98,7 +96,6 @@ class StructuredQP:
         self.problem = problem
         p = problem
         N, nx, nu = p.horizon, p.nx, 2
-        nq = p.arm.nq
         c = p.constraints
         self.N, self.nx, self.nu = N, nx, nu
         self.varying = varying
@@ -203,7 +200,7 @@ class StructuredQP:
 
     # ------------------------------------------------------------------ matrix values
     def _P_values(self, Cz):
-        p, N, nx, nu = self.problem, self.N, self.nx, self.nu
+        p, N = self.problem, self.N
         CzT = Cz @ self.T
         Hx = p.dt * np.einsum("kzi,zw,kwj->kij", CzT, self.W, CzT)
         S = self.S

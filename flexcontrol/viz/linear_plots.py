@@ -12,7 +12,13 @@ Examples
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+
+if TYPE_CHECKING:
+    from flexcontrol.linear.modal import ModalResult
+    from flexcontrol.linear.zeros import ZerosResult
 
 __all__ = ["plot_modal", "plot_pole_zero", "classify_zeros", "ZERO_RTOL"]
 

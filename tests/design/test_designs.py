@@ -57,8 +57,6 @@ def test_every_design_is_stable_on_the_linear_model(designs):
 
 
 def test_lqr_returns_what_control_returns(arm):
-    import control as ct
-
     d = design_lqr(arm, theta_ref=TARGET)
     K, S, E = d.lqr
     np.testing.assert_allclose(d.gain, K)

@@ -6,10 +6,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from flexcontrol import Arm, plant_from_spec, simulate
+from flexcontrol import Arm, simulate
 from flexcontrol.errors import InputError
 from flexcontrol.identify import JointRecord, design_excitation, held, identify
-from flexcontrol.model.plant import with_modes
 
 
 def _truth(arm, *, ei2, payload, zeta, modes=2):

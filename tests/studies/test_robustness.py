@@ -55,7 +55,7 @@ def test_quick_monte_carlo(study, arm):
     doc = json.loads((out / rb.NAME / "results.json").read_text())
     rows = {r[0]: r for r in doc["tables"][0]["rows"]}
     i = 0
-    for name, label, family in rb.CONTROLLERS:
+    for _name, label, family in rb.CONTROLLERS:
         assert rows[label][1] == rb.PLANTS[family][i] * rb.DRAWS[i]
         # the outcome percentages of each controller add up to 100 (printed to 3 significant figures)
         assert abs(sum(float(v) for v in rows[label][2:2 + len(OUTCOMES)]) - 100.0) < 0.5

@@ -97,7 +97,7 @@ def test_controller_comparison_quick(results, arm):
     labels = [c[1] for c in cc.CONTROLLERS]
     trajs = np.load(out / cc.NAME / "trajectories.npz")
     lim = np.asarray(cc.torque_limit(arm))
-    for table, (label, start, target) in zip(doc["tables"], cc.MANOEUVRES):
+    for table, (label, _start, _target) in zip(doc["tables"], cc.MANOEUVRES):
         # every controller is in one row; identical runs share a row named after all of them
         assert table["id"] == f"metrics-{label}"
         assert [name for row in table["rows"] for name in row[0].split(" = ")] == labels
