@@ -74,17 +74,23 @@ def _print_plan(plan, summary) -> None:
                    f"({1e3 * summary['max_path_shift_m']:.2f} mm along the path); --fixed-timing keeps the timing law")
 
 
-def _min_time_text(arm, path, settings) -> tuple[str, dict, object]:
+def _min_time_text(arm, path, settings, failed=None) -> tuple[str, dict, object]:
+    """The shortest-duration line, its summary and the result; ``failed``: the plan at
+    ``--duration`` if it did not converge (the search's first trial, not planned again)."""
     from flexcontrol.planning.min_time import shortest_duration
 
-    r = shortest_duration(arm, path, low=0.5 * path.duration, high=path.duration, **settings)
+    rel_tol = 0.03
+    r = shortest_duration(arm, path, low=0.5 * path.duration, high=path.duration, rel_tol=rel_tol, failed=failed,
+                          **settings)
     if not r.success:
         return (f"  shortest feasible duration: none found ({r.message})", {"success": False, "message": r.message}, r)
     below = None if math.isnan(r.infeasible_below) else r.infeasible_below
     bracket = (f"infeasible at {below:.3f} s" if below is not None else "no infeasible duration found")
-    return (f"  shortest feasible duration {r.duration:.3f} s ({bracket}; {len(r.trials)} plans by bisection on the "
+    if below is not None:
+        bracket += f", within {100 * rel_tol:g} %"
+    return (f"  shortest feasible duration {r.duration:.3f} s ({bracket}; {len(r.trials)} plans of a search on the "
             "move time)",
-            {"success": True, "duration_s": r.duration, "infeasible_below_s": below,
+            {"success": True, "duration_s": r.duration, "infeasible_below_s": below, "rel_tol": rel_tol,
              "trials": [[d, s] for d, s in r.trials]}, r)
 
 
@@ -110,7 +116,7 @@ def _run(arm, path, method, settings, fastest, min_time):
         return r.plan, extra, shortest
     plan = PLANNERS[method](arm, path, **settings)
     if method == "inversion" and (min_time or not plan.success):
-        extra, shortest, _ = _min_time_text(arm, path, settings)
+        extra, shortest, _ = _min_time_text(arm, path, settings, failed=None if plan.success else plan)
     return plan, extra, shortest
 
 
@@ -138,10 +144,12 @@ def register(app: typer.Typer) -> None:
             False, "--fixed-timing", help="Keep the timing law exactly (default: the planner may shift the timing "
                                           "along the line, same start and end times, to reach the tip tolerance)."),
         fastest: bool = typer.Option(
-            False, "--fastest", help="Plan the fastest feasible move instead: bisection on the move time from "
-                                     "--duration, and that plan is the result (and the --out file)."),
+            False, "--fastest", help="Plan the fastest feasible move instead: a search on the move time from "
+                                     "--duration (to within 3 %), and that plan is the result (and the --out "
+                                     "file)."),
         min_time: bool = typer.Option(False, "--min-time",
-                                      help="Also find the shortest feasible duration (bisection on the move time)."),
+                                      help="Also find the shortest feasible duration (a search on the move time, to "
+                                           "within 3 %)."),
         out: Optional[Path] = typer.Option(None, "--out", help="Write the plan (.npz)."),
         plot: Optional[Path] = typer.Option(None, "--plot", help="Write a figure of the plan (.png/.pdf)."),
         preset: Optional[str] = typer.Option(None, "--preset", help="Built-in arm (default deluca-siciliano-1991)."),

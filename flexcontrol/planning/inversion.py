@@ -40,7 +40,7 @@ at both ends) removes the conflict: the same move converges to 8 um with 0.83 N 
 Starting points: the linear stable inversion and rigid computed torque (the one with the lower
 cost), or a given plan retimed to the new duration. A fast move whose direct solve fails is
 reached by continuation from a slower one. An infeasible move ends with a diagnosis naming the
-binding limit; :func:`shortest_duration` bisects the move time for the shortest feasible one.
+binding limit; :func:`shortest_duration` searches the move time for the shortest feasible one.
 
 Examples
 --------
@@ -228,8 +228,11 @@ def _guess(s: _Setup, plan: FeedforwardPlan, move: float):
     return np.concatenate([np.hstack([q, qd])[pb.nodes].ravel(), np.asarray(C).ravel(), np.zeros(pb.nw)])
 
 
-def _solve(arm, s: _Setup, path, o: InversionOptions, initial):
-    """Best of the starting points, then the iteration (and continuation if it fails)."""
+def _solve(arm, s: _Setup, path, o: InversionOptions, initial, gn_first: bool = False):
+    """Best of the starting points, then the iteration: the SQP, and the damped iteration from the
+    same start if the SQP fails without being stationary. ``gn_first`` (the shortest-duration
+    search) runs the damped iteration first and the SQP only if it fails: a trial then converges
+    whenever either would, and fails only if the default order fails too."""
     from flexcontrol.planning.baselines import computed_torque_plan
 
     if initial is not None:
@@ -244,13 +247,22 @@ def _solve(arm, s: _Setup, path, o: InversionOptions, initial):
     costs = [c if np.isfinite(c) else np.inf for c in costs]
     w0 = starts[int(np.argmin(costs))]
     kw = dict(max_iter=o.max_iter, tip_tol=o.tip_tol, defect_tol=o.defect_tol, limit_tol=_limit_tol(s))
-    res = SOLVERS[o.solver](s.problem, w0, **kw)
-    if res.status not in ("converged", "stationary") and o.solver == "sqp":
-        # the exact-penalty limit rows are not smooth; the damped iteration copes with a start
-        # far outside the limits, where full SQP steps fail
+    if o.solver != "sqp":
+        return SOLVERS[o.solver](s.problem, w0, **kw)
+    # the exact-penalty limit rows are not smooth; the damped iteration copes with a start far
+    # outside the limits, where full SQP steps fail, and with a move that rides a limit
+    if gn_first:
         res2 = SOLVERS["gauss-newton"](s.problem, w0, **kw)
-        if res2.status == "converged" or (res.status == "diverged" and res2.status != "diverged"):
-            res = res2
+        if res2.status == "converged":
+            return res2
+        res = SOLVERS["sqp"](s.problem, w0, **kw)
+    else:
+        res = SOLVERS["sqp"](s.problem, w0, **kw)
+        if res.status in ("converged", "stationary"):
+            return res
+        res2 = SOLVERS["gauss-newton"](s.problem, w0, **kw)
+    if res2.status == "converged" or (res.status == "diverged" and res2.status != "diverged"):
+        return res2
     return res
 
 
@@ -395,20 +407,24 @@ def plan_inversion(arm, path: TipPath, *, initial: FeedforwardPlan | None = None
         o = dataclasses.replace(options or InversionOptions(), **settings)
     except TypeError as err:
         raise InputError("settings", sorted(settings), f"has an unknown option ({err})") from None
-    check_path(arm, path, o.elbow, o.dt)
     if initial is not None and not isinstance(initial, FeedforwardPlan):
         raise InputError("initial", type(initial).__name__, "must be a FeedforwardPlan")
-    s = _setup(arm, path, o)
-    res = _solve(arm, s, path, o, initial)
-    plan = _make_plan(arm, path, s, o, res, started)
+    plan = _attempt(arm, path, o, initial, started)
     if not plan.success and plan.status != "infeasible" and o.continuation and initial is None:
         plan = continuation(arm, path, o, started) or plan
     return plan
 
 
-def _plan(arm, path, o, initial=None):
-    """:func:`plan_inversion` of ``path`` with ``o`` but no continuation (one attempt)."""
-    return plan_inversion(arm, path, initial=initial, options=dataclasses.replace(o, continuation=False))
+def _attempt(arm, path, o, initial, started, gn_first=False):
+    check_path(arm, path, o.elbow, o.dt)
+    s = _setup(arm, path, o)
+    return _make_plan(arm, path, s, o, _solve(arm, s, path, o, initial, gn_first), started)
+
+
+def _plan(arm, path, o, initial=None, gn_first=False):
+    """:func:`plan_inversion` of ``path`` with ``o`` but no continuation (one attempt; the damped
+    iteration first with ``gn_first``, see :func:`_solve`)."""
+    return _attempt(arm, path, dataclasses.replace(o, continuation=False), initial, time.perf_counter(), gn_first)
 
 
 def continuation(arm, path: TipPath, options, started: float | None = None, *, factor: float = 1.25,

@@ -14,7 +14,12 @@ plus the problem's constant quadratic terms, ``g`` the gradient) by a
 sparse LU factorisation and accepts the step if the cost falls; a rejected step (or one whose
 rollout leaves the model's validity and turns non-finite) raises the damping ``mu`` tenfold, an
 accepted one lowers it. The iteration ends converged when the tolerances hold, stalled when no
-damping gives descent or the cost stops falling, or at the iteration limit.
+damping gives descent, the cost stops falling, or the tip error and the segment mismatch stop
+falling by the rule that ends the SQP ``"stationary"`` (:func:`_stalled`), or at the iteration
+limit. The last rule matters for the shortest-duration search
+(:func:`flexcontrol.planning.min_time.shortest_duration`): a move faster than the arm can follow
+leaves the damped iteration creeping at a tip error several times the tolerance for all its
+remaining iterations.
 """
 
 from __future__ import annotations
@@ -68,8 +73,9 @@ def solve_least_squares(problem, w0, *, max_iter: int, tip_tol: float, defect_to
                         limit_tol: float) -> SolverResult:
     """Minimise ``problem``'s residuals from ``w0`` (see the module docstring).
 
-    ``status`` is ``"converged"``, ``"not-converged"`` (iteration limit), ``"stalled"`` or
-    ``"diverged"`` (the starting point gives non-finite residuals).
+    ``status`` is ``"converged"``, ``"not-converged"`` (iteration limit), ``"stalled"`` (no
+    descent, or no progress: see the module docstring) or ``"diverged"`` (the starting point
+    gives non-finite residuals).
     """
     ev = problem.evaluate(w0)
     res = SolverResult("not-converged", 0, ev, [ev.tip_error], [ev.defect])
@@ -89,7 +95,7 @@ def solve_least_squares(problem, w0, *, max_iter: int, tip_tol: float, defect_to
         ev = res.ev = ev2
         res.tip_history.append(ev.tip_error)
         res.defect_history.append(ev.defect)
-        if small and not _converged(ev, tip_tol, defect_tol, limit_tol):
+        if not _converged(ev, tip_tol, defect_tol, limit_tol) and (small or _stalled(res, ev, defect_tol)):
             res.status = "stalled"
             return res
     res.status = "converged"
