@@ -80,10 +80,11 @@ def identify_cmd(
     params: Optional[Path] = ParamsOpt,
     out: Path = typer.Option(..., "--out", "-o", help="Fitted parameter file (.toml)."),
     damping: str = typer.Option("all", "--damping", help="Damping estimated: all (one ratio) or per-link."),
+    friction: bool = typer.Option(False, "--friction", help="Also estimate each joint's viscous and Coulomb friction."),
     max_evaluations: int = typer.Option(300, "--max-evaluations", help="Most simulations of the fit."),
     json_: bool = JsonOpt,
 ):
-    """Fit EI per link, the payload mass and modal damping to a record; write the fitted parameters.
+    """Fit EI per link, the payload mass, modal damping (and joint friction) to a record.
 
     Starts from --params/--preset (all other parameters are kept), simulates the candidate arm open
     loop under the recorded torques and fits its joint angles by least squares; prints the
@@ -105,17 +106,16 @@ def identify_cmd(
     info(f"identify: {len(record.t)} samples over {record.duration:g} s on the {arm.model} model "
          f"({'+'.join(str(m.n) for m in arm.modes)} modes) ...")
     with heartbeat("identify"):
-        fit = identify(record, arm, damping=damping, max_evaluations=max_evaluations)
+        fit = identify(record, arm, damping=damping, friction=friction, max_evaluations=max_evaluations)
     atomic_write_text(out, fit.parameters.to_toml())
     if not fit.success:
         info(f"warning: the fit did not converge ({fit.message})")
     if json_:
         typer.echo(to_json({**fit.to_dict(), "out": str(out)}))
         return
-    units = {"link1.flexural_rigidity": "N m^2", "link2.flexural_rigidity": "N m^2", "payload.mass": "kg",
-             "damping": ""}
-    rows = [(f"{k} (start {_number(fit.start[k])})", f"{_number(v)} +- {_number(fit.standard_errors[k])}", units[k])
-            for k, v in fit.estimates.items()]
+    units = fit.info["units"]
+    rows = [(f"{k} (start {_number(fit.start[k])})", f"{_number(v)} +- {_number(fit.standard_errors[k])}",
+             units.get(k, "")) for k, v in fit.estimates.items()]
     rows += [("rms angle residual", fit.rms_rad, "rad"), ("simulations", fit.info["evaluations"], ""),
              ("wall time", fit.info["wall_time_s"], "s"), ("out", str(out), "")]
     print_rows(rows, title=f"identified ({fit.info['model']}; +- standard error)")

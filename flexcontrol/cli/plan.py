@@ -122,7 +122,7 @@ def _run(arm, path, method, settings, fastest, min_time):
 
 def register(app: typer.Typer) -> None:
     """Add the ``plan`` command to ``app``."""
-    from flexcontrol.cli.common import fail, heartbeat, info, to_json
+    from flexcontrol.cli.common import fail, heartbeat, info, output_file, to_json
 
     @app.command("plan")
     def plan_cmd(
@@ -169,8 +169,8 @@ def register(app: typer.Typer) -> None:
             fail(f"--method {method!r} is not a planner (known: {', '.join(PLANNERS)})")
         if model not in ("exact", "explicit"):
             fail(f"--model {model!r} must be 'exact' or 'explicit'")
-        if out is not None and out.suffix != ".npz":
-            fail(f"--out {str(out)!r} must end in .npz")
+        output_file("--out", out, (".npz",))                 # suffix, folder, writability: before planning
+        output_file("--plot", plot, (".png", ".pdf", ".svg"))
         arm = _design_arm(preset, params, model)
         path = line(_pair(start, "--from"), _pair(end, "--to"), duration, law=law)
         settings = {}

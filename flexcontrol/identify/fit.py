@@ -1,13 +1,15 @@
 """Grey-box identification of an arm from a record of its joint angles and torques.
 
 The unknowns are the flexural rigidity EI of each link, the payload mass and modal damping
-(one ratio for every mode, or one per link); everything else is taken from the start arm. The
+(one ratio for every mode, or one per link), optionally each joint's viscous and Coulomb friction
+(:mod:`flexcontrol.identify.unknowns`); everything else is taken from the start arm. The
 estimate minimises the sum of squared differences between the measured joint angles and those
 of the candidate arm simulated open loop from rest under the measured torques
 (:func:`scipy.optimize.least_squares`, trust-region reflective), in scaled unknowns: the
 logarithms of EI, payload mass and damping ratio, so that every unknown is relative and
-positive. Standard errors come from the Jacobian at the solution, ``cov = s^2 (J^T J)^-1`` with
-the residual variance ``s^2 = |r|^2 / (m - p)``, mapped to the physical unknowns.
+positive. Standard errors and correlations come from the Jacobian at the solution,
+``cov = s^2 (J^T J)^-1`` with the residual variance ``s^2 = |r|^2 / (m - p)``, mapped to the
+physical unknowns.
 
 Model error. The candidate is simulated with the start arm's model and mode count (the
 explicit model, two modes per link, for a preset-like start): fast enough for the hundred or
@@ -40,7 +42,6 @@ Examples
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -51,17 +52,12 @@ from flexcontrol.checks import integer
 from flexcontrol.errors import InputError
 from flexcontrol.identify.data import JointRecord, held
 from flexcontrol.identify.excitation import excitation_band
+from flexcontrol.identify.unknowns import unknowns_for
 
 __all__ = ["Identification", "identify", "DAMPING_MODES"]
 
 #: How damping is estimated: one ratio for every mode, or one ratio per link.
 DAMPING_MODES = ("all", "per-link")
-#: Damping ratio a fit starts from when the start arm has none (a lightly damped structure).
-START_DAMPING = 0.005
-#: Bounds of the damping ratio estimated.
-DAMPING_BOUNDS = (1e-5, 0.5)
-#: Bounds on EI and payload mass, as factors of the start values.
-FACTOR_BOUNDS = (0.1, 10.0)
 #: Relative step of the finite-difference Jacobian in the scaled unknowns. The simulation is
 #: integrated to rtol 1e-10; a step of 1e-5 keeps the truncation and the integration noise of
 #: the difference quotient both below 1e-4 of a column.
@@ -90,6 +86,9 @@ class Identification:
         and ``damping`` (a ratio, or a pair: link 1, link 2).
     standard_errors : dict
         Their standard errors (same keys and units), from the Jacobian at the solution.
+    correlations : dict
+        ``names`` (the unknowns, in order) and ``matrix`` (their correlation coefficients, from
+        the same covariance): a pair near +-1 is not separable by the record.
     start : dict
         The start values (same keys).
     rms_rad : float
@@ -109,33 +108,29 @@ class Identification:
     status: int
     message: str
     info: dict = field(default_factory=dict)
+    correlations: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         """The result as plain data (for JSON)."""
         return {"estimates": self.estimates, "standard_errors": self.standard_errors, "start": self.start,
-                "rms_rad": self.rms_rad, "success": self.success, "status": self.status, "message": self.message,
-                **self.info}
+                "correlations": self.correlations, "rms_rad": self.rms_rad, "success": self.success,
+                "status": self.status, "message": self.message, **self.info}
 
 
 class _Problem:
     """Scaled unknowns <-> arm, and the residual of one candidate."""
 
-    def __init__(self, arm, record: JointRecord, damping: str):
+    def __init__(self, arm, record: JointRecord, damping: str, friction: bool = False):
         from flexcontrol.model.arm import Arm
 
         self.arm, self.record, self.per_link = arm, record, damping == "per-link"
-        p = arm.parameters
-        self.base = p
-        z = [max(p.link1.damping), max(p.link2.damping)]
-        z = [zi if zi > 0 else START_DAMPING for zi in z]
-        self.zeta0 = z if self.per_link else [max(z)]
-        self.ref = np.array([p.link1.flexural_rigidity, p.link2.flexural_rigidity,
-                             max(p.payload.mass, 0.1 * p.link2.mass)])
-        self.x0 = np.concatenate([np.zeros(3), np.log(self.zeta0)])
-        lo = [math.log(FACTOR_BOUNDS[0])] * 3 + [math.log(DAMPING_BOUNDS[0])] * len(self.zeta0)
-        hi = [math.log(FACTOR_BOUNDS[1])] * 3 + [math.log(DAMPING_BOUNDS[1])] * len(self.zeta0)
-        self.bounds = (np.array(lo), np.array(hi))
-        self.x0 = np.clip(self.x0, self.bounds[0] + 1e-9, self.bounds[1] - 1e-9)
+        self.base = arm.parameters
+        self.unknowns = unknowns_for(self.base, damping=damping, friction=friction)
+        lo = np.array([u.scaled(u.bounds[0]) for u in self.unknowns])
+        hi = np.array([u.scaled(u.bounds[1]) for u in self.unknowns])
+        self.bounds = (lo, hi)
+        x0 = np.array([u.scaled(u.start) if u.start > 0 else 0.0 for u in self.unknowns])
+        self.x0 = np.clip(x0, lo + 1e-9, hi - 1e-9)
         self.torque = held(record.t - record.t[0], record.u)
         self.q0 = np.zeros(arm.nq)
         self.q0[:2] = record.theta[0]
@@ -146,17 +141,14 @@ class _Problem:
             self.cutoff = excitation_band(arm)[1]
 
     def values(self, x) -> np.ndarray:
-        """Physical unknowns: EI1, EI2 (N m^2), payload mass (kg), damping ratio(s)."""
-        return np.concatenate([self.ref * np.exp(x[:3]), np.exp(x[3:])])
+        """Physical values of the unknowns (units: :mod:`flexcontrol.identify.unknowns`)."""
+        return np.array([u.value(xi) for u, xi in zip(self.unknowns, x)])
 
     def parameters(self, x):
-        v = self.values(x)
-        z = (v[3], v[4]) if self.per_link else (v[3], v[3])
         p = self.base
-        links = [dataclasses.replace(lk, flexural_rigidity=float(ei), damping=(float(zi),) * lk.modes)
-                 for lk, ei, zi in zip(p.links, v[:2], z)]
-        return dataclasses.replace(p, link1=links[0], link2=links[1],
-                                   payload=dataclasses.replace(p.payload, mass=float(v[2])))
+        for u, v in zip(self.unknowns, self.values(x)):
+            p = u.set(p, v)
+        return p
 
     def residual(self, x, samples: int) -> np.ndarray:
         """Low-passed joint-angle error (rad) of candidate ``x`` over the first ``samples``."""
@@ -178,11 +170,16 @@ class _Problem:
         return err.ravel()
 
     def names(self) -> list[str]:
-        return ["link1.flexural_rigidity", "link2.flexural_rigidity", "payload.mass"]
+        return [u.name for u in self.unknowns]
+
+    def units(self) -> dict:
+        return {u.name: u.unit for u in self.unknowns}
 
     def as_dict(self, v) -> dict:
-        out = dict(zip(self.names(), (float(a) for a in v[:3])))
-        out["damping"] = [float(a) for a in v[3:]] if self.per_link else float(v[3])
+        """``{name: value}``; per-link damping as one entry ``damping``, a pair (link 1, link 2)."""
+        out = dict(zip(self.names(), (float(a) for a in v)))
+        if self.per_link:
+            out["damping"] = [out.pop("damping.link1"), out.pop("damping.link2")]
         return out
 
 
@@ -211,22 +208,26 @@ def _horizons(arm, record: JointRecord) -> list[int]:
     return [k for k in out if k < n] + [n]
 
 
-def _standard_errors(prob: _Problem, sol) -> np.ndarray:
-    """Standard errors of the physical unknowns from the Jacobian at the solution."""
+def _covariance(prob: _Problem, sol):
+    """Standard errors of the physical unknowns and the correlation matrix, from the Jacobian at
+    the solution (``cov = s^2 (J^T J)^-1`` in the scaled unknowns)."""
     J, r = sol.jac, sol.fun
     m, n = J.shape
     s2 = float(r @ r) / max(m - n, 1)
     try:
         cov = s2 * np.linalg.inv(J.T @ J)
     except np.linalg.LinAlgError:
-        return np.full(n, math.inf)
+        return np.full(n, math.inf), np.full((n, n), math.nan)
     se_log = np.sqrt(np.clip(np.diag(cov), 0, None))
-    return prob.values(sol.x) * se_log   # d(value) = value d(log value)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(se_log, se_log)
+    return prob.values(sol.x) * se_log, corr   # d(value) = value d(log value)
 
 
-def identify(record: JointRecord, arm, *, damping: str = "all", max_evaluations: int = 200,
-             progress=None) -> Identification:
-    """Estimate EI per link, the payload mass and modal damping from a joint record.
+def identify(record: JointRecord, arm, *, damping: str = "all", friction: bool = False,
+             max_evaluations: int = 200, progress=None) -> Identification:
+    """Estimate EI per link, the payload mass, modal damping (and joint friction) from a joint
+    record.
 
     Parameters
     ----------
@@ -237,6 +238,8 @@ def identify(record: JointRecord, arm, *, damping: str = "all", max_evaluations:
         counts are kept.
     damping : {"all", "per-link"}
         One damping ratio for every mode, or one per link.
+    friction : bool
+        Also estimate each joint's viscous and Coulomb friction (:mod:`flexcontrol.model.loads`).
     max_evaluations : int
         Simulations allowed (>= 1): each stage may take as many iterations as the remaining
         simulations allow at one plus the number of unknowns per iteration (its Jacobian), and
@@ -255,7 +258,7 @@ def identify(record: JointRecord, arm, *, damping: str = "all", max_evaluations:
     if damping not in DAMPING_MODES:
         raise InputError("damping", damping, f"must be one of {', '.join(DAMPING_MODES)}")
     max_evaluations = integer("max_evaluations", max_evaluations, low=1)
-    prob = _Problem(arm, record, damping)
+    prob = _Problem(arm, record, damping, friction=bool(friction))
     started = time.perf_counter()
 
     x, stages = prob.x0, []
@@ -273,11 +276,12 @@ def identify(record: JointRecord, arm, *, damping: str = "all", max_evaluations:
         stages.append({"horizon_s": (samples - 1) * record.step, "evaluations": prob.evaluations,
                        **prob.as_dict(prob.values(x))})
     v = prob.values(sol.x)
-    se = _standard_errors(prob, sol)
+    se, corr = _covariance(prob, sol)
     rms = float(np.sqrt(np.mean(sol.fun ** 2)))
     return Identification(prob.parameters(sol.x), prob.as_dict(v), prob.as_dict(se), prob.as_dict(prob.values(prob.x0)),
                           rms, bool(sol.success), int(sol.status), str(sol.message),
                           {"evaluations": prob.evaluations, "wall_time_s": time.perf_counter() - started,
                            "model": f"{arm.model}, {'+'.join(str(m.n) for m in arm.modes)} modes",
-                           "samples": len(record.t),
-                           "cutoff_hz": prob.cutoff, "stages": stages})
+                           "samples": len(record.t), "units": prob.units(),
+                           "cutoff_hz": prob.cutoff, "stages": stages},
+                          {"names": prob.names(), "matrix": np.round(corr, 6).tolist()})

@@ -207,6 +207,7 @@ class FeedforwardPlan:
             raise bad("cannot be read as a plan", f"{type(err).__name__}: {err}") from None
         _check_plan_arrays(arrays, bad)
         _check_grid(arrays["t"], meta, bad)
+        _check_outcome(meta, bad, p)
         try:
             return cls(**arrays, **meta)
         except TypeError as err:
@@ -273,6 +274,22 @@ def _read_meta(value: np.ndarray, bad) -> dict:
     if not isinstance(meta, dict):
         raise bad("must hold its metadata as a JSON table", type(meta).__name__)
     return meta
+
+
+def _check_outcome(meta: dict, bad, path) -> None:
+    """A plan's outcome: ``success`` a bool, ``status`` and ``message`` texts; a plan that did not
+    converge loads with a warning (it is replayed as it is, a plan is not re-solved on loading)."""
+    import warnings
+
+    from flexcontrol.errors import FlexcontrolWarning
+
+    for key, kind in (("success", bool), ("status", str), ("message", str)):
+        if key in meta and not isinstance(meta[key], kind):
+            raise bad(f"metadata {key} must be a {kind.__name__}", repr(meta[key]))
+    if meta.get("success") is False or meta.get("status", "converged") != "converged":
+        warnings.warn(f"plan file {str(path)!r} is marked {meta.get('status', 'not converged')!r} "
+                      f"({str(meta.get('message', ''))[:80]}): it is replayed as it is", FlexcontrolWarning,
+                      stacklevel=4)
 
 
 def _check_grid(t: np.ndarray, meta: dict, bad) -> None:

@@ -74,3 +74,48 @@ def test_acceptance_scenario(arm):
     assert abs(est["link2.flexural_rigidity"] / 0.85 - 1) <= 0.03
     assert abs(est["payload.mass"] / 0.15 - 1) <= 0.05
     assert abs(est["damping"] / 0.01 - 1) <= 0.3
+
+
+@pytest.mark.slow
+def test_friction_is_recovered_from_its_own_model():
+    """A noise-free record of the explicit model with joint friction (viscous, Coulomb), fitted
+    from the frictionless preset: the estimates are the truth (the fit's own model, so only the
+    optimiser's tolerance and the 1e-10 integration remain)."""
+    from flexcontrol.model.loads import JointFriction
+
+    p = Arm.from_preset().parameters
+    truth = dataclasses.replace(p, link1=dataclasses.replace(p.link1, damping=(0.01, 0.01)),
+                                link2=dataclasses.replace(p.link2, damping=(0.01, 0.01)),
+                                joint1=JointFriction(viscous=0.004, coulomb=0.003),
+                                joint2=JointFriction(viscous=0.001, coulomb=0.001))
+    start = Arm(p)
+    exc = design_excitation(start, 6.0)
+    tr = simulate(Arm(truth), np.zeros(6), duration=exc.duration, torque=held(exc.t, exc.u), dt=exc.step,
+                  rtol=1e-11, atol=1e-13)
+    rec = JointRecord(tr.t, tr.q[:, :2], tr.u[:len(tr.t)])
+    fit = identify(rec, start, friction=True, max_evaluations=400)  # converges in about 260 (100 s)
+    est = fit.estimates
+    for key, value in (("joint1.viscous", 0.004), ("joint1.coulomb", 0.003), ("joint2.viscous", 0.001),
+                       ("joint2.coulomb", 0.001), ("link2.flexural_rigidity", 1.0), ("payload.mass", 0.1)):
+        assert est[key] == pytest.approx(value, rel=1e-4), key  # measured within 2e-8
+    assert fit.parameters.joint1.coulomb == est["joint1.coulomb"] and fit.info["units"]["joint1.coulomb"] == "N m"
+    corr = np.array(fit.correlations["matrix"])
+    assert fit.correlations["names"] == list(est) and corr.shape == (len(est), len(est))
+    np.testing.assert_allclose(np.diag(corr), 1.0, atol=1e-6)
+    np.testing.assert_allclose(corr, corr.T, atol=1e-6)
+
+
+def test_the_unknowns_write_into_the_parameters_they_name():
+    from flexcontrol.identify.unknowns import unknowns_for
+
+    p = Arm.from_preset().parameters
+    unknowns = unknowns_for(p, damping="per-link", friction=True)
+    assert [u.name for u in unknowns] == [
+        "link1.flexural_rigidity", "link2.flexural_rigidity", "payload.mass", "damping.link1", "damping.link2",
+        "joint1.viscous", "joint1.coulomb", "joint2.viscous", "joint2.coulomb"]
+    for k, u in enumerate(unknowns):
+        q = u.set(p, 0.0123 + 0.001 * k)
+        obj, _, attr = u.name.partition(".")
+        target = getattr(q, obj if obj != "damping" else attr)
+        got = target.damping[0] if obj == "damping" else getattr(target, attr)
+        assert got == 0.0123 + 0.001 * k and u.value(u.scaled(0.5)) == pytest.approx(0.5, rel=1e-15)

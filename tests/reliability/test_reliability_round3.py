@@ -119,6 +119,12 @@ def test_results_with_an_absurd_arm_are_a_parameter_error(results_dir, tmp_path,
     (["export", "fmu", "--out", "OUT/missing/a.fmu"], "--out folder"),
     (["export", "mpc", "lmpc", "--out", "OUT/missing/code"], "--out folder"),
     (["report", "-o", "OUT/missing/r.pdf"], "-o folder"),
+    (["plan", "--from", "0.5", "0.5", "--to", "0.45", "0.55", "--duration", "0.5", "--out", "OUT/missing/p.npz"],
+     "--out folder"),
+    (["plan", "--from", "0.5", "0.5", "--to", "0.45", "0.55", "--duration", "0.5", "--plot", "OUT/missing/p.png"],
+     "--plot folder"),
+    (["plan", "--from", "0.5", "0.5", "--to", "0.45", "0.55", "--duration", "0.5", "--out", "OUT/p.NPZ"],
+     "--out must end in .npz (got "),
     (["simulate", "--duration", "1e9", "--controller", "lqg", "--target", "0.1", "0.1", "--out", "OUT/o.npz"],
      "more than 2147483646 output samples (duration 1e+09 s at 10 Hz or more)"),
 ])
@@ -184,3 +190,41 @@ def test_the_modes_of_an_arm_cannot_be_altered_in_place():
     with pytest.raises(ValueError, match="read-only"):
         arm.modes[0].omega[0] = 1.0
     np.testing.assert_array_equal(arm.modes[0].omega, before)
+
+
+# ------------------------------------------------------------------ plan files: the outcome is read
+@pytest.fixture(scope="module")
+def plan_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("plan") / "plan.npz"
+    assert main(["--quiet", "plan", "--from", "0.5", "0.5", "--to", "0.45", "0.55", "--duration", "0.5",
+                 "--out", str(path)]) == 0
+    return path
+
+
+def _with_meta(plan_file, path, **changes):
+    with np.load(plan_file, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    meta = json.loads(str(arrays["meta"]))
+    meta.update(changes)
+    arrays["meta"] = np.array(json.dumps(meta))
+    np.savez(path, **arrays)
+    return path
+
+
+def test_a_plan_marked_not_converged_replays_with_a_warning(plan_file, tmp_path):
+    from flexcontrol.errors import FlexcontrolWarning
+    from flexcontrol.planning import FeedforwardPlan
+
+    bad = _with_meta(plan_file, tmp_path / "nc.npz", success=False, status="not-converged",
+                     message="iteration limit reached")
+    with pytest.warns(FlexcontrolWarning, match="is marked 'not-converged' .iteration limit reached.: it is replayed"):
+        plan = FeedforwardPlan.load(bad)
+    assert plan.status == "not-converged"
+
+
+@pytest.mark.parametrize("key, value", [("success", "yes"), ("status", 1), ("message", ["x"])])
+def test_plan_outcome_metadata_of_the_wrong_type_is_refused(plan_file, tmp_path, capsys, key, value):
+    bad = _with_meta(plan_file, tmp_path / "bad.npz", **{key: value})
+    assert main(["simulate", "--plan", str(bad), "--controller", "none", "--out", str(tmp_path / "o.npz")]) == 2
+    assert f"metadata {key} must be a" in one_error_line(capsys.readouterr().err)
+    assert not (tmp_path / "o.npz").exists()
