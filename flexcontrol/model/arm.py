@@ -417,23 +417,15 @@ class Arm:
         its length, and B(q) positive definite in the simulator's sense
         (:data:`flexcontrol.model.validity.PD_TOLERANCE`).
         """
-        q = self._check_q(q)
-        if not np.all(np.isfinite(q)):
-            raise ModelValidityError(f"q has non-finite entries ({q})")
-        w = np.abs(self.tip_deflections(q))
-        lim = max_deflection * np.array(self.lengths)
-        if np.any(w > lim):
-            i = int(np.argmax(np.max(w / lim, axis=tuple(range(w.ndim - 1)))))
-            raise ModelValidityError(
-                f"tip deflection of link {i + 1} is {float(np.max(w[..., i])):.4g} m, above "
-                f"{max_deflection:g} x its length ({lim[i]:.4g} m)")
-        from flexcontrol.model.validity import PD_TOLERANCE, scaled_smallest_eigenvalue
+        from flexcontrol.model.validity import state_defect
 
-        for Bk in np.reshape(self.mass_matrix(q), (-1, self.nq, self.nq)):
-            lam = scaled_smallest_eigenvalue(Bk)
-            if not lam > PD_TOLERANCE:
-                raise ModelValidityError(f"B(q) is not positive definite at q (smallest eigenvalue of the "
-                                         f"diagonally scaled B {lam:.3g} <= {PD_TOLERANCE:g}, {self._model} model)")
+        q = self._check_q(q)
+        lim = max_deflection * np.array(self.lengths)
+        for qk in np.reshape(q, (-1, self.nq)):
+            defect = state_defect(self, qk, lim)
+            if defect is not None:
+                raise ModelValidityError(defect[1] + (f" ({max_deflection:g} x its length)"
+                                                      if defect[0] == "deflection" else ""))
 
     # ------------------------------------------------------------------ symbolic
     def symbolic(self, q, qd, u=None):

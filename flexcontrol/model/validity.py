@@ -24,7 +24,13 @@ import numpy as np
 from flexcontrol.checks import integer
 from flexcontrol.errors import InputError
 
-__all__ = ["definite_range", "smallest_eigenvalue", "scaled_smallest_eigenvalue", "is_definite", "PD_TOLERANCE"]
+__all__ = ["definite_range", "smallest_eigenvalue", "scaled_smallest_eigenvalue", "is_definite", "PD_TOLERANCE",
+           "state_defect", "DEFECTS"]
+
+#: The defects :func:`state_defect` reports, in the order it checks them (the compiled driver,
+#: ``driver.c``, checks the same in the same order: its codes NONFINITE, JOINT_LIMIT, DEFLECTION,
+#: NOT_PD).
+DEFECTS = ("non-finite", "joint-limit", "deflection", "not-definite")
 
 #: B counts as positive definite when its diagonally scaled form S B S (S = diag(B)^-1/2, unit
 #: diagonal) has its smallest eigenvalue above this (``FC_PD_TOL`` of the compiled driver): nearer
@@ -101,3 +107,48 @@ def definite_range(arm, theta2: float, *, link: int = 1, mode: int = 1, reach: f
             a, b = (m, b) if ok(m) else (a, m)
         ends.append(float(a))
     return ends[0], ends[1]
+
+
+def state_defect(arm, q, deflection_limit, *, joint_limits: bool = False) -> tuple[str, str] | None:
+    """The first defect of coordinates ``q`` against the model's validity region, or None.
+
+    The one validity check of the Python engines (:mod:`flexcontrol.sim.engine`'s loop,
+    :mod:`flexcontrol.sim.bdf`) and of :meth:`flexcontrol.model.arm.Arm.check_state`, in the
+    order of :data:`DEFECTS`: finite values; the joint ranges (when ``joint_limits``); each link's
+    tip deflection within ``deflection_limit`` (m, per link); B(q) positive definite in the
+    sense of :data:`PD_TOLERANCE`.
+
+    Parameters
+    ----------
+    arm : Arm
+        The model.
+    q : ndarray, shape (nq,)
+        Coordinates (rad, m).
+    deflection_limit : array_like, shape (2,)
+        Largest tip deflection of each link, m.
+    joint_limits : bool
+        Check the joint ranges of ``arm.parameters.limits`` too.
+
+    Returns
+    -------
+    tuple of str or None
+        ``(defect, detail)``: one of :data:`DEFECTS` and a phrase for a message.
+    """
+    q = np.asarray(q, dtype=float)
+    if not np.all(np.isfinite(q)):
+        return "non-finite", "q has non-finite entries"
+    if joint_limits:
+        lim = arm.parameters.limits
+        for i, (lo, hi) in enumerate((lim.theta1, lim.theta2)):
+            if not lo <= q[i] <= hi:
+                return "joint-limit", f"theta{i + 1} = {q[i]:.6g} rad is outside [{lo:g}, {hi:g}] rad"
+    w = np.abs(arm.tip_deflections(q))
+    lim_m = np.asarray(deflection_limit, dtype=float)
+    if np.any(w > lim_m):
+        i = int(np.argmax(w / lim_m))
+        return "deflection", f"tip deflection of link {i + 1} is {w[i]:.4g} m, above {lim_m[i]:.4g} m"
+    lam = scaled_smallest_eigenvalue(arm.mass_matrix(q))
+    if not lam > PD_TOLERANCE:
+        return "not-definite", (f"B(q) is not positive definite at q (smallest eigenvalue of the diagonally scaled "
+                                f"B {lam:.3g} <= {PD_TOLERANCE:g}, {arm.model} model)")
+    return None

@@ -12,7 +12,8 @@ import warnings
 
 import numpy as np
 
-from flexcontrol.model.validity import is_definite
+from flexcontrol.model.validity import state_defect
+from flexcontrol.sim.status import DriverCode, defect_code
 
 __all__ = ["BdfRun"]
 
@@ -66,14 +67,8 @@ class BdfRun:
 
     def _check(self, x) -> int:
         if not np.all(np.isfinite(x)):
-            return 1
-        q = x[:self.arm.nq]
-        lim = self.arm.parameters.limits
-        if self.joint_limits and not (lim.theta1[0] <= q[0] <= lim.theta1[1] and lim.theta2[0] <= q[1] <= lim.theta2[1]):
-            return 8
-        if np.any(np.abs(self.arm.tip_deflections(q)) > self.lim):
-            return 2
-        return 0 if is_definite(self.arm.mass_matrix(q)) else 6
+            return int(DriverCode.NONFINITE)
+        return defect_code(state_defect(self.arm, x[:self.arm.nq], self.lim, joint_limits=self.joint_limits))
 
     def _diagnose(self, k: int, u) -> tuple[int, np.ndarray]:
         """Why CVODES failed on interval k: integrate it again with SciPy's DOP853 and classify

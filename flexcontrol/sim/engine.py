@@ -22,8 +22,8 @@ from importlib import resources
 import numpy as np
 
 from flexcontrol.model.native import load_library
-from flexcontrol.model.validity import is_definite
-from flexcontrol.sim.status import OUTCOME, with_status_enum
+from flexcontrol.model.validity import state_defect
+from flexcontrol.sim.status import OUTCOME, DriverCode, defect_code, with_status_enum
 
 __all__ = ["Engine", "engine_for", "STATUS", "MAX_STATES"]
 
@@ -220,12 +220,8 @@ class _PyRun(_RunBase):
     def _check(self, x) -> int:
         e = self.eng
         if not np.all(np.isfinite(x)):
-            return 1
-        if self.opts["joint_limits"] and (np.any(x[:2] < e.theta_range[:, 0]) or np.any(x[:2] > e.theta_range[:, 1])):
-            return 8
-        if np.any(np.abs(e.arm.tip_deflections(x[:e.nq])) > self.opts["lim"]):
-            return 2
-        return 0 if is_definite(self._mass(x[:e.nq])) else 6
+            return int(DriverCode.NONFINITE)
+        return defect_code(state_defect(e.arm, x[:e.nq], self.opts["lim"], joint_limits=self.opts["joint_limits"]))
 
     def _torque(self, k, x):
         u = self.U[k] + (0.0 if self.uff is None else self.uff[k])

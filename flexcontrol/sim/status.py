@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import enum
 
-__all__ = ["RunStatus", "DriverCode", "OUTCOME", "C_MARKER", "c_enum", "with_status_enum"]
+__all__ = ["RunStatus", "DriverCode", "OUTCOME", "C_MARKER", "c_enum", "with_status_enum", "defect_code"]
 
 
 class RunStatus(str, enum.Enum):
@@ -84,3 +84,14 @@ def with_status_enum(source: str) -> str:
     if source.count(C_MARKER) != 1:
         raise ValueError("C source without exactly one status-enum marker")
     return source.replace(C_MARKER, c_enum())
+
+
+#: The driver code of each defect of :func:`flexcontrol.model.validity.state_defect`.
+_DEFECT_CODES = {"non-finite": DriverCode.NONFINITE, "joint-limit": DriverCode.JOINT_LIMIT,
+                 "deflection": DriverCode.DEFLECTION, "not-definite": DriverCode.NOT_PD}
+
+
+def defect_code(defect) -> int:
+    """The :class:`DriverCode` (as an int) of a defect from
+    :func:`~flexcontrol.model.validity.state_defect` (0 for None)."""
+    return 0 if defect is None else int(_DEFECT_CODES[defect[0]])
