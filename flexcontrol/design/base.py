@@ -260,9 +260,24 @@ def _setup(arm, theta, theta_ref, rate):
 
 
 def _x_ref(arm, th_ref):
-    x = np.zeros(2 * arm.nq)
-    x[:2] = th_ref
-    return x
+    """The state a design regulates to: at rest at ``th_ref``, deflected under gravity."""
+    return arm.equilibrium(th_ref)[0]
+
+
+def _no_gravity(arm, name: str) -> None:
+    """Refuse an arm under gravity for a design that does not compensate it yet."""
+    if arm.parameters.gravity != (0.0, 0.0):
+        raise InputError("parameters.gravity", list(arm.parameters.gravity),
+                         f"is not compensated by the {name} design (the static state feedbacks pd, place, lqr and "
+                         "dlqr compensate it); use one of those, or an arm without gravity")
+
+
+def _u_ff(arm, th_ref):
+    """Gravity compensation of a design about ``th_ref``: the torques that hold the arm there
+    (N m), or None without gravity."""
+    if arm.parameters.gravity == (0.0, 0.0):
+        return None
+    return arm.equilibrium(th_ref)[1]
 
 
 def _closed_loop(lm: LinearModel, Acl, Kr, K, *, dt, extra_states=()):
@@ -298,11 +313,11 @@ def _static_design(name, arm, th, th_ref, rate, K, *, discrete, info, lqr=None, 
     sampled = np.linalg.eigvals(lmd.A - lmd.B @ K)
     ctrl: StatefulControlLaw
     if transition is None:
-        ctrl = LinearStateFeedback(K, x_ref=_x_ref(arm, th_ref))
+        ctrl = LinearStateFeedback(K, x_ref=_x_ref(arm, th_ref), u_ff=_u_ff(arm, th_ref))
     else:
         from flexcontrol.design.setpoint import SetpointFeedback
 
-        ctrl = SetpointFeedback(K, _x_ref(arm, th_ref), transition)
+        ctrl = SetpointFeedback(K, _x_ref(arm, th_ref), transition, u_ff=_u_ff(arm, th_ref))
     loop = LoopModel(A=lmd.A, B=lmd.B, C=K, dt=1.0 / rate)
     return Design(name=name, controller=ctrl, gain=K, closed_loop=cl, poles=np.linalg.eigvals(Acl),
                   sampled_poles=sampled, theta=th, x_ref=_x_ref(arm, th_ref), rate=rate, lqr=lqr, info=info,

@@ -16,7 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from flexcontrol.design.base import DEFAULT_RATE, Design, LoopModel, _check_observable, _positive, _setup, _x_ref
+from flexcontrol.design.base import (DEFAULT_RATE, Design, LoopModel, _check_observable, _no_gravity, _positive,
+                                     _setup, _x_ref)
 from flexcontrol.design.lqr import design_lqr
 from flexcontrol.design.setpoint import MovingReference, resolve_transition
 from flexcontrol.errors import InputError
@@ -435,6 +436,7 @@ def design_lqg(arm: Arm, *, theta_ref=(0.0, 0.0), theta=None, Q=None, R=None,
     """
     import control as ct
 
+    _no_gravity(arm, "lqg")
     th, th_ref, rate = _setup(arm, theta, theta_ref, rate)
     dt = 1.0 / rate
     reg = design_lqr(arm, theta_ref=th_ref, theta=th, Q=Q, R=R, discrete=True, rate=rate)

@@ -22,7 +22,7 @@ from typing import Sequence
 import numpy as np
 
 from flexcontrol.design.base import (DEFAULT_RATE, Design, LoopModel, _check_controllable, _closed_loop, _setup,
-                                     _static_design, _weight, _x_ref)
+                                     _no_gravity, _static_design, _weight, _x_ref)
 from flexcontrol.design.setpoint import MovingReference, resolve_transition
 from flexcontrol.errors import InputError
 from flexcontrol.linear.system import check_arm, check_configuration, linearize_matrices
@@ -308,6 +308,7 @@ def _solve_riccati(lm, cols, Qm, Rm, integral, Qim, dt, discrete):
 
 def _integral_design(name, arm, th, th_ref, rate, Kfull, *, integral, discrete, info, lqr, transition):
     """Package ``u = -Kx (x - x_ref) - Ki z`` with integrators ``z`` of the joint or tip error."""
+    _no_gravity(arm, "integral LQR")
     nq, nx = arm.nq, 2 * arm.nq
     dt = 1.0 / rate
     lmd = linearize_matrices(arm, th, dt=dt, outputs=("joints", "tip"))

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from flexcontrol.design.base import DEFAULT_RATE, ScheduledDesign, _x_ref
+from flexcontrol.design.base import DEFAULT_RATE, ScheduledDesign, _no_gravity, _x_ref
 from flexcontrol.design.lqr import design_lqr
 from flexcontrol.design.setpoint import MovingReference, resolve_transition
 from flexcontrol.errors import InputError
@@ -100,6 +100,7 @@ def design_scheduled(arm: Arm, theta2_grid, *, theta_ref=(0.0, 0.0), Q=None, R=N
     for k, g in enumerate(grid):
         if not lo <= g <= hi:
             raise InputError(f"theta2_grid[{k}]", float(g), f"must lie in the joint range [{lo:.4g}, {hi:.4g}] rad")
+    _no_gravity(arm, "gain-scheduled")
     designs = tuple(design_lqr(arm, theta_ref=th_ref, theta=(th_ref[0], g), Q=Q, R=R, discrete=discrete,
                                rate=rate, transition=None) for g in grid)
     gains = np.array([d.gain for d in designs])

@@ -188,7 +188,7 @@ class MovingReference:
 
 
 class SetpointFeedback:
-    """``u = -K (x - r(t))``: state feedback on a moving joint set-point.
+    """``u = u_ff - K (x - r(t))``: state feedback on a moving joint set-point.
 
     ``r(t)`` is ``x_ref`` with its joint angles replaced by
     ``theta0 + (theta_ref - theta0) f(t - t0)``, where ``(t0, theta0)`` are the time and joint
@@ -203,10 +203,13 @@ class SetpointFeedback:
         Final reference state (joint targets, zero deflections and rates).
     transition : SetpointTransition
         The set-point profile.
+    u_ff : array_like, shape (2,), optional
+        Constant feedforward torque, N m (a design's gravity compensation at its target).
     """
 
-    def __init__(self, gain, x_ref, transition: SetpointTransition):
+    def __init__(self, gain, x_ref, transition: SetpointTransition, u_ff=None):
         self.gain = np.array(gain, dtype=float)
+        self.u_ff = np.zeros(2) if u_ff is None else np.array(u_ff, dtype=float).reshape(2)
         self.x_ref = np.array(x_ref, dtype=float)
         self.transition = transition
         self.reference = MovingReference(self.x_ref, transition)
@@ -219,7 +222,7 @@ class SetpointFeedback:
         x = np.asarray(y, dtype=float)
         if not self.reference.started:
             self.reference.start(t, x[:2])
-        return -self.gain @ (x - self.reference(t))
+        return self.u_ff - self.gain @ (x - self.reference(t))
 
     def affine_schedule(self, times, y0):
         """``(K, u0)`` with ``u_k = u0[k] - K y_k`` at the sample times ``times`` (s) of a run that
@@ -236,7 +239,7 @@ class SetpointFeedback:
             t0, th0, T = ref._start
             R = np.repeat(self.x_ref[None], len(times), axis=0)
             R[:, :2] = th0 + (self.x_ref[:2] - th0) * np.asarray(tr.fraction(times - t0, T), dtype=float)[:, None]
-        return self.gain, R @ self.gain.T
+        return self.gain, R @ self.gain.T + self.u_ff
 
 
 #: Peak link tip deflection a default transition aims for, as a fraction of the link length.

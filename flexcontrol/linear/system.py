@@ -123,9 +123,10 @@ def check_configuration(arm: Arm, theta, *, field_name: str = "theta") -> np.nda
 
 
 def equilibrium_state(arm: Arm, theta) -> np.ndarray:
-    """The rest state ``x = (theta1, theta2, 0, ..., 0)`` (rad, m, rad/s, m/s) of a configuration.
-
-    With no gravity every undeflected configuration at rest is an equilibrium with ``u = 0``.
+    """The rest state of a configuration (rad, m, rad/s, m/s): ``(theta1, theta2, 0, ..., 0)``
+    without gravity, where every undeflected configuration at rest is an equilibrium with
+    ``u = 0``; under gravity the deflected equilibrium of :meth:`flexcontrol.model.arm.Arm.equilibrium`
+    (held by the torques it returns).
 
     Examples
     --------
@@ -134,9 +135,7 @@ def equilibrium_state(arm: Arm, theta) -> np.ndarray:
     [0.1, 0.2, 0.0]
     """
     th = check_configuration(check_arm(arm), theta)
-    x = np.zeros(2 * arm.nq)
-    x[:2] = th
-    return x
+    return arm.equilibrium(th)[0]
 
 
 def _output_groups(outputs) -> tuple[str, ...]:
@@ -284,8 +283,8 @@ def linearize_matrices(arm: Arm, theta=None, *, x=None, u=None, dt: float | None
         if x0.shape != (nx,) or not np.all(np.isfinite(x0)):
             raise InputError("x", x, f"must be {nx} finite numbers (rad, m, rad/s, m/s)")
         check_configuration(arm, x0[:2], field_name="x[0:2]")
-    if u is None:
-        u0 = np.zeros(2)
+    if u is None:   # the torques that hold the configuration (zero without gravity)
+        u0 = arm.equilibrium(x0[:2])[1] if x is None else np.zeros(2)
     else:
         try:
             u0 = np.asarray(u, dtype=float).ravel()

@@ -75,6 +75,7 @@ def build(kind: str, arm, *, target, horizon: int = 30, rate: float = 100.0, tor
     >>> type(mpc).__name__, mpc.rate, mpc.torque_limit
     ('NonlinearMPC', 100.0, (1.0, 0.5))
     """
+    _no_gravity(arm, kind)
     from flexcontrol.mpc.problem import MPCConstraints, MPCProblem
 
     if kind not in KINDS:
@@ -114,3 +115,11 @@ def _defaults(arm, target, rate, weights, transition, modal_deflection, deflecti
 
         transition = fit_transition(transition, modal_deflection, deflection, margin=BOUND_MARGIN)
     return weights, transition, modal_deflection
+
+
+def _no_gravity(arm, kind: str) -> None:
+    """Refuse an arm under gravity: the MPCs do not compensate it yet."""
+    gravity = getattr(getattr(arm, "parameters", None), "gravity", (0.0, 0.0))
+    if gravity != (0.0, 0.0):
+        raise InputError("parameters.gravity", list(gravity), f"is not compensated by the {kind} controller "
+                         "(the static state feedbacks pd, place, lqr and dlqr compensate it)")

@@ -181,3 +181,42 @@ def test_the_finite_element_arm_refuses_joint_friction():
     arm = fc.Arm(dataclasses.replace(ArmParameters.from_preset(), joint1=JointFriction(coulomb=0.01)))
     with pytest.raises(InputError, match="parameters.joint1 is not modelled by the finite-element arm"):
         plant_from_spec(arm, "fem:4")
+
+
+@pytest.mark.parametrize("name", ["lqr", "pd"])
+def test_designs_under_gravity_hold_the_deflected_target(name):
+    """In a vertical plane a static state feedback designed about the target's deflected
+    equilibrium, with its holding torques as feedforward, brings the exact plant (three modes per
+    link) to the target without a steady-state error; the same gain without the feedforward sags."""
+    import dataclasses as dc
+
+    from flexcontrol.controllers import build
+    from flexcontrol.model import plant_from_spec
+    from flexcontrol.sim.feedback import LinearStateFeedback
+
+    p = ArmParameters.from_preset()
+    p = dc.replace(p, gravity=(0.0, -G), link1=dc.replace(p.link1, flexural_rigidity=100.0, damping=(0.01, 0.01)),
+                   link2=dc.replace(p.link2, flexural_rigidity=100.0, damping=(0.01, 0.01)))
+    arm = fc.Arm(p)
+    target = (0.4, 0.3)
+    ctrl = build(name, arm, target=target)
+    plant = plant_from_spec(arm, "exact:3")
+    x0, _ = plant.equilibrium((0.3, 0.2))
+    run = fc.simulate(plant, x0[:plant.nq], x0[plant.nq:], duration=3.0, controller=ctrl)
+    assert run.status == "success"
+    err = np.abs(run.q[-1, :2] - target)
+    assert np.max(err) < 1e-4, err  # settled to 1e-4 rad; the plant's extra modes shift it by ~1e-6
+    d = ctrl.design
+    plain = dc.replace(ctrl, controller=LinearStateFeedback(d.gain, x_ref=d.x_ref))
+    sag = fc.simulate(plant, x0[:plant.nq], x0[plant.nq:], duration=3.0, controller=plain)
+    assert np.max(np.abs(sag.q[-1, :2] - target)) > 10 * np.max(err)
+
+
+def test_designs_that_do_not_compensate_gravity_refuse_it():
+    from flexcontrol.controllers import build
+    from flexcontrol.errors import InputError
+
+    arm = _arm(gravity=(0.0, -G))
+    for name in ("lqg", "lmpc"):
+        with pytest.raises(InputError, match=f"parameters.gravity is not compensated by the {name}"):
+            build(name, arm, target=(0.1, 0.1))
