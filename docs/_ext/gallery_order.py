@@ -8,6 +8,7 @@ from pathlib import Path
 ORDER = (
     "plot_modal_table.py",
     "plot_open_loop_pulse.py",
+    "plot_model_fidelity.py",
     "plot_steady_rotation.py",
     "plot_lqr_setpoint.py",
     "plot_place_vs_pd.py",
@@ -16,6 +17,9 @@ ORDER = (
     "plot_spillover.py",
     "plot_tip_plan.py",
     "plot_linear_mpc.py",
+    "plot_fmu_export.py",
+    "plot_custom_study.py",
+    "plot_dask_monte_carlo.py",
 )
 
 
