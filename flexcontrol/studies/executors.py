@@ -53,6 +53,32 @@ def _serial(fn, pending, scheduler, on_done):
         on_done(i, fn(case))
 
 
+#: User study files loaded in this process (module name -> file path): a worker imports them
+#: before it unpickles a case function defined in one (:func:`flexcontrol.studies.framework.load_study_file`).
+USER_MODULES: dict[str, str] = {}
+
+
+def import_user_modules(modules: dict) -> None:
+    """Import each user study file of ``modules`` (name -> path) under its module name, unless
+    already imported (a pool worker's initializer; on Dask, run on every worker)."""
+    import importlib.util
+    import sys
+
+    for name, path in modules.items():
+        if name in sys.modules:
+            continue
+        spec = importlib.util.spec_from_file_location(name, path)
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[name] = mod
+        spec.loader.exec_module(mod)
+
+
+def _init_worker(ppid: int, modules: dict) -> None:
+    """Pool worker initializer: the parent watchdog, then the user's study modules."""
+    _watch_parent(ppid)
+    import_user_modules(modules)
+
+
 def _watch_parent(ppid: int, period: float = 0.5) -> None:
     """Worker initializer: end this worker as soon as its parent is gone (killed or crashed)."""
     import os
@@ -75,8 +101,8 @@ def _kill_workers(pool) -> None:
 
 def _local(fn, pending, scheduler, on_done):
     ctx = multiprocessing.get_context("spawn")
-    with cf.ProcessPoolExecutor(max_workers=_n_workers(pending), mp_context=ctx, initializer=_watch_parent,
-                                initargs=(os.getpid(),)) as pool:
+    with cf.ProcessPoolExecutor(max_workers=_n_workers(pending), mp_context=ctx, initializer=_init_worker,
+                                initargs=(os.getpid(), dict(USER_MODULES))) as pool:
         futs = {pool.submit(fn, case): i for i, case in pending}
         recorded = set()
         try:
@@ -108,6 +134,8 @@ def _dask(fn, pending, scheduler, on_done):
     client = Client(scheduler) if scheduler else Client(processes=True, n_workers=_n_workers(pending), threads_per_worker=1,
                                                         host="127.0.0.1", dashboard_address=None)
     try:
+        if USER_MODULES:  # the files must exist at the same paths on a real cluster's workers
+            client.run(import_user_modules, dict(USER_MODULES))
         futs = {client.submit(fn, case, pure=False): i for i, case in pending}
         recorded = set()
         try:

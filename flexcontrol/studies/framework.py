@@ -45,7 +45,8 @@ import numpy as np
 from flexcontrol.checks import json_text
 from flexcontrol.errors import FlexcontrolError, InputError
 from flexcontrol.io import atomic_path, atomic_write_text
-from flexcontrol.studies.executors import EXECUTORS, WORKERS, check_executor, check_workers  # noqa: F401  (framework API)
+from flexcontrol.studies.executors import (EXECUTORS, USER_MODULES, WORKERS, check_executor,  # noqa: F401
+                                           check_workers)  # (framework API)
 
 __all__ = [
     "StudyResult", "Study", "STUDIES", "EXECUTORS", "get_study", "run_study", "run_cases", "case_key",
@@ -276,6 +277,7 @@ def load_study_file(path: str | Path) -> Study:
         del sys.modules[modname]
         first = (str(err).strip().splitlines() or [type(err).__name__])[0]
         raise InputError("study", str(path), f"failed to import ({type(err).__name__}: {first})") from None
+    USER_MODULES[modname] = str(path.resolve())   # for the workers of the pool and of Dask
     name = getattr(mod, "NAME", None)
     if not isinstance(name, str) or not name or not callable(getattr(mod, "run", None)):
         raise InputError("study", str(path), "must define NAME (a string) and run(arm, out_dir, *, quick, progress)")

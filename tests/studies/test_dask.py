@@ -64,3 +64,33 @@ def test_dask_error_in_a_case_propagates(cluster, tmp_path):
 
 def _needs_x(case):
     return case["x"]
+
+
+USER_STUDY = '''"""A user's study file: its case function lives in a module the workers only know by its path."""
+from flexcontrol.studies.framework import StudyResult, run_cases
+
+NAME = "user-squares"
+TITLE = "Squares"
+
+
+def square(case):
+    return {"x": case["x"], "y": case["x"] ** 2}
+
+
+def run(arm, out_dir, *, quick, progress):
+    rows = run_cases([{"x": k} for k in range(4)], square, out_dir=out_dir / "cases", progress=progress)
+    return StudyResult(name=NAME, title=TITLE, message="4 squares", summary="Squares of 0 to 3.",
+                       metrics={"sum": sum(r["y"] for r in rows)})
+'''
+
+
+@pytest.mark.parametrize("executor", ["local", "dask"])
+def test_a_study_file_run_by_its_path_runs_on_the_pool_and_on_dask(arm, cluster, tmp_path, executor):
+    from flexcontrol.studies.framework import run_study
+
+    path = tmp_path / "squares.py"
+    path.write_text(USER_STUDY)
+    kwargs = {"scheduler": cluster.scheduler_address} if executor == "dask" else {}
+    got = run_study(str(path), arm, tmp_path / executor, executor=executor, **kwargs)
+    ref = run_study(str(path), arm, tmp_path / "serial", executor="serial")
+    assert got.metrics == ref.metrics == {"sum": 14}
