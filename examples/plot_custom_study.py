@@ -86,10 +86,11 @@ def run(arm, out_dir, *, quick, progress):
 # %%
 # Run it
 # ------
-# The study's cases run in this process (``executor="serial"``): the process pool and Dask
-# workers import a case function by its module's name, which a study file run by its path does
-# not have. A sweep meant for them keeps its case function in an installed module, as the
-# built-in robustness study does (see the Dask example).
+# The study's cases run in this process here (``executor="serial"``, a gallery page is one
+# process). From a shell, ``flexcontrol study run lqr_weights.py`` runs them on the process pool
+# (``--workers N``) or on Dask (``--executor dask``): the workers import the study file by its path
+# before they run its case function (on a real cluster the file must be at the same path on the
+# workers).
 
 work = tempfile.TemporaryDirectory(prefix="flexcontrol-study-")  # removed at the end
 folder = Path(work.name)
