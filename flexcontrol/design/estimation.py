@@ -86,7 +86,8 @@ def _noise_vector(noise_std, n, field_name="noise_std"):
 DEFAULT_NOISE = (1e-4, 1e-4, 1e-3, 1e-3)
 
 
-def measurement_model(arm: Arm, *, noise_std=DEFAULT_NOISE, seed: int = 0, rate: float | None = None):
+def measurement_model(arm: Arm, *, noise_std=DEFAULT_NOISE, seed: int = 0, rate: float | None = None,
+                      encoder_resolution: float = 0.0):
     """Joint encoders and root strain gauges: ``y = (theta1, theta2, kappa1, kappa2) + noise``.
 
     The noise is Gaussian, white, and deterministic: a sample always gets the same draw for a
@@ -102,6 +103,9 @@ def measurement_model(arm: Arm, *, noise_std=DEFAULT_NOISE, seed: int = 0, rate:
         Seed of the noise.
     rate : float, optional
         Sample rate of the loop, Hz: the draws of its samples are generated in blocks.
+    encoder_resolution : float
+        Angle per encoder count, rad (``2 pi / 2**16`` for a 16-bit encoder); 0: unquantised.
+        Sensor latency is the simulator's (a delay of whole samples), not the sensor's.
 
     Returns
     -------
@@ -118,13 +122,21 @@ def measurement_model(arm: Arm, *, noise_std=DEFAULT_NOISE, seed: int = 0, rate:
     >>> noisy = measurement_model(Arm.from_preset(), seed=3)
     >>> bool(np.array_equal(noisy(0.5, np.zeros(12)), noisy(0.5, np.zeros(12))))
     True
+    >>> counts = measurement_model(Arm.from_preset(), noise_std=0.0, encoder_resolution=0.01)
+    >>> counts(0.0, np.r_[0.1234, -0.0567, np.zeros(10)])[:2].round(12).tolist()
+    [0.12, -0.06]
     """
     check_arm(arm)
     s = _noise_vector(noise_std, 4)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise InputError("seed", seed, "must be an integer >= 0")
     Cq = np.vstack([np.eye(2, arm.nq), root_curvature_matrix(arm)])
-    sensor = MeasurementModel(Cq, s, int(seed), rate=rate, outputs=("theta1", "theta2", "kappa1", "kappa2"))
+    if isinstance(encoder_resolution, bool) or not isinstance(encoder_resolution, (int, float)) or not (
+            math.isfinite(encoder_resolution) and encoder_resolution >= 0):
+        raise InputError("encoder_resolution", encoder_resolution, "must be an angle per count >= 0 in rad")
+    res = (float(encoder_resolution),) * 2 + (0.0, 0.0)
+    sensor = MeasurementModel(Cq, s, int(seed), rate=rate, outputs=("theta1", "theta2", "kappa1", "kappa2"),
+                              resolution=res)
     return sensor
 
 
@@ -150,14 +162,25 @@ class MeasurementModel:
         Sample rate of the loop the sensor serves, Hz.
     outputs : tuple of str, optional
         Names of the outputs (kept as ``outputs``).
+    resolution : ndarray, shape (ny,), optional
+        Quantisation step of each output, in its units (an encoder's angle per count, rad);
+        0 for an unquantised output. The noisy value is rounded to the nearest step, as a
+        counter reads it.
     """
 
     #: Samples drawn at once on the rate's grid.
     BLOCK = 1024
 
-    def __init__(self, C, noise_std, seed: int, rate: float | None = None, outputs: tuple[str, ...] | None = None):
+    def __init__(self, C, noise_std, seed: int, rate: float | None = None, outputs: tuple[str, ...] | None = None,
+                 resolution=None):
         self.C = np.array(C, dtype=float)
         self._s = np.array(noise_std, dtype=float)
+        res = np.zeros(self.C.shape[0]) if resolution is None else np.array(resolution, dtype=float).reshape(-1)
+        if res.shape != (self.C.shape[0],) or not np.all(np.isfinite(res)) or np.any(res < 0):
+            raise InputError("resolution", resolution, f"must be {self.C.shape[0]} quantisation steps >= 0")
+        self.resolution = tuple(float(v) for v in res)
+        self._q = np.where(res > 0, res, 1.0)
+        self._quantised = bool(np.any(res > 0))
         self._noisy = bool(np.any(self._s > 0))
         self._nq = self.C.shape[1]
         self._nblock = 2 * ((self.C.shape[0] + 1) // 2)
@@ -212,6 +235,8 @@ class MeasurementModel:
         y = self.C @ np.asarray(x, dtype=float)[:self._nq]
         if self._noisy:
             y = y + self._s * self.noise(t)
+        if self._quantised:
+            y = np.where(np.asarray(self.resolution) > 0, np.round(y / self._q) * self._q, y)
         return y
 
 
