@@ -47,8 +47,8 @@ class RealTimeIteration:
 
         p = problem
         self.problem = p
-        self.F = rk4_step_function(p.arm, p.dt, rk4_steps, compiled=True)
-        self.Fmap = self.F.map(p.horizon)
+        self._rk4_steps = rk4_steps
+        self._F = self._Fmap = None
         self._batch = rk4_batch(p.arm, p.dt, rk4_steps)      # the same map in one compiled call (None: Fmap)
         self.qp = condensed_qp(p, qp_solver=qp_solver, settings=settings, regularisation=regularisation)
         self._tipjac = p.arm.casadi_function("tip_jacobian").map(p.horizon) if p.output == "tip" else None
@@ -57,6 +57,22 @@ class RealTimeIteration:
         self.window = self._fixed_window
         self._zref_all = p.cost_outputs(p.x_ref)
         self.reset()
+
+    @property
+    def F(self):
+        """The RK4 step with its Jacobians as a CasADi function (compiled on first use: only
+        without the batch library, whose results are bitwise the same, is it needed)."""
+        if self._F is None:
+            p = self.problem
+            self._F = rk4_step_function(p.arm, p.dt, self._rk4_steps, compiled=True)
+        return self._F
+
+    @property
+    def Fmap(self):
+        """:attr:`F` mapped over the horizon."""
+        if self._Fmap is None:
+            self._Fmap = self.F.map(self.problem.horizon)
+        return self._Fmap
 
     def _fixed_window(self, k, n):
         p = self.problem
@@ -82,7 +98,10 @@ class RealTimeIteration:
     def shift(self, X, U, z=None, y=None) -> None:
         """Move the plan ``(X (N + 1, nx), U (N, nu))`` one sample on: the next linearisation
         trajectory (last torque held, last state simulated on) and the shifted primal/dual."""
-        xN = np.asarray(self.F(X[-1], U[-1])[0]).ravel()
+        if self._batch is not None:
+            xN = np.asarray(self._batch(np.asarray(X[-1:], float), np.asarray(U[-1:], float))[0][0]).ravel()
+        else:
+            xN = np.asarray(self.F(X[-1], U[-1])[0]).ravel()
         self.Xg = np.vstack([X[1:], xN[None]])
         self.Ug = np.vstack([U[1:], U[-1:]])
         if z is not None:

@@ -1,0 +1,45 @@
+"""The RTI's shooting map in one compiled call (flexcontrol.mpc.shooting_batch) against CasADi's
+own evaluation of the same RK4 step, and the RTI's use of it (linearisation and shift)."""
+
+import numpy as np
+import pytest
+
+from flexcontrol import Arm
+from flexcontrol.model.native import compiler_available
+from flexcontrol.mpc.base import rk4_step_function
+from flexcontrol.mpc.shooting_batch import rk4_batch
+
+pytestmark = pytest.mark.skipif(compiler_available() is None, reason="needs a C compiler")
+
+
+def test_the_batch_equals_casadis_rk4_step():
+    arm = Arm.from_preset()
+    batch = rk4_batch(arm, 0.01, 2)
+    F = rk4_step_function(arm, 0.01, 2, compiled=False)   # CasADi's virtual machine: nothing compiled
+    rng = np.random.default_rng(2)
+    X = np.c_[rng.uniform(-1, 1, (7, 2)), rng.uniform(-1e-3, 1e-3, (7, 4)), rng.uniform(-1, 1, (7, 6))]
+    U = rng.uniform(-0.5, 0.5, (7, 2))
+    xn, A, B = batch(X, U)
+    for k in range(7):
+        ref = [np.asarray(v) for v in F(X[k], U[k])]
+        # the same expression graph, compiled or interpreted: equal to round-off of a few
+        # operations on values of order 1 (the C compiler may contract multiply-adds)
+        np.testing.assert_allclose(xn[k], ref[0].ravel(), rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(A[k], ref[1], rtol=1e-11, atol=1e-13)
+        np.testing.assert_allclose(B[k], ref[2], rtol=1e-11, atol=1e-13)
+
+
+def test_the_rti_shift_simulates_the_last_state_with_the_batch():
+    from flexcontrol.controllers import build
+
+    ctrl = build("nmpc-rti", Arm.from_preset(), target=(0.3, 0.2), horizon=10)
+    solver = ctrl.design._rti
+    assert solver._batch is not None and solver._F is None  # nothing but the batch library was built
+    N, nx = 10, 12
+    X = np.zeros((N + 1, nx))
+    X[-1, :2] = (0.3, 0.2)
+    U = np.full((N, 2), 0.01)
+    solver.shift(X, U)
+    ref = np.asarray(rk4_step_function(Arm.from_preset(), solver.problem.dt, solver._rk4_steps,
+                                       compiled=False)(X[-1], U[-1])[0]).ravel()
+    np.testing.assert_allclose(solver.Xg[-1], ref, rtol=1e-12, atol=1e-14)
