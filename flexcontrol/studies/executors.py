@@ -73,6 +73,13 @@ def import_user_modules(modules: dict) -> None:
         spec.loader.exec_module(mod)
 
 
+def _user_modules_of(fn) -> dict:
+    """The user study module ``fn`` is defined in (name -> path), if any: the only one its
+    workers need (another study file of the process may be gone by now)."""
+    name = getattr(fn, "__module__", None)
+    return {name: USER_MODULES[name]} if name in USER_MODULES else {}
+
+
 def _init_worker(ppid: int, modules: dict) -> None:
     """Pool worker initializer: the parent watchdog, then the user's study modules."""
     _watch_parent(ppid)
@@ -102,7 +109,7 @@ def _kill_workers(pool) -> None:
 def _local(fn, pending, scheduler, on_done):
     ctx = multiprocessing.get_context("spawn")
     with cf.ProcessPoolExecutor(max_workers=_n_workers(pending), mp_context=ctx, initializer=_init_worker,
-                                initargs=(os.getpid(), dict(USER_MODULES))) as pool:
+                                initargs=(os.getpid(), _user_modules_of(fn))) as pool:
         futs = {pool.submit(fn, case): i for i, case in pending}
         recorded = set()
         try:
@@ -134,8 +141,9 @@ def _dask(fn, pending, scheduler, on_done):
     client = Client(scheduler) if scheduler else Client(processes=True, n_workers=_n_workers(pending), threads_per_worker=1,
                                                         host="127.0.0.1", dashboard_address=None)
     try:
-        if USER_MODULES:  # the files must exist at the same paths on a real cluster's workers
-            client.run(import_user_modules, dict(USER_MODULES))
+        modules = _user_modules_of(fn)
+        if modules:  # the file must exist at the same path on a real cluster's workers
+            client.run(import_user_modules, modules)
         futs = {client.submit(fn, case, pure=False): i for i, case in pending}
         recorded = set()
         try:

@@ -94,3 +94,18 @@ def test_a_study_file_run_by_its_path_runs_on_the_pool_and_on_dask(arm, cluster,
     got = run_study(str(path), arm, tmp_path / executor, executor=executor, **kwargs)
     ref = run_study(str(path), arm, tmp_path / "serial", executor="serial")
     assert got.metrics == ref.metrics == {"sum": 14}
+
+
+def test_a_study_file_that_is_gone_does_not_stop_another_sweep(arm, cluster, tmp_path):
+    # a study file loaded earlier in the process and deleted since: sweeps of other case
+    # functions (here the built-in robustness study's) send their workers nothing of it
+    from flexcontrol.studies.framework import run_study
+
+    path = tmp_path / "gone.py"
+    path.write_text(USER_STUDY.replace('NAME = "user-squares"', 'NAME = "user-gone"'))
+    run_study(str(path), arm, tmp_path / "first", executor="serial")
+    path.unlink()
+    cases = [dict(c, duration=0.1, draws=1) for c in rb.make_cases(arm, quick=True) if c["controller"] == "pd"][:2]
+    got = run_cases(cases, rb.evaluate_case, out_dir=tmp_path / "dask", executor="dask",
+                    scheduler=cluster.scheduler_address)
+    assert got == run_cases(cases, rb.evaluate_case, out_dir=tmp_path / "serial", executor="serial")
