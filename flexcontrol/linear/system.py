@@ -271,8 +271,9 @@ def linearize_matrices(arm: Arm, theta=None, *, x=None, u=None, dt: float | None
     """
     check_arm(arm)
     nx = 2 * arm.nq
-    if x is None:
-        x0 = equilibrium_state(arm, (0.0, 0.0) if theta is None else theta)
+    u_hold = np.zeros(2)
+    if x is None:   # the equilibrium and the torques that hold it (zero without gravity), solved once
+        x0, u_hold = arm.equilibrium(check_configuration(arm, (0.0, 0.0) if theta is None else theta))
     else:
         if theta is not None:
             raise InputError("theta", theta, "must not be given together with x (x sets the configuration)")
@@ -283,8 +284,8 @@ def linearize_matrices(arm: Arm, theta=None, *, x=None, u=None, dt: float | None
         if x0.shape != (nx,) or not np.all(np.isfinite(x0)):
             raise InputError("x", x, f"must be {nx} finite numbers (rad, m, rad/s, m/s)")
         check_configuration(arm, x0[:2], field_name="x[0:2]")
-    if u is None:   # the torques that hold the configuration (zero without gravity)
-        u0 = arm.equilibrium(x0[:2])[1] if x is None else np.zeros(2)
+    if u is None:
+        u0 = u_hold
     else:
         try:
             u0 = np.asarray(u, dtype=float).ravel()

@@ -11,6 +11,7 @@ import threading
 import numpy as np
 import pytest
 
+from conftest import one_error_line
 from flexcontrol.cli.app import main
 from flexcontrol.cli.common import MAX_MESSAGE, error_line
 from flexcontrol.errors import InputError, ParameterError
@@ -24,24 +25,8 @@ def run(args, cwd, timeout=60):
     return subprocess.run(EXE + args, capture_output=True, text=True, cwd=cwd, timeout=timeout)
 
 
-def one_error_line(stderr: str) -> str:
-    lines = [ln for ln in stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1, stderr
-    assert lines[0].startswith("error: ") and "internal error" not in lines[0], lines[0]
-    assert len(lines[0]) <= MAX_MESSAGE, len(lines[0])
-    return lines[0]
-
-
 def digest(path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
-@pytest.fixture(scope="module")
-def plan_file(tmp_path_factory):
-    path = tmp_path_factory.mktemp("plan") / "plan.npz"
-    assert main(["--quiet", "plan", "--from", "0.5", "0.5", "--to", "0.45", "0.55", "--duration", "0.5",
-                 "--out", str(path)]) == 0
-    return path
 
 
 def variant(plan_file, path, **arrays):

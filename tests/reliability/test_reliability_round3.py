@@ -12,20 +12,12 @@ import numpy as np
 import pytest
 
 from flexcontrol.checks import MAX_JSON_DEPTH, json_text
+from conftest import one_error_line
 from flexcontrol.cli.app import main
-from flexcontrol.cli.common import MAX_MESSAGE
 from flexcontrol.errors import InputError
 from flexcontrol.limits import memory_budget
 
 NESTED = "[" * 100_000 + "]" * 100_000  # deep enough to exhaust the parser's recursion
-
-
-def one_error_line(stderr: str) -> str:
-    lines = [ln for ln in stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1, stderr
-    assert lines[0].startswith("error: ") and "internal error" not in lines[0], lines[0]
-    assert len(lines[0]) <= MAX_MESSAGE, len(lines[0])
-    return lines[0]
 
 
 @pytest.fixture(scope="module")
@@ -193,14 +185,6 @@ def test_the_modes_of_an_arm_cannot_be_altered_in_place():
 
 
 # ------------------------------------------------------------------ plan files: the outcome is read
-@pytest.fixture(scope="module")
-def plan_file(tmp_path_factory):
-    path = tmp_path_factory.mktemp("plan") / "plan.npz"
-    assert main(["--quiet", "plan", "--from", "0.5", "0.5", "--to", "0.45", "0.55", "--duration", "0.5",
-                 "--out", str(path)]) == 0
-    return path
-
-
 def _with_meta(plan_file, path, **changes):
     with np.load(plan_file, allow_pickle=False) as z:
         arrays = {k: z[k] for k in z.files}
