@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from flexcontrol.design.base import (DEFAULT_RATE, Design, LoopModel, _check_observable, _no_gravity, _positive,
-                                     _setup, _x_ref)
+from flexcontrol.design.base import (DEFAULT_RATE, Design, LoopModel, _check_observable, _positive, _setup,
+                                     _u_ff, _x_ref)
 from flexcontrol.design.lqr import design_lqr
 from flexcontrol.design.setpoint import MovingReference, resolve_transition
 from flexcontrol.errors import InputError
@@ -30,17 +30,23 @@ __all__ = ["DEFAULT_NOISE", "PROCESS_NOISE_LEVELS", "Estimator", "LQGController"
 class LQGController:
     """Kalman filter (current-estimator form) plus state feedback on the estimate.
 
-    At each sample: ``xhat = xpred + M (y - y_lin - C xpred)``, ``u = -K (xhat - dx_ref)``,
-    ``xpred = Ad xhat + Bd u`` (deviations from the linearisation point). On the first call
-    after :meth:`reset` the joint-angle estimates start from the encoder readings, and the
-    set-point starts its ``transition`` (a step without one) from them.
+    At each sample: ``xhat = xpred + M (y - y_lin - C xpred)``, ``u = u_ff - K (xhat - dx_ref)``,
+    ``xpred = Ad xhat + Bd (u - u_lin)`` (deviations from the linearisation point ``(x_lin,
+    u_lin)``). Under gravity the linearisation point is the deflected equilibrium and ``u_lin``
+    its holding torques (N m), so the filter is driven by the applied torque less the torque
+    that holds the arm there; ``u_ff`` (N m) holds the arm at the target. Without gravity both
+    are zero. On the first call after :meth:`reset` the joint-angle estimates start from the
+    encoder readings, and the set-point starts its ``transition`` (a step without one) from them.
     """
 
-    def __init__(self, *, K, M, Ad, Bd, C, x_lin, y_lin, x_ref, joint_rows=(0, 1), transition=None):
+    def __init__(self, *, K, M, Ad, Bd, C, x_lin, y_lin, x_ref, joint_rows=(0, 1), transition=None,
+                 u_lin=None, u_ff=None):
         self.K, self.M, self.Ad, self.Bd, self.C = (np.array(a, dtype=float) for a in (K, M, Ad, Bd, C))
         self.x_lin = np.array(x_lin, dtype=float)
         self.y_lin = np.array(y_lin, dtype=float)
         self.x_ref = np.array(x_ref, dtype=float)
+        self.u_lin = np.zeros(2) if u_lin is None else np.array(u_lin, dtype=float).reshape(2)
+        self.u_ff = None if u_ff is None else np.array(u_ff, dtype=float).reshape(2)
         self.reference = MovingReference(self.x_ref, transition)
         self._joint_rows = tuple(joint_rows)
         self._xpred = None
@@ -64,8 +70,12 @@ class LQGController:
                     self._xpred[i] = dy[r]
             self.reference.start(t, self._xpred[:2] + self.x_lin[:2])
         xhat = self._xpred + self.M @ (dy - self.C @ self._xpred)
-        u = -self.K @ (xhat - (self.reference(t) - self.x_lin))
-        self._xpred = self.Ad @ xhat + self.Bd @ u
+        if self.u_ff is None:       # no gravity: deviations and torques coincide
+            u = -self.K @ (xhat - (self.reference(t) - self.x_lin))
+            self._xpred = self.Ad @ xhat + self.Bd @ u
+            return u
+        u = self.u_ff - self.K @ (xhat - (self.reference(t) - self.x_lin))
+        self._xpred = self.Ad @ xhat + self.Bd @ (u - self.u_lin)
         return u
 
 
@@ -438,6 +448,12 @@ def design_lqg(arm: Arm, *, theta_ref=(0.0, 0.0), theta=None, Q=None, R=None,
                seed: int = 0, transition="auto", rate: float = DEFAULT_RATE) -> Design:
     """LQG output feedback from joint encoders and root strain gauges, discrete at ``rate``.
 
+    Under gravity (``parameters.gravity``) the filter and the regulator work on deviations from
+    the deflected equilibrium at ``theta`` (:meth:`~flexcontrol.model.arm.Arm.equilibrium`),
+    the filter driven by the applied torque less its holding torques, and the controller adds
+    the holding torques at ``theta_ref`` as a feedforward (:class:`LQGController`): at rest at
+    the target the estimate is the equilibrium and the feedback vanishes.
+
     A discrete LQR (as :func:`design_lqr` with ``discrete=True``) acts on the estimate of a
     discrete Kalman filter (:func:`design_lqe`); the controller consumes
     ``y = (theta1, theta2, kappa1, kappa2)`` from :func:`measurement_model` (returned as
@@ -461,7 +477,6 @@ def design_lqg(arm: Arm, *, theta_ref=(0.0, 0.0), theta=None, Q=None, R=None,
     """
     import control as ct
 
-    _no_gravity(arm, "lqg")
     th, th_ref, rate = _setup(arm, theta, theta_ref, rate)
     dt = 1.0 / rate
     reg = design_lqr(arm, theta_ref=th_ref, theta=th, Q=Q, R=R, discrete=True, rate=rate)
@@ -472,7 +487,9 @@ def design_lqg(arm: Arm, *, theta_ref=(0.0, 0.0), theta=None, Q=None, R=None,
     nx = lm.A.shape[0]
     x_ref = _x_ref(arm, th_ref)
     tr = resolve_transition(arm, th, transition, gain=K, rate=rate)
-    ctrl = LQGController(K=K, M=M, Ad=lm.A, Bd=lm.B, C=lm.C, x_lin=lm.x, y_lin=lm.y, x_ref=x_ref, transition=tr)
+    hold = _u_ff(arm, th_ref)       # None without gravity
+    ctrl = LQGController(K=K, M=M, Ad=lm.A, Bd=lm.B, C=lm.C, x_lin=lm.x, y_lin=lm.y, x_ref=x_ref, transition=tr,
+                         u_lin=None if hold is None else lm.u, u_ff=hold)
     Acl, (Ku_x, Ku_p), loop = _lqg_matrices(K, M, lm.A, lm.B, lm.C)
     loop = LoopModel(A=loop.A, B=loop.B, C=loop.C, dt=dt)
     Nx = np.eye(nx, 2)

@@ -22,7 +22,7 @@ from typing import Sequence
 import numpy as np
 
 from flexcontrol.design.base import (DEFAULT_RATE, Design, LoopModel, _check_controllable, _closed_loop, _setup,
-                                     _no_gravity, _static_design, _weight, _x_ref)
+                                     _static_design, _u_ff, _weight, _x_ref)
 from flexcontrol.design.setpoint import MovingReference, resolve_transition
 from flexcontrol.errors import InputError
 from flexcontrol.linear.system import check_arm, check_configuration, linearize_matrices
@@ -80,7 +80,7 @@ def default_weights(arm: Arm, theta=(0.0, 0.0), *, kinetic_weight: float = KINET
 
 
 class IntegralStateFeedback:
-    """``u = -Kx (x - r) - Ki z`` with ``z[k+1] = z[k] + T e[k]`` (integral action).
+    """``u = u_ff - Kx (x - r) - Ki z`` with ``z[k+1] = z[k] + T e[k]`` (integral action).
 
     ``e = error(x, r)`` is the joint-angle error ``theta - theta_r`` (rad) or the tip-position
     error ``tip(q) - tip(q_r)`` (m, exact kinematics), ``r`` the reference state (``x_ref``, or
@@ -99,9 +99,12 @@ class IntegralStateFeedback:
         ``e = error(x, r)``, shape (2,).
     transition : SetpointTransition, optional
         Set-point profile (default: a step).
+    u_ff : array_like, shape (2,), optional
+        Constant feedforward torque, N m (the holding torques at the target under gravity, so
+        that the integrators start from zero and only take up the model's error).
     """
 
-    def __init__(self, gain_x, gain_i, x_ref, *, period: float, error, transition=None):
+    def __init__(self, gain_x, gain_i, x_ref, *, period: float, error, transition=None, u_ff=None):
         self.gain_x = np.array(gain_x, dtype=float)
         self.gain_i = np.array(gain_i, dtype=float)
         self.x_ref = np.array(x_ref, dtype=float)
@@ -109,6 +112,7 @@ class IntegralStateFeedback:
         self._error = error
         self.reference = MovingReference(self.x_ref, transition)
         self._z = np.zeros(self.gain_i.shape[1])
+        self.u_ff = None if u_ff is None else np.array(u_ff, dtype=float).reshape(2)
 
     def reset(self) -> None:
         """Clear the integrator and the transition."""
@@ -121,6 +125,8 @@ class IntegralStateFeedback:
             self.reference.start(t, x[:2])
         r = self.reference(t)
         u = -self.gain_x @ (x - r) - self.gain_i @ self._z
+        if self.u_ff is not None:
+            u = u + self.u_ff
         self._z = self._z + self.period * self._error(x, r)
         return u
 
@@ -307,8 +313,8 @@ def _solve_riccati(lm, cols, Qm, Rm, integral, Qim, dt, discrete):
 
 
 def _integral_design(name, arm, th, th_ref, rate, Kfull, *, integral, discrete, info, lqr, transition):
-    """Package ``u = -Kx (x - x_ref) - Ki z`` with integrators ``z`` of the joint or tip error."""
-    _no_gravity(arm, "integral LQR")
+    """Package ``u = u_ff - Kx (x - x_ref) - Ki z`` with integrators ``z`` of the joint or tip error
+    (``u_ff`` the holding torques at the target under gravity, ``x_ref`` its deflected equilibrium)."""
     nq, nx = arm.nq, 2 * arm.nq
     dt = 1.0 / rate
     lmd = linearize_matrices(arm, th, dt=dt, outputs=("joints", "tip"))
@@ -333,7 +339,7 @@ def _integral_design(name, arm, th, th_ref, rate, Kfull, *, integral, discrete, 
     else:
         def err(x, r):
             return arm.tip_position(x[:nq]) - arm.tip_position(r[:nq])
-    ctrl = IntegralStateFeedback(Kx, Ki, x_ref, period=dt, error=err, transition=transition)
+    ctrl = IntegralStateFeedback(Kx, Ki, x_ref, period=dt, error=err, transition=transition, u_ff=_u_ff(arm, th_ref))
     return Design(name=f"{name}+int-{integral}", controller=ctrl, gain=Kfull, closed_loop=cl,
                   poles=np.linalg.eigvals(Acl), sampled_poles=np.linalg.eigvals(Aad - Bad @ Kfull), theta=th,
                   x_ref=x_ref, rate=rate, lqr=lqr, info=info, arm=arm,
