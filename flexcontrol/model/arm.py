@@ -297,7 +297,7 @@ class Arm:
         for (i, j), v in ent.items():
             B[..., i, j] = v
             B[..., j, i] = v
-        return B
+        return B if self._rotors is None else B + self._rotors
 
     def bias_forces(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Coriolis and centrifugal forces h(q, qd): N m on joints, N on deflections."""
@@ -448,6 +448,10 @@ class Arm:
             Bent = {(i, j): Bm[i, j] for i in range(nq) for j in range(i, nq)}
             hv = self._derived.compact_bias(q, qd, Bm)
             hl = [hv[i] for i in range(nq)]
+        if self._rotors is not None:   # the drives' rotors: a constant inertia (flexcontrol.model.actuators)
+            Bent = dict(Bent)
+            for i, j in zip(*np.nonzero(np.triu(self._rotors))):
+                Bent[int(i), int(j)] = Bent.get((int(i), int(j)), 0.0) + float(self._rotors[i, j])
         B = ca.SX.zeros(nq, nq) if isinstance(q, ca.SX) else ca.MX.zeros(nq, nq)
         for (i, j), v in Bent.items():
             B[i, j] = v
@@ -463,6 +467,13 @@ class Arm:
             rhs = [rhs[i] + f[i] for i in range(nq)]
         qdd = ca.vertcat(*equations.cholesky_solve(Bent, rhs, nq, ns))
         return B, h, qdd
+
+    @cached_property
+    def _rotors(self) -> np.ndarray | None:
+        """The rotors' constant inertia matrix (:func:`~flexcontrol.model.actuators.rotor_inertia_matrix`)."""
+        from flexcontrol.model.actuators import rotor_inertia_matrix
+
+        return rotor_inertia_matrix(self._parameters, self._modes, self.nq)
 
     @property
     def ideal_loads(self) -> bool:

@@ -144,6 +144,11 @@ class FEMPlant:
             if not getattr(self.parameters, key).ideal:
                 raise InputError(f"parameters.{key}", "friction", "is not modelled by the finite-element arm (its "
                                  "joints are ideal); simulate friction on an exact:N plant")
+        for key in ("actuator1", "actuator2"):   # a current limit is the simulator's torque limit: allowed
+            a = getattr(self.parameters, key)
+            if a.rotor_inertia != 0.0 or a.current_bandwidth is not None:
+                raise InputError(f"parameters.{key}", "rotor inertia or current loop", "is not modelled by the "
+                                 "finite-element arm (its joints are ideal torque sources); use an exact:N plant")
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 - frozen dataclass
         set_("elements", integer("elements", self.elements, low=1, high=FEM_MAX_ELEMENTS))
         set_("view_modes", integer("view_modes", self.view_modes, low=1, high=MAX_MODES))

@@ -35,6 +35,7 @@ from typing import Any, Mapping
 from flexcontrol import checks
 from flexcontrol.checks import positive
 from flexcontrol.errors import FlexcontrolWarning, ParameterError
+from flexcontrol.model.actuators import Actuator, actuator_from, actuator_toml
 from flexcontrol.model.loads import JointFriction, friction_from, gravity_from
 
 __all__ = [
@@ -251,7 +252,7 @@ _LINK_KEYS = {"length", "density", "mass", "com", "joint_inertia", "flexural_rig
 _HUB_KEYS = {"mass", "inertia"}
 _LIMIT_KEYS = {"torque", "theta1", "theta2"}
 _TOP_KEYS = {"name", "description", "link1", "link2", "hub1", "hub2", "payload", "limits", "joint1", "joint2",
-             "gravity"}
+             "gravity", "actuator1", "actuator2"}
 
 
 @dataclass(frozen=True)
@@ -276,6 +277,8 @@ class ArmParameters:
         Friction of each joint (:mod:`flexcontrol.model.loads`; default frictionless).
     gravity : tuple of float
         Gravity vector in the base frame, m/s^2 (default ``(0, 0)``: a horizontal arm).
+    actuator1, actuator2 : Actuator
+        Drive of each joint (:mod:`flexcontrol.model.actuators`; default an ideal torque source).
     """
 
     link1: Link
@@ -289,11 +292,13 @@ class ArmParameters:
     joint1: JointFriction = field(default_factory=JointFriction)
     joint2: JointFriction = field(default_factory=JointFriction)
     gravity: tuple[float, float] = (0.0, 0.0)
+    actuator1: Actuator = field(default_factory=Actuator)
+    actuator2: Actuator = field(default_factory=Actuator)
 
     def __post_init__(self) -> None:
         for nm, cls in (("link1", Link), ("link2", Link), ("hub1", Hub), ("hub2", Hub),
                         ("payload", Payload), ("limits", Limits), ("joint1", JointFriction),
-                        ("joint2", JointFriction)):
+                        ("joint2", JointFriction), ("actuator1", Actuator), ("actuator2", Actuator)):
             if not isinstance(getattr(self, nm), cls):
                 raise ParameterError(nm, getattr(self, nm), f"must be a {cls.__name__}")
         if not isinstance(self.name, str):
@@ -324,7 +329,8 @@ class ArmParameters:
         """Tip mass (kg) and rotary inertia (kg m^2) seen by link ``link`` (1 or 2).
 
         Link 1 carries hub 2, link 2 and the payload lumped at joint 2; link 2 carries the
-        payload.
+        payload. The drives' rotors are not counted (their inertia is added exactly, see
+        :mod:`flexcontrol.model.actuators`).
         """
         if link == 1:
             l2 = self.link2
@@ -373,7 +379,8 @@ class ArmParameters:
         return cls(link1=link1, link2=link2, hub1=hub1, hub2=hub2, payload=payload, limits=limits,
                    joint1=friction_from(data.get("joint1"), "joint1"),
                    joint2=friction_from(data.get("joint2"), "joint2"), gravity=gravity_from(data.get("gravity")),
-                   **kwargs)
+                   actuator1=actuator_from(data.get("actuator1"), "actuator1"),
+                   actuator2=actuator_from(data.get("actuator2"), "actuator2"), **kwargs)
 
     @classmethod
     def from_toml(cls, text: str, *, source: str = "parameters") -> "ArmParameters":
@@ -433,7 +440,7 @@ class ArmParameters:
                 lim[key] = [lo, hi]
         if lim:
             out["limits"] = lim
-        for key in ("joint1", "joint2"):   # only what differs from the ideal arm
+        for key in ("joint1", "joint2", "actuator1", "actuator2"):   # only what differs from the ideal arm
             if not getattr(self, key).ideal:
                 out[key] = getattr(self, key).to_dict()
         if self.gravity != (0.0, 0.0):
@@ -474,7 +481,7 @@ class ArmParameters:
                 lines.append(f"{key} = [{lo!r}, {hi!r}]  # rad")
             else:
                 lines.append(f"# {key} = [min, max]  # rad (omitted: unlimited)")
-        return "\n".join(_loads_toml(self, lines)) + "\n"
+        return "\n".join(_loads_toml(self, lines) + actuator_toml(self)) + "\n"
 
     def digest(self) -> str:
         """SHA-256 of the canonical TOML text (for reproducibility footers)."""

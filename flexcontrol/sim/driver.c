@@ -9,7 +9,10 @@
  * xdot and mass(q) -> B (column-major). On each interval [t_k, t_k+1] the torque is held:
  * u = sat(U[k] + uff[k] + ufb[k - d] - gain (x(t_(k-d)) - xref[k - d])) (d = delay; no feedback term
  * for k < d; ufb NULL: 0), where U[k] is the caller's controller output
- * (zero without one); the applied torque is written back to U[k].
+ * (zero without one); the applied torque is written back to U[k]. With a current loop
+ * (lag[j] = a_j > 0, 1/s) the joint torque follows that command through tau' = a (u - tau): on
+ * the interval tau(t) = u + (tau_k - u) exp(-a (t - t_k)), evaluated exactly at every stage time;
+ * tau_k is carried from interval to interval in the run (tau, starting from its initial value).
  *
  * Model validity: every accepted step checks finiteness, the joint ranges (if enabled), the tip
  * deflections against their
@@ -44,6 +47,7 @@ typedef struct {
   fc_mass_t mass;
   int joint_limits;    /* 1: theta_i must stay in [theta_lo[i], theta_hi[i]] (0, e.g. zeroed: unchecked) */
   double theta_lo[2], theta_hi[2];
+  double lag[2];       /* current-loop rate a_j = 2 pi f_c, 1/s; 0: the torque is the command */
 } fc_opts;
 
 typedef struct {
@@ -64,6 +68,9 @@ typedef struct {
   int partial;         /* 1 if the last row of X is the state at t_last inside an interval */
   const double* ufb;   /* (n_out - 1) x 2 or NULL: affine part of the feedback, delayed with it */
   int delay;           /* samples between a state and the feedback torque computed from it */
+  double tau[2];       /* joint torque of the drives at the start of the current interval (lag) */
+  double tk;           /* start time of the current interval */
+  int lagged;          /* 1 if a drive has a current loop (o->lag) */
 } fc_run;
 
 static const double FC_A[] = {
@@ -173,9 +180,20 @@ static int fc_check(const double* x, const fc_opts* o) {
   return FC_OK;
 }
 
+/* the joint torque at time t of the interval whose held command is u (see the header) */
+static const double* fc_input(const fc_run* r, const double* u, double t, double* buf) {
+  int j;
+  if (!r->lagged) return u;
+  for (j = 0; j < 2; ++j)
+    buf[j] = r->o->lag[j] > 0.0 ? u[j] + (r->tau[j] - u[j]) * exp(-r->o->lag[j] * (t - r->tk)) : u[j];
+  return buf;
+}
+
 /* derivative at a stage; FC_NOT_PD if it is non-finite because B(y) is not positive definite */
-static int fc_stage(const fc_opts* o, const double* y, const double* u, double* k, double* xfail) {
-  if (o->ode(y, u, k)) return FC_MODEL_ERROR;
+static int fc_stage(const fc_run* r, const double* y, const double* u, double t, double* k, double* xfail) {
+  const fc_opts* o = r->o;
+  double buf[2];
+  if (o->ode(y, fc_input(r, u, t, buf), k)) return FC_MODEL_ERROR;
   if (!fc_finite(k, o->nx) && fc_finite(y, o->nx) && !fc_pd(o, y)) {
     memcpy(xfail, y, sizeof(double) * o->nx);
     return FC_NOT_PD;
@@ -185,24 +203,24 @@ static int fc_stage(const fc_opts* o, const double* y, const double* u, double* 
 
 /* one RK4 step; its stages are not classified (a fixed step cannot be retried): the state it
  * reaches is checked by the caller */
-static int fc_rk4(fc_run* r, double* x, const double* u, double h) {
+static int fc_rk4(fc_run* r, double* x, const double* u, double t, double h) {
   const fc_opts* o = r->o;
-  double k1[FC_MAXX], k2[FC_MAXX], k3[FC_MAXX], k4[FC_MAXX], y[FC_MAXX];
+  double k1[FC_MAXX], k2[FC_MAXX], k3[FC_MAXX], k4[FC_MAXX], y[FC_MAXX], b[2];
   int i, n = o->nx;
-  if (o->ode(x, u, k1)) return FC_MODEL_ERROR;
+  if (o->ode(x, fc_input(r, u, t, b), k1)) return FC_MODEL_ERROR;
   for (i = 0; i < n; ++i) y[i] = x[i] + 0.5 * h * k1[i];
-  if (o->ode(y, u, k2)) return FC_MODEL_ERROR;
+  if (o->ode(y, fc_input(r, u, t + 0.5 * h, b), k2)) return FC_MODEL_ERROR;
   for (i = 0; i < n; ++i) y[i] = x[i] + 0.5 * h * k2[i];
-  if (o->ode(y, u, k3)) return FC_MODEL_ERROR;
+  if (o->ode(y, fc_input(r, u, t + 0.5 * h, b), k3)) return FC_MODEL_ERROR;
   for (i = 0; i < n; ++i) y[i] = x[i] + h * k3[i];
-  if (o->ode(y, u, k4)) return FC_MODEL_ERROR;
+  if (o->ode(y, fc_input(r, u, t + h, b), k4)) return FC_MODEL_ERROR;
   for (i = 0; i < n; ++i) x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
   r->stats[1] += 4;
   return FC_OK;
 }
 
 /* one DOP853 trial step of size hh from x: ynew, K, error norm; FC_NOT_PD flags a stage */
-static int fc_trial(fc_run* r, const double* x, const double* u, double hh, double K[][FC_MAXX],
+static int fc_trial(fc_run* r, const double* x, const double* u, double t, double hh, double K[][FC_MAXX],
                     double* ynew, double* errn) {
   const fc_opts* o = r->o;
   double y[FC_MAXX], err5 = 0.0, err3 = 0.0;
@@ -213,14 +231,14 @@ static int fc_trial(fc_run* r, const double* x, const double* u, double hh, doub
       for (j = 0; j < s; ++j) acc += FC_A[s * FC_NS + j] * K[j][i];
       y[i] = x[i] + hh * acc;
     }
-    if ((st = fc_stage(o, y, u, K[s], r->xfail))) return st;
+    if ((st = fc_stage(r, y, u, t + FC_C[s] * hh, K[s], r->xfail))) return st;
   }
   for (i = 0; i < n; ++i) {
     double acc = 0.0;
     for (j = 0; j < FC_NS; ++j) acc += FC_B[j] * K[j][i];
     ynew[i] = x[i] + hh * acc;
   }
-  if ((st = fc_stage(o, ynew, u, K[FC_NS], r->xfail))) return st;
+  if ((st = fc_stage(r, ynew, u, t + hh, K[FC_NS], r->xfail))) return st;
   r->stats[1] += FC_NS;
   for (i = 0; i < n; ++i) {
     double a = fabs(x[i]), b = fabs(ynew[i]), sc = o->atol + (a > b ? a : b) * o->rtol, e5 = 0.0, e3 = 0.0;
@@ -239,7 +257,7 @@ static int fc_dop853(fc_run* r, double* x, const double* u, double t0, double t1
   double K[FC_NS + 1][FC_MAXX], ynew[FC_MAXX];
   double t = t0;
   int st, not_pd = 0;
-  if ((st = fc_stage(o, x, u, K[0], r->xfail))) { r->t_last = t; return st; }
+  if ((st = fc_stage(r, x, u, t, K[0], r->xfail))) { r->t_last = t; return st; }
   r->stats[1] += 1;
   while (t < t1) {
     double hh = r->h, errn, fac;
@@ -247,7 +265,7 @@ static int fc_dop853(fc_run* r, double* x, const double* u, double t0, double t1
     if (hh > o->hmax) hh = o->hmax;
     if (t + hh >= t1 || t + 1.01 * hh >= t1) { hh = t1 - t; last = 1; }
     if (r->stats[0] >= o->max_steps) { r->t_last = t; return FC_MAXSTEPS; }
-    st = fc_trial(r, x, u, hh, K, ynew, &errn);
+    st = fc_trial(r, x, u, t, hh, K, ynew, &errn);
     if (st == FC_NOT_PD) { not_pd = 1; errn = 1e300; }
     else if (st) { r->t_last = t; return st; }
     if (errn < 1.0) {
@@ -323,11 +341,12 @@ int fc_interval(fc_run* r, int k) {
   memcpy(x, r->X + (long)k * n, sizeof(double) * n);
   r->t_last = t0;
   if ((st = fc_torque(r, k, x, u))) return st;
+  r->tk = t0;
   if (o->method == 1) {
     double hh = (t1 - t0) / o->substeps;
     for (i = 0; i < o->substeps; ++i) {
       memcpy(xprev, x, sizeof(double) * n);
-      if (!(st = fc_rk4(r, x, u, hh))) {
+      if (!(st = fc_rk4(r, x, u, t0 + i * hh, hh))) {
         r->stats[0] += 1;
         if ((st = fc_check(x, o))) memcpy(r->xfail, x, sizeof(double) * n);
       }
@@ -343,6 +362,11 @@ int fc_interval(fc_run* r, int k) {
   }
   if (st && !(r->t_last > t0)) return st;
   memcpy(r->X + (long)(k + 1) * n, x, sizeof(double) * n);
+  if (!st && r->lagged) {
+    double b[2];
+    const double* tau = fc_input(r, u, t1, b);
+    r->tau[0] = tau[0]; r->tau[1] = tau[1];
+  }
   r->n_done = k + 2;
   r->partial = st ? 1 : 0;
   return st;

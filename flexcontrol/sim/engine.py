@@ -21,6 +21,7 @@ from importlib import resources
 
 import numpy as np
 
+from flexcontrol.model.actuators import torque_lag_rates
 from flexcontrol.model.native import load_library
 from flexcontrol.model.validity import state_defect
 from flexcontrol.sim.status import OUTCOME, DriverCode, defect_code, with_status_enum
@@ -41,14 +42,16 @@ class _Opts(ctypes.Structure):
                 ("max_steps", ctypes.c_long), ("nx", ctypes.c_int), ("nq", ctypes.c_int),
                 ("n1", ctypes.c_int), ("method", ctypes.c_int), ("substeps", ctypes.c_int),
                 ("defl_lim", _D * 2), ("phie", _D * MAX_STATES), ("ode", _VP), ("mass", _VP),
-                ("joint_limits", ctypes.c_int), ("theta_lo", _D * 2), ("theta_hi", _D * 2)]
+                ("joint_limits", ctypes.c_int), ("theta_lo", _D * 2), ("theta_hi", _D * 2),
+                ("lag", _D * 2)]
 
 
 class _Run(ctypes.Structure):
     _fields_ = [("o", _VP), ("n_out", ctypes.c_int), ("tgrid", _VP), ("X", _VP), ("U", _VP),
                 ("uff", _VP), ("gain", _VP), ("xref", _VP), ("umax", _VP), ("h", _D),
                 ("stats", ctypes.c_long * 3), ("t_last", _D), ("xfail", _D * MAX_STATES),
-                ("n_done", ctypes.c_int), ("partial", ctypes.c_int), ("ufb", _VP), ("delay", ctypes.c_int)]
+                ("n_done", ctypes.c_int), ("partial", ctypes.c_int), ("ufb", _VP), ("delay", ctypes.c_int),
+                ("tau", _D * 2), ("tk", _D), ("lagged", ctypes.c_int)]
 
 
 _DRIVER: list = []
@@ -87,6 +90,7 @@ class Engine:
         self.lengths = np.array(arm.lengths)
         lim = arm.parameters.limits
         self.theta_range = np.array([lim.theta1, lim.theta2], dtype=float)  # (2, [lo, hi]) rad
+        self.lag = torque_lag_rates(arm.parameters)   # current loops, 1/s (flexcontrol.model.actuators)
         driver = _driver() if self.nx <= MAX_STATES else None
         self._native = arm._native if driver is not None else None
         self._driver = driver if self._native is not None else None
@@ -94,7 +98,7 @@ class Engine:
 
     def start(self, tgrid, x0, uff=None, *, gain=None, xref=None, umax=None, method="dop853",
               rtol=1e-8, atol=1e-10, substeps=1, max_deflection=0.25, max_steps=10_000_000,
-              joint_limits=False, ufb=None, delay=0):
+              joint_limits=False, ufb=None, delay=0, tau0=None):
         """A run over ``tgrid`` (s) from ``x0``; see the module docstring.
 
         ``uff`` (n - 1, 2) N m is added to the torque of each interval, ``gain`` (2, nx) and
@@ -103,12 +107,14 @@ class Engine:
         k - d, ``ufb`` (n - 1, 2) N m is its affine part (delayed with it), and the first d intervals
         have none. ``method``: "dop853" (``rtol``, ``atol``) or "rk4" (``substeps`` per interval).
         ``joint_limits``: end the run when a joint angle leaves the arm's declared range.
+        ``tau0`` (2,) N m: the drives' torque at the start when they have a current loop (default 0).
         """
         opts = dict(method=method, rtol=rtol, atol=atol, substeps=substeps,
                     lim=max_deflection * self.lengths, max_steps=max_steps, joint_limits=bool(joint_limits))
         cls = _CRun if self.compiled else _PyRun
         run = cls(self, np.ascontiguousarray(tgrid, dtype=float), x0, uff, gain, xref, umax, opts)
         run.set_delay(ufb, delay)
+        run.set_drive(np.zeros(2) if tau0 is None else tau0)
         return run
 
 
@@ -128,6 +134,18 @@ class _RunBase:
         """Delay the feedback by ``delay`` samples, with its affine part ``ufb`` (see :meth:`Engine.start`)."""
         self.delay = int(delay)
         self.ufb = None if ufb is None else np.ascontiguousarray(ufb, dtype=float).reshape(self.n - 1, 2)
+
+    def set_drive(self, tau0) -> None:
+        """The drives' joint torque at the start (N m, (2,)), for their current loops."""
+        self.tau0 = np.array(tau0, dtype=float).reshape(2)
+        self.lagged = bool(np.any(self.eng.lag > 0.0))
+
+    def torque_at(self, u, t0, t):
+        """Joint torque at ``t`` in the interval from ``t0`` whose held command is ``u`` (N m)."""
+        if not self.lagged:
+            return u
+        a = self.eng.lag
+        return u + (self.tau - u) * np.exp(-a * (t - t0))
 
     def begin(self) -> int:
         """Start the run: 0, or the status code of a run that cannot start."""
@@ -180,6 +198,12 @@ class _CRun(_RunBase):
     def set_delay(self, ufb, delay: int) -> None:
         super().set_delay(ufb, delay)
         self._r.ufb, self._r.delay = _addr(self.ufb), self.delay
+
+    def set_drive(self, tau0) -> None:
+        super().set_drive(tau0)
+        for j in range(2):
+            self._o.lag[j], self._r.tau[j] = float(self.eng.lag[j]), float(self.tau0[j])
+        self._r.lagged = int(self.lagged)
 
     def begin(self) -> int:
         return self.eng._driver.fc_begin(self._ptr)
@@ -244,11 +268,13 @@ class _PyRun(_RunBase):
             return 7
         self.U[k] = u
         t0, t1 = self.tgrid[k], self.tgrid[k + 1]
-        if self.opts["method"] == "rk4":
+        if self.opts["method"] == "rk4" and not self.lagged:
             xn = rk4(self._f, x, u, t1 - t0, self.opts["substeps"])
             self.stats[0] += self.opts["substeps"]
+        elif self.opts["method"] == "rk4":
+            xn = self._rk4_lagged(x, u, t0, t1)
         else:
-            sol = solve_ivp(lambda t, y: self._f(y, u), (t0, t1), x, method="DOP853",
+            sol = solve_ivp(lambda t, y: self._f(y, self.torque_at(u, t0, t)), (t0, t1), x, method="DOP853",
                             rtol=self.opts["rtol"], atol=self.opts["atol"])
             self.stats[0] += len(sol.t) - 1
             self.stats[1] += sol.nfev
@@ -262,7 +288,26 @@ class _PyRun(_RunBase):
             return st
         self.X[k + 1] = xn
         self.n_done = k + 2
+        self.tau = self.torque_at(u, t0, t1)
         return 0
+
+    def _rk4_lagged(self, x, u, t0, t1):
+        """RK4 substeps with the drives' torque evaluated at each stage time."""
+        m = self.opts["substeps"]
+        h = (t1 - t0) / m
+        for i in range(m):
+            t = t0 + i * h
+            k1 = self._f(x, self.torque_at(u, t0, t))
+            k2 = self._f(x + 0.5 * h * k1, self.torque_at(u, t0, t + 0.5 * h))
+            k3 = self._f(x + 0.5 * h * k2, self.torque_at(u, t0, t + 0.5 * h))
+            k4 = self._f(x + h * k3, self.torque_at(u, t0, t + h))
+            x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        self.stats[0] += m
+        return x
+
+    def set_drive(self, tau0) -> None:
+        super().set_drive(tau0)
+        self.tau = self.tau0.copy()
 
     def begin(self) -> int:
         st = self._check(self.X[0])

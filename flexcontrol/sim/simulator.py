@@ -124,8 +124,10 @@ def _sample(fn, times: np.ndarray, name: str) -> np.ndarray:
 
 
 def _limit(torque_limit, arm: Arm):
-    if torque_limit is None:
-        return None if arm.parameters.limits.torque is None else np.array(arm.parameters.limits.torque)
+    if torque_limit is None:   # the arm's own: [limits] torque and its drives' current limits
+        from flexcontrol.model.actuators import torque_limits
+
+        return torque_limits(arm.parameters)
     if torque_limit is False:
         return None
     umax = np.broadcast_to(np.asarray(torque_limit, dtype=float), (2,)).copy()
@@ -361,6 +363,10 @@ def _start(arm, grid, x0, uff, loop, opts):
     if opts["method"] == "bdf":
         from flexcontrol.sim.bdf import BdfRun
 
+        if arm.parameters.actuator1.current_bandwidth or arm.parameters.actuator2.current_bandwidth:
+            raise InputError("method", "bdf", "does not model the drives' current loops (the arm has "
+                             "current_bandwidth set); use dop853 or rk4")
+
         return BdfRun(arm, grid, x0, uff, loop.umax, opts), False
     c = loop.controller
     direct = c is None or (loop.sensor is None and (isinstance(c, LinearStateFeedback) or isinstance(c, AffineScheduledLaw)))
@@ -383,8 +389,16 @@ def _start(arm, grid, x0, uff, loop, opts):
     run = engine_for(arm).start(grid, x0, uff, gain=gain, umax=loop.umax, method=opts["method"],
                                 rtol=opts["rtol"], atol=opts["atol"], substeps=opts["substeps"],
                                 max_deflection=opts["max_deflection"], max_steps=opts["max_steps"],
-                                joint_limits=opts["joint_limits"], ufb=ufb, delay=delay)
+                                joint_limits=opts["joint_limits"], ufb=ufb, delay=delay, tau0=_drive_start(arm, x0))
     return run, direct
+
+
+def _drive_start(arm: Arm, x0) -> np.ndarray | None:
+    """The drives' torque at the start (for their current loops): the torques that hold the initial
+    joint angles under gravity, else none (0)."""
+    if arm.parameters.gravity == (0.0, 0.0) or not np.any(engine_for(arm).lag > 0.0):
+        return None
+    return np.asarray(arm.equilibrium(np.asarray(x0, dtype=float)[:2])[1], dtype=float)
 
 
 def _affine_schedule(c: AffineScheduledLaw, grid: np.ndarray, y0: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
