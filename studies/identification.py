@@ -1,0 +1,493 @@
+"""Identification from measured joint data: arms that are not the preset, fitted from the preset.
+
+A practitioner's check of :mod:`flexcontrol.identify`. Each true arm (``TRUE_ARMS``) differs from
+the study's arm (the start of every fit) in its links' flexural rigidity EI, its payload, its
+modal damping and, for one, its joint friction. A record of it is made as on a real arm:
+
+* the excitation is :func:`flexcontrol.identify.design_excitation` sized on the *start* arm
+  (the true arm is unknown when the experiment is planned), ``RECORD`` s at ``STEP`` s;
+* the true arm is simulated open loop under it on a plant richer than the fit's model: the exact
+  model with three modes per link (``exact:3``) or, when the finite-element extra is installed,
+  the finite-element arm (``fem:FEM_ELEMENTS``: cable elements in Exudyn, damping proportional
+  to stiffness);
+* the joint angles are read by :func:`flexcontrol.design.measurement_model`: white Gaussian
+  noise of ``ENCODER_NOISE`` rad, then quantised to the counts of a ``ENCODER_BITS``-bit encoder.
+
+:func:`flexcontrol.identify.identify` then fits EI per link, the payload mass and one modal
+damping ratio (and, for the friction arm, each joint's viscous and Coulomb friction) with the
+start arm's own model (the explicit model with two modes per link on the preset), at most
+``MAX_EVALUATIONS`` simulations. Each fit is one case of :func:`run_cases` (pool, Dask, resume).
+
+The purpose of a fit is a better controller. For each true arm the default LQR
+(:func:`flexcontrol.build_controller`) is designed three times, on the fitted arm, on the true
+parameters (with the fit's model) and on the start arm, and each runs the same rest-to-rest
+move ``MOVE`` on the true plant (:func:`flexcontrol.design.manoeuvre_metrics`: tip settling
+time, residual vibration).
+
+Checks, on every arm whose record comes from ``exact:3`` (``TOLERANCES``): EI within 3 %, payload
+within 5 %, damping within 30 %, friction coefficients within 30 %. The fitted model has two
+modes per link and the truncated explicit inertia; the plant has three and the exact one: the
+estimates carry that model error, measured at about 1 % on EI and 2 % on the payload with a
+20 s record (``flexcontrol.identify.fit``); the tolerances are a few times it. Damping and
+friction dissipate little energy over a record (a 1 % ratio, mN m of friction), so their
+estimates are the first to absorb model error: 30 %. The finite-element arm is reported
+against the same tolerances and checked on EI and payload only: its damping is stiffness
+proportional (a higher mode is damped more), not one ratio for every mode. A design from the
+fitted arm passes when it settles the tip on the true plant within ``SETTLE_TOL`` of the
+settling time of the design from the true parameters.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from flexcontrol.studies.framework import StudyError, StudyResult, run_cases, save_figure_pair, save_table_csv
+from flexcontrol.viz.plotting import figure_legend, pyplot, style_at
+
+NAME = "identification"
+TITLE = "Identification from measured joint data"
+
+#: Record length (quick, full), s, and sample interval, s.
+RECORD = (6.0, 8.0)
+STEP = 1e-3
+#: Simulations allowed per fit (quick, full).
+MAX_EVALUATIONS = (100, 200)
+#: Encoder: bits per turn and white noise before quantisation, rad (about one count).
+ENCODER_BITS = 16
+ENCODER_NOISE = 1e-4
+#: Plant of the records (the finite-element arm's elements per link for the arm that uses it).
+PLANT = "exact:3"
+FEM_ELEMENTS = 4
+#: Relative tolerance of each kind of unknown (the part of its name after the dot).
+TOLERANCES = {"flexural_rigidity": 0.03, "mass": 0.05, "damping": 0.30, "viscous": 0.30, "coulomb": 0.30}
+#: The validation move (rad), its duration and final window (s), and the settling-time tolerance
+#: of the fitted arm's design against the true arm's: relative, and at least SETTLE_FLOOR s.
+MOVE = ((0.0, 0.0), (0.3, 0.3))
+MOVE_DURATION, MOVE_WINDOW = 4.0, 1.0
+SETTLE_TOL, SETTLE_FLOOR = 0.10, 0.02
+#: Seed of the encoder noise (each arm adds its index).
+SEED = 20240611
+#: The three designs of the validation, in table order.
+DESIGNS = ("fitted", "true", "start")
+
+
+@dataclass(frozen=True)
+class TrueArm:
+    """A true arm as changes to the start arm.
+
+    Attributes
+    ----------
+    key, label : str
+        Short name and description.
+    ei : (float, float)
+        Factors on the start arm's EI of link 1 and link 2.
+    payload : float
+        Factor on the start payload mass (or on a tenth of link 2's mass where it has none).
+    damping : float
+        Modal damping ratio of every mode (of the first mode of each link on the finite-element arm).
+    friction : ((float, float), (float, float)) or None
+        Viscous (N m s/rad) and Coulomb (N m) friction of joint 1 and joint 2; fitted when given.
+    plant : str
+        Plant specification of the record.
+    """
+
+    key: str
+    label: str
+    ei: tuple[float, float]
+    payload: float
+    damping: float
+    friction: tuple[tuple[float, float], tuple[float, float]] | None = None
+    plant: str = PLANT
+
+
+#: The true arms: (a) is the quick variant's.
+TRUE_ARMS = (
+    TrueArm("a", "EI2 x0.85, payload x1.5, damping 0.01", (1.0, 0.85), 1.5, 0.01),
+    TrueArm("b", "EI1 x1.25, payload x0.5, damping 0.005", (1.25, 1.0), 0.5, 0.005),
+    TrueArm("c", "EI1 x0.9, payload x1.2, damping 0.01, joint friction", (0.9, 1.0), 1.2, 0.01,
+            ((0.004, 0.003), (0.001, 0.001))),
+    TrueArm("d", "as (a), on the finite-element arm", (1.0, 0.85), 1.5, 0.01, plant=f"fem:{FEM_ELEMENTS}"),
+)
+
+
+def _payload_ref(p) -> float:
+    return max(p.payload.mass, 0.1 * p.link2.mass)
+
+
+def true_parameters(p, spec: dict):
+    """The true arm's parameters from start parameters ``p`` and a case's ``spec`` (its TrueArm fields)."""
+    from flexcontrol.model.loads import JointFriction
+
+    links = {}
+    for k, key in enumerate(("link1", "link2")):
+        lk = getattr(p, key)
+        links[key] = replace(lk, flexural_rigidity=spec["ei"][k] * lk.flexural_rigidity,
+                             damping=(float(spec["damping"]),) * lk.modes)
+    out = replace(p, **links, payload=replace(p.payload, mass=spec["payload"] * _payload_ref(p)))
+    if spec.get("friction"):
+        (b1, c1), (b2, c2) = spec["friction"]
+        out = replace(out, joint1=JointFriction(viscous=b1, coulomb=c1), joint2=JointFriction(viscous=b2, coulomb=c2))
+    return out
+
+
+def truth_values(p, spec: dict) -> dict:
+    """The true value of every unknown of the fit (the keys of ``Identification.estimates``)."""
+    t = true_parameters(p, spec)
+    out = {"link1.flexural_rigidity": t.link1.flexural_rigidity, "link2.flexural_rigidity": t.link2.flexural_rigidity,
+           "payload.mass": t.payload.mass, "damping": float(spec["damping"])}
+    if spec.get("friction"):
+        for k in ("joint1", "joint2"):
+            out[f"{k}.viscous"], out[f"{k}.coulomb"] = getattr(t, k).viscous, getattr(t, k).coulomb
+    return out
+
+
+def true_plant(p, spec: dict):
+    """The plant the record is simulated on, or None when it needs the missing finite-element extra."""
+    from flexcontrol import Arm, plant_from_spec
+
+    try:
+        return plant_from_spec(Arm(true_parameters(p, spec)), spec["plant"])
+    except ImportError:
+        return None
+
+
+def measure(plant, exc, seed: int):
+    """The record of ``plant`` under excitation ``exc``: joint angles through noisy, quantised encoders."""
+    from flexcontrol import simulate
+    from flexcontrol.design import measurement_model
+    from flexcontrol.identify import JointRecord, held
+
+    view = getattr(plant, "view", plant)
+    tr = simulate(plant, np.zeros(view.nq), duration=exc.duration - exc.step, torque=held(exc.t, exc.u), dt=exc.step)
+    if not tr.success:
+        raise StudyError(f"the record of the true arm failed: {tr.status}: {tr.message}")
+    sensor = measurement_model(view, noise_std=(ENCODER_NOISE, ENCODER_NOISE, 0.0, 0.0), seed=int(seed),
+                               rate=1.0 / exc.step, encoder_resolution=2 * math.pi / 2 ** ENCODER_BITS)
+    theta = np.array([sensor(t, np.r_[q, qd])[:2] for t, q, qd in zip(tr.t, tr.q, tr.qd)])
+    return JointRecord(tr.t, theta, tr.u[:len(tr.t)], source="simulated record"), tr
+
+
+def _design_run(params, model: str, plant, limit) -> dict:
+    """The default LQR designed on ``params`` (with ``model``), run on ``plant``: manoeuvre metrics."""
+    from flexcontrol import Arm, Manoeuvre, build_controller, simulate
+    from flexcontrol.design import manoeuvre_metrics
+
+    man = Manoeuvre(start=MOVE[0], target=MOVE[1], duration=MOVE_DURATION, window=MOVE_WINDOW)
+    ctrl = build_controller("lqr", Arm(params, model=model), target=man.target, torque_limit=limit)
+    view = getattr(plant, "view", plant)
+    q0 = np.zeros(view.nq)
+    q0[:2] = man.start
+    tr = simulate(plant, q0, duration=man.duration, controller=ctrl)
+    m = manoeuvre_metrics(view, tr, man)
+    keys = ("tip_settling_time_s", "tip_overshoot_pct", "residual_vibration_m", "peak_deflection_m", "steady_offset_m")
+    return {"status": tr.status, **{k: m[k] for k in keys}}
+
+
+def fit_case(case: dict) -> dict:
+    """One true arm (a case of :func:`run_cases`): its record, the fit from the start arm, and the
+    three LQR designs on its plant. Plain data (JSON)."""
+    import time
+
+    from flexcontrol import Arm, ArmParameters
+    from flexcontrol.identify import design_excitation, identify
+    from flexcontrol.studies.setup import TORQUE_LIMIT
+
+    start = Arm(ArmParameters.from_dict(case["start"]), model=case["model"])
+    p = start.parameters
+    plant = true_plant(p, case)
+    if plant is None:
+        return {"skipped": "the finite-element extra (pip install 'flexcontrol[fem]') is not installed"}
+    began = time.perf_counter()
+    exc = design_excitation(start, case["duration"], step=STEP)
+    record, _ = measure(plant, exc, case["seed"])
+    record_s = time.perf_counter() - began
+    fit = identify(record, start, friction=bool(case.get("friction")), max_evaluations=case["max_evaluations"])
+    truth = true_parameters(p, case)
+    limit = tuple(p.limits.torque) if p.limits.torque is not None else TORQUE_LIMIT
+    runs = {name: _design_run(q, start.model, plant, limit) for name, q in zip(DESIGNS, (fit.parameters, truth, p))}
+    return {"truth": truth_values(p, case), "estimates": fit.estimates, "standard_errors": fit.standard_errors,
+            "correlations": fit.correlations, "rms_rad": fit.rms_rad, "success": fit.success, "message": fit.message,
+            "evaluations": fit.info["evaluations"], "units": fit.info["units"], "fit_wall_time_s": fit.info["wall_time_s"],
+            "record_wall_time_s": record_s, "band_hz": list(exc.band), "parameters": fit.parameters.to_dict(),
+            "validation": runs}
+
+
+# ---------------------------------------------------------------------------------- judging
+def tolerance(name: str, spec: dict) -> float | None:
+    """Relative tolerance of unknown ``name`` on true arm ``spec``; None where it is not judged
+    (damping on the finite-element arm, whose damping is not one modal ratio)."""
+    if name == "damping" and not spec["plant"].startswith("exact"):
+        return None
+    return TOLERANCES[name.rsplit(".", 1)[-1]]
+
+
+def error_rows(spec: dict, res: dict) -> list[dict]:
+    """Per unknown: true value, estimate, relative error, standard error, tolerance, within it."""
+    rows = []
+    for name, true in res["truth"].items():
+        est, se = res["estimates"][name], res["standard_errors"][name]
+        err = est / true - 1.0
+        tol = tolerance(name, spec)
+        rows.append({"name": name, "true": true, "estimate": est, "error": err, "se": se, "tolerance": tol,
+                     "within": None if tol is None else bool(abs(err) <= tol)})
+    return rows
+
+
+def settle_check(res: dict) -> tuple[bool, str]:
+    """Whether the fitted arm's design settles on the true plant within the tolerance of the true
+    arm's design (:data:`SETTLE_TOL`, :data:`SETTLE_FLOOR`), and the detail."""
+    v = res["validation"]
+    tf, tt = (v[k]["tip_settling_time_s"] for k in ("fitted", "true"))
+    tf = math.inf if tf is None else tf
+    tt = math.inf if tt is None else tt
+    band = max(SETTLE_TOL * tt, SETTLE_FLOOR)
+    ok = v["fitted"]["status"] == "success" and math.isfinite(tf) and tf <= tt + band
+    return ok, f"{_s(tf)} s against {_s(tt)} s (allowed {_s(tt + band)} s)"
+
+
+def _s(v) -> str:
+    return "never" if v is None or not math.isfinite(v) else f"{v:.3f}"
+
+
+def _unit(name: str, units: dict) -> str:
+    return units.get(name, "") or "-"
+
+
+def checks_of(specs: list[dict], results: list[dict]) -> list[tuple[str, bool, str]]:
+    """``(check, passed, detail)``: every judged estimate of every arm, then each arm's designs."""
+    out = []
+    for spec, res in zip(specs, results):
+        if "skipped" in res:
+            continue
+        for r in error_rows(spec, res):
+            if r["tolerance"] is not None:
+                out.append((f"({spec['key']}) {r['name']} within {100 * r['tolerance']:g} %", r["within"],
+                            f"error {100 * r['error']:+.2f} %"))
+        ok, detail = settle_check(res)
+        out.append((f"({spec['key']}) the fitted arm's LQR settles the tip like the true arm's", ok, detail))
+    return out
+
+
+# ---------------------------------------------------------------------------------- tables
+def estimate_table(specs, results) -> dict:
+    rows = []
+    for spec, res in zip(specs, results):
+        if "skipped" in res:
+            continue
+        for r in error_rows(spec, res):
+            rows.append([f"({spec['key']})", r["name"], _unit(r["name"], res["units"]), f"{r['true']:.4g}", f"{r['estimate']:.4g}",
+                         f"{100 * r['error']:+.2f}", f"{r['se']:.2g}",
+                         "not judged" if r["tolerance"] is None else f"{100 * r['tolerance']:g}",
+                         "-" if r["within"] is None else ("yes" if r["within"] else "NO")])
+    return {"id": "estimates", "title": "Estimates against the true arms",
+            "columns": ["arm", "unknown", "unit", "true", "estimate", "error (%)", "standard error", "tolerance (%)",
+                        "within"], "rows": rows,
+            "note": "Standard errors from the Jacobian at the solution (white residuals assumed); the errors "
+                    "include the fit model's truncation, which they do not."}
+
+
+def cost_table(specs, results) -> dict:
+    rows = []
+    for spec, res in zip(specs, results):
+        if "skipped" in res:
+            rows.append([f"({spec['key']})", spec["label"], spec["plant"], f"{spec['duration']:g}", "-", "-", "-", "-",
+                         f"not run: {res['skipped']}"])
+            continue
+        rows.append([f"({spec['key']})", spec["label"], spec["plant"], f"{spec['duration']:g}", res["evaluations"],
+                     f"{res['fit_wall_time_s']:.1f}", f"{res['record_wall_time_s']:.1f}", f"{res['rms_rad']:.3g}",
+                     res["message"]])
+    return {"id": "fits", "title": "The records and the cost of each fit",
+            "columns": ["arm", "true arm", "plant", "record (s)", "simulations", "fit wall time (s)",
+                        "record wall time (s)", "RMS residual (rad)", "optimiser"], "rows": rows,
+            "note": f"Encoders: white noise of {ENCODER_NOISE:g} rad, then {ENCODER_BITS}-bit counts "
+                    f"({2 * math.pi / 2 ** ENCODER_BITS:.3g} rad); wall times of one worker process."}
+
+
+def validation_table(specs, results) -> dict:
+    rows = []
+    for spec, res in zip(specs, results):
+        if "skipped" in res:
+            continue
+        for name in DESIGNS:
+            v = res["validation"][name]
+            rows.append([f"({spec['key']})", name, v["status"], _s(v["tip_settling_time_s"]),
+                         f"{v['tip_overshoot_pct']:.2f}", f"{1e6 * v['residual_vibration_m']:.1f}",
+                         f"{1e3 * v['peak_deflection_m']:.2f}"])
+    (a, b) = MOVE
+    return {"id": "validation", "title": f"The default LQR designed on the fitted, true and start arms, run on the true "
+                                         f"plant: ({a[0]:g}, {a[1]:g}) to ({b[0]:g}, {b[1]:g}) rad",
+            "columns": ["arm", "designed on", "run", "tip settling time (s)", "tip overshoot (%)",
+                        "residual vibration (um)", "peak deflection (mm)"], "rows": rows,
+            "note": f"Tip settling: within 1 mm of the target and staying; residual vibration: RMS tip motion over "
+                    f"the last {MOVE_WINDOW:g} s of {MOVE_DURATION:g} s."}
+
+
+# ---------------------------------------------------------------------------------- figure
+def replay(arm, spec: dict, res: dict):
+    """The record of true arm ``spec`` again (it is deterministic) and the joint angles of the fitted
+    and the start arm under its torques: ``(record, theta_fitted, theta_start, band)``."""
+    from flexcontrol import Arm, ArmParameters, simulate
+    from flexcontrol.identify import design_excitation, held
+
+    exc = design_excitation(arm, spec["duration"], step=STEP)
+    record, _ = measure(true_plant(arm.parameters, spec), exc, spec["seed"])
+    fitted = Arm(ArmParameters.from_dict(res["parameters"]), model=arm.model)
+    out = []
+    for a in (fitted, arm):
+        tr = simulate(a, np.zeros(a.nq), duration=exc.duration - exc.step, torque=held(exc.t, exc.u), dt=exc.step,
+                      rtol=1e-10, atol=1e-12)
+        out.append(np.asarray(tr.q[:len(record.t), :2]))
+    return record, out[0], out[1], exc.band
+
+
+def _spectrum(x: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
+    """One-sided amplitude spectrum ``2 |X_k| / N`` of ``x`` (Hann window, amplitude-corrected)."""
+    n = len(x)
+    w = np.hanning(n)
+    X = np.fft.rfft((x - x.mean()) * w) * 2.0 / w.sum()
+    return np.fft.rfftfreq(n, step), np.abs(X)
+
+
+def fit_figure(record, th_fit, th_start, band, label: str):
+    """Measured, fitted and start joint angles; the residuals; their spectra."""
+    plt = pyplot()
+    fig, ax = plt.subplots(2, 2, figsize=(6.7, 4.2), layout="constrained")
+    t = record.t
+    for j in range(2):
+        a = ax[0, j]
+        a.plot(t, 1e3 * record.theta[:, j], color="0.55", lw=1.6, label="measured (encoder counts)")
+        a.plot(t, 1e3 * th_fit[:, j], **style_at(0, markers=False), label="fitted arm")
+        a.plot(t, 1e3 * th_start[:, j], **(style_at(1, markers=False) | {"linestyle": ":"}), label="start arm")
+        a.set(ylabel=f"θ{j + 1} (mrad)", xlabel="time (s)", title=f"joint {j + 1}, true arm {label}")
+    for j in range(2):
+        ax[1, 0].plot(t, 1e3 * (record.theta[:, j] - th_fit[:, j]), **style_at(2 + j, markers=False, linewidth=0.6),
+                      label=f"measured - fitted, θ{j + 1}")
+    ax[1, 0].set(xlabel="time (s)", ylabel="residual (mrad)")
+    for k, (th, name) in enumerate(((th_fit, "fitted"), (th_start, "start"))):
+        f, A = _spectrum(record.theta[:, 1] - th[:, 1], record.step)
+        ax[1, 1].semilogy(f[1:], A[1:], **style_at(k, markers=False, linewidth=0.7), label=f"θ2 residual, {name} arm")
+    q = 2 * math.pi / 2 ** ENCODER_BITS
+    sigma = math.sqrt(ENCODER_NOISE ** 2 + q ** 2 / 12)
+    ax[1, 1].axhline(2 * sigma / math.sqrt(len(t)), color="k", lw=0.8, ls="--", label="encoder noise level")
+    ax[1, 1].axvspan(*band, color="0.9", zorder=0, label="excitation band")
+    ax[1, 1].set(xlabel="frequency (Hz)", ylabel="amplitude (rad)", xlim=(0, 1.5 * band[1]))
+    for a in ax.flat:
+        a.grid(True, alpha=0.3)
+    figure_legend(fig, ncol=3)
+    return fig
+
+
+# ---------------------------------------------------------------------------------- the study
+def cases(arm, quick: bool) -> list[dict]:
+    """The fit cases: one per true arm (the quick variant: the first), the start arm in each."""
+    from dataclasses import asdict
+
+    i = 0 if quick else 1
+    arms = TRUE_ARMS[:1] if quick else TRUE_ARMS
+    # longest first, so that the pool's workers finish together
+    order = sorted(range(len(arms)), key=lambda k: (arms[k].friction is None, arms[k].plant == PLANT))
+    return [{**asdict(arms[k]), "duration": RECORD[i], "max_evaluations": MAX_EVALUATIONS[i] * (2 if arms[k].friction else 1),
+             "seed": SEED + k, "start": arm.parameters.to_dict(), "model": arm.model} for k in order]
+
+
+def _largest(specs, results, kind: str) -> tuple[float, str]:
+    """The largest |error| (%) over the exact-plant arms of unknowns whose name ends in ``kind``, and where."""
+    best = (0.0, "-")
+    for spec, res in zip(specs, results):
+        if "skipped" in res or not spec["plant"].startswith("exact"):
+            continue
+        for r in error_rows(spec, res):
+            if r["name"].endswith(kind) and abs(100 * r["error"]) >= best[0]:
+                best = (abs(100 * r["error"]), f"({spec['key']}) {r['name']}")
+    return best
+
+
+def _texts(specs, results, checks, quick: bool) -> tuple[str, list]:
+    """The summary and the findings, from the results."""
+    done = [(s, r) for s, r in zip(specs, results) if "skipped" not in r]
+    failed = [c for c in checks if not c[1]]
+    lead = ("Failed checks: " + "; ".join(f"{c}: {d}" for c, _, d in failed) + ".") if failed else ""
+    arms = "; ".join(f"({s['key']}) {s['label']} on {s['plant']}" for s in specs)
+    q = 2 * math.pi / 2 ** ENCODER_BITS
+    setup = (f"{'The quick variant fits one true arm' if quick else f'{len(specs)} true arms'}: {arms}. Each record is "
+             f"{specs[0]['duration']:g} s of the multisine of design_excitation sized on the start arm, sampled at "
+             f"{1 / STEP:g} Hz, read through encoders with white noise of {ENCODER_NOISE:g} rad and {ENCODER_BITS}-bit "
+             f"counts ({q:.3g} rad); the fit starts from the study's arm and uses its model.")
+    kinds = [("flexural_rigidity", "EI"), ("mass", "payload"), ("damping", "damping"), ("viscous", "viscous friction"),
+             ("coulomb", "Coulomb friction")]
+    worst = [(lab, *_largest(specs, results, k), TOLERANCES[k]) for k, lab in kinds]
+    acc = "Largest errors on the exact-plant arms: " + "; ".join(
+        f"{lab} {e:.2f} % at {where} (tolerance {100 * tol:g} %)" for lab, e, where, tol in worst if where != "-") + "."
+    sims = [r["evaluations"] for _, r in done]
+    walls = [r["fit_wall_time_s"] for _, r in done]
+    cost = (f"The fits took {min(sims)} to {max(sims)} simulations and {min(walls):.1f} to {max(walls):.1f} s each "
+            f"(one worker process each; {sum(walls):.0f} s in all)." if done else "")
+    lqr = " ".join(
+        f"({s['key']}) the LQR from the fitted arm settles the tip in {_s(r['validation']['fitted']['tip_settling_time_s'])} s, "
+        f"from the true parameters in {_s(r['validation']['true']['tip_settling_time_s'])} s and from the start arm in "
+        f"{_s(r['validation']['start']['tip_settling_time_s'])} s (tip overshoot "
+        f"{r['validation']['fitted']['tip_overshoot_pct']:.2f}, {r['validation']['true']['tip_overshoot_pct']:.2f} and "
+        f"{r['validation']['start']['tip_overshoot_pct']:.2f} %)." for s, r in done)
+    why = ("Tolerances: EI 3 %, payload 5 %, damping and friction 30 %. The fit's model (two modes per link, the "
+           "explicit inertia) is not the plant (three modes, the exact one), so the estimates carry its error as well "
+           "as the noise's; the standard errors measure only the latter, and the errors are larger than them. Damping "
+           "and friction dissipate little energy over the record and are the first to absorb the model error. The "
+           "finite-element arm's damping is proportional to stiffness (higher modes damped more), so its one fitted "
+           "ratio is reported, not judged.")
+    skipped = " ".join(f"({s['key']}) not run: {r['skipped']}." for s, r in zip(specs, results) if "skipped" in r)
+    summary = "\n\n".join(p for p in (lead, setup, acc, cost, lqr, why, skipped) if p)
+    findings = [{"text": acc.rstrip("."), "refs": ["estimates"], "headline": True}]
+    if done:
+        findings.append({"text": cost.rstrip("."), "refs": ["fits"]})
+        findings.append({"text": lqr.rstrip("."), "refs": ["validation"]})
+        findings.append({"text": f"On true arm ({done[0][0]['key']}) the fitted arm's joint angles follow the "
+                                 f"measured ones to {done[0][1]['rms_rad']:.3g} rad RMS", "refs": ["fit", "fits"]})
+    return summary, findings
+
+
+def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
+    """Fit every true arm (cases on the pool), judge the estimates and the designs, draw one fit."""
+    out_dir = Path(out_dir)
+    specs = cases(arm, quick)
+    results = run_cases(specs, fit_case, out_dir=out_dir / "cases", progress=progress, label="fits")
+    order = sorted(range(len(specs)), key=lambda k: specs[k]["key"])
+    specs, results = [specs[k] for k in order], [results[k] for k in order]
+    checks = checks_of(specs, results)
+    tables = [estimate_table(specs, results), cost_table(specs, results), validation_table(specs, results)]
+    tables.append({"id": "checks", "title": "Checks of the identification study", "columns": ["check", "passed", "detail"],
+                   "rows": [[c, "yes" if p else "NO", d] for c, p, d in checks]})
+    data = [save_table_csv(t, out_dir / f"{t['id']}.csv") for t in tables[:3]]
+    spec, res = specs[0], results[0]
+    figures = []
+    if "skipped" not in res:
+        record, th_fit, th_start, band = replay(arm, spec, res)
+        figures = list(save_figure_pair(fit_figure(record, th_fit, th_start, band, f"({spec['key']})"), out_dir, "fit"))
+    summary, findings = _texts(specs, results, checks, quick)
+    ok = all(c[1] for c in checks) and bool(checks)
+    metrics = {}
+    for s, r in zip(specs, results):
+        if "skipped" in r:
+            continue
+        metrics[f"arm_{s['key']}_simulations"] = r["evaluations"]
+        metrics[f"arm_{s['key']}_fit_wall_time_s"] = r["fit_wall_time_s"]
+        for e in error_rows(s, r):
+            metrics[f"arm_{s['key']}_{e['name'].replace('.', '_')}_error_pct"] = 100 * e["error"]
+    captions = {"fit": f"True arm ({spec['key']}): measured joint angles against those of the fitted and the start arm "
+                       "under the recorded torques (top); the residual of the fit (bottom left) and the amplitude "
+                       "spectra of the link-2 joint residual of the fitted and the start arm (bottom right)."}
+    return StudyResult(name=NAME, title=TITLE, summary=summary, figures=figures, tables=tables, metrics=metrics,
+                       success=ok, status="success" if ok else "check-failed",
+                       message="all checks passed" if ok else "; ".join(c for c, p, _ in checks if not p),
+                       seeds={"encoder_noise": SEED}, data=data, captions=captions, findings=findings)
+
+
+if __name__ == "__main__":
+    import sys
+
+    from flexcontrol.studies.framework import main
+
+    sys.exit(main(NAME))
