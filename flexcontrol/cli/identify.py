@@ -2,8 +2,10 @@
 
 ``excite`` writes a torque profile for an identification run (``t,u1,u2`` rows, the ``csv:FILE``
 term of ``flexcontrol simulate --torque``); ``identify`` fits EI per link, the payload mass and
-modal damping to a record of joint angles and torques (``t,theta1,theta2,u1,u2``) and writes the
-fitted parameter file. Both are thin: the numbers come from :mod:`flexcontrol.identify`.
+modal damping to a record of joint angles and torques (``t,theta1,theta2,u1,u2``, optionally
+``kappa1,kappa2`` root curvatures or ``strain1,strain2`` gauge strains with ``--gauge-offset``)
+and writes the fitted parameter file; ``--start frf`` starts it from the record's resonances.
+Both are thin: the numbers come from :mod:`flexcontrol.identify`.
 """
 
 from __future__ import annotations
@@ -82,6 +84,13 @@ def identify_cmd(
     damping: str = typer.Option("all", "--damping", help="Damping estimated: all (one ratio) or per-link."),
     friction: bool = typer.Option(False, "--friction", help="Also estimate each joint's viscous and Coulomb friction."),
     max_evaluations: int = typer.Option(300, "--max-evaluations", help="Most simulations of the fit."),
+    start: str = typer.Option("arm", "--start", help="Start of the fit: arm (the --params values) or frf "
+                                                     "(EI, payload and damping from the record's resonances)."),
+    gauge_offset: Optional[Tuple[float, float]] = typer.Option(
+        None, "--gauge-offset", help="Distance of each link's root strain gauge from the neutral axis, m "
+                                     "(needed by strain1,strain2 columns: curvature = strain / offset)."),
+    curvature_weight: float = typer.Option(
+        1.0, "--curvature-weight", help="Weight of the root-curvature channels, if the record has them (0: ignore)."),
     json_: bool = JsonOpt,
 ):
     """Fit EI per link, the payload mass, modal damping (and joint friction) to a record.
@@ -91,22 +100,29 @@ def identify_cmd(
     estimates with their standard errors (from the Jacobian at the solution).
     """
     from flexcontrol.identify.data import read_record
-    from flexcontrol.identify.fit import DAMPING_MODES, identify
+    from flexcontrol.identify.fit import DAMPING_MODES, STARTS, identify
     from flexcontrol.io import atomic_write_text
 
-    nonblank(preset=preset, damping=damping)
+    nonblank(preset=preset, damping=damping, start=start)
     input_file("DATA", data)
     output_file("--out", out, (".toml",))
     if damping not in DAMPING_MODES:
         fail(f"--damping must be one of {', '.join(DAMPING_MODES)} (got {damping!r})")
     if max_evaluations < 1:
         fail(f"--max-evaluations must be a whole number >= 1 (got {max_evaluations})")
-    record = read_record(data)
+    if start not in STARTS:
+        fail(f"--start must be one of {', '.join(STARTS)} (got {start!r})")
+    if not (math.isfinite(curvature_weight) and curvature_weight >= 0):
+        fail(f"--curvature-weight must be a finite number >= 0 (got {curvature_weight})")
+    if gauge_offset is not None and not all(math.isfinite(c) and c != 0 for c in gauge_offset):
+        fail(f"--gauge-offset must be two finite non-zero distances in m (got {list(gauge_offset)})")
+    record = read_record(data, gauge_offset=gauge_offset)
     arm = load_arm(preset, params)
     info(f"identify: {len(record.t)} samples over {record.duration:g} s on the {arm.model} model "
          f"({'+'.join(str(m.n) for m in arm.modes)} modes) ...")
     with heartbeat("identify"):
-        fit = identify(record, arm, damping=damping, friction=friction, max_evaluations=max_evaluations)
+        fit = identify(record, arm, damping=damping, friction=friction, max_evaluations=max_evaluations,
+                       start=start, curvature_weight=curvature_weight)
     atomic_write_text(out, fit.parameters.to_toml())
     if not fit.success:
         info(f"warning: the fit did not converge ({fit.message})")
@@ -116,6 +132,14 @@ def identify_cmd(
     units = fit.info["units"]
     rows = [(f"{k} (start {_number(fit.start[k])})", f"{_number(v)} +- {_number(fit.standard_errors[k])}",
              units.get(k, "")) for k, v in fit.estimates.items()]
+    frf = fit.info.get("frf")
+    if frf is not None and frf["used"]:
+        rows += [("FRF modes", [round(f, 3) for f in frf["modes_hz"]], "Hz"),
+                 ("FRF damping ratios", [round(z, 4) for z in frf["damping"]], "")]
+    elif frf is not None:
+        rows.append(("FRF start", "not used (see the warning)", ""))
+    if "rms_curvature_per_m" in fit.info:
+        rows.append(("rms curvature residual", fit.info["rms_curvature_per_m"], "1/m"))
     rows += [("rms angle residual", fit.rms_rad, "rad"), ("simulations", fit.info["evaluations"], ""),
              ("wall time", fit.info["wall_time_s"], "s"), ("out", str(out), "")]
     print_rows(rows, title=f"identified ({fit.info['model']}; +- standard error)")

@@ -1,4 +1,4 @@
-"""Identification of an arm from measurements: excitation design, records, grey-box fit."""
+"""Identification of an arm from measurements: excitation design, records, frequency-domain start, grey-box fit."""
 
 from flexcontrol._lazy import lazy_exports
 
@@ -11,4 +11,7 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "held": ".data",
     "Identification": ".fit",
     "identify": ".fit",
+    "FrequencyStart": ".frf",
+    "frf_start": ".frf",
+    "frf_estimate": ".frf",
 })

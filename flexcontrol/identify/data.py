@@ -1,9 +1,20 @@
-"""Measured records for identification: joint angles and joint torques on a uniform time grid.
+"""Measured records for identification: joint angles, joint torques and (optionally) root
+curvatures on a uniform time grid.
 
 A record file is CSV with a header line ``t,theta1,theta2,u1,u2`` (s, rad, rad, N m, N m) and one
 row per sample; ``u[k]`` acts from ``t[k]`` to ``t[k + 1]`` (a zero-order hold, as the simulator
 applies it). The samples must be uniform in time: the fit simulates the candidate arm on the
 record's own grid.
+
+Root bending, optional: two more columns after the five, either
+
+* ``kappa1,kappa2``: the root curvature ``w_i''(0)`` of each link, 1/m (positive when the link
+  bends towards positive rotation, the sign of the model's ``sum_j phi_ij''(0) delta_ij``); or
+* ``strain1,strain2``: the strain a gauge at each link's root reads (dimensionless; write
+  microstrain as ``1e-6``), with the gauge offset ``c_i`` (m, the gauge's signed distance from the
+  neutral axis) given to :func:`read_record` (``gauge_offset=``, the CLI's ``--gauge-offset``):
+  ``kappa_i = strain_i / c_i``. A strain column without an offset is refused: the file does not
+  say where its gauge sits.
 
 Examples
 --------
@@ -25,10 +36,13 @@ import numpy as np
 
 from flexcontrol.errors import InputError
 
-__all__ = ["JointRecord", "COLUMNS", "held", "read_record"]
+__all__ = ["JointRecord", "COLUMNS", "CURVATURE_COLUMNS", "STRAIN_COLUMNS", "held", "read_record"]
 
 #: Column names of a record file, in order.
 COLUMNS = ("t", "theta1", "theta2", "u1", "u2")
+#: Optional root-bending columns after :data:`COLUMNS`: curvatures (1/m) or gauge strains.
+CURVATURE_COLUMNS = ("kappa1", "kappa2")
+STRAIN_COLUMNS = ("strain1", "strain2")
 #: Largest relative deviation of a sample interval from the mean interval.
 UNIFORM_RTOL = 1e-6
 #: Largest record file read, bytes (a 20 s record at 1 kHz is about 2 MB).
@@ -51,24 +65,30 @@ class JointRecord:
         Joint torques u1, u2, N m, each held until the next sample.
     source : str
         Where the record came from (named in errors).
+    kappa : array_like, shape (n, 2), optional
+        Measured root curvatures of link 1 and link 2, 1/m (None: not measured).
     """
 
     t: np.ndarray
     theta: np.ndarray
     u: np.ndarray
     source: str = "record"
+    kappa: np.ndarray | None = None
 
     def __post_init__(self):
         t = np.array(self.t, dtype=float)
         th = np.array(self.theta, dtype=float)
         u = np.array(self.u, dtype=float)
+        arrays = [("t", t), ("theta", th), ("u", u)]
+        if self.kappa is not None:
+            arrays.append(("kappa", np.array(self.kappa, dtype=float)))
         n = t.shape[0] if t.ndim == 1 else -1
         if n < MIN_SAMPLES:
             raise InputError(f"{self.source} t", t.shape, f"must be at least {MIN_SAMPLES} samples in one column")
-        for name, arr in (("theta", th), ("u", u)):
+        for name, arr in arrays[1:]:
             if arr.shape != (n, 2):
                 raise InputError(f"{self.source} {name}", arr.shape, f"must have shape ({n}, 2)")
-        for name, arr in (("t", t), ("theta", th), ("u", u)):
+        for name, arr in arrays:
             if not np.all(np.isfinite(arr)):
                 row = int(np.argmax(~np.all(np.isfinite(arr.reshape(n, -1)), axis=1)))
                 raise InputError(f"{self.source} {name}", f"row {row + 1}", "must hold finite numbers only")
@@ -81,7 +101,7 @@ class JointRecord:
         if worst > UNIFORM_RTOL * mean:
             raise InputError(f"{self.source} t", f"intervals {dt.min():.6g} to {dt.max():.6g} s",
                              "must be uniformly sampled")
-        for name, arr in (("t", t), ("theta", th), ("u", u)):
+        for name, arr in arrays:
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
 
@@ -99,9 +119,11 @@ class JointRecord:
         """Write the record as a CSV file (atomically; see the module docstring)."""
         from flexcontrol.io import atomic_path
 
+        cols, names = [self.t, self.theta, self.u], COLUMNS
+        if self.kappa is not None:
+            cols, names = cols + [self.kappa], COLUMNS + CURVATURE_COLUMNS
         with atomic_path(path) as tmp:
-            np.savetxt(tmp, np.column_stack([self.t, self.theta, self.u]), delimiter=",", fmt="%.17g",
-                       header=",".join(COLUMNS), comments="")
+            np.savetxt(tmp, np.column_stack(cols), delimiter=",", fmt="%.17g", header=",".join(names), comments="")
 
 
 def held(t, u):
@@ -121,14 +143,44 @@ def held(t, u):
     return torque
 
 
-def read_record(path: str | Path) -> JointRecord:
+def _gauge_offsets(field: str, gauge_offset) -> np.ndarray:
+    """The two gauge offsets (m) as an array: finite and non-zero."""
+    try:
+        c = np.array(gauge_offset, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        c = np.zeros(0)
+    if c.shape != (2,) or not np.all(np.isfinite(c)) or np.any(c == 0):
+        raise InputError(f"{field} gauge_offset", gauge_offset,
+                         "must be two finite non-zero distances from the neutral axis, m (link 1, link 2)")
+    return c
+
+
+def _columns(field: str, header: str) -> tuple[str, ...]:
+    """The header's column names, checked against the accepted layouts."""
+    cols = tuple(c.strip().lower() for c in header.lstrip("#").split(","))
+    if cols[:len(COLUMNS)] != COLUMNS or cols[len(COLUMNS):] not in ((), CURVATURE_COLUMNS, STRAIN_COLUMNS):
+        extra = f" [,{','.join(CURVATURE_COLUMNS)} | ,{','.join(STRAIN_COLUMNS)}]"
+        raise InputError(field, header.strip()[:60], f"must start with the header line {','.join(COLUMNS)}{extra}")
+    return cols
+
+
+def read_record(path: str | Path, *, gauge_offset=None) -> JointRecord:
     """Read a record file (see the module docstring).
+
+    Parameters
+    ----------
+    path : str or Path
+        The CSV file.
+    gauge_offset : (float, float), optional
+        Distance of each link's root strain gauge from the neutral axis, m (signed); needed by a
+        file with ``strain1,strain2`` columns, which become curvatures ``strain / c`` (1/m).
 
     Raises
     ------
     InputError
-        If the file cannot be read, is not numeric CSV with the five columns, or its samples are
-        not finite, increasing and uniform in time.
+        If the file cannot be read, is not numeric CSV with the five (or seven) columns, its
+        samples are not finite, increasing and uniform in time, or it has strain columns and no
+        gauge offset.
     """
     p = Path(path)
     field = f"data {str(p)!r}"
@@ -141,10 +193,12 @@ def read_record(path: str | Path) -> JointRecord:
         raise InputError(field, str(p), f"cannot be read ({err.strerror})") from None
     except UnicodeDecodeError:
         raise InputError(field, str(p), "is not UTF-8 text") from None
-    header = lines[0] if lines else ""
-    cols = tuple(c.strip().lower() for c in header.lstrip("#").split(","))
-    if cols != COLUMNS:
-        raise InputError(field, header.strip()[:60], f"must start with the header line {','.join(COLUMNS)}")
+    cols = _columns(field, lines[0] if lines else "")
+    strain = cols[len(COLUMNS):] == STRAIN_COLUMNS
+    c = _gauge_offsets(field, gauge_offset) if gauge_offset is not None else None
+    if strain and c is None:
+        raise InputError(f"{field} strain1", "no gauge offset", "needs the gauge offset c, m (gauge_offset, "
+                                                                 "--gauge-offset) to become a curvature strain / c")
     rows = [ln for ln in lines[1:] if ln.strip() and not ln.lstrip().startswith("#")]
     if not rows:
         raise InputError(field, "a header only", "must hold samples below its header")
@@ -152,8 +206,10 @@ def read_record(path: str | Path) -> JointRecord:
         data = np.loadtxt(rows, delimiter=",", ndmin=2)
     except ValueError as err:
         raise InputError(field, " ".join(str(err).split())[:80], f"must hold numbers only, in "
-                                                                 f"{len(COLUMNS)} columns") from None
-    if data.shape[1] != len(COLUMNS):
-        raise InputError(field, f"{data.shape[1]} columns", f"must have {len(COLUMNS)} columns "
-                                                            f"{','.join(COLUMNS)}")
-    return JointRecord(data[:, 0], data[:, 1:3], data[:, 3:5], source=field)
+                                                                 f"{len(cols)} columns") from None
+    if data.shape[1] != len(cols):
+        raise InputError(field, f"{data.shape[1]} columns", f"must have {len(cols)} columns {','.join(cols)}")
+    kappa = None
+    if len(cols) > len(COLUMNS):
+        kappa = data[:, 5:7] / c if strain else data[:, 5:7]
+    return JointRecord(data[:, 0], data[:, 1:3], data[:, 3:5], source=field, kappa=kappa)

@@ -48,16 +48,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from flexcontrol.checks import integer
+from flexcontrol.checks import integer, nonnegative
 from flexcontrol.errors import InputError
 from flexcontrol.identify.data import JointRecord, held
 from flexcontrol.identify.excitation import excitation_band
 from flexcontrol.identify.unknowns import unknowns_for
 
-__all__ = ["Identification", "identify", "DAMPING_MODES"]
+__all__ = ["Identification", "identify", "DAMPING_MODES", "STARTS"]
 
 #: How damping is estimated: one ratio for every mode, or one ratio per link.
 DAMPING_MODES = ("all", "per-link")
+#: Where the fit starts: the start arm's values, or the frequency-domain start of
+#: :func:`flexcontrol.identify.frf.frf_start` (falling back to the arm's values with a warning).
+STARTS = ("arm", "frf")
 #: Relative step of the finite-difference Jacobian in the scaled unknowns. The simulation is
 #: integrated to rtol 1e-10; a step of 1e-5 keeps the truncation and the integration noise of
 #: the difference quotient both below 1e-4 of a column.
@@ -120,7 +123,7 @@ class Identification:
 class _Problem:
     """Scaled unknowns <-> arm, and the residual of one candidate."""
 
-    def __init__(self, arm, record: JointRecord, damping: str, friction: bool = False):
+    def __init__(self, arm, record: JointRecord, damping: str, friction: bool = False, curvature_weight: float = 1.0):
         from flexcontrol.model.arm import Arm
 
         self.arm, self.record, self.per_link = arm, record, damping == "per-link"
@@ -139,6 +142,18 @@ class _Problem:
         self.sos, self.cutoff, self.horizons = _filter(arm, record), None, _horizons(arm, record)
         if self.sos is not None:
             self.cutoff = excitation_band(arm)[1]
+        self.kappa_scale = None   # rad per 1/m of each curvature channel in the residual
+        if record.kappa is not None and curvature_weight > 0:
+            s_theta = float(np.sqrt(np.mean((record.theta - record.theta[0]) ** 2)))
+            s_kappa = np.sqrt(np.mean((record.kappa - record.kappa[0]) ** 2, axis=0))
+            self.kappa_scale = curvature_weight * s_theta / np.maximum(s_kappa, 1e-300)
+
+    def start_at(self, values: dict) -> None:
+        """Start from ``values`` (by unknown name) where given, within the bounds."""
+        lo, hi = self.bounds
+        x0 = np.array([u.scaled(values[u.name]) if values.get(u.name, 0) > 0 else x
+                       for u, x in zip(self.unknowns, self.x0)])
+        self.x0 = np.clip(x0, lo + 1e-9, hi - 1e-9)
 
     def values(self, x) -> np.ndarray:
         """Physical values of the unknowns (units: :mod:`flexcontrol.identify.unknowns`)."""
@@ -163,6 +178,14 @@ class _Problem:
         if len(th) < samples:  # a candidate the model cannot follow: hold its last state
             th = np.vstack([th, np.repeat(th[-1:], samples - len(th), axis=0)])
         err = th[:samples] - rec.theta[:samples]
+        if self.kappa_scale is not None:   # root curvatures, in rad of angle error per channel
+            from flexcontrol.linear.system import root_curvature_matrix
+
+            q = np.asarray(tr.q)[:samples]
+            kap = q @ root_curvature_matrix(arm).T
+            if len(kap) < samples:
+                kap = np.vstack([kap, np.repeat(kap[-1:], samples - len(kap), axis=0)])
+            err = np.hstack([err, (kap - rec.kappa[:samples]) * self.kappa_scale])
         if self.sos is not None:
             from scipy.signal import sosfiltfilt
 
@@ -225,7 +248,8 @@ def _covariance(prob: _Problem, sol):
 
 
 def identify(record: JointRecord, arm, *, damping: str = "all", friction: bool = False,
-             max_evaluations: int = 200, progress=None) -> Identification:
+             max_evaluations: int = 200, progress=None, start: str = "arm",
+             curvature_weight: float = 1.0) -> Identification:
     """Estimate EI per link, the payload mass, modal damping (and joint friction) from a joint
     record.
 
@@ -246,6 +270,17 @@ def identify(record: JointRecord, arm, *, damping: str = "all", friction: bool =
         takes one at least.
     progress : callable, optional
         Called as ``progress(evaluations, values)`` after each simulation.
+    start : {"arm", "frf"}
+        Start from the arm's values, or from the frequency-domain start of
+        :func:`~flexcontrol.identify.frf.frf_start` (EI per link and the payload from the
+        resonances, damping from the best-resolved one); if the record does not allow it (too
+        short, too little excitation, no resonance), the fit starts from the arm's values with a
+        :class:`~flexcontrol.errors.FlexcontrolWarning` saying why. ``info["frf"]`` has its modes.
+    curvature_weight : float
+        Weight (>= 0) of the measured root curvatures, if the record has them: each curvature
+        channel's error is scaled by ``curvature_weight * s_theta / s_kappa_i`` (the RMS of the
+        measured angles over that channel's RMS, both about their first sample), so that a
+        relative error weighs alike in every channel; 0 fits the joint angles only.
 
     Returns
     -------
@@ -258,8 +293,12 @@ def identify(record: JointRecord, arm, *, damping: str = "all", friction: bool =
     if damping not in DAMPING_MODES:
         raise InputError("damping", damping, f"must be one of {', '.join(DAMPING_MODES)}")
     max_evaluations = integer("max_evaluations", max_evaluations, low=1)
-    prob = _Problem(arm, record, damping, friction=bool(friction))
+    if start not in STARTS:
+        raise InputError("start", start, f"must be one of {', '.join(STARTS)}")
+    curvature_weight = nonnegative("curvature_weight", curvature_weight)
     started = time.perf_counter()
+    prob = _Problem(arm, record, damping, friction=bool(friction), curvature_weight=curvature_weight)
+    frf_info = _frf_start(prob, record, arm, damping) if start == "frf" else None
 
     x, stages = prob.x0, []
     for samples in prob.horizons:
@@ -277,11 +316,40 @@ def identify(record: JointRecord, arm, *, damping: str = "all", friction: bool =
                        **prob.as_dict(prob.values(x))})
     v = prob.values(sol.x)
     se, corr = _covariance(prob, sol)
-    rms = float(np.sqrt(np.mean(sol.fun ** 2)))
+    rms, extra = _residual_summary(prob, sol.fun, frf_info)
     return Identification(prob.parameters(sol.x), prob.as_dict(v), prob.as_dict(se), prob.as_dict(prob.values(prob.x0)),
                           rms, bool(sol.success), int(sol.status), str(sol.message),
                           {"evaluations": prob.evaluations, "wall_time_s": time.perf_counter() - started,
                            "model": f"{arm.model}, {'+'.join(str(m.n) for m in arm.modes)} modes",
                            "samples": len(record.t), "units": prob.units(),
-                           "cutoff_hz": prob.cutoff, "stages": stages},
+                           "cutoff_hz": prob.cutoff, "stages": stages, "start_from": start, **extra},
                           {"names": prob.names(), "matrix": np.round(corr, 6).tolist()})
+
+
+def _frf_start(prob: _Problem, record: JointRecord, arm, damping: str) -> dict:
+    """Move the problem's start to the FRF start; on a record that does not allow it, warn and
+    keep the arm's values. Returns the FRF start's summary (``used``, its modes, or ``reason``)."""
+    import warnings
+
+    from flexcontrol.errors import FlexcontrolWarning
+    from flexcontrol.identify.frf import frf_start
+
+    try:
+        fs = frf_start(record, arm, damping=damping)
+    except InputError as err:
+        warnings.warn(f"identify: no FRF start ({err}); starting from the arm's values", FlexcontrolWarning,
+                      stacklevel=3)
+        return {"used": False, "reason": str(err)}
+    prob.start_at(fs.start)
+    return {"used": True, **fs.to_dict()}
+
+
+def _residual_summary(prob: _Problem, fun: np.ndarray, frf_info) -> tuple[float, dict]:
+    """RMS of the angle residual (rad) and the info entries of the curvature channels and FRF start."""
+    res = fun.reshape(-1, 2 if prob.kappa_scale is None else 4)
+    extra = {} if prob.kappa_scale is None else {
+        "rms_curvature_per_m": np.sqrt(np.mean((res[:, 2:] / prob.kappa_scale) ** 2, axis=0)).tolist(),
+        "curvature_scale_rad_m": prob.kappa_scale.tolist()}
+    if frf_info is not None:
+        extra["frf"] = frf_info
+    return float(np.sqrt(np.mean(res[:, :2] ** 2))), extra

@@ -54,3 +54,42 @@ def test_bad_files_refused(tmp_path, name):
 def test_missing_file(tmp_path):
     with pytest.raises(InputError, match="cannot be read"):
         read_record(tmp_path / "none.csv")
+
+
+def test_curvature_columns_round_trip(tmp_path):
+    d = _rows()
+    rec = JointRecord(d[:, 0], d[:, 1:3], d[:, 3:5], kappa=0.01 * d[:, 1:3])
+    rec.to_csv(tmp_path / "k.csv")
+    assert (tmp_path / "k.csv").read_text().splitlines()[0] == "t,theta1,theta2,u1,u2,kappa1,kappa2"
+    back = read_record(tmp_path / "k.csv")
+    assert np.array_equal(back.kappa, rec.kappa)
+
+
+def test_strain_columns_need_the_gauge_offset(tmp_path):
+    """strain = c kappa: a strain file reads as curvatures strain / c (to round-off, 1e-15)."""
+    d = _rows()
+    strain = np.column_stack([2e-4 * d[:, 1], -1e-4 * d[:, 2]])
+    path = tmp_path / "s.csv"
+    path.write_text("t,theta1,theta2,u1,u2,strain1,strain2\n" + "".join(
+        ",".join(repr(float(v)) for v in r) + "\n" for r in np.column_stack([d, strain])))
+    rec = read_record(path, gauge_offset=(5e-4, -2.5e-4))
+    np.testing.assert_allclose(rec.kappa, strain / [5e-4, -2.5e-4], rtol=1e-15)
+    with pytest.raises(InputError, match="strain1 needs the gauge offset") as err:
+        read_record(path)
+    assert "\n" not in str(err.value) and "s.csv" in str(err.value)
+    with pytest.raises(InputError, match="gauge_offset"):
+        read_record(path, gauge_offset=(5e-4, 0.0))
+
+
+@pytest.mark.parametrize("header", ["t,theta1,theta2,u1,u2,kappa1", "t,theta1,theta2,u1,u2,strain1,kappa2"])
+def test_bad_bending_columns_refused(tmp_path, header):
+    path = tmp_path / "b.csv"
+    path.write_text(header + "\n" + "0,1,2,3,4,5,6\n" * 12)
+    with pytest.raises(InputError, match="header line"):
+        read_record(path)
+
+
+def test_bad_curvature_shape_refused():
+    d = _rows()
+    with pytest.raises(InputError, match="kappa"):
+        JointRecord(d[:, 0], d[:, 1:3], d[:, 3:5], kappa=np.zeros((5, 2)))

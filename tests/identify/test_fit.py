@@ -119,3 +119,22 @@ def test_the_unknowns_write_into_the_parameters_they_name():
         target = getattr(q, obj if obj != "damping" else attr)
         got = target.damping[0] if obj == "damping" else getattr(target, attr)
         assert got == 0.0123 + 0.001 * k and u.value(u.scaled(0.5)) == pytest.approx(0.5, rel=1e-15)
+
+
+def test_recovers_its_own_model_with_root_curvatures(arm):
+    """The noise-free record of the explicit model with its root curvatures (the model's
+    sum_j phi_ij''(0) delta_ij): the fit of angles and curvatures returns the truth, as the fit
+    of angles alone does (same 1e-4 argument), and reports the curvature residual and scale."""
+    from flexcontrol.linear.system import root_curvature_matrix
+
+    truth = Arm(_truth(arm, ei2=0.97, payload=0.103, zeta=0.01))
+    exc = design_excitation(arm, 2.0)
+    tr = simulate(truth, np.zeros(6), duration=exc.duration - exc.step, torque=held(exc.t, exc.u), dt=exc.step)
+    rec = JointRecord(tr.t, tr.q[:, :2], tr.u, kappa=tr.q @ root_curvature_matrix(truth).T)
+    fit = identify(rec, arm)
+    est = fit.estimates
+    assert est["link2.flexural_rigidity"] == pytest.approx(0.97, rel=1e-4)
+    assert est["payload.mass"] == pytest.approx(0.103, rel=1e-4)
+    assert est["damping"] == pytest.approx(0.01, rel=1e-3)
+    assert len(fit.info["rms_curvature_per_m"]) == 2 and all(s > 0 for s in fit.info["curvature_scale_rad_m"])
+    assert max(fit.info["rms_curvature_per_m"]) < 1e-4 * np.max(np.abs(rec.kappa))
