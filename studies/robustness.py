@@ -117,12 +117,22 @@ def make_cases(arm, quick: bool) -> list[dict]:
     n = max(PLANTS[f][i] for f in PLANTS)
     # common random numbers: plant k is the same for every controller (fair comparison, one compile per plant)
     plants = [draw_plant(nominal, np.random.default_rng(np.random.SeedSequence(SEED, spawn_key=(k,)))) for k in range(n)]
-    for c, (name, label, family) in enumerate(CONTROLLERS):
-        for k in range(PLANTS[family][i]):
-            cases.append({"controller": name, "label": label, "plant": plants[k], "plant_index": k,
-                          "draws": DRAWS[i], "duration": DURATION[i], "seed": [SEED, c, k],
-                          "design_parameters": nominal})
+    # plant by plant, so that a worker builds each drawn plant once for the controllers run on it
+    for k in range(n):
+        for c, (name, label, family) in enumerate(CONTROLLERS):
+            if k < PLANTS[family][i]:
+                cases.append({"controller": name, "label": label, "plant": plants[k], "plant_index": k,
+                              "draws": DRAWS[i], "duration": DURATION[i], "seed": [SEED, c, k],
+                              "design_parameters": nominal})
     return cases
+
+
+@functools.lru_cache(maxsize=2)
+def _plant(params_json: str):
+    """A drawn plant (its model built and compiled once per worker process, for every controller)."""
+    from flexcontrol import Arm, ArmParameters
+
+    return Arm(ArmParameters.from_dict(json.loads(params_json)), model=MC_MODEL)
 
 
 @functools.lru_cache(maxsize=8)
@@ -155,7 +165,7 @@ def _one_run(ctrl, plant, man, rng) -> dict:
 
 def evaluate_case(case: dict) -> dict:
     """All draws of one controller on one plant (module level: runs in worker processes)."""
-    from flexcontrol import Arm, ArmParameters, Manoeuvre
+    from flexcontrol import Manoeuvre
     from flexcontrol.errors import FlexcontrolError
 
     try:
@@ -164,7 +174,7 @@ def evaluate_case(case: dict) -> dict:
         return {"controller": case["label"], "modes": case["plant"]["link1"]["modes"],
                 "payload_kg": case["plant"]["payload"]["mass"],
                 "runs": [{"outcome": "failed", "status": "design-failed"} for _ in range(case["draws"])]}
-    plant = Arm(ArmParameters.from_dict(case["plant"]), model=MC_MODEL)
+    plant = _plant(json.dumps(case["plant"], sort_keys=True))
     man = Manoeuvre(start=START, target=TARGET, duration=case["duration"], window=min(1.0, case["duration"] / 2))
     rng = np.random.default_rng(np.random.SeedSequence(case["seed"][0], spawn_key=tuple(case["seed"][1:]) + (1,)))
     runs = [_one_run(ctrl, plant, man, rng) for _ in range(case["draws"])]
