@@ -62,8 +62,8 @@ static fmi2Status fc_fail(fc_inst* c, const char* cat, const char* msg) {
     arg_[0] = (in0); arg_[1] = (in1); res_[0] = (out0); \
     return fn(arg_, res_, iw_, w_, 0); } while (0)
 
-static int fc_ode_fn(const double* x, const double* u, double* xdot) { FC_CALL(fc_ode, ODE, x, u, xdot); }
-static int fc_mass_fn(const double* q, double* B) { FC_CALL(fc_mass, MASS, q, 0, B); }
+static int fc_ode_fn(const double* x, const double* u, const double* p, double* xdot) { (void)p; FC_CALL(fc_ode, ODE, x, u, xdot); }
+static int fc_mass_fn(const double* q, const double* p, double* B) { (void)p; FC_CALL(fc_mass, MASS, q, 0, B); }
 static int fc_out_fn(const double* x, double* y) { FC_CALL(fc_out, OUT, x, 0, y); }
 
 /* smallest eigenvalue of the symmetric n x n matrix A (destroyed), cyclic Jacobi */
@@ -135,7 +135,7 @@ static void fc_min_eigs(const double* x, double* lmin, double* lscaled) {
   double B[FC_NQ * FC_NQ], sc[FC_NQ];
   int i, j;
   *lmin = NAN; *lscaled = NAN;
-  if (fc_mass_fn(x, B)) return;
+  if (fc_mass_fn(x, 0, B)) return;
   for (i = 0; i < FC_NQ; ++i) sc[i] = B[i * FC_NQ + i] > 0.0 ? 1.0 / sqrt(B[i * FC_NQ + i]) : NAN;
   {
     double A[FC_NQ * FC_NQ];
@@ -260,7 +260,7 @@ fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
     fmi2ValueReference r = vr[k];
     if (r < FC_VR_DER) v[k] = c->d.x[r];
     else if (r < FC_VR_U) {
-      if (!have_dx) { if (fc_ode_fn(c->d.x, c->d.u, dx)) return fc_breakdown(c, FC_MODEL_ERROR, c->d.x, c->d.time); have_dx = 1; }
+      if (!have_dx) { if (fc_ode_fn(c->d.x, c->d.u, 0, dx)) return fc_breakdown(c, FC_MODEL_ERROR, c->d.x, c->d.time); have_dx = 1; }
       v[k] = dx[r - FC_VR_DER];
     } else if (r < FC_VR_Y) v[k] = c->d.u[r - FC_VR_U];
     else if (r < FC_VR_P) {
@@ -391,7 +391,7 @@ fmi2Status fmi2GetDerivatives(fmi2Component comp, fmi2Real dx[], size_t nx) {
   fc_inst* c = (fc_inst*)comp;
   size_t i;
   if (nx != FC_NX) return fc_fail(c, "logStatusError", "wrong number of state derivatives");
-  if (fc_ode_fn(c->d.x, c->d.u, dx)) return fc_breakdown(c, FC_MODEL_ERROR, c->d.x, c->d.time);
+  if (fc_ode_fn(c->d.x, c->d.u, 0, dx)) return fc_breakdown(c, FC_MODEL_ERROR, c->d.x, c->d.time);
   for (i = 0; i < nx; ++i)
     if (!isfinite(dx[i])) {
       int st = fc_state_status(c, c->d.x);

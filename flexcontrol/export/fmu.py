@@ -257,6 +257,10 @@ def build_fmu(arm, path, *, model_identifier: str = "flexarm", q0=None, qd0=None
     started = time.perf_counter()
     if not isinstance(arm, Arm):
         raise InputError("arm", type(arm).__name__, "must be an Arm")
+    for key in ("actuator1", "actuator2"):  # the FMU's inputs are the joint torques themselves
+        if getattr(arm.parameters, key).current_bandwidth is not None:
+            raise InputError(f"parameters.{key}.current_bandwidth", getattr(arm.parameters, key).current_bandwidth,
+                             "is not modelled by the FMU (its inputs are the joint torques); export the arm without it")
     if not isinstance(model_identifier, str) or not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]{0,63}", model_identifier):
         raise InputError("model_identifier", model_identifier, "must be a C identifier")
     if isinstance(max_deflection, bool) or not isinstance(max_deflection, (int, float)) \

@@ -254,13 +254,23 @@ class Arm:
 
     @cached_property
     def _native(self):
-        """The compiled model library (:class:`~flexcontrol.model.compiled.CompiledModel`) or None."""
-        from flexcontrol.model.compiled import compiled_model
+        """The compiled model (:class:`~flexcontrol.model.compiled.BoundModel`) or None: the
+        explicit model's parametric library with this arm's numbers
+        (:mod:`flexcontrol.model.parametric`), else a library of this arm."""
+        from flexcontrol.model import parametric
+        from flexcontrol.model.compiled import BoundModel, compiled_model
 
-        return compiled_model((repr(self._parameters), self._model), lambda: {
+        if parametric.supports(self):
+            names = tuple(sorted(self.coefficients))
+            p = parametric.explicit_parameters(self)
+            lib = compiled_model(("explicit-parametric", names), lambda: parametric.explicit_functions(names),
+                                 "fc_model_explicit_parametric", n_params=p.size)
+            return None if lib is None else BoundModel(lib, p)
+        lib = compiled_model((repr(self._parameters), self._model), lambda: {
             "fd": self.casadi_function("forward_dynamics"), "ode": self.casadi_function("ode"),
             "mass": self.casadi_function("mass_matrix"), "bias": self.casadi_function("bias_forces")},
             f"fc_model_{self._model.replace('-', '_')}")
+        return None if lib is None else BoundModel(lib)
 
     def _eval(self, key: str, name: str, *args):
         """Evaluate a model function on (batches of) states: compiled if built, else CasADi."""

@@ -34,8 +34,8 @@
 
 /* @FC_STATUS_ENUM@ (generated from flexcontrol.sim.status.DriverCode) */
 
-typedef int (*fc_ode_t)(const double* x, const double* u, double* xdot);
-typedef int (*fc_mass_t)(const double* q, double* B);
+typedef int (*fc_ode_t)(const double* x, const double* u, const double* p, double* xdot);
+typedef int (*fc_mass_t)(const double* q, const double* p, double* B);
 
 typedef struct {
   double rtol, atol, h0, hmax, hmin;
@@ -48,6 +48,7 @@ typedef struct {
   int joint_limits;    /* 1: theta_i must stay in [theta_lo[i], theta_hi[i]] (0, e.g. zeroed: unchecked) */
   double theta_lo[2], theta_hi[2];
   double lag[2];       /* current-loop rate a_j = 2 pi f_c, 1/s; 0: the torque is the command */
+  const double* params; /* the model's parameter vector (NULL: a model without one) */
 } fc_opts;
 
 typedef struct {
@@ -139,7 +140,7 @@ static int fc_pd(const fc_opts* o, const double* x) {
   double B[FC_MAXX * FC_MAXX], sc[FC_MAXX];
   int n = o->nq, i, j, k;
   if (o->mass == 0) return 1;
-  if (o->mass(x, B)) return 0;
+  if (o->mass(x, o->params, B)) return 0;
   for (j = 0; j < n; ++j) {
     if (!(B[j * n + j] > 0.0)) return 0;
     sc[j] = 1.0 / sqrt(B[j * n + j]);
@@ -193,7 +194,7 @@ static const double* fc_input(const fc_run* r, const double* u, double t, double
 static int fc_stage(const fc_run* r, const double* y, const double* u, double t, double* k, double* xfail) {
   const fc_opts* o = r->o;
   double buf[2];
-  if (o->ode(y, fc_input(r, u, t, buf), k)) return FC_MODEL_ERROR;
+  if (o->ode(y, fc_input(r, u, t, buf), o->params, k)) return FC_MODEL_ERROR;
   if (!fc_finite(k, o->nx) && fc_finite(y, o->nx) && !fc_pd(o, y)) {
     memcpy(xfail, y, sizeof(double) * o->nx);
     return FC_NOT_PD;
@@ -207,13 +208,13 @@ static int fc_rk4(fc_run* r, double* x, const double* u, double t, double h) {
   const fc_opts* o = r->o;
   double k1[FC_MAXX], k2[FC_MAXX], k3[FC_MAXX], k4[FC_MAXX], y[FC_MAXX], b[2];
   int i, n = o->nx;
-  if (o->ode(x, fc_input(r, u, t, b), k1)) return FC_MODEL_ERROR;
+  if (o->ode(x, fc_input(r, u, t, b), o->params, k1)) return FC_MODEL_ERROR;
   for (i = 0; i < n; ++i) y[i] = x[i] + 0.5 * h * k1[i];
-  if (o->ode(y, fc_input(r, u, t + 0.5 * h, b), k2)) return FC_MODEL_ERROR;
+  if (o->ode(y, fc_input(r, u, t + 0.5 * h, b), o->params, k2)) return FC_MODEL_ERROR;
   for (i = 0; i < n; ++i) y[i] = x[i] + 0.5 * h * k2[i];
-  if (o->ode(y, fc_input(r, u, t + 0.5 * h, b), k3)) return FC_MODEL_ERROR;
+  if (o->ode(y, fc_input(r, u, t + 0.5 * h, b), o->params, k3)) return FC_MODEL_ERROR;
   for (i = 0; i < n; ++i) y[i] = x[i] + h * k3[i];
-  if (o->ode(y, fc_input(r, u, t + h, b), k4)) return FC_MODEL_ERROR;
+  if (o->ode(y, fc_input(r, u, t + h, b), o->params, k4)) return FC_MODEL_ERROR;
   for (i = 0; i < n; ++i) x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
   r->stats[1] += 4;
   return FC_OK;

@@ -43,7 +43,7 @@ class _Opts(ctypes.Structure):
                 ("n1", ctypes.c_int), ("method", ctypes.c_int), ("substeps", ctypes.c_int),
                 ("defl_lim", _D * 2), ("phie", _D * MAX_STATES), ("ode", _VP), ("mass", _VP),
                 ("joint_limits", ctypes.c_int), ("theta_lo", _D * 2), ("theta_hi", _D * 2),
-                ("lag", _D * 2)]
+                ("lag", _D * 2), ("params", _VP)]
 
 
 class _Run(ctypes.Structure):
@@ -182,6 +182,7 @@ class _CRun(_RunBase):
         for i, v in enumerate(eng.phie):
             o.phie[i] = float(v)
         o.ode, o.mass = eng._native.address["ode"], eng._native.address["mass"]
+        o.params = eng._native.params_address    # kept alive by the engine's bound model
         o.joint_limits = int(opts["joint_limits"])
         for i in range(2):
             o.theta_lo[i], o.theta_hi[i] = (float(v) for v in eng.theta_range[i])
