@@ -11,14 +11,26 @@ from flexcontrol.errors import InputError
 
 
 def _reference(arm, target, x_ref, u_ref, lim):
-    """Reference states (M, 2 nq) and torques (M, 2) from a target or explicit arrays."""
-    from flexcontrol.linear.system import equilibrium_state
+    """Reference states (M, 2 nq) and torques (M, 2) from a target or explicit arrays.
+
+    A target's reference is its rest state (the deflected equilibrium under gravity) and, unless
+    ``u_ref`` is given, the torques that hold it there (zero without gravity)."""
+    from flexcontrol.linear.system import check_arm, check_configuration
 
     nx = 2 * arm.nq
+    gravity = arm.parameters.gravity != (0.0, 0.0)
     if x_ref is not None and target is not None:
         raise InputError("target", target, "must not be given together with x_ref")
+    hold = None
     if x_ref is None:
-        X = equilibrium_state(arm, (0.0, 0.0) if target is None else target)[None, :]
+        x0, hold = check_arm(arm).equilibrium(check_configuration(arm, (0.0, 0.0) if target is None else target))
+        X = x0[None, :]
+        if lim is not None and u_ref is None and np.any(np.abs(hold) > np.asarray(lim)):
+            raise InputError("target", [float(v) for v in X[0, :2]], f"needs holding torques {np.round(hold, 6).tolist()} "
+                             f"N m under gravity, beyond the torque limit {list(lim)} N m")
+    elif gravity and u_ref is None:
+        raise InputError("u_ref", None, "must be given with x_ref on an arm under gravity (the torques along the "
+                         "reference, N m; a target's are its holding torques)")
     else:
         try:
             X = np.atleast_2d(np.array(x_ref, dtype=float))
@@ -28,7 +40,7 @@ def _reference(arm, target, x_ref, u_ref, lim):
             raise InputError("x_ref", X.shape, f"must be a finite (M, {nx}) array")
     M = X.shape[0]
     if u_ref is None:
-        return X, np.zeros((M, 2))
+        return X, (np.zeros((M, 2)) if not gravity else np.repeat(np.asarray(hold, dtype=float)[None], M, axis=0))
     try:
         Ur = np.atleast_2d(np.array(u_ref, dtype=float))
     except (TypeError, ValueError):

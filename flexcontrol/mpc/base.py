@@ -144,6 +144,13 @@ class MPCBase(_StatsMixin):
         self._zref_all = problem.cost_outputs(problem.x_ref)
         self._ref_start = None
 
+    def _rest_torque(self) -> np.ndarray:
+        """The torque taken as applied before the first sample (the torque-rate cost and limit
+        start from it), N m: zero, or under gravity the reference's first holding torque."""
+        if self.problem.arm.parameters.gravity == (0.0, 0.0):
+            return np.zeros(2)
+        return np.array(self.problem.u_ref[0], dtype=float)
+
     def _window(self, k, n, x=None):
         """Reference states (n + 1), torques (n) and cost outputs (n) from sample ``k``.
 

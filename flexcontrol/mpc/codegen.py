@@ -40,8 +40,8 @@ from pathlib import Path
 import numpy as np
 
 from flexcontrol.errors import InputError
-from flexcontrol.mpc.codegen_common import (c_array, copy_loop_header, plant_functions, plant_header, plant_substeps,
-                                            write_model)
+from flexcontrol.mpc.codegen_common import (c_array, copy_loop_header, no_gravity, plant_functions, plant_header,
+                                            plant_substeps, write_model)
 
 __all__ = ["exportable_lmpc", "export_lmpc", "c_sources", "loop_template_dir", "EXPORT_RHO"]
 
@@ -206,6 +206,7 @@ def export_lmpc(mpc, out, *, x0=None) -> list[Path]:
     if mpc.settings.adaptive_rho:
         raise InputError("mpc.settings.adaptive_rho", True, "must be False for embedded OSQP")
     p = mpc.problem
+    no_gravity(p.arm)
     if p.output != "joints" or p.x_ref.shape[0] != 1 or np.any(p.u_ref):
         raise InputError("problem", "reference", "must be a rest target with joint output for export")
     if p.transition is not None:

@@ -27,8 +27,18 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["c_array", "plant_functions", "write_model", "plant_header", "loop_header_dir", "plant_substeps",
+__all__ = ["no_gravity", "c_array", "plant_functions", "write_model", "plant_header", "loop_header_dir", "plant_substeps",
            "copy_loop_header", "write_atomically"]
+
+
+def no_gravity(arm) -> None:
+    """Refuse to export a controller of an arm under gravity: the generated C steps start from
+    zero torque and a rest target without holding torques."""
+    if arm.parameters.gravity != (0.0, 0.0):
+        from flexcontrol.errors import InputError
+
+        raise InputError("parameters.gravity", list(arm.parameters.gravity),
+                         "is not supported by the exported C controllers (run the MPC in Python)")
 
 
 def c_array(name: str, a, ctype: str = "double") -> str:

@@ -40,7 +40,8 @@ from pathlib import Path
 import numpy as np
 
 from flexcontrol.errors import InputError
-from flexcontrol.mpc.codegen_common import c_array, copy_loop_header, plant_functions, plant_header, write_model
+from flexcontrol.mpc.codegen_common import (c_array, copy_loop_header, no_gravity, plant_functions, plant_header,
+                                            write_model)
 
 __all__ = ["check_exportable", "export_rti", "template_dir", "daqp_dir"]
 
@@ -77,6 +78,7 @@ def check_exportable(mpc) -> None:
     if not isinstance(mpc._qp, DenseQP):
         raise InputError("qp_solver", type(mpc._qp).__name__, "must be DAQP (qp_solver='daqp' or 'auto') for export")
     p = mpc.problem
+    no_gravity(p.arm)
     if p.output != "joints":
         raise InputError("output", p.output, "must be 'joints' for export")
     if p.x_ref.shape[0] != 1:

@@ -1,4 +1,11 @@
-"""One entry point for the MPC controllers: :func:`build` (used by the command line and studies)."""
+"""One entry point for the MPC controllers: :func:`build` (used by the command line and studies).
+
+Under gravity (``arm.parameters.gravity``) the reference is the target's deflected equilibrium
+and its holding torques (:meth:`~flexcontrol.mpc.problem.MPCProblem.create`); the linear MPC
+predicts with the model linearised there (torques as deviations from the holding torques), the
+nonlinear ones with the full model (gravity included), and the torque limits bound the total
+torque.
+"""
 
 from __future__ import annotations
 
@@ -19,7 +26,8 @@ BOUND_MARGIN = 4.0 / 3.0
 def build(kind: str, arm, *, target, horizon: int = 30, rate: float = 100.0, torque_limit=None,
           torque_rate_limit=None, modal_deflection="model", deflection=None, deflection_rate=None,
           output: str = "joints", weights=None, transition="auto", qp_solver: str = "auto"):
-    """Build an MPC controller for a rest-to-rest move to ``target`` with good defaults.
+    """Build an MPC controller for a rest-to-rest move to ``target`` with good defaults (under
+    gravity: see the module docstring).
 
     Parameters
     ----------
@@ -75,7 +83,6 @@ def build(kind: str, arm, *, target, horizon: int = 30, rate: float = 100.0, tor
     >>> type(mpc).__name__, mpc.rate, mpc.torque_limit
     ('NonlinearMPC', 100.0, (1.0, 0.5))
     """
-    _no_gravity(arm, kind)
     from flexcontrol.mpc.problem import MPCConstraints, MPCProblem
 
     if kind not in KINDS:
@@ -116,10 +123,3 @@ def _defaults(arm, target, rate, weights, transition, modal_deflection, deflecti
         transition = fit_transition(transition, modal_deflection, deflection, margin=BOUND_MARGIN)
     return weights, transition, modal_deflection
 
-
-def _no_gravity(arm, kind: str) -> None:
-    """Refuse an arm under gravity: the MPCs do not compensate it yet."""
-    gravity = getattr(getattr(arm, "parameters", None), "gravity", (0.0, 0.0))
-    if gravity != (0.0, 0.0):
-        raise InputError("parameters.gravity", list(gravity), f"is not compensated by the {kind} controller "
-                         "(the static state feedbacks pd, place, lqr and dlqr compensate it)")

@@ -114,7 +114,8 @@ class LinearMPC(MPCBase):
         The OCP (weights, constraints, reference, horizon, rate).
     mode : {"fixed", "ltv"}
         ``"fixed"``: one ZOH linearisation at ``theta`` (default: the final reference
-        configuration at rest); ``"ltv"``: a ZOH linearisation at every reference sample
+        configuration at rest; under gravity its deflected equilibrium, the torques
+        predicted as deviations from its holding torques); ``"ltv"``: a ZOH linearisation at every reference sample
         ``(x_ref[k], u_ref[k])`` (computed once here), with the one-step defects of the
         reference under the nonlinear model in the dynamics constraints.
     theta : (float, float), optional
@@ -177,7 +178,7 @@ class LinearMPC(MPCBase):
             N = p.horizon
             self._qp = condensed_qp(p, qp_solver=qp_solver, settings=settings)
             xbar = np.repeat(self._xlin[None], N + 1, axis=0)
-            self._qp.set_model(self._A, self._B, self._Cz, xbar, np.zeros((N, 2)),
+            self._qp.set_model(self._A, self._B, self._Cz, xbar, np.repeat(self._ulin[None], N, axis=0),
                                np.repeat(self._zbar[None], N, axis=0))
         else:
             self._qp = StructuredQP(p, cz_mask, settings=settings, varying=(mode == "ltv"))
@@ -199,6 +200,7 @@ class LinearMPC(MPCBase):
         self._Cz = np.repeat(Cz[None], p.horizon, axis=0)
         self._zbar = p.cost_outputs(lm.x[None])[0]
         self._xlin = lm.x.copy()
+        self._ulin = lm.u.copy()        # the holding torques under gravity, else zero
         return np.abs(Cz) > 0
 
     def _linearise_reference(self):
@@ -225,7 +227,7 @@ class LinearMPC(MPCBase):
         self._plan_X: np.ndarray | None = None
         self._prev_y: np.ndarray | None = None
         self._prev_z: np.ndarray | None = None
-        self._u_prev = np.zeros(2)
+        self._u_prev = self._rest_torque()
         self._ref_start = None
 
     def __call__(self, t: float, x) -> np.ndarray:
@@ -268,7 +270,7 @@ class LinearMPC(MPCBase):
         p, N = self.problem, self.problem.horizon
         if self.mode == "fixed":
             xbar = np.repeat(self._xlin[None], N + 1, axis=0)
-            ubar = np.zeros((N, 2))
+            ubar = np.repeat(self._ulin[None], N, axis=0)
             A, B, Cz = self._A, self._B, self._Cz
             zbar = np.repeat(self._zbar[None], N, axis=0)
             r = np.zeros((N, p.nx))

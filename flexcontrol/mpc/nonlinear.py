@@ -139,7 +139,7 @@ class NonlinearMPC(MPCBase):
         self._plan = None
         self._plan_X = None
         self._plan_k = 0
-        self._u_prev = np.zeros(2)
+        self._u_prev = self._rest_torque()
         self._w = self._lam_g = self._lam_x = None
         self._ref_start = None
         if self._rti is not None:

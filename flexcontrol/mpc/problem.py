@@ -261,7 +261,8 @@ class MPCProblem:
         x_ref : array_like, shape (M, 2 nq) or (2 nq,), optional
             Reference states sampled at ``rate`` from t = 0 (rad, m, rad/s, m/s).
         u_ref : array_like, shape (M, 2) or (2,), optional
-            Reference torques at the same samples, N m (default 0).
+            Reference torques at the same samples, N m (default: the target's holding torques,
+            zero without gravity; under gravity it must be given with ``x_ref``).
         horizon : int
             Samples of prediction (> 0).
         rate : float
