@@ -16,12 +16,15 @@ modal damping and, for one, its joint friction. A record of it is made as on a r
 :func:`flexcontrol.identify.identify` then fits EI per link, the payload mass and one modal
 damping ratio (and, for the friction arm, each joint's viscous and Coulomb friction) with the
 start arm's own model (the explicit model with two modes per link on the preset), at most
-``MAX_EVALUATIONS`` simulations. Each fit is one case of :func:`run_cases` (pool, Dask, resume).
+``MAX_EVALUATIONS`` simulations (``FRICTION_EVALUATIONS`` with friction: nine simulations an
+iteration). Each fit is one case of :func:`run_cases` (pool, Dask, resume); the quick variant
+fits arm (a) alone on a shorter record.
 
 The purpose of a fit is a better controller. For each true arm the default LQR
 (:func:`flexcontrol.build_controller`) is designed three times, on the fitted arm, on the true
-parameters (with the fit's model) and on the start arm, and each runs the same rest-to-rest
-move ``MOVE`` on the true plant (:func:`flexcontrol.design.manoeuvre_metrics`: tip settling
+parameters (with the fit's model) and on the start arm, each without joint friction (a linear
+design would take Coulomb friction for its smoothing slope at rest), and each runs the same
+rest-to-rest move ``MOVE`` on the true plant (:func:`flexcontrol.design.manoeuvre_metrics`: tip settling
 time, residual vibration).
 
 Checks, on every arm whose record comes from ``exact:3`` (``TOLERANCES``): EI within 3 %, payload
@@ -54,8 +57,10 @@ TITLE = "Identification from measured joint data"
 #: Record length (quick, full), s, and sample interval, s.
 RECORD = (6.0, 8.0)
 STEP = 1e-3
-#: Simulations allowed per fit (quick, full).
-MAX_EVALUATIONS = (50, 100)
+#: Simulations allowed per fit (quick, full), and per fit with joint friction (eight unknowns, nine
+#: simulations an iteration): the budget that bounds the study's wall time.
+MAX_EVALUATIONS = (50, 150)
+FRICTION_EVALUATIONS = 150
 #: Encoder: bits per turn and white noise before quantisation, rad (about one count).
 ENCODER_BITS = 16
 ENCODER_NOISE = 1e-4
@@ -307,14 +312,15 @@ def cost_table(specs, results) -> dict:
     for spec, res in zip(specs, results):
         if "skipped" in res:
             rows.append([f"({spec['key']})", spec["label"], spec["plant"], f"{spec['duration']:g}", "-", "-", "-", "-",
-                         f"not run: {res['skipped']}"])
+                         "-", f"not run: {res['skipped']}"])
             continue
         rows.append([f"({spec['key']})", spec["label"], spec["plant"], f"{spec['duration']:g}", res["evaluations"],
-                     f"{res['fit_wall_time_s']:.1f}", f"{res['record_wall_time_s']:.1f}", f"{res['rms_rad']:.3g}",
-                     res["message"]])
+                     f"{res['fit_wall_time_s']:.1f}", f"{res['fit_wall_time_s'] / res['evaluations']:.3f}",
+                     f"{res['record_wall_time_s']:.1f}", f"{res['rms_rad']:.3g}",
+                     ("converged: " if res["success"] else "stopped: ") + res["message"]])
     return {"id": "fits", "title": "The records and the cost of each fit",
             "columns": ["arm", "true arm", "plant", "record (s)", "simulations", "fit wall time (s)",
-                        "record wall time (s)", "RMS residual (rad)", "optimiser"], "rows": rows,
+                        "per simulation (s)", "record wall time (s)", "RMS residual (rad)", "optimiser"], "rows": rows,
             "note": f"Encoders: white noise of {ENCODER_NOISE:g} rad, then {ENCODER_BITS}-bit counts "
                     f"({2 * math.pi / 2 ** ENCODER_BITS:.3g} rad); wall times of one worker process."}
 
@@ -370,7 +376,7 @@ def cases(arm, quick: bool) -> list[dict]:
     arms = TRUE_ARMS[:1] if quick else TRUE_ARMS
     # longest first, so that the pool's workers finish together
     order = sorted(range(len(arms)), key=lambda k: (arms[k].friction is None, arms[k].plant == PLANT))
-    return [{**asdict(arms[k]), "duration": RECORD[i], "max_evaluations": MAX_EVALUATIONS[i] * (2 if arms[k].friction else 1),
+    return [{**asdict(arms[k]), "duration": RECORD[i], "max_evaluations": FRICTION_EVALUATIONS if arms[k].friction else MAX_EVALUATIONS[i],
              "seed": SEED + k, "start": arm.parameters.to_dict(), "model": arm.model} for k in order]
 
 
@@ -400,7 +406,19 @@ def _lqr_text(spec: dict, res: dict) -> str:
             f"{t['start']} s and {o['start']} %.")
 
 
-def _texts(specs, results, checks, quick: bool) -> tuple[str, list]:
+def _lqr_finding(done) -> str:
+    """How far the designs from the fitted and from the start arm are from the true arm's, over all arms."""
+    def gap(name, key):
+        d = [abs(r["validation"][name][key] - r["validation"]["true"][key]) for _, r in done
+             if r["validation"][name][key] is not None and r["validation"]["true"][key] is not None]
+        return max(d) if d else math.nan
+    st, ov = "tip_settling_time_s", "tip_overshoot_pct"
+    return (f"On the true plants the LQR designed on the fitted arm settles the tip within {gap('fitted', st):.3f} s of "
+            f"the one designed on the true parameters, its overshoot within {gap('fitted', ov):.2f} points; the one "
+            f"designed on the start arm differs by up to {gap('start', st):.3f} s and {gap('start', ov):.2f} points")
+
+
+def _texts(arm, specs, results, checks, quick: bool) -> tuple[str, list]:
     """The summary and the findings, from the results."""
     done = [(s, r) for s, r in zip(specs, results) if "skipped" not in r]
     failed = [c for c in checks if not c[1]]
@@ -423,21 +441,27 @@ def _texts(specs, results, checks, quick: bool) -> tuple[str, list]:
         f"{lab} {e:.2f} % at {where} (tolerance {100 * tol:g} %)" for lab, e, where, tol in worst if where != "-") + "."
     sims = [r["evaluations"] for _, r in done]
     walls = [r["fit_wall_time_s"] for _, r in done]
-    cost = (f"The fits took {_span(sims, '{:d}')} simulations and {_span(walls, '{:.1f}')} s "
-            f"({sum(walls):.0f} s of worker time in all, most of it building each candidate arm's model)." if done else "")
+    per = [r["fit_wall_time_s"] / r["evaluations"] for _, r in done]
+    cost = (f"The fits took {_span(sims, '{:d}')} simulations and {_span(walls, '{:.1f}')} s, "
+            f"{_span(per, '{:.3f}')} s per simulation ({sum(walls):.0f} s of worker time in all; the record, "
+            "simulated on the true plant, is timed apart)." if done else "")
     lqr = " ".join(_lqr_text(s, r) for s, r in done)
-    why = ("Tolerances: EI 3 %, payload 5 %, damping and friction 30 %. The fit's model (two modes per link, the "
-           "explicit inertia) is not the plant (three modes, the exact one), so the estimates carry its error as well "
-           "as the noise's; the standard errors measure only the latter, and the errors are larger than them. Damping "
-           "and friction dissipate little energy over the record and are the first to absorb the model error. The "
-           "finite-element arm's damping is proportional to stiffness (higher modes damped more), so its one fitted "
-           "ratio is reported, not judged.")
+    ap = arm.parameters
+    why = (f"Tolerances: EI {100 * TOLERANCES['flexural_rigidity']:g} %, payload {100 * TOLERANCES['mass']:g} %, "
+           f"damping {100 * TOLERANCES['damping']:g} %, friction {100 * TOLERANCES['viscous']:g} %. The fit's model "
+           f"({arm.model}, {ap.link1.modes} + {ap.link2.modes} modes) is not the plant, so the estimates carry its error "
+           "as well as the noise's; the standard errors measure only the latter, and the errors are larger than them. "
+           "Damping and friction dissipate little energy over a record and are the first to absorb model error.")
+    if any(not checked(s) for s in specs):
+        why += (" The finite-element arm's damping is proportional to stiffness (a higher mode is damped more), which "
+                "one modal ratio cannot represent: its estimates are reported against the tolerances, not checked, "
+                "and its damping ratio is not judged.")
     skipped = " ".join(f"({s['key']}) not run: {r['skipped']}." for s, r in zip(specs, results) if "skipped" in r)
     summary = "\n\n".join(p for p in (lead, setup, acc, cost, lqr, why, skipped) if p)
     findings = [{"text": acc.rstrip("."), "refs": ["estimates"], "headline": True}]
     if done:
         findings.append({"text": cost.rstrip("."), "refs": ["fits"]})
-        findings.append({"text": lqr.rstrip("."), "refs": ["validation"]})
+        findings.append({"text": _lqr_finding(done), "refs": ["validation"], "headline": True})
         s0, r0 = done[0]
         passed = math.sqrt(ENCODER_NOISE ** 2 + q ** 2 / 12) * math.sqrt(2 * r0["band_hz"][1] * STEP)
         findings.append({"text": f"On true arm ({s0['key']}) the fitted arm's joint angles follow the measured ones "
@@ -464,7 +488,7 @@ def run(arm, out_dir: Path, *, quick: bool, progress) -> StudyResult:
     figures = []
     if "skipped" not in res:
         figures = list(save_figure_pair(fit_figure(arm, spec, res), out_dir, "fit"))
-    summary, findings = _texts(specs, results, checks, quick)
+    summary, findings = _texts(arm, specs, results, checks, quick)
     ok = all(c[1] for c in checks) and bool(checks)
     metrics = {}
     for s, r in zip(specs, results):
