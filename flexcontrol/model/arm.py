@@ -255,16 +255,14 @@ class Arm:
     @cached_property
     def _native(self):
         """The compiled model (:class:`~flexcontrol.model.compiled.BoundModel`) or None: the
-        explicit model's parametric library with this arm's numbers
-        (:mod:`flexcontrol.model.parametric`), else a library of this arm."""
+        parametric library of the arm's model kind and mode count with this arm's numbers
+        (:mod:`flexcontrol.model.parametric`; ideal joints, no gravity), else a library of this arm."""
         from flexcontrol.model import parametric
         from flexcontrol.model.compiled import BoundModel, compiled_model
 
         if parametric.supports(self):
-            names = tuple(sorted(self.coefficients))
-            p = parametric.explicit_parameters(self)
-            lib = compiled_model(("explicit-parametric", names), lambda: parametric.explicit_functions(names),
-                                 "fc_model_explicit_parametric", n_params=p.size)
+            key, name, functions, p = parametric.library(self)
+            lib = compiled_model(key, functions, name, n_params=p.size)
             return None if lib is None else BoundModel(lib, p)
         lib = compiled_model((repr(self._parameters), self._model), lambda: {
             "fd": self.casadi_function("forward_dynamics"), "ode": self.casadi_function("ode"),

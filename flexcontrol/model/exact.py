@@ -49,7 +49,7 @@ import numpy as np
 from flexcontrol.model.modes import LinkModes, quadrature
 from flexcontrol.model.parameters import ArmParameters
 
-__all__ = ["mode_integrals", "kinetic_energy", "exact_functions"]
+__all__ = ["mode_integrals", "kinetic_energy", "exact_functions", "exact_constants", "kinetic_energy_from"]
 
 
 def mode_integrals(link, modes: LinkModes, tip_mass: float = 0.0) -> dict:
@@ -96,18 +96,27 @@ def mode_integrals(link, modes: LinkModes, tip_mass: float = 0.0) -> dict:
 
 
 def _dot(c, xs):
+    """``sum c_i x_i`` for numeric ``c`` (numpy) or symbolic ``c`` (a CasADi column)."""
     out = 0.0
-    for a, x in zip(np.ravel(c), xs):
-        out = out + float(a) * x
+    if isinstance(c, np.ndarray) or not hasattr(c, "numel"):
+        for a, x in zip(np.ravel(c), xs):
+            out = out + float(a) * x
+        return out
+    for k, x in zip(range(c.numel()), xs):
+        out = out + c[k] * x
     return out
 
 
 def _quad(M, a, b):
+    """``a^T M b``; numeric zeros of ``M`` are skipped, symbolic entries all kept."""
     out = 0.0
     n = len(a)
+    numeric = isinstance(M, np.ndarray)
     for i in range(n):
         for j in range(n):
-            if M[i, j] != 0.0:
+            if not numeric:
+                out = out + M[i, j] * a[i] * b[j]
+            elif M[i, j] != 0.0:
                 out = out + float(M[i, j]) * a[i] * b[j]
     return out
 
@@ -152,6 +161,18 @@ def shortening_terms(I, va, vb, phid, d, dd):
             - 2 * va * _quad(I["Gbar"], d, dd) - vb * phid * _quad(I["Gbar"], d, d))
 
 
+def exact_constants(parameters: ArmParameters, modes: tuple[LinkModes, LinkModes]) -> dict:
+    """Every number the exact kinetic energy uses: the mode integrals of both links (``I1``,
+    ``I2``: :func:`mode_integrals`, link 2's with the payload), the tip deflections and slopes of the
+    modes, link 1's length and the hubs' and payload's masses and inertias (SI)."""
+    p = parameters
+    m1, m2 = modes
+    return {"I1": mode_integrals(p.link1, m1), "I2": mode_integrals(p.link2, m2, p.payload.mass),
+            "phi_e1": np.asarray(m1.phi_e, float), "dphi_e1": np.asarray(m1.dphi_e, float),
+            "dphi_e2": np.asarray(m2.dphi_e, float), "l1": float(p.link1.length), "Jh1": float(p.hub1.inertia),
+            "mh2": float(p.hub2.mass), "Jh2": float(p.hub2.inertia), "Jp": float(p.payload.inertia)}
+
+
 def kinetic_energy(parameters: ArmParameters, modes: tuple[LinkModes, LinkModes], q, qd, ns, *,
                    shortening: bool = True):
     """The exact kinetic energy ``T(q, qd)``, J, as an expression in namespace ``ns``.
@@ -162,20 +183,24 @@ def kinetic_energy(parameters: ArmParameters, modes: tuple[LinkModes, LinkModes]
     axial shortening of the bent inextensible link (second-order kinematics): link points,
     joint 2 with hub 2, link 2 and the payload.
     """
-    p = parameters
-    m1, m2 = modes
-    n1, n2 = m1.n, m2.n
+    return kinetic_energy_from(exact_constants(parameters, modes), (modes[0].n, modes[1].n), q, qd, ns,
+                               shortening=shortening)
+
+
+def kinetic_energy_from(C: dict, n_modes: tuple[int, int], q, qd, ns, *, shortening: bool = True):
+    """:func:`kinetic_energy` from the numbers of :func:`exact_constants` (numeric, or CasADi
+    symbols of the same shapes: the parametric model of :mod:`flexcontrol.model.parametric`)."""
+    n1, n2 = n_modes
     d1 = [q[2 + k] for k in range(n1)]
     d2 = [q[2 + n1 + k] for k in range(n2)]
     d1d = [qd[2 + k] for k in range(n1)]
     d2d = [qd[2 + n1 + k] for k in range(n2)]
     th1d, th2d = qd[0], qd[1]
-    I1 = mode_integrals(p.link1, m1)
-    I2 = mode_integrals(p.link2, m2, p.payload.mass)
-    two_t = p.hub1.inertia * th1d**2 + _body(I1, 0.0, 0.0, 0.0, th1d, d1, d1d, shortening)
-    w1e, w1ed = _dot(m1.phi_e, d1), _dot(m1.phi_e, d1d)
-    alpha1, alpha1d = _dot(m1.dphi_e, d1), _dot(m1.dphi_e, d1d)
-    px, py = -th1d * w1e, th1d * p.link1.length + w1ed  # joint-2 velocity in link 1's frame
+    I1, I2 = C["I1"], C["I2"]
+    two_t = C["Jh1"] * th1d**2 + _body(I1, 0.0, 0.0, 0.0, th1d, d1, d1d, shortening)
+    w1e, w1ed = _dot(C["phi_e1"], d1), _dot(C["phi_e1"], d1d)
+    alpha1, alpha1d = _dot(C["dphi_e1"], d1), _dot(C["dphi_e1"], d1d)
+    px, py = -th1d * w1e, th1d * C["l1"] + w1ed  # joint-2 velocity in link 1's frame
     if shortening:  # joint 2 at (l1 + u1(l1), w1(l1)) in link 1's frame
         px = px - _quad(I1["Ge"], d1, d1d)
         py = py - 0.5 * th1d * _quad(I1["Ge"], d1, d1)
@@ -184,9 +209,9 @@ def kinetic_energy(parameters: ArmParameters, modes: tuple[LinkModes, LinkModes]
     va, vb = cg * px + sg * py, -sg * px + cg * py  # ... in link 2's frame
     vo2 = px**2 + py**2
     phi2d = th1d + alpha1d + th2d
-    two_t = two_t + p.hub2.mass * vo2 + p.hub2.inertia * phi2d**2
+    two_t = two_t + C["mh2"] * vo2 + C["Jh2"] * phi2d**2
     two_t = two_t + _body(I2, va, vb, vo2, phi2d, d2, d2d, shortening)
-    two_t = two_t + p.payload.inertia * (phi2d + _dot(m2.dphi_e, d2d)) ** 2
+    two_t = two_t + C["Jp"] * (phi2d + _dot(C["dphi_e2"], d2d)) ** 2
     return 0.5 * two_t
 
 
