@@ -1,0 +1,65 @@
+"""Parametric compiled libraries (flexcontrol.model.parametric): one library per model kind and
+mode count, each arm's numbers as its parameter vector."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import flexcontrol as fc
+from flexcontrol.model import native
+from flexcontrol.model.actuators import Actuator
+from flexcontrol.model.parameters import with_modes
+
+pytestmark = pytest.mark.skipif(native.compiler_available() is None, reason="needs a C compiler")
+
+
+def _variant(p, ei2=1.0, payload=0.1, zeta=0.0):
+    n = p.link1.modes
+    link2 = dataclasses.replace(p.link2, flexural_rigidity=p.link2.flexural_rigidity * ei2, damping=(zeta,) * n)
+    return dataclasses.replace(p, link2=link2, payload=dataclasses.replace(p.payload, mass=payload))
+
+
+@pytest.mark.parametrize("model,modes", [("explicit", 2), ("exact", 3), ("exact-no-shortening", 4)])
+def test_arms_of_one_structure_share_a_library_and_keep_their_own_numbers(model, modes):
+    """Two arms with different EI, payload, damping and rotors: one library, and each arm's
+    compiled forward dynamics and B equal its own CasADi functions (built from its numbers as
+    constants) to round-off (1e-13 relative: the same expressions, evaluated in another order)."""
+    p = with_modes(fc.ArmParameters.from_preset(), modes)
+    arms = [fc.Arm(_variant(p), model=model),
+            fc.Arm(dataclasses.replace(_variant(p, 0.8, 0.2, 0.01), actuator1=Actuator(gear_ratio=40, rotor_inertia=1e-5)),
+                   model=model)]
+    assert arms[0]._native.model is arms[1]._native.model
+    rng = np.random.default_rng(7)
+    for a in arms:
+        q, qd, u = rng.normal(size=a.nq) * 0.02, rng.normal(size=a.nq), rng.normal(size=2)
+        ref = np.asarray(a.casadi_function("forward_dynamics")(q, qd, u)).ravel()
+        assert np.allclose(a.forward_dynamics(q, qd, u), ref, rtol=1e-13, atol=1e-13 * np.abs(ref).max())
+        assert np.allclose(a.mass_matrix(q), np.asarray(a.casadi_function("mass_matrix")(q)), rtol=1e-14, atol=1e-16)
+    a, b = arms
+    q = np.zeros(a.nq)
+    assert not np.allclose(a.forward_dynamics(q, q + 0.1, np.ones(2)), b.forward_dynamics(q, q + 0.1, np.ones(2)))
+
+
+def test_a_new_arm_of_a_known_structure_compiles_nothing(monkeypatch):
+    """After the first arm, a new explicit arm (an identification candidate) makes no new library
+    (neither compiled nor loaded from the disk cache)."""
+    from flexcontrol.model import compiled
+
+    p = fc.ArmParameters.from_preset()
+    fc.Arm(_variant(p, 0.9))._native
+    made = []
+    init = compiled.CompiledModel.__init__
+    monkeypatch.setattr(compiled.CompiledModel, "__init__", lambda self, *a, **k: made.append(a[0]) or init(self, *a, **k))
+    tr = fc.simulate(fc.Arm(_variant(p, 0.77, 0.13)), np.zeros(6), duration=0.1,
+                     torque=lambda t: np.array([0.1, 0.0]), dt=1e-3)
+    assert tr.status == "success" and made == []
+    fc.Arm(dataclasses.replace(p, gravity=(0.0, -9.123)))._native     # the check sees a library being made
+    assert len(made) == 1
+
+
+def test_arms_with_gravity_or_friction_keep_a_library_of_their_own():
+    p = fc.ArmParameters.from_preset()
+    plain, heavy = fc.Arm(p), fc.Arm(dataclasses.replace(p, gravity=(0.0, -9.81)))
+    assert plain._native.model is not heavy._native.model
+    assert heavy._native.model.n_params == 0
