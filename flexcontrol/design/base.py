@@ -264,14 +264,6 @@ def _x_ref(arm, th_ref):
     return arm.equilibrium(th_ref)[0]
 
 
-def _no_gravity(arm, name: str) -> None:
-    """Refuse an arm under gravity for a design that does not compensate it yet."""
-    if arm.parameters.gravity != (0.0, 0.0):
-        raise InputError("parameters.gravity", list(arm.parameters.gravity),
-                         f"is not compensated by the {name} design (the static state feedbacks pd, place, lqr and "
-                         "dlqr compensate it); use one of those, or an arm without gravity")
-
-
 def _u_ff(arm, th_ref):
     """Gravity compensation of a design about ``th_ref``: the torques that hold the arm there
     (N m), or None without gravity."""

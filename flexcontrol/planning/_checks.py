@@ -10,7 +10,7 @@ from flexcontrol.checks import integer, nonnegative, positive
 from flexcontrol.errors import InputError
 from flexcontrol.planning.paths import TipPath, rigid_joint_path
 
-__all__ = ["check_path", "check_torque", "plan_times", "rest_state", "positive", "nonnegative", "integer_at_least"]
+__all__ = ["check_path", "check_torque", "plan_times", "rest_state", "held_rest", "gravity_on", "positive", "nonnegative", "integer_at_least"]
 
 
 def integer_at_least(name: str, val, low: int) -> int:
@@ -76,3 +76,31 @@ def rest_state(arm, theta) -> np.ndarray:
     x = np.zeros(2 * arm.nq)
     x[:2] = theta
     return x
+
+
+def gravity_on(arm) -> bool:
+    """True for an arm under gravity (``parameters.gravity`` not zero)."""
+    return arm.parameters.gravity != (0.0, 0.0)
+
+
+def held_rest(arm, tip, theta, *, tol: float = 1e-12, max_iter: int = 20):
+    """The deflected equilibrium whose tip is at ``tip`` (m) under gravity, from the rigid joint
+    solution ``theta`` (rad): ``(x, u)``, the state and its holding torques (N m).
+
+    Newton's method on the joint angles, the Jacobian the rigid-tip Jacobian with the
+    deflections held (the sag changes little with the angles); converges to ``tol`` m.
+    """
+    from flexcontrol.errors import ModelValidityError
+
+    th = np.array(theta, dtype=float)
+    p = np.asarray(tip, dtype=float)
+    for _ in range(max_iter):
+        x, u = arm.equilibrium(th)
+        q = x[:arm.nq]
+        err = p - arm.tip_position(q)
+        if np.max(np.abs(err)) <= tol:
+            return x, u
+        J = arm.casadi_function("tip_jacobian")(q)
+        th = th + np.linalg.solve(np.asarray(J)[:, :2], err)
+    raise ModelValidityError(f"no rest state under gravity puts the tip at {p.round(6).tolist()} m "
+                             f"(Newton's method from theta = {np.round(theta, 6).tolist()} rad did not converge)")

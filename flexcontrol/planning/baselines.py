@@ -27,13 +27,19 @@ __all__ = ["computed_torque_plan", "joint_pd_plan", "rigid_inverse_dynamics"]
 
 
 def rigid_inverse_dynamics(arm, th, thd, thdd):
+    """Joint torques (n, 2), N m, of the arm with its deflections frozen at zero along the joint
+    path ``th`` (rad), ``thd``, ``thdd``: inertia, bias forces and, under gravity or with joint
+    friction, the loads of :mod:`flexcontrol.model.loads`."""
     n = len(th)
     q = np.zeros((n, arm.nq))
     qd = np.zeros((n, arm.nq))
     q[:, :2], qd[:, :2] = th, thd
     B = arm.mass_matrix(q)[:, :2, :2]
     h = arm.bias_forces(q, qd)[:, :2]
-    return np.einsum("nij,nj->ni", B, thdd) + h
+    u = np.einsum("nij,nj->ni", B, thdd) + h
+    if not arm.ideal_loads:
+        u = u - np.asarray(arm._loads.map(n)(q.T, qd.T)).T[:, :2]
+    return u
 
 
 def computed_torque_plan(arm, path: TipPath, *, dt: float = 1e-3, elbow: str = "positive",
@@ -47,10 +53,13 @@ def computed_torque_plan(arm, path: TipPath, *, dt: float = 1e-3, elbow: str = "
     check_torque(arm.parameters.limits.torque, t, u, 0.0)
     x = np.zeros((len(t), 2 * arm.nq))
     x[:, :2], x[:, arm.nq:arm.nq + 2] = th, thd
+    info = {"dt": dt, "elbow": elbow}
+    if arm.parameters.gravity != (0.0, 0.0):    # the rigid arm's weight is held after the move
+        info["holding_torque_end"] = [float(v) for v in u[-1]]
     return FeedforwardPlan(t=t, u_ff=u, x_ref=x, tip_ref=path.position(t), t_pre=0.0, t_post=t_post,
                            move_duration=path.duration, method="rigid-computed-torque",
                            message="rigid-arm inverse dynamics along the rigid inverse-kinematics path",
-                           solve_time=time.perf_counter() - started, info={"dt": dt, "elbow": elbow})
+                           solve_time=time.perf_counter() - started, info=info)
 
 
 def joint_pd_plan(arm, path: TipPath, *, dt: float = 1e-3, elbow: str = "positive", t_post: float = 0.0) -> FeedforwardPlan:

@@ -63,7 +63,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from flexcontrol.errors import InputError
-from flexcontrol.planning._checks import check_path, integer_at_least, nonnegative, positive, rest_state
+from flexcontrol.planning._checks import (check_path, gravity_on, held_rest, integer_at_least, nonnegative, positive,
+                                         rest_state)
 from flexcontrol.planning.linear_inversion import boundary_rows, plan_linear, tail_time
 from flexcontrol.planning.paths import TipPath, rigid_joint_path
 from flexcontrol.planning.plan import FeedforwardPlan
@@ -171,6 +172,7 @@ class _Setup:
     substeps: int
     torque_limit: object
     deflection_limit: np.ndarray
+    u_end: np.ndarray | None = None     # holding torques at the end under gravity, N m
 
 
 def _setup(arm, path: TipPath, o: InversionOptions) -> _Setup:
@@ -179,6 +181,10 @@ def _setup(arm, path: TipPath, o: InversionOptions) -> _Setup:
 
     nq, dt, T = arm.nq, o.dt, path.duration
     th_ends = rigid_joint_path(arm.lengths, path, [0.0, T], elbow=o.elbow)[0]
+    held = None
+    if gravity_on(arm):     # rest under gravity: the deflected equilibria with the tip at the path's ends
+        held = [held_rest(arm, pt, th) for pt, th in zip((path.start, path.end), th_ends)]
+        th_ends = np.array([x[:2] for x, _ in held])
     Ls, z_start = boundary_rows(arm, th_ends[0], "unstable")
     Le, z_end = boundary_rows(arm, th_ends[1], "stable")
     L = max(1, int(round(o.segment / dt)))
@@ -190,7 +196,7 @@ def _setup(arm, path: TipPath, o: InversionOptions) -> _Setup:
     substeps = o.substeps
     if substeps is None:  # RK4 with |lambda h| <= 0.6 on the fastest vibration mode (checked by the tests)
         substeps = max(1, int(math.ceil(np.max(np.abs(np.linalg.eigvals(lm0.A))) * dt / 0.6)))
-    xs, xe = rest_state(arm, th_ends[0]), rest_state(arm, th_ends[1])
+    xs, xe = (rest_state(arm, th_ends[0]), rest_state(arm, th_ends[1])) if held is None else (held[0][0], held[1][0])
     end_rows = np.vstack([Le, np.eye(2 * nq) * o.end_rest]) if o.end_rest > 0 else Le
     Bm = spline_basis(t[:-1] + 0.5 * dt, float(t[-1]), o.knot_spacing)
     ulim = o.torque_limit if o.torque_limit is not None else arm.parameters.limits.torque
@@ -206,7 +212,7 @@ def _setup(arm, path: TipPath, o: InversionOptions) -> _Setup:
                               o.limit_weight, o.hf_cutoff, warp=warp)
     th_path = rigid_joint_path(arm.lengths, path, t - t_pre, elbow=o.elbow)[0]
     return _Setup(problem, t, t_pre, float(t[-1] - t_pre - T), v, th_path, Le, (z_start, z_end), substeps,
-                  ulim, wmax)
+                  ulim, wmax, None if held is None else held[1][1])
 
 
 def _guess(s: _Setup, plan: FeedforwardPlan, move: float):
@@ -313,7 +319,7 @@ def _make_plan(arm, path, s: _Setup, o: InversionOptions, res, started: float) -
     binding = _binding(s, ev)
     ok = res.status == "converged" and bool(np.all(np.isfinite(X)))
     status = res.status if ok or not (binding or res.status == "stationary") else "infeasible"
-    u_ff = np.vstack([ev.U, np.zeros((1, 2))])
+    u_ff = np.vstack([ev.U, np.zeros((1, 2)) if s.u_end is None else s.u_end[None]])
     if s.torque_limit is not None:  # the exact penalty leaves excesses below the accepted tolerance
         u_ff = np.clip(u_ff, -np.asarray(s.torque_limit), np.asarray(s.torque_limit))
     Xn, _ = s.problem.split(ev.w)
@@ -347,6 +353,8 @@ def _make_plan(arm, path, s: _Setup, o: InversionOptions, res, started: float) -
             "retimed": bool(s.problem.nw), "max_time_shift_s": float(np.max(np.abs(ev.shift))),
             "max_path_shift_m": float(np.max(np.linalg.norm(ev.p - s.problem.p, axis=1))),
             "model": str(getattr(arm, "model", "explicit")), "modes": [int(m.n) for m in arm.modes]}
+    if s.u_end is not None:
+        info["holding_torque_end"] = [float(v) for v in s.u_end]
     plan = FeedforwardPlan(t=s.t, u_ff=u_ff, x_ref=X, tip_ref=ev.p, t_pre=s.t_pre, t_post=s.t_post,
                            move_duration=path.duration, method="inversion", success=ok, status=status, message=msg,
                            iterations=res.iterations, residual=ev.tip_error,

@@ -160,6 +160,8 @@ def plan_linear(arm, path: TipPath, *, dt: float = 2e-3, tol: float = 1e-3, elbo
     resid = float(np.max(np.abs(tip_model - p)))
     info = {"zeros": [[float(c.real), float(c.imag)] for c in z], "theta_linearisation": th_mid.tolist(),
             "tol": tol, "dt": dt, "elbow": elbow}
+    if arm.parameters.gravity != (0.0, 0.0):    # held at the end of the move
+        info["holding_torque_end"] = [float(v) for v in u_ff[-1]]
     return FeedforwardPlan(t=t, u_ff=u_ff, x_ref=x_ref, tip_ref=p, t_pre=t_pre, t_post=t_post, move_duration=T,
                            method="linear-inversion", success=True, status="converged",
                            message=f"linear stable inversion about theta = {np.round(th_mid, 4).tolist()} rad",

@@ -113,12 +113,18 @@ class FeedforwardPlan:
         out = np.stack([np.interp(t, self.t, self.x_ref[:, i]) for i in range(self.x_ref.shape[1])], axis=-1)
         return out
 
+    @property
+    def holding_torque(self) -> np.ndarray:
+        """Torque after the plan, N m: the holding torques at the end under gravity
+        (``info["holding_torque_end"]``), else zero."""
+        return np.asarray(self.info.get("holding_torque_end", (0.0, 0.0)), dtype=float)
+
     def feedforward(self, t) -> np.ndarray:
-        """Held feedforward torque at time(s) ``t``, N m (zero after the plan)."""
+        """Held feedforward torque at time(s) ``t``, N m (after the plan :attr:`holding_torque`)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         k = np.clip(np.searchsorted(self.t, t + 1e-12, side="right") - 1, 0, len(self.t) - 1)
         u = self.u_ff[k].copy()
-        u[t > self.t[-1] + 1e-12] = self.u_ff[-1] * 0.0 if self.method != "joint-pd" else 0.0
+        u[t > self.t[-1] + 1e-12] = self.holding_torque if self.method != "joint-pd" else 0.0
         return u
 
     @property

@@ -6,7 +6,9 @@ expression that takes a minute to compile), three small functions of the model a
 per parameter set through the package's compile-and-load path and cached by their source hash:
 
 * inverse-dynamics terms ``B(q)``, ``h(q, qd)`` and the Jacobians of ``B(q) a + h(q, qd)`` with
-  respect to ``q`` and ``qd`` (at a given acceleration ``a``);
+  respect to ``q`` and ``qd`` (at a given acceleration ``a``); under gravity or joint friction
+  ``h`` includes them (``h = h_inertial + g(q) + f(qd)``, :mod:`flexcontrol.model.loads`), so
+  the step Jacobians stay exact;
 * the tip position and its Jacobian.
 
 The forward dynamics ``B qdd = Q u - h - K q - D qd`` is solved in numpy (batched), and the
@@ -55,6 +57,8 @@ class _Evaluator:
         q, qd, a, u = ca.SX.sym("q", nq), ca.SX.sym("qd", nq), ca.SX.sym("a", nq), ca.SX.sym("u", 2)
         B = arm.casadi_function("mass_matrix")(q)
         h = arm.casadi_function("bias_forces")(q, qd)
+        if not arm.ideal_loads:     # gravity and friction: the generalised forces the ODE adds, moved left
+            h = h - arm._loads(q, qd)
         r = B @ a + h
         tip = arm.casadi_function("tip_position")(q)
         idj = ca.vertcat(ca.vec(B), h, ca.vec(ca.jacobian(r, q)), ca.vec(ca.jacobian(h, qd)))

@@ -297,7 +297,7 @@ class PlanTracker:
         self.plan, self.gain, self.arm, self.torque_limit = plan, K, arm, torque_limit
         self._nx, self._du = nx, np.zeros(2)
         self.rate = plan.rate
-        self._u = np.vstack([plan.u_ff[:-1], np.zeros((1, 2)) if plan.method != "joint-pd" else plan.u_ff[-1:]])
+        self._u = np.vstack([plan.u_ff[:-1], plan.holding_torque[None] if plan.method != "joint-pd" else plan.u_ff[-1:]])
 
     def _index(self, t: float) -> int:
         return min(max(int(round(float(t) * self.rate)), 0), len(self.plan.t) - 1)
@@ -314,7 +314,7 @@ class PlanTracker:
         return self._du.copy()
 
     def feedforward(self, t):
-        """The plan's held torque at time(s) ``t``, N m (zero after the plan)."""
+        """The plan's held torque at time(s) ``t``, N m (after the plan its ``holding_torque``)."""
         t = np.asarray(t, dtype=float)
         k = np.clip(np.round(t * self.rate).astype(int), 0, len(self.plan.t) - 1)
         u = self._u[k]
@@ -423,6 +423,8 @@ def track_plan(arm, plan: FeedforwardPlan, gain, *, settle: float = 0.5, plant=N
     q0[:2] = plan.q0[:2]
     if plant.nq == arm.nq:
         q0 = plan.q0
+    elif plant.parameters.gravity != (0.0, 0.0):
+        q0 = plant.equilibrium(plan.q0[:2])[0][:plant.nq]   # at rest under gravity: the plant's own sag
     n = int(round((plan.duration + settle) * plan.rate))
     loop = PlanTracker(plan, gain, arm=arm).loop()
     tr = simulate(plant, q0, duration=n / plan.rate, controller=loop, **simulate_options)
@@ -572,8 +574,8 @@ class LQGPlanTracker:
     """The Kalman filter and regulator of an LQG design around a time-varying reference.
 
     ``xhat = xpred + M (y - y_lin - C xpred)``, ``u = u_ff(t) - K (xhat - (x_ref(t) - x_lin))``,
-    ``xpred = Ad xhat + Bd (u - u_lin)`` with the matrices of ``lqg`` (a
-    :class:`flexcontrol.design.LQGController`, linearised at rest, so ``u_lin = 0``). On the
+    ``xpred = Ad xhat + Bd (u - u_lin)`` with the matrices of ``lqg`` (a :class:`flexcontrol.design.LQGController`,
+    linearised at rest: ``u_lin`` its holding torques under gravity, else zero). On the
     first call after :meth:`reset` the joint-angle estimates start from the encoder readings.
     """
 
@@ -581,7 +583,7 @@ class LQGPlanTracker:
         self.plan = plan
         self.K, self.M, self.Ad, self.Bd, self.C = lqg.K, lqg.M, lqg.Ad, lqg.Bd, lqg.C
         self.x_lin, self.y_lin = np.asarray(lqg.x_lin, dtype=float), np.asarray(lqg.y_lin, dtype=float)
-        self._xpred = None
+        self.u_lin, self._xpred = None if getattr(lqg, "u_ff", None) is None else np.asarray(lqg.u_lin, dtype=float), None
 
     def reset(self) -> None:
         """Forget the estimate."""
@@ -594,5 +596,5 @@ class LQGPlanTracker:
             self._xpred[:2] = dy[:2]
         xhat = self._xpred + self.M @ (dy - self.C @ self._xpred)
         u = self.plan.feedforward(t)[0] - self.K @ (xhat - (self.plan.reference(t)[0] - self.x_lin))
-        self._xpred = self.Ad @ xhat + self.Bd @ u
+        self._xpred = self.Ad @ xhat + self.Bd @ (u if self.u_lin is None else u - self.u_lin)
         return u
