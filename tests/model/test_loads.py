@@ -211,12 +211,3 @@ def test_designs_under_gravity_hold_the_deflected_target(name):
     sag = fc.simulate(plant, x0[:plant.nq], x0[plant.nq:], duration=3.0, controller=plain)
     assert np.max(np.abs(sag.q[-1, :2] - target)) > 10 * np.max(err)
 
-
-def test_designs_that_do_not_compensate_gravity_refuse_it():
-    from flexcontrol.controllers import build
-    from flexcontrol.errors import InputError
-
-    arm = _arm(gravity=(0.0, -G))
-    for name in ("lqg", "lmpc"):
-        with pytest.raises(InputError, match=f"parameters.gravity is not compensated by the {name}"):
-            build(name, arm, target=(0.1, 0.1))

@@ -47,14 +47,14 @@ def test_a_new_arm_of_a_known_structure_compiles_nothing(monkeypatch):
     from flexcontrol.model import compiled
 
     p = fc.ArmParameters.from_preset()
-    fc.Arm(_variant(p, 0.9))._native
+    assert fc.Arm(_variant(p, 0.9))._native is not None
     made = []
     init = compiled.CompiledModel.__init__
     monkeypatch.setattr(compiled.CompiledModel, "__init__", lambda self, *a, **k: made.append(a[0]) or init(self, *a, **k))
     tr = fc.simulate(fc.Arm(_variant(p, 0.77, 0.13)), np.zeros(6), duration=0.1,
                      torque=lambda t: np.array([0.1, 0.0]), dt=1e-3)
     assert tr.status == "success" and made == []
-    fc.Arm(dataclasses.replace(p, gravity=(0.0, -9.123)))._native     # the check sees a library being made
+    assert fc.Arm(dataclasses.replace(p, gravity=(0.0, -9.123)))._native is not None   # a library is made
     assert len(made) == 1
 
 
