@@ -78,6 +78,9 @@ MOVE_DURATION, MOVE_WINDOW = 4.0, 1.0
 SETTLE_TOL, SETTLE_FLOOR = 0.10, 0.02
 #: Seed of the encoder noise (each arm adds its index).
 SEED = 20240611
+#: The unknowns in table order.
+UNKNOWNS = ("link1.flexural_rigidity", "link2.flexural_rigidity", "payload.mass", "damping", "joint1.viscous",
+            "joint1.coulomb", "joint2.viscous", "joint2.coulomb")
 #: The three designs of the validation, in table order.
 DESIGNS = ("fitted", "true", "start")
 
@@ -117,7 +120,7 @@ TRUE_ARMS = (
     TrueArm("b", "EI1 x1.25, payload x0.5, damping 0.005", (1.25, 1.0), 0.5, 0.005),
     TrueArm("c", "EI1 x0.9, payload x1.2, damping 0.01, joint friction", (0.9, 1.0), 1.2, 0.01,
             ((0.004, 0.003), (0.001, 0.001))),
-    TrueArm("d", "as (a), on the finite-element arm", (1.0, 0.85), 1.5, 0.01, plant=f"fem:{FEM_ELEMENTS}"),
+    TrueArm("d", "as (a)", (1.0, 0.85), 1.5, 0.01, plant=f"fem:{FEM_ELEMENTS}"),
 )
 
 
@@ -245,8 +248,8 @@ def checked(spec: dict) -> bool:
 def error_rows(spec: dict, res: dict) -> list[dict]:
     """Per unknown: true value, estimate, relative error, standard error, tolerance, within it."""
     rows = []
-    for name, true in res["truth"].items():
-        est, se = res["estimates"][name], res["standard_errors"][name]
+    for name in sorted(res["truth"], key=lambda n: UNKNOWNS.index(n) if n in UNKNOWNS else len(UNKNOWNS)):
+        true, est, se = res["truth"][name], res["estimates"][name], res["standard_errors"][name]
         err = est / true - 1.0
         tol = tolerance(name, spec)
         rows.append({"name": name, "true": true, "estimate": est, "error": err, "se": se, "tolerance": tol,
@@ -254,15 +257,15 @@ def error_rows(spec: dict, res: dict) -> list[dict]:
     return rows
 
 
-def settle_check(res: dict) -> tuple[bool, str]:
-    """Whether the fitted arm's design settles on the true plant within the tolerance of the true
+def settle_check(res: dict, design: str = "fitted") -> tuple[bool, str]:
+    """Whether ``design``'s LQR settles the tip on the true plant within the tolerance of the true
     arm's design (:data:`SETTLE_TOL`, :data:`SETTLE_FLOOR`), and the detail."""
     v = res["validation"]
-    tf, tt = (v[k]["tip_settling_time_s"] for k in ("fitted", "true"))
+    tf, tt = (v[k]["tip_settling_time_s"] for k in (design, "true"))
     tf = math.inf if tf is None else tf
     tt = math.inf if tt is None else tt
     band = max(SETTLE_TOL * tt, SETTLE_FLOOR)
-    ok = v["fitted"]["status"] == "success" and math.isfinite(tf) and tf <= tt + band
+    ok = v[design]["status"] == "success" and math.isfinite(tf) and tf <= tt + band
     return ok, f"{_s(tf)} s against {_s(tt)} s (allowed {_s(tt + band)} s)"
 
 
@@ -307,6 +310,20 @@ def estimate_table(specs, results) -> dict:
                     "include the fit model's truncation, which they do not."}
 
 
+def outcome(res: dict) -> str:
+    """The optimiser's outcome in a few words: ``converged (ftol)``, ``stopped at the budget`` or its message.
+
+    Examples
+    --------
+    >>> outcome({"success": True, "message": "`ftol` termination condition is satisfied."})
+    'converged (ftol)'
+    """
+    msg = str(res["message"])
+    if res["success"]:
+        return f"converged ({msg.split('`')[1]})" if msg.count("`") >= 2 else "converged"
+    return "stopped at the budget" if "maximum number of function evaluations" in msg else msg
+
+
 def cost_table(specs, results) -> dict:
     rows = []
     for spec, res in zip(specs, results):
@@ -317,7 +334,7 @@ def cost_table(specs, results) -> dict:
         rows.append([f"({spec['key']})", spec["label"], spec["plant"], f"{spec['duration']:g}", res["evaluations"],
                      f"{res['fit_wall_time_s']:.1f}", f"{res['fit_wall_time_s'] / res['evaluations']:.3f}",
                      f"{res['record_wall_time_s']:.1f}", f"{res['rms_rad']:.3g}",
-                     ("converged: " if res["success"] else "stopped: ") + res["message"]])
+                     outcome(res)])
     return {"id": "fits", "title": "The records and the cost of each fit",
             "columns": ["arm", "true arm", "plant", "record (s)", "simulations", "fit wall time (s)",
                         "per simulation (s)", "record wall time (s)", "RMS residual (rad)", "optimiser"], "rows": rows,
@@ -406,6 +423,30 @@ def _lqr_text(spec: dict, res: dict) -> str:
             f"{t['start']} s and {o['start']} %.")
 
 
+def strongest_correlation(res: dict, name: str) -> tuple[str, float] | None:
+    """The unknown whose estimate correlates most with ``name``'s in fit ``res``, and the coefficient."""
+    c = res.get("correlations") or {}
+    names, M = c.get("names", []), np.array(c.get("matrix", []), dtype=float)
+    if name not in names or M.shape != (len(names), len(names)):
+        return None
+    i = names.index(name)
+    row = np.where(np.arange(len(names)) == i, 0.0, np.nan_to_num(np.abs(M[i])))
+    j = int(np.argmax(row))
+    return names[j], float(M[i, j])
+
+
+def _correlation_text(specs, results) -> str:
+    """For every estimate outside its tolerance, its strongest correlation (a near-trade-off)."""
+    parts = []
+    for spec, res in zip(specs, results):
+        for r in ([] if "skipped" in res else error_rows(spec, res)):
+            pair = strongest_correlation(res, r["name"]) if r["within"] is False else None
+            if pair is not None:
+                parts.append(f"({spec['key']}) {r['name']} with {pair[0]} {pair[1]:+.2f}")
+    return ("Strongest correlation of each estimate outside its tolerance (from the fit's covariance): "
+            + "; ".join(parts) + ".") if parts else ""
+
+
 def _lqr_finding(done) -> str:
     """How far the designs from the fitted and from the start arm are from the true arm's, over all arms."""
     def gap(name, key):
@@ -413,9 +454,12 @@ def _lqr_finding(done) -> str:
              if r["validation"][name][key] is not None and r["validation"]["true"][key] is not None]
         return max(d) if d else math.nan
     st, ov = "tip_settling_time_s", "tip_overshoot_pct"
+    start_ok = [settle_check(r, "start")[0] for s, r in done if checked(s)]
     return (f"On the true plants the LQR designed on the fitted arm settles the tip within {gap('fitted', st):.3f} s of "
             f"the one designed on the true parameters, its overshoot within {gap('fitted', ov):.2f} points; the one "
-            f"designed on the start arm differs by up to {gap('start', st):.3f} s and {gap('start', ov):.2f} points")
+            f"designed on the start arm differs by up to {gap('start', st):.3f} s and {gap('start', ov):.2f} points"
+            + (f", and would pass the settling check too on {sum(start_ok)} of {len(start_ok)} checked arms: the "
+               "default LQR tolerates these changes of the arm" if any(start_ok) else ""))
 
 
 def _texts(arm, specs, results, checks, quick: bool) -> tuple[str, list]:
@@ -457,7 +501,8 @@ def _texts(arm, specs, results, checks, quick: bool) -> tuple[str, list]:
                 "one modal ratio cannot represent: its estimates are reported against the tolerances, not checked, "
                 "and its damping ratio is not judged.")
     skipped = " ".join(f"({s['key']}) not run: {r['skipped']}." for s, r in zip(specs, results) if "skipped" in r)
-    summary = "\n\n".join(p for p in (lead, setup, acc, cost, lqr, why, skipped) if p)
+    corr = _correlation_text(specs, results)
+    summary = "\n\n".join(p for p in (lead, setup, acc, corr, cost, lqr, why, skipped) if p)
     findings = [{"text": acc.rstrip("."), "refs": ["estimates"], "headline": True}]
     if done:
         findings.append({"text": cost.rstrip("."), "refs": ["fits"]})
