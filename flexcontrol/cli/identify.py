@@ -16,8 +16,8 @@ from typing import Optional, Tuple
 
 import typer
 
-from flexcontrol.cli.common import (JsonOpt, ParamsOpt, PresetOpt, fail, heartbeat, info, input_file, load_arm,
-                                    nonblank, output_file, print_rows, to_json)
+from flexcontrol.cli.common import (JsonOpt, ParamsOpt, PresetOpt, distinct_files, fail, heartbeat, info, input_file,
+                                    load_arm, nonblank, output_file, print_rows, to_json)
 
 __all__ = ["register"]
 
@@ -91,6 +91,8 @@ def identify_cmd(
                                      "(needed by strain1,strain2 columns: curvature = strain / offset)."),
     curvature_weight: float = typer.Option(
         1.0, "--curvature-weight", help="Weight of the root-curvature channels, if the record has them (0: ignore)."),
+    plot: Optional[Path] = typer.Option(None, "--plot", help="Fit report figure (.png/.pdf/.svg): measured, start and "
+                                                             "fitted angles, the residual and its spectrum."),
     json_: bool = JsonOpt,
 ):
     """Fit EI per link, the payload mass, modal damping (and joint friction) to a record.
@@ -106,6 +108,9 @@ def identify_cmd(
     nonblank(preset=preset, damping=damping, start=start)
     input_file("DATA", data)
     output_file("--out", out, (".toml",))
+    output_file("--plot", plot, (".png", ".pdf", ".svg"))
+    distinct_files([("--out", out), ("--plot", plot)], [("DATA", data), ("--params", params)])
+    distinct_files([("--plot", plot)], [("--out", out)])
     if damping not in DAMPING_MODES:
         fail(f"--damping must be one of {', '.join(DAMPING_MODES)} (got {damping!r})")
     if max_evaluations < 1:
@@ -124,6 +129,11 @@ def identify_cmd(
         fit = identify(record, arm, damping=damping, friction=friction, max_evaluations=max_evaluations,
                        start=start, curvature_weight=curvature_weight)
     atomic_write_text(out, fit.parameters.to_toml())
+    if plot is not None:
+        from flexcontrol.viz.identification_plots import plot_identification
+        from flexcontrol.viz.plotting import save_figure
+
+        save_figure(plot_identification(record, fit, arm), plot)
     if not fit.success:
         info(f"warning: the fit did not converge ({fit.message})")
     if json_:
@@ -142,6 +152,8 @@ def identify_cmd(
         rows.append(("rms curvature residual", fit.info["rms_curvature_per_m"], "1/m"))
     rows += [("rms angle residual", fit.rms_rad, "rad"), ("simulations", fit.info["evaluations"], ""),
              ("wall time", fit.info["wall_time_s"], "s"), ("out", str(out), "")]
+    if plot is not None:
+        rows.append(("plot", str(plot), ""))
     print_rows(rows, title=f"identified ({fit.info['model']}; +- standard error)")
 
 

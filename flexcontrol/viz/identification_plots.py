@@ -122,5 +122,5 @@ def plot_identification(record, fit, arm, *, responses: dict | None = None, titl
         ax[2, j].set_xlabel("frequency (Hz; dotted: fitted arm's modes)")
         ax[2, j].set_ylabel("residual PSD (rad²/Hz)")
     figure_legend(fig, ax[0, :], where="below", ncol=3)
-    fig.suptitle(title or f"identification: RMS residual {1e3 * float(np.sqrt(np.mean(res ** 2))):.3g} mrad")
+    fig.suptitle(title or f"identification: RMS residual {1e3 * float(np.sqrt(np.mean(res ** 2))):.3g} mrad (unfiltered)")
     return fig

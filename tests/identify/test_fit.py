@@ -138,3 +138,34 @@ def test_recovers_its_own_model_with_root_curvatures(arm):
     assert est["damping"] == pytest.approx(0.01, rel=1e-3)
     assert len(fit.info["rms_curvature_per_m"]) == 2 and all(s > 0 for s in fit.info["curvature_scale_rad_m"])
     assert max(fit.info["rms_curvature_per_m"]) < 1e-4 * np.max(np.abs(rec.kappa))
+
+
+def test_cli_writes_the_fit_report_and_refuses_outputs_onto_inputs(tmp_path):
+    """``identify --plot`` writes the figure beside the fitted file; an output onto the record or
+    onto the other output is refused with status 2 before any fitting."""
+    import subprocess
+    import sys
+
+    import flexcontrol as fc
+    from flexcontrol.identify import design_excitation
+    from flexcontrol.identify.data import held
+
+    arm = fc.Arm.from_preset()
+    exc = design_excitation(arm, 2.0)
+    tr = fc.simulate(arm, np.zeros(6), duration=2.0, torque=held(exc.t, exc.u), dt=exc.step)
+    rec = tmp_path / "rec.csv"
+    np.savetxt(rec, np.column_stack([tr.t, tr.q[:, :2], tr.u]), delimiter=",",
+               header="t,theta1,theta2,u1,u2", comments="")
+    run = lambda *a: subprocess.run([sys.executable, "-m", "flexcontrol.cli.app", "identify", str(rec), *a],  # noqa: E731
+                                    capture_output=True, text=True, cwd=tmp_path)
+    ok = run("-o", "fit.toml", "--plot", "fit.png", "--max-evaluations", "2")
+    assert ok.returncode == 0, ok.stderr
+    assert (tmp_path / "fit.png").stat().st_size > 0 and (tmp_path / "fit.toml").exists()
+    bad = run("-o", "a.toml", "--plot", "a.toml")
+    assert bad.returncode == 2 and "--plot must end in" in bad.stderr
+    start = tmp_path / "start.toml"
+    start.write_text(arm.parameters.to_toml())
+    before = start.read_text()
+    same = run("-o", str(start), "--params", str(start))
+    assert same.returncode == 2 and "is the --params input file" in same.stderr and "Traceback" not in same.stderr
+    assert start.read_text() == before
