@@ -91,9 +91,9 @@ def quick(tmp_path_factory):
     return out, res, _doc(out)
 
 
-@pytest.mark.slow
 def test_quick_estimates_within_tolerance(quick, tmp_path):
-    """The quick variant: about 55 simulations, 20 to 50 s with nothing compiled for its candidates."""
+    """The quick variant: about 55 simulations of the parametric explicit model (12 s measured on 2
+    busy cores)."""
     out, res, doc = quick
     tables = _tables(doc)
     assert set(tables) == TABLES
@@ -102,7 +102,9 @@ def test_quick_estimates_within_tolerance(quick, tmp_path):
     for r in rows:   # arm, unknown, unit, true, estimate, error %, standard error, tolerance %, within
         true, est, err = float(r[3]), float(r[4]), float(r[5])
         assert abs(est / true - 1) <= TOL[r[1]], r
-        assert err == pytest.approx(100 * (est / true - 1), abs=0.01 + 1e-3 * abs(err))  # estimate printed to 4 digits
+        exact = doc["metrics"][f"arm_a_{r[1].replace('.', '_')}_error_pct"]
+        assert err == pytest.approx(exact, abs=0.0051)   # the table's error, printed to two decimals
+        assert exact == pytest.approx(100 * (est / true - 1), abs=0.05)   # the estimate is printed to 4 digits
         assert float(r[7]) == pytest.approx(100 * TOL[r[1]]) and r[8] == "yes"
     assert tables["fits"]["rows"][0][2] == ident.PLANT
     designs = [r[1] for r in tables["validation"]["rows"]]
@@ -112,7 +114,6 @@ def test_quick_estimates_within_tolerance(quick, tmp_path):
     assert ident.TITLE in _report_text(out, tmp_path)
 
 
-@pytest.mark.slow
 def test_quick_resumes_from_its_cases(quick):
     """A second run loads the stored fit instead of fitting again: the same tables."""
     out, _, doc = quick
