@@ -489,6 +489,12 @@ def _texts(arm, specs, results, checks, quick: bool) -> tuple[str, list]:
     cost = (f"The fits took {_span(sims, '{:d}')} simulations and {_span(walls, '{:.1f}')} s, "
             f"{_span(per, '{:.3f}')} s per simulation ({sum(walls):.0f} s of worker time in all; the record, "
             "simulated on the true plant, is timed apart)." if done else "")
+    stopped = [f"({s['key']}) after {r['evaluations']}" for s, r in done if not r["success"]]
+    conv = [f"{r['rms_rad']:.2g}" for _, r in done if r["success"]]
+    if stopped:
+        cost += (" Stopped at the budget, not converged: " + ", ".join(stopped) + " simulations; their RMS residuals "
+                 "are " + ", ".join(f"{r['rms_rad']:.2g}" for _, r in done if not r["success"]) + " rad"
+                 + (f" against {', '.join(conv)} rad of the converged fits." if conv else "."))
     lqr = " ".join(_lqr_text(s, r) for s, r in done)
     ap = arm.parameters
     why = (f"Tolerances: EI {100 * TOLERANCES['flexural_rigidity']:g} %, payload {100 * TOLERANCES['mass']:g} %, "
