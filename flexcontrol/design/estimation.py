@@ -10,6 +10,8 @@ True
 
 from __future__ import annotations
 
+import copy
+
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -77,6 +79,29 @@ class LQGController:
         u = self.u_ff - self.K @ (xhat - (self.reference(t) - self.x_lin))
         self._xpred = self.Ad @ xhat + self.Bd @ (u - self.u_lin)
         return u
+
+    def linear_schedule(self, times, y0) -> dict:
+        """The filter and feedback over a run as one linear system, for the simulator's compiled
+        loop (:mod:`flexcontrol.sim.feedback`): with ``dy = y - y_lin`` and the state ``xi`` (the
+        prediction), ``u_k = Cc xi + Dc dy + f_k``, ``xi <- Ac xi + Bc dy + e_k`` (the same
+        equations as :meth:`__call__`, composed). ``y0`` is the first reading (it starts the
+        estimate and the set-point's transition); the controller's own state is left as it was.
+        Returns ``A, B, C, D`` (the matrices), ``e`` (n, nx), ``f`` (n, 2) N m, ``xi0``, ``ylin``."""
+        times = np.asarray(times, dtype=float)
+        dy0 = np.asarray(y0, dtype=float) - self.y_lin
+        xi0 = np.zeros(len(self.x_lin))
+        for i, r in enumerate(self._joint_rows):
+            if r is not None:
+                xi0[i] = dy0[r]
+        ref = copy.deepcopy(self.reference)
+        ref.reset()
+        ref.start(float(times[0]), xi0[:2] + self.x_lin[:2])
+        uff = np.zeros(2) if self.u_ff is None else self.u_ff
+        f = uff + (ref.over(times) - self.x_lin) @ self.K.T
+        IMC = np.eye(len(self.x_lin)) - self.M @ self.C
+        Cc, Dc = -self.K @ IMC, -self.K @ self.M
+        return {"A": self.Ad @ IMC + self.Bd @ Cc, "B": self.Ad @ self.M + self.Bd @ Dc, "C": Cc, "D": Dc,
+                "e": (f - self.u_lin) @ self.Bd.T, "f": f, "xi0": xi0, "ylin": self.y_lin.copy()}
 
 
 _SENSOR_GROUPS = ("joints", "curvature")
@@ -240,6 +265,34 @@ class MeasurementModel:
         st["buffer_pos"] = 4
         self._bits.state = st
         return self._normals(self._bits.random_raw(self._nblock)[None])[0]
+
+    def linear_schedule(self, times) -> dict:
+        """The sensor over a run's samples, for the simulator's compiled loop: ``C`` (on the
+        coordinates), ``noise`` (n, ny) in the outputs' units (the draws :meth:`__call__` adds at
+        those times; None without noise) and ``resolution`` (ny)."""
+        noise = None
+        if self._noisy:
+            noise = self._noise_over(np.asarray(times, dtype=float)) * self._s
+        return {"C": self.C.copy(), "noise": noise, "resolution": np.asarray(self.resolution, dtype=float)}
+
+    def _noise_over(self, times: np.ndarray) -> np.ndarray:
+        """:meth:`noise` at each of ``times`` (s): the draws of samples on the rate's grid by whole
+        blocks, any other time one by one."""
+        out = np.empty((len(times), self.C.shape[0]))
+        on = np.zeros(len(times), dtype=bool)
+        if self.rate is not None:
+            x = times * self.rate
+            k = np.rint(x).astype(np.int64)
+            on = (k >= 0) & (np.abs(x - k) < 1e-6)
+            for b in np.unique(k[on] // self.BLOCK):
+                bits = np.random.Philox(key=2 * self.seed + 1)
+                bits.advance(int(b) * self.BLOCK * self._nblock)
+                block = self._normals(bits.random_raw(self.BLOCK * self._nblock).reshape(self.BLOCK, self._nblock))
+                sel = on & (k // self.BLOCK == b)
+                out[sel] = block[k[sel] - b * self.BLOCK]
+        for i in np.flatnonzero(~on):
+            out[i] = self.noise(float(times[i]))
+        return out
 
     def __call__(self, t, x) -> np.ndarray:
         y = self.C @ np.asarray(x, dtype=float)[:self._nq]

@@ -178,6 +178,20 @@ class MovingReference:
         """Profile duration of the current transition, s (None before the start)."""
         return None if self._start is None else self._start[2]
 
+    def over(self, times) -> np.ndarray:
+        """The reference states at ``times`` (s, ascending), as successive calls would give them
+        (vectorised unless the transition's delays depend on the elbow angle), shape (n, nx)."""
+        times = np.asarray(times, dtype=float)
+        R = np.array(np.broadcast_to(self.x_ref, (len(times), len(self.x_ref))))
+        if self._start is None or self.transition is None:
+            return R
+        if self.transition.delay_table is not None:     # each sample's delays follow the last reference
+            return np.array([self(float(t)) for t in times])
+        t0, th0, T = self._start
+        f = np.asarray(self.transition.fraction(times - t0, T, self._elbow), dtype=float)
+        R[:, :2] = th0 + f[:, None] * (self.x_ref[:2] - th0)
+        return R
+
     def __call__(self, t: float) -> np.ndarray:
         r = self.x_ref.copy()
         if self._start is not None and self.transition is not None:

@@ -14,6 +14,11 @@
  * the interval tau(t) = u + (tau_k - u) exp(-a (t - t_k)), evaluated exactly at every stage time;
  * tau_k is carried from interval to interval in the run (tau, starting from its initial value).
  *
+ * A linear dynamic controller (ldc_A non-NULL; an observer-based design such as LQG) replaces
+ * U[k] by its output at sample k: y = Cy x + noise_k (quantised to res where res > 0), dy = y - ylin,
+ * v = Cc xi + Dc dy + f_k, xi <- Ac xi + Bc dy + e_k; the command g v is applied at once, or one
+ * sample late with ldc_delay (0 before the first command), before feedforward and saturation.
+ *
  * Model validity: every accepted step checks finiteness, the joint ranges (if enabled), the tip
  * deflections against their
  * limits and the positive definiteness of B(q) (a Cholesky factorisation). A trial step whose
@@ -72,6 +77,21 @@ typedef struct {
   double tau[2];       /* joint torque of the drives at the start of the current interval (lag) */
   double tk;           /* start time of the current interval */
   int lagged;          /* 1 if a drive has a current loop (o->lag) */
+  int nc, ny;          /* linear dynamic controller: state and measurement sizes */
+  const double* ldc_A; /* nc x nc (NULL: no such controller) */
+  const double* ldc_B; /* nc x ny */
+  const double* ldc_C; /* 2 x nc */
+  const double* ldc_D; /* 2 x ny */
+  const double* ldc_e; /* (n_out - 1) x nc */
+  const double* ldc_f; /* (n_out - 1) x 2 */
+  const double* ldc_Cy;    /* ny x nx */
+  const double* ldc_noise; /* (n_out - 1) x ny or NULL */
+  const double* ldc_res;   /* ny quantisation steps (0: none) */
+  const double* ldc_ylin;  /* ny */
+  const double* ldc_g;     /* 2 torque gains */
+  double* ldc_xi;          /* nc: the controller's state, updated */
+  int ldc_delay;
+  double ldc_prev[2];
 } fc_run;
 
 static const double FC_A[] = {
@@ -312,9 +332,43 @@ static int fc_classify_rk4(fc_run* r, const double* x, const double* u, double t
   return st;
 }
 
+/* the linear dynamic controller at sample k from state x: its command into U[k] (see the header) */
+static int fc_ldc(fc_run* r, int k, const double* x) {
+  const fc_opts* o = r->o;
+  double dy[FC_MAXX], xn[FC_MAXX], v[2];
+  int i, j;
+  for (i = 0; i < r->ny; ++i) {
+    double y = r->ldc_noise ? r->ldc_noise[(long)k * r->ny + i] : 0.0;
+    for (j = 0; j < o->nx; ++j) y += r->ldc_Cy[i * o->nx + j] * x[j];
+    if (r->ldc_res[i] > 0.0) y = r->ldc_res[i] * nearbyint(y / r->ldc_res[i]);
+    dy[i] = y - r->ldc_ylin[i];
+  }
+  for (j = 0; j < 2; ++j) {
+    double s = r->ldc_f[(long)k * 2 + j];
+    for (i = 0; i < r->nc; ++i) s += r->ldc_C[j * r->nc + i] * r->ldc_xi[i];
+    for (i = 0; i < r->ny; ++i) s += r->ldc_D[j * r->ny + i] * dy[i];
+    v[j] = s;
+  }
+  for (i = 0; i < r->nc; ++i) {
+    double s = r->ldc_e[(long)k * r->nc + i];
+    for (j = 0; j < r->nc; ++j) s += r->ldc_A[i * r->nc + j] * r->ldc_xi[j];
+    for (j = 0; j < r->ny; ++j) s += r->ldc_B[i * r->ny + j] * dy[j];
+    xn[i] = s;
+  }
+  memcpy(r->ldc_xi, xn, sizeof(double) * r->nc);
+  for (j = 0; j < 2; ++j) {
+    double c = r->ldc_g[j] * v[j];
+    if (!isfinite(c)) return FC_BAD_TORQUE;
+    r->U[k * 2 + j] = r->ldc_delay ? r->ldc_prev[j] : c;
+    r->ldc_prev[j] = c;
+  }
+  return FC_OK;
+}
+
 static int fc_torque(fc_run* r, int k, const double* x, double* u) {
   const fc_opts* o = r->o;
   int i, j;
+  if (r->ldc_A) { int st = fc_ldc(r, k, x); if (st) return st; }
   for (j = 0; j < 2; ++j) {
     double uj = r->U[k * 2 + j] + (r->uff ? r->uff[k * 2 + j] : 0.0);
     int kk = k - r->delay;   /* the sample whose state the feedback acts on (none yet: no feedback) */

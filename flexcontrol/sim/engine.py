@@ -51,7 +51,10 @@ class _Run(ctypes.Structure):
                 ("uff", _VP), ("gain", _VP), ("xref", _VP), ("umax", _VP), ("h", _D),
                 ("stats", ctypes.c_long * 3), ("t_last", _D), ("xfail", _D * MAX_STATES),
                 ("n_done", ctypes.c_int), ("partial", ctypes.c_int), ("ufb", _VP), ("delay", ctypes.c_int),
-                ("tau", _D * 2), ("tk", _D), ("lagged", ctypes.c_int)]
+                ("tau", _D * 2), ("tk", _D), ("lagged", ctypes.c_int), ("nc", ctypes.c_int), ("ny", ctypes.c_int),
+                ("ldc_A", _VP), ("ldc_B", _VP), ("ldc_C", _VP), ("ldc_D", _VP), ("ldc_e", _VP), ("ldc_f", _VP),
+                ("ldc_Cy", _VP), ("ldc_noise", _VP), ("ldc_res", _VP), ("ldc_ylin", _VP), ("ldc_g", _VP),
+                ("ldc_xi", _VP), ("ldc_delay", ctypes.c_int), ("ldc_prev", _D * 2)]
 
 
 _DRIVER: list = []
@@ -199,6 +202,28 @@ class _CRun(_RunBase):
     def set_delay(self, ufb, delay: int) -> None:
         super().set_delay(ufb, delay)
         self._r.ufb, self._r.delay = _addr(self.ufb), self.delay
+
+    def set_linear_controller(self, spec: dict) -> None:
+        """Run a linear dynamic controller in C (see driver.c): ``spec`` holds ``A, B, C, D, e, f,
+        xi0, ylin`` (:meth:`~flexcontrol.design.estimation.LQGController.linear_schedule`),
+        ``Cy`` (ny, nx) on this run's state, ``noise`` (n - 1, ny) or None, ``resolution``,
+        ``gain`` (2,) and ``delay`` (0 or 1)."""
+        a = {k: np.ascontiguousarray(spec[k], dtype=float) for k in ("A", "B", "C", "D", "e", "f", "Cy", "ylin",
+                                                                      "resolution", "gain")}
+        a["xi"] = np.array(spec["xi0"], dtype=float)
+        a["noise"] = None if spec.get("noise") is None else np.ascontiguousarray(spec["noise"], dtype=float)
+        nc, ny = a["A"].shape[0], a["Cy"].shape[0]
+        if max(nc, ny) > MAX_STATES or a["e"].shape != (self.n - 1, nc) or a["f"].shape != (self.n - 1, 2):
+            raise ValueError("linear controller does not fit the run")
+        self._ldc = a                                   # kept alive while the run exists
+        r = self._r
+        r.nc, r.ny = nc, ny
+        for k in ("A", "B", "C", "D", "e", "f", "Cy", "noise", "ylin", "g", "xi"):
+            src = {"g": "gain"}.get(k, k)
+            setattr(r, f"ldc_{k}", _addr(a[src]))
+        r.ldc_res = _addr(a["resolution"])
+        r.ldc_delay = int(spec.get("delay", 0))
+        r.ldc_prev[0] = r.ldc_prev[1] = 0.0
 
     def set_drive(self, tau0) -> None:
         super().set_drive(tau0)

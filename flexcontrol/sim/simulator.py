@@ -370,6 +370,13 @@ def _start(arm, grid, x0, uff, loop, opts):
         return BdfRun(arm, grid, x0, uff, loop.umax, opts), False
     c = loop.controller
     direct = c is None or (loop.sensor is None and (isinstance(c, LinearStateFeedback) or isinstance(c, AffineScheduledLaw)))
+    if not direct and _linear_loop(arm, loop):
+        run = engine_for(arm).start(grid, x0, uff, umax=loop.umax, method=opts["method"], rtol=opts["rtol"],
+                                    atol=opts["atol"], substeps=opts["substeps"],
+                                    max_deflection=opts["max_deflection"], max_steps=opts["max_steps"],
+                                    joint_limits=opts["joint_limits"], tau0=_drive_start(arm, x0))
+        run.set_linear_controller(_linear_spec(loop, grid, x0, 2 * arm.nq))
+        return run, True
     gain, ufb, delay = None, None, 0
     if c is not None and direct:
         S = np.eye(2 * arm.nq) if loop.S is None else loop.S
@@ -391,6 +398,28 @@ def _start(arm, grid, x0, uff, loop, opts):
                                 max_deflection=opts["max_deflection"], max_steps=opts["max_steps"],
                                 joint_limits=opts["joint_limits"], ufb=ufb, delay=delay, tau0=_drive_start(arm, x0))
     return run, direct
+
+
+def _linear_loop(arm: Arm, loop: _Loop) -> bool:
+    """True if the loop is a linear dynamic controller on a linear sensor (an LQG: both offer a
+    ``linear_schedule``) and the compiled engine runs: its samples are then computed in C."""
+    c, sensor = loop.controller, loop.sensor
+    return (sensor is not None and hasattr(c, "linear_schedule") and hasattr(sensor, "linear_schedule")
+            and engine_for(arm).compiled)
+
+
+def _linear_spec(loop: _Loop, grid: np.ndarray, x0, nx: int) -> dict:
+    """The controller's and the sensor's linear schedules over ``grid`` in the plant's state."""
+    S = np.eye(nx) if loop.S is None else loop.S
+    x0d = S @ np.asarray(x0, dtype=float)
+    y0 = np.asarray(loop.sensor(float(grid[0]), x0d), dtype=float)
+    spec = dict(loop.controller.linear_schedule(grid[:-1], y0))
+    sens = loop.sensor.linear_schedule(grid[:-1])
+    Cq = np.asarray(sens["C"], dtype=float)
+    Cy = np.hstack([Cq, np.zeros((Cq.shape[0], S.shape[0] - Cq.shape[1]))]) @ S
+    spec.update(Cy=Cy, noise=sens["noise"], resolution=sens["resolution"])
+    spec.setdefault("gain", np.ones(2))
+    return spec
 
 
 def _drive_start(arm: Arm, x0) -> np.ndarray | None:

@@ -44,6 +44,14 @@ class PerturbedLoop:
         self._k = 0
         if self.every == 1 and hasattr(controller, "affine_schedule"):
             self.affine_schedule = self._affine_schedule       # the simulator's compiled path
+        if self.every == 1 and hasattr(controller, "linear_schedule"):
+            self.linear_schedule = self._linear_schedule       # likewise for an observer-based design
+
+    def _linear_schedule(self, times, y0):
+        """The controller's linear schedule with this loop's torque gain and delay."""
+        out = dict(self.controller.linear_schedule(times, y0))
+        out.update(gain=self.gain.copy(), delay=int(self.delay))
+        return out
 
     def _affine_schedule(self, times, y0):
         """``(g K, g u0, delay)``: the scaled affine feedback of the controller, one sample late
