@@ -16,6 +16,7 @@ states ``X``, the applied torques ``U`` and the failure information.
 from __future__ import annotations
 
 import ctypes
+from typing import Any
 import weakref
 from importlib import resources
 
@@ -141,6 +142,7 @@ class _RunBase:
     def set_drive(self, tau0) -> None:
         """The drives' joint torque at the start (N m, (2,)), for their current loops."""
         self.tau0 = np.array(tau0, dtype=float).reshape(2)
+        self.tau = self.tau0.copy()
         self.lagged = bool(np.any(self.eng.lag > 0.0))
 
     def torque_at(self, u, t0, t):
@@ -208,8 +210,8 @@ class _CRun(_RunBase):
         xi0, ylin`` (:meth:`~flexcontrol.design.estimation.LQGController.linear_schedule`),
         ``Cy`` (ny, nx) on this run's state, ``noise`` (n - 1, ny) or None, ``resolution``,
         ``gain`` (2,) and ``delay`` (0 or 1)."""
-        a = {k: np.ascontiguousarray(spec[k], dtype=float) for k in ("A", "B", "C", "D", "e", "f", "Cy", "ylin",
-                                                                      "resolution", "gain")}
+        a: dict[str, Any] = {k: np.ascontiguousarray(spec[k], dtype=float)
+                             for k in ("A", "B", "C", "D", "e", "f", "Cy", "ylin", "resolution", "gain")}
         a["xi"] = np.array(spec["xi0"], dtype=float)
         a["noise"] = None if spec.get("noise") is None else np.ascontiguousarray(spec["noise"], dtype=float)
         nc, ny = a["A"].shape[0], a["Cy"].shape[0]
@@ -330,10 +332,6 @@ class _PyRun(_RunBase):
             x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
         self.stats[0] += m
         return x
-
-    def set_drive(self, tau0) -> None:
-        super().set_drive(tau0)
-        self.tau = self.tau0.copy()
 
     def begin(self) -> int:
         st = self._check(self.X[0])

@@ -40,8 +40,8 @@ from numpy.typing import ArrayLike
 if TYPE_CHECKING:
     from flexcontrol.model.arm import Arm
 
-__all__ = ["ControlLaw", "StatefulControlLaw", "AffineScheduledLaw", "Sensor", "SampledController",
-           "FeedforwardController", "Plant"]
+__all__ = ["ControlLaw", "StatefulControlLaw", "AffineScheduledLaw", "LinearScheduledLaw", "Sensor", "LinearSensor",
+           "SampledController", "FeedforwardController", "Plant"]
 
 
 @runtime_checkable
@@ -79,6 +79,39 @@ class AffineScheduledLaw(ControlLaw, Protocol):
 
     def affine_schedule(self, times: np.ndarray, y0: np.ndarray, /) -> tuple[Any, ...]:
         """``(K, u0)`` or ``(K, u0, delay)``: gain (2, ny), torques (len(times), 2) in N m, samples."""
+        ...
+
+
+@runtime_checkable
+class LinearScheduledLaw(ControlLaw, Protocol):
+    """A control law that is a linear dynamic system over a whole run (an observer-based design).
+
+    ``law.linear_schedule(times, y0)`` gives ``A, B, C, D``, offsets ``e`` (n, nc) and ``f``
+    (n, 2) N m, the initial state ``xi0`` and the output offset ``ylin``: with ``dy = y - ylin``,
+    ``u_k = C xi + D dy + f_k`` and ``xi <- A xi + B dy + e_k`` (optionally ``gain`` (2,) and
+    ``delay`` (0 or 1 sample) on the torque). With a :class:`LinearSensor` the simulator runs the
+    samples in compiled code.
+    """
+
+    def linear_schedule(self, times: np.ndarray, y0: np.ndarray, /) -> dict:
+        """The system over the samples ``times`` (s) from the first reading ``y0``."""
+        ...
+
+
+@runtime_checkable
+class LinearSensor(Protocol):
+    """A sensor ``y = C q + noise`` whose samples over a run are known in advance.
+
+    ``sensor.linear_schedule(times)`` gives ``C`` (ny, nq) on the design coordinates, ``noise``
+    (n, ny) in the outputs' units or None, and ``resolution`` (ny) quantisation steps (0: none).
+    """
+
+    def __call__(self, t: float, x: np.ndarray, /) -> np.ndarray:
+        """The measurement vector."""
+        ...
+
+    def linear_schedule(self, times: np.ndarray, /) -> dict:
+        """The sensor's matrix, noise and resolution over the samples ``times`` (s)."""
         ...
 
 

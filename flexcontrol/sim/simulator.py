@@ -67,8 +67,8 @@ from flexcontrol.model.plant import state_map
 from flexcontrol.sim.engine import STATUS, engine_for
 from flexcontrol.sim.feedback import LinearStateFeedback
 from flexcontrol.sim.profiles import TorqueProfile
-from flexcontrol.sim.protocols import (AffineScheduledLaw, ControlLaw, Plant, SampledController, Sensor,
-                                       StatefulControlLaw)
+from flexcontrol.sim.protocols import (AffineScheduledLaw, ControlLaw, LinearScheduledLaw, LinearSensor, Plant,
+                                       SampledController, Sensor, StatefulControlLaw)
 from flexcontrol.sim.status import DriverCode, RunStatus
 from flexcontrol.sim.trajectory import Trajectory
 
@@ -403,18 +403,18 @@ def _start(arm, grid, x0, uff, loop, opts):
 def _linear_loop(arm: Arm, loop: _Loop) -> bool:
     """True if the loop is a linear dynamic controller on a linear sensor (an LQG: both offer a
     ``linear_schedule``) and the compiled engine runs: its samples are then computed in C."""
-    c, sensor = loop.controller, loop.sensor
-    return (sensor is not None and hasattr(c, "linear_schedule") and hasattr(sensor, "linear_schedule")
+    return (isinstance(loop.controller, LinearScheduledLaw) and isinstance(loop.sensor, LinearSensor)
             and engine_for(arm).compiled)
 
 
 def _linear_spec(loop: _Loop, grid: np.ndarray, x0, nx: int) -> dict:
     """The controller's and the sensor's linear schedules over ``grid`` in the plant's state."""
     S = np.eye(nx) if loop.S is None else loop.S
-    x0d = S @ np.asarray(x0, dtype=float)
-    y0 = np.asarray(loop.sensor(float(grid[0]), x0d), dtype=float)
-    spec = dict(loop.controller.linear_schedule(grid[:-1], y0))
-    sens = loop.sensor.linear_schedule(grid[:-1])
+    c, sensor = loop.controller, loop.sensor
+    assert isinstance(c, LinearScheduledLaw) and isinstance(sensor, LinearSensor)   # by _linear_loop
+    y0 = np.asarray(sensor(float(grid[0]), S @ np.asarray(x0, dtype=float)), dtype=float)
+    spec = dict(c.linear_schedule(grid[:-1], y0))
+    sens = sensor.linear_schedule(grid[:-1])
     Cq = np.asarray(sens["C"], dtype=float)
     Cy = np.hstack([Cq, np.zeros((Cq.shape[0], S.shape[0] - Cq.shape[1]))]) @ S
     spec.update(Cy=Cy, noise=sens["noise"], resolution=sens["resolution"])
