@@ -111,8 +111,16 @@ def _file_hash(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+def _mtime(p: Path) -> float | None:
+    try:
+        return p.stat().st_mtime
+    except OSError:      # removed meanwhile by another process's pruning
+        return None
+
+
 def _prune(out: Path) -> None:
-    libs = sorted(out.glob("*.so"), key=lambda p: p.stat().st_mtime)
+    dated = [(t, p) for p in out.glob("*.so") if (t := _mtime(p)) is not None]
+    libs = [p for _, p in sorted(dated)]
     for old in libs[: max(0, len(libs) - MAX_CACHED)]:
         for p in (old, old.with_suffix(".sha256"), old.with_suffix(".lock")):
             try:

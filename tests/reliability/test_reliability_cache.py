@@ -128,3 +128,26 @@ def test_swapped_libraries_are_both_rebuilt_with_one_warning(seeded, tmp_path):
     assert len(lines) == 2 and "it was built from another source" in lines[0], r.stderr
     assert lines[1] == "success: reached t = 0.1 s"
     assert all(p.read_bytes() == data for p, data in originals.items())
+
+
+def test_pruning_ignores_libraries_removed_meanwhile(tmp_path, monkeypatch):
+    """Another process may delete cache entries between the listing and their dates: the pruning
+    skips them instead of failing the build that triggered it."""
+    from pathlib import Path
+
+    from flexcontrol.model import native
+
+    for i in range(4):
+        (tmp_path / f"lib{i}_k{i}.so").write_bytes(b"x")
+    real = Path.stat
+
+    def flaky(self, *a, **k):
+        if self.name == "lib1_k1.so":
+            raise FileNotFoundError(self)
+        return real(self, *a, **k)
+
+    monkeypatch.setattr(Path, "stat", flaky)
+    monkeypatch.setattr(native, "MAX_CACHED", 2)
+    native._prune(tmp_path)
+    monkeypatch.setattr(Path, "stat", real)
+    assert len(list(tmp_path.glob("*.so"))) == 3      # lib1 (undatable) kept, one of the other three pruned
