@@ -15,10 +15,11 @@ the numbers as inputs), so the results agree to round-off.
 
 ``p`` is, in order: the coefficients of
 :func:`~flexcontrol.model.coefficients.model_coefficients` (sorted by name), the diagonal of K
-(nq), the diagonal of D (nq) and the upper triangle of the rotors' inertia (row by row;
-:func:`~flexcontrol.model.actuators.rotor_inertia_matrix`, zero without rotors). Arms with gravity
-or joint friction keep their own library (their loads depend on the mode shapes in ways this
-vector does not hold).
+(nq), the diagonal of D (nq), the upper triangle of the rotors' inertia (row by row;
+:func:`~flexcontrol.model.actuators.rotor_inertia_matrix`, zero without rotors) and each joint's
+friction law (viscous, Coulomb, stiction, Stribeck and smoothing velocities; a frictionless
+joint's law is exactly zero). Arms under gravity keep their own library (its potential depends on
+the mode shapes in ways this vector does not hold).
 """
 
 from __future__ import annotations
@@ -34,8 +35,8 @@ NQ = 6
 
 
 def supports(arm) -> bool:
-    """True if ``arm`` is served by a parametric library (ideal joints, no gravity)."""
-    return arm.ideal_loads and (arm.nq == NQ or not arm.explicit)
+    """True if ``arm`` is served by a parametric library (no gravity)."""
+    return arm.parameters.gravity == (0.0, 0.0) and (arm.nq == NQ or not arm.explicit)
 
 
 def library(arm) -> tuple[tuple, str, object, np.ndarray]:
@@ -101,11 +102,20 @@ def _unpack(p, layout: tuple) -> tuple[dict, int]:
     return out, k
 
 
+#: The friction law's numbers, in the order of the parameter vector.
+FRICTION = ("viscous", "coulomb", "stiction", "stribeck_velocity", "smoothing_velocity")
+
+
 def _tail(arm) -> np.ndarray:
-    """K's and D's diagonals and the rotors' upper triangle (row by row)."""
+    """K's and D's diagonals, the rotors' upper triangle (row by row), the joints' friction laws."""
     nq = arm.nq
     R = arm._rotors if arm._rotors is not None else np.zeros((nq, nq))
-    return np.concatenate([np.diag(arm.stiffness_matrix), np.diag(arm.damping_matrix), R[np.triu_indices(nq)]])
+    fr = [float(getattr(getattr(arm.parameters, j), k)) for j in ("joint1", "joint2") for k in FRICTION]
+    return np.concatenate([np.diag(arm.stiffness_matrix), np.diag(arm.damping_matrix), R[np.triu_indices(nq)], fr])
+
+
+def _tail_size(nq: int) -> int:
+    return 2 * nq + nq * (nq + 1) // 2 + 2 * len(FRICTION)
 
 
 def exact_parameters(arm) -> np.ndarray:
@@ -122,7 +132,7 @@ def exact_parametric_functions(layout: tuple, n_modes: tuple[int, int], shorteni
 
     nq = 2 + n_modes[0] + n_modes[1]
     n_const = sum(int(np.prod(s)) if s else 1 for _, s in layout)
-    p = ca.SX.sym("p", n_const + 2 * nq + nq * (nq + 1) // 2)
+    p = ca.SX.sym("p", n_const + _tail_size(nq))
     C, k = _unpack(p, layout)
     K, D, rot = p[k:k + nq], p[k + nq:k + 2 * nq], p[k + 2 * nq:]
     q, qd, u = ca.SX.sym("q", nq), ca.SX.sym("qd", nq), ca.SX.sym("u", 2)
@@ -139,8 +149,17 @@ def _functions(Bent: dict, h: list, K, D, q, qd, u, p) -> dict:
     """The four model functions from the inertia entries, bias forces, K and D (all symbolic)."""
     import casadi as ca
 
+    from types import SimpleNamespace
+
+    from flexcontrol.model.loads import friction_torque
+
     nq = len(h)
     rhs = [(u[i] if i < 2 else 0.0) - h[i] - K[i] * q[i] - D[i] * qd[i] for i in range(nq)]
+    base = 2 * nq + nq * (nq + 1) // 2            # the friction laws follow K, D and the rotors
+    tail = p[p.numel() - _tail_size(nq):]
+    for j in range(2):
+        law = SimpleNamespace(**{k: tail[base + len(FRICTION) * j + i] for i, k in enumerate(FRICTION)})
+        rhs[j] = rhs[j] - friction_torque(law, qd[j], equations.CASADI)
     qdd = ca.vertcat(*equations.cholesky_solve(Bent, rhs, nq, equations.CASADI))
     B = ca.SX.zeros(nq, nq)
     for (i, j), v in Bent.items():
@@ -169,7 +188,7 @@ def explicit_functions(names: tuple[str, ...]) -> dict:
     import casadi as ca
 
     nc, nq = len(names), NQ
-    p = ca.SX.sym("p", nc + 2 * nq + nq * (nq + 1) // 2)
+    p = ca.SX.sym("p", nc + _tail_size(nq))
     c = {k: p[i] for i, k in enumerate(names)}
     K, D = p[nc:nc + nq], p[nc + nq:nc + 2 * nq]
     rot = p[nc + 2 * nq:]

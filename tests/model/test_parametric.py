@@ -58,8 +58,20 @@ def test_a_new_arm_of_a_known_structure_compiles_nothing(monkeypatch):
     assert len(made) == 1
 
 
-def test_arms_with_gravity_or_friction_keep_a_library_of_their_own():
+def test_friction_shares_the_library_and_gravity_keeps_its_own():
+    """Joint friction is part of the parameter vector (a friction fit compiles nothing per
+    candidate) and matches the arm's own functions to round-off; gravity's potential is not."""
+    from flexcontrol.model.loads import JointFriction
+
     p = fc.ArmParameters.from_preset()
+    rough = fc.Arm(dataclasses.replace(p, joint1=JointFriction(viscous=0.004, coulomb=0.003),
+                                       joint2=JointFriction(viscous=0.001, coulomb=0.001, stiction=0.002)))
     plain, heavy = fc.Arm(p), fc.Arm(dataclasses.replace(p, gravity=(0.0, -9.81)))
+    assert rough._native.model is plain._native.model
+    rng = np.random.default_rng(2)
+    q, qd, u = rng.normal(size=6) * 0.02, rng.normal(size=6) * 0.01, rng.normal(size=2)
+    ref = np.asarray(rough.casadi_function("forward_dynamics")(q, qd, u)).ravel()
+    assert np.allclose(rough.forward_dynamics(q, qd, u), ref, rtol=1e-13, atol=1e-13 * np.abs(ref).max())
+    assert not np.allclose(rough.forward_dynamics(q, qd, u), plain.forward_dynamics(q, qd, u))
     assert plain._native.model is not heavy._native.model
     assert heavy._native.model.n_params == 0
