@@ -20,6 +20,15 @@ start arm's own model (the explicit model with two modes per link on the preset)
 iteration). Each fit is one case of :func:`run_cases` (pool, Dask, resume); the quick variant
 fits arm (a) alone on a shorter record.
 
+The friction arm is fitted twice. With joint friction among the unknowns, the explicit two-mode
+model's truncation error (against the three-mode exact plant) is absorbed by EI2 and the payload:
+on the same record EI2 came out 10 % high and the payload 10 % low, where a fit of the same
+record made on the explicit model itself recovers every unknown to 0.01 %. So arm (c) is fitted on
+the exact model without the shortening with ``FRICTION_FIT_MODES`` modes per link (the start
+arm's numbers: a fit model at least as rich as the plant; checked), and its twin (c') on the start
+arm's own model (reported, not checked: the limit of the cheaper fit model with friction). The
+designs of the validation all use the start arm's model, with the fitted numbers.
+
 The purpose of a fit is a better controller. For each true arm the default LQR
 (:func:`flexcontrol.build_controller`) is designed three times, on the fitted arm, on the true
 parameters (with the fit's model) and on the start arm, each without joint friction (a linear
@@ -69,6 +78,9 @@ PLANT = "exact:3"
 FEM_ELEMENTS = 4
 #: Records from plants of this kind are checked against the tolerances; others are reported only.
 CHECKED_PLANT = "exact"
+#: Modes per link of the friction arm's fit model (see the module: with joint friction, the
+#: explicit two-mode model's truncation error is absorbed by EI2 and the payload).
+FRICTION_FIT_MODES = 3
 #: Relative tolerance of each kind of unknown (the part of its name after the dot).
 TOLERANCES = {"flexural_rigidity": 0.03, "mass": 0.05, "damping": 0.30, "viscous": 0.30, "coulomb": 0.30}
 #: The validation move (rad), its duration and final window (s), and the settling-time tolerance
@@ -103,6 +115,11 @@ class TrueArm:
         Viscous (N m s/rad) and Coulomb (N m) friction of joint 1 and joint 2; fitted when given.
     plant : str
         Plant specification of the record.
+    fit : str or None
+        Model of the fit, ``KIND:N`` (a model kind with N modes per link) built from the start
+        arm's parameters; None: the start arm's own model and modes.
+    judged : bool
+        Whether the arm's estimates and design are checks (False: reported beside a judged twin).
     """
 
     key: str
@@ -112,14 +129,18 @@ class TrueArm:
     damping: float
     friction: tuple[tuple[float, float], tuple[float, float]] | None = None
     plant: str = PLANT
+    fit: str | None = None
+    judged: bool = True
 
 
 #: The true arms: (a) is the quick variant's.
 TRUE_ARMS = (
     TrueArm("a", "EI2 x0.85, payload x1.5, damping 0.01", (1.0, 0.85), 1.5, 0.01),
     TrueArm("b", "EI1 x1.25, payload x0.5, damping 0.005", (1.25, 1.0), 0.5, 0.005),
-    TrueArm("c", "EI1 x0.9, payload x1.2, damping 0.01, joint friction", (0.9, 1.0), 1.2, 0.01,
-            ((0.004, 0.003), (0.001, 0.001))),
+    TrueArm("c", "EI1 x0.9, payload x1.2, damping 0.01, joint friction; fitted on exact-no-shortening:3",
+            (0.9, 1.0), 1.2, 0.01, ((0.004, 0.003), (0.001, 0.001)), fit=f"exact-no-shortening:{FRICTION_FIT_MODES}"),
+    TrueArm("c'", "as (c), fitted on the start arm's model", (0.9, 1.0), 1.2, 0.01,
+            ((0.004, 0.003), (0.001, 0.001)), judged=False),
     TrueArm("d", "as (a)", (1.0, 0.85), 1.5, 0.01, plant=f"fem:{FEM_ELEMENTS}"),
 )
 
@@ -213,6 +234,12 @@ def fit_case(case: dict) -> dict:
 
     start = Arm(ArmParameters.from_dict(case["start"]), model=case["model"])
     p = start.parameters
+    fit_arm = start
+    if case.get("fit"):
+        from flexcontrol.model.parameters import with_modes
+
+        kind, n = case["fit"].split(":")
+        fit_arm = Arm(with_modes(p, int(n)), model=kind)
     plant = true_plant(p, case)
     if plant is None:
         return {"skipped": "the finite-element extra (pip install 'flexcontrol[fem]') is not installed"}
@@ -220,10 +247,13 @@ def fit_case(case: dict) -> dict:
     exc = design_excitation(start, case["duration"], step=STEP)
     record, _ = measure(plant, exc, case["seed"])
     record_s = time.perf_counter() - began
-    fit = identify(record, start, friction=bool(case.get("friction")), max_evaluations=case["max_evaluations"])
+    fit = identify(record, fit_arm, friction=bool(case.get("friction")), max_evaluations=case["max_evaluations"])
     truth = true_parameters(p, case)
     limit = tuple(p.limits.torque) if p.limits.torque is not None else TORQUE_LIMIT
-    runs = {name: _design_run(q, start.model, plant, limit) for name, q in zip(DESIGNS, (fit.parameters, truth, p))}
+    from flexcontrol.model.parameters import with_modes
+
+    fitted = with_modes(fit.parameters, p.link1.modes)       # the designs all use the start arm's model
+    runs = {name: _design_run(q, start.model, plant, limit) for name, q in zip(DESIGNS, (fitted, truth, p))}
     return {"truth": truth_values(p, case), "estimates": fit.estimates, "standard_errors": fit.standard_errors,
             "correlations": fit.correlations, "rms_rad": fit.rms_rad, "success": fit.success, "message": fit.message,
             "evaluations": fit.info["evaluations"], "units": fit.info["units"], "fit_wall_time_s": fit.info["wall_time_s"],
@@ -241,8 +271,9 @@ def tolerance(name: str, spec: dict) -> float | None:
 
 
 def checked(spec: dict) -> bool:
-    """Whether true arm ``spec``'s estimates and design are checks (its plant is :data:`CHECKED_PLANT`)."""
-    return spec["plant"].split(":")[0] == CHECKED_PLANT
+    """Whether true arm ``spec``'s estimates and design are checks (its plant is :data:`CHECKED_PLANT`
+    and it is not a reported-only twin)."""
+    return spec["plant"].split(":")[0] == CHECKED_PLANT and spec.get("judged", True)
 
 
 def error_rows(spec: dict, res: dict) -> list[dict]:
@@ -477,7 +508,7 @@ def _texts(arm, specs, results, checks, quick: bool) -> tuple[str, list]:
     setup = (f"{'The quick variant fits one true arm' if quick else f'{len(specs)} true arms'}: {arms}. Each record is "
              f"{specs[0]['duration']:g} s of the multisine of design_excitation sized on the start arm, sampled at "
              f"{1 / STEP:g} Hz, read through encoders with white noise of {ENCODER_NOISE:g} rad and {ENCODER_BITS}-bit "
-             f"counts ({q:.3g} rad); the fit starts from the study's arm and uses its model.")
+             f"counts ({q:.3g} rad); the fit starts from the study's arm and uses its model (arm (c): the exact model without shortening, {FRICTION_FIT_MODES} modes per link, from the same numbers; see the findings).")
     kinds = [("flexural_rigidity", "EI"), ("mass", "payload"), ("damping", "damping"), ("viscous", "viscous friction"),
              ("coulomb", "Coulomb friction")]
     worst = [(lab, *_largest(specs, results, k), TOLERANCES[k]) for k, lab in kinds]
