@@ -36,11 +36,17 @@ from the arm, with a warning that says so).
 
 Examples
 --------
+A record of the benchmark arm with 1 % modal damping (an undamped arm's resonances are lines
+narrower than any window resolves: such a record is refused, "no resonance peak"):
+
+>>> import dataclasses
 >>> import numpy as np
->>> from flexcontrol import Arm, simulate
+>>> from flexcontrol import Arm, ArmParameters, simulate
 >>> from flexcontrol.linear.modal import modal_analysis
 >>> from flexcontrol.identify import design_excitation, held, JointRecord
->>> arm = Arm.from_preset()
+>>> p = ArmParameters.from_preset()
+>>> damped = {k: dataclasses.replace(getattr(p, k), damping=(0.01, 0.01)) for k in ("link1", "link2")}
+>>> arm = Arm(dataclasses.replace(p, **damped))
 >>> exc = design_excitation(arm, 20.0)
 >>> tr = simulate(arm, np.zeros(6), duration=20.0 - exc.step, torque=held(exc.t, exc.u), dt=exc.step)
 >>> fs = frf_start(JointRecord(tr.t, tr.q[:, :2], tr.u), arm)
