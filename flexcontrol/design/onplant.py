@@ -368,6 +368,38 @@ def _variant(arm, draw):
     return Arm(dataclasses.replace(p, link1=links[0], link2=links[1], payload=pay), model="explicit")
 
 
+#: Drawn check plants kept per process (:func:`_sampled_plant`).
+MAX_SAMPLED = 512
+_SAMPLED: dict = {}
+
+
+def _sampled_plant(arm, theta: tuple, dt: float, draw: tuple) -> CheckModel:
+    """The check model of one drawn plant (the same draws recur for every design on an arm: each
+    is built once per process)."""
+    key = (repr(arm.parameters), arm.model, theta, dt, draw)
+    model = _SAMPLED.get(key)
+    if model is None:
+        if len(_SAMPLED) >= MAX_SAMPLED:
+            _SAMPLED.clear()
+        model = _SAMPLED[key] = _build_sampled_plant(arm, theta, dt, draw)
+    return model
+
+
+def _build_sampled_plant(arm, theta: tuple, dt: float, draw: tuple) -> CheckModel:
+    from flexcontrol.linear.system import root_curvature_matrix
+    from flexcontrol.model.plant import state_map
+
+    plant = _variant(arm, dict(draw))
+    A, B = rest_model(plant, theta, dt)
+    sensors = np.zeros((4, 2 * plant.nq))
+    sensors[:2, :2] = np.eye(2)
+    sensors[2:, :plant.nq] = root_curvature_matrix(plant)
+    S = state_map(arm, plant)
+    for a in (A, B, sensors, S):
+        a.setflags(write=False)
+    return CheckModel(arm=plant, A=A, B=B, S=S, sensors=sensors, dt=dt)
+
+
 def _delayed(A, B, Cfull, delay):
     """Closed loop with ``delay`` samples between the controller's torque and the plant."""
     if delay == 0:
@@ -396,9 +428,6 @@ def robust_stability(design, *, spread: PlantSpread = PlantSpread(), samples: in
     >>> r.samples, 0.0 <= r.fraction_stable <= 1.0
     (4, True)
     """
-    from flexcontrol.linear.system import root_curvature_matrix
-    from flexcontrol.model.plant import state_map
-
     rng = np.random.default_rng(seed)
     stable, worst, worst_draw = 0, -math.inf, {}
     dt = 1.0 / design.rate
@@ -406,12 +435,8 @@ def robust_stability(design, *, spread: PlantSpread = PlantSpread(), samples: in
         draw = {"payload": float(rng.uniform(*spread.payload)), "ei1": float(rng.uniform(*spread.stiffness)),
                 "ei2": float(rng.uniform(*spread.stiffness)), "modes": int(rng.integers(spread.modes[0], spread.modes[1] + 1)),
                 "damping": float(rng.uniform(*spread.damping)), "delay": int(rng.integers(spread.delay[0], spread.delay[1] + 1))}
-        plant = _variant(design.arm, draw)
-        A, B = rest_model(plant, design.theta, dt)
-        sensors = np.zeros((4, 2 * plant.nq))
-        sensors[:2, :2] = np.eye(2)
-        sensors[2:, :plant.nq] = root_curvature_matrix(plant)
-        model = CheckModel(arm=plant, A=A, B=B, S=state_map(design.arm, plant), sensors=sensors, dt=dt)
+        model = _sampled_plant(design.arm, tuple(float(v) for v in np.ravel(design.theta)), dt,
+                               tuple((k, v) for k, v in sorted(draw.items()) if k != "delay"))
         loop = plant_loop(design, model)
         r = float(np.max(np.abs(np.linalg.eigvals(_delayed(loop.A, loop.B, loop.C, draw["delay"])))))
         stable += r < 1.0 + RADIUS_TOLERANCE

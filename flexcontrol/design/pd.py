@@ -119,9 +119,22 @@ def tune_pd(arm: Arm, theta=(0.0, 0.0), *, rate: float = DEFAULT_RATE, min_phase
     >>> bool(info["min_damping"] >= 0.05)
     True
     """
-    from flexcontrol.design.margins import loop_margins
+    key = (repr(arm.parameters), arm.model, tuple(float(v) for v in np.ravel(theta)), float(rate),
+           float(min_phase_margin_deg), None if output is None else np.asarray(output, dtype=float).tobytes())
+    if key not in _TUNED:      # the rule is a pure function of its arguments: tuned once per process
+        if len(_TUNED) >= 64:
+            _TUNED.clear()
+        _TUNED[key] = _tune_pd(arm, theta, rate, min_phase_margin_deg, output)
+    kp, kd, info = _TUNED[key]
+    return kp.copy(), kd.copy(), {k: list(v) if isinstance(v, list) else v for k, v in info.items()}
 
+
+_TUNED: dict = {}
+
+
+def _tune_pd(arm: Arm, theta, rate: float, min_phase_margin_deg: float, output):
     from flexcontrol.design.base import refined_model
+    from flexcontrol.design.margins import loop_margins
 
     lm = linearize_matrices(arm, theta, dt=1.0 / rate)
     refined = refined_model(arm, theta, rate)
