@@ -45,6 +45,9 @@ from flexcontrol.viz.plotting import color_for, figure_legend, pyplot, style_for
 
 NAME = "controller-comparison"
 TITLE = "Controller comparison on the exact plant"
+#: Relative cost, for the order in which `study all` starts the single studies (flexcontrol.studies.batch).
+COST = 5.0
+TIMED = True  # real-time verdicts: runs with the machine to itself (flexcontrol.studies.batch)
 
 #: Torque limit (N m) when the arm declares none: of the order of the benchmark's actuators.
 DEFAULT_TORQUE_LIMIT = (2.0, 1.0)

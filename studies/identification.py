@@ -62,6 +62,7 @@ from flexcontrol.studies.framework import StudyError, StudyResult, run_cases, sa
 
 NAME = "identification"
 TITLE = "Identification from measured joint data"
+SWEEPS = True  # its fits spread over the pool (flexcontrol.studies.batch)
 
 #: Record length (quick, full), s, and sample interval, s.
 RECORD = (6.0, 8.0)

@@ -46,6 +46,8 @@ from flexcontrol.viz.plotting import figure_legend, pyplot, style_at
 
 NAME = "model-fidelity"
 TITLE = "Model fidelity at speed: axial shortening and the finite-element arm"
+#: Relative cost, for the order in which `study all` starts the single studies (flexcontrol.studies.batch).
+COST = 3.0
 
 #: Shoulder rates of the steady-rotation analysis, rad/s.
 OMEGAS = tuple(np.round(np.linspace(0.0, 8.0, 33), 6))

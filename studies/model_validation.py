@@ -29,6 +29,7 @@ from flexcontrol.studies.framework import StudyResult, run_cases, save_figure_pa
 
 NAME = "model-validation"
 TITLE = "Model validation"
+SWEEPS = True  # its cases spread over the pool (flexcontrol.studies.batch)
 
 #: Seed of the random states of the model-vs-derivation comparison.
 SEED = 20240601

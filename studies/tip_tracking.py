@@ -56,6 +56,9 @@ from flexcontrol.design.verdicts import PerformanceRules
 
 NAME = "tip-tracking"
 TITLE = "Tip tracking of a planned manoeuvre by every controller"
+#: Relative cost, for the order in which `study all` starts the single studies (flexcontrol.studies.batch).
+COST = 2.0
+TIMED = True  # real-time verdicts: runs with the machine to itself (flexcontrol.studies.batch)
 
 _C = math.cos(math.pi / 4)
 #: Tip path: start and end (m) and duration of the move (s).

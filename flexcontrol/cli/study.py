@@ -90,6 +90,8 @@ def _known(name: str) -> None:
 
 
 def _run(names: list[str], preset, params, out: Path, quick: bool, executor: str, scheduler, workers=None) -> None:
+    from flexcontrol.studies.batch import run_studies
+    from flexcontrol.studies.executors import default_workers
     from flexcontrol.studies.framework import check_executor, check_workers, run_study
 
     check_executor(executor, scheduler)
@@ -98,16 +100,27 @@ def _run(names: list[str], preset, params, out: Path, quick: bool, executor: str
     failed = []
     import time
 
+    def done(name, status, success, message, wall):
+        typer.echo(f"{name}\t{status}\t{out / name}")
+        info(f"{name}: {status}: {message} ({wall:.1f} s)")
+        if not success:
+            failed.append(name)
+
     with _progress() as bar, _compile_messages():
-        for name in names:
-            started = time.perf_counter()
+        def one(name):
             with heartbeat(f"study {name}"):
                 res = run_study(name, arm, out, quick=quick, progress=bar(name), executor=executor,
                                 scheduler=scheduler, workers=workers)
-            typer.echo(f"{name}\t{res.status}\t{out / name}")
-            info(f"{name}: {res.status}: {res.message} ({time.perf_counter() - started:.1f} s)")
-            if not res.success:
-                failed.append(name)
+            return res.status, res.success, res.message
+
+        n_workers = default_workers() if workers is None else workers
+        if len(names) > 1 and executor == "local" and n_workers > 1:
+            run_studies(names, arm, out, quick=quick, workers=n_workers, on_done=done, run_one=one,
+                        messages=not quiet(), around=heartbeat)
+        else:
+            for name in names:
+                started = time.perf_counter()
+                done(name, *one(name), time.perf_counter() - started)
     if failed:
         info(f"checks failed in: {', '.join(failed)}")
         raise typer.Exit(1)

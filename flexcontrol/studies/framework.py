@@ -223,7 +223,7 @@ def _discover() -> dict[str, Study]:
 
 #: Order in which studies are listed, run by ``study all`` and typeset in reports.
 STUDY_ORDER = ("model-validation", "model-validity", "model-fidelity", "open-loop-response", "configuration-dependence", "controller-comparison",
-               "tip-tracking", "robustness")
+               "tip-tracking", "robustness", "identification")
 
 
 class _Registry(Mapping):
