@@ -1,53 +1,41 @@
 """Identification from measured joint data: arms that are not the preset, fitted from the preset.
 
 A practitioner's check of :mod:`flexcontrol.identify`. Each true arm (``TRUE_ARMS``) differs from
-the study's arm (the start of every fit) in its links' flexural rigidity EI, its payload, its
-modal damping and, for one, its joint friction. A record of it is made as on a real arm:
+the study's arm (the start of every fit) in EI per link, payload and modal damping, and, for
+some, joint friction or hub inertias. A record of it is made as on a real arm: the excitation of
+:func:`flexcontrol.identify.design_excitation` sized on the *start* arm (``RECORD`` s at ``STEP``
+s), simulated open loop on a plant richer than the fit's model (``exact:3``, or the
+finite-element arm ``fem:FEM_ELEMENTS`` when its extra is installed: damping proportional to
+stiffness), read by :func:`flexcontrol.design.measurement_model` (white noise of
+``ENCODER_NOISE`` rad, then ``ENCODER_BITS``-bit counts).
 
-* the excitation is :func:`flexcontrol.identify.design_excitation` sized on the *start* arm
-  (the true arm is unknown when the experiment is planned), ``RECORD`` s at ``STEP`` s;
-* the true arm is simulated open loop under it on a plant richer than the fit's model: the exact
-  model with three modes per link (``exact:3``) or, when the finite-element extra is installed,
-  the finite-element arm (``fem:FEM_ELEMENTS``: cable elements in Exudyn, damping proportional
-  to stiffness);
-* the joint angles are read by :func:`flexcontrol.design.measurement_model`: white Gaussian
-  noise of ``ENCODER_NOISE`` rad, then quantised to the counts of a ``ENCODER_BITS``-bit encoder.
+:func:`flexcontrol.identify.identify` fits EI per link, the payload mass and one damping ratio
+(with friction: each joint's viscous and Coulomb friction; with other hubs: their inertias) on
+the start arm's own model (explicit, two modes per link on the preset), at most
+``MAX_EVALUATIONS`` simulations (``FRICTION_EVALUATIONS`` with friction). Each fit is a case of
+:func:`run_cases` (pool, Dask, resume); the quick variant fits arm (a) on a shorter record.
 
-:func:`flexcontrol.identify.identify` then fits EI per link, the payload mass and one modal
-damping ratio (and, for the friction arm, each joint's viscous and Coulomb friction) with the
-start arm's own model (the explicit model with two modes per link on the preset), at most
-``MAX_EVALUATIONS`` simulations (``FRICTION_EVALUATIONS`` with friction: nine simulations an
-iteration). Each fit is one case of :func:`run_cases` (pool, Dask, resume); the quick variant
-fits arm (a) alone on a shorter record.
+Arms (c) (friction) and (e) (hub inertias) are fitted on the exact model without shortening with
+``FRICTION_FIT_MODES`` modes per link, from the start arm's numbers, and checked; their twins (c')
+and (e') on the start arm's model are reported, not checked. With those unknowns the explicit
+two-mode model's truncation error is absorbed by EI2 and the payload: (c') came out 10 % high and
+low on them, where a record of the explicit model itself is recovered to 0.01 %. A fit model at
+least as rich as the plant recovers every unknown.
 
-The friction arm is fitted twice. With joint friction among the unknowns, the explicit two-mode
-model's truncation error (against the three-mode exact plant) is absorbed by EI2 and the payload:
-on the same record EI2 came out 10 % high and the payload 10 % low, where a fit of the same
-record made on the explicit model itself recovers every unknown to 0.01 %. So arm (c) is fitted on
-the exact model without the shortening with ``FRICTION_FIT_MODES`` modes per link (the start
-arm's numbers: a fit model at least as rich as the plant; checked), and its twin (c') on the start
-arm's own model (reported, not checked: the limit of the cheaper fit model with friction). The
-designs of the validation all use the start arm's model, with the fitted numbers.
+The purpose of a fit is a better controller: for each arm the default LQR is designed on the
+fitted arm, on the true parameters and on the start arm (all with the start arm's model, without
+joint friction, which a linear design would take for its smoothing slope at rest), and each runs
+the rest-to-rest move ``MOVE`` on the true plant (tip settling time, residual vibration).
 
-The purpose of a fit is a better controller. For each true arm the default LQR
-(:func:`flexcontrol.build_controller`) is designed three times, on the fitted arm, on the true
-parameters (with the fit's model) and on the start arm, each without joint friction (a linear
-design would take Coulomb friction for its smoothing slope at rest), and each runs the same
-rest-to-rest move ``MOVE`` on the true plant (:func:`flexcontrol.design.manoeuvre_metrics`: tip settling
-time, residual vibration).
-
-Checks, on every arm whose record comes from ``exact:3`` (``TOLERANCES``): EI within 3 %, payload
-within 5 %, damping within 30 %, friction coefficients within 30 %. The fitted model has two
-modes per link and the truncated explicit inertia; the plant has three and the exact one: the
-estimates carry that model error, measured at about 1 % on EI and 2 % on the payload with a
-20 s record (``flexcontrol.identify.fit``); the tolerances are a few times it. Damping and
-friction dissipate little energy over a record (a 1 % ratio, mN m of friction), so their
-estimates are the first to absorb model error: 30 %. The finite-element arm is reported
-against the same tolerances, not checked (``CHECKED_PLANT``): its damping is stiffness
-proportional (a higher mode is damped more), which one modal ratio cannot represent, so its
-estimates measure how far the fit goes beyond its model, and its damping ratio is not judged
-at all. A design from the fitted arm passes when it settles the tip on the true plant within
-``SETTLE_TOL`` of the settling time of the design from the true parameters.
+Checks on the arms recorded on ``exact:3`` (``TOLERANCES``): EI within 3 %, payload 5 %, damping
+30 %, friction coefficients 30 %, hub inertias 3 % (an inertia enters the frequencies as EI does,
+through a square root). The explicit fit model carries the exact plant's model error, about 1 % on
+EI and 2 % on the payload with a 20 s record (``flexcontrol.identify.fit``): the tolerances are a
+few times it; damping and friction dissipate little energy over a record, so they absorb model
+error first (30 %). The finite-element arm is reported, not checked (``CHECKED_PLANT``): its
+stiffness-proportional damping is not one modal ratio (not judged at all). A design from the
+fitted arm passes when it settles the tip on the true plant within ``SETTLE_TOL`` of the true
+parameters' design.
 """
 
 from __future__ import annotations
@@ -83,7 +71,8 @@ CHECKED_PLANT = "exact"
 #: explicit two-mode model's truncation error is absorbed by EI2 and the payload).
 FRICTION_FIT_MODES = 3
 #: Relative tolerance of each kind of unknown (the part of its name after the dot).
-TOLERANCES = {"flexural_rigidity": 0.03, "mass": 0.05, "damping": 0.30, "viscous": 0.30, "coulomb": 0.30}
+TOLERANCES = {"flexural_rigidity": 0.03, "mass": 0.05, "damping": 0.30, "viscous": 0.30, "coulomb": 0.30,
+              "inertia": 0.03}
 #: The validation move (rad), its duration and final window (s), and the settling-time tolerance
 #: of the fitted arm's design against the true arm's: relative, and at least SETTLE_FLOOR s.
 MOVE = ((0.0, 0.0), (0.3, 0.3))
@@ -93,7 +82,7 @@ SETTLE_TOL, SETTLE_FLOOR = 0.10, 0.02
 SEED = 20240611
 #: The unknowns in table order.
 UNKNOWNS = ("link1.flexural_rigidity", "link2.flexural_rigidity", "payload.mass", "damping", "joint1.viscous",
-            "joint1.coulomb", "joint2.viscous", "joint2.coulomb")
+            "joint1.coulomb", "joint2.viscous", "joint2.coulomb", "hub1.inertia", "hub2.inertia")
 #: The three designs of the validation, in table order.
 DESIGNS = ("fitted", "true", "start")
 
@@ -121,6 +110,8 @@ class TrueArm:
         arm's parameters; None: the start arm's own model and modes.
     judged : bool
         Whether the arm's estimates and design are checks (False: reported beside a judged twin).
+    hubs : (float, float) or None
+        Factors on the start arm's hub inertias; the fit then estimates them.
     """
 
     key: str
@@ -132,6 +123,7 @@ class TrueArm:
     plant: str = PLANT
     fit: str | None = None
     judged: bool = True
+    hubs: tuple[float, float] | None = None
 
 
 #: The true arms: (a) is the quick variant's.
@@ -143,6 +135,9 @@ TRUE_ARMS = (
     TrueArm("c'", "as (c), fitted on the start arm's model", (0.9, 1.0), 1.2, 0.01,
             ((0.004, 0.003), (0.001, 0.001)), judged=False),
     TrueArm("d", "as (a)", (1.0, 0.85), 1.5, 0.01, plant=f"fem:{FEM_ELEMENTS}"),
+    TrueArm("e", "as (a), hub inertias x0.8 and x1.25; fitted on exact-no-shortening:3", (1.0, 0.85), 1.5, 0.01,
+            hubs=(0.8, 1.25), fit=f"exact-no-shortening:{FRICTION_FIT_MODES}"),
+    TrueArm("e'", "as (e), fitted on the start arm's model", (1.0, 0.85), 1.5, 0.01, hubs=(0.8, 1.25), judged=False),
 )
 
 
@@ -163,6 +158,9 @@ def true_parameters(p, spec: dict):
     if spec.get("friction"):
         (b1, c1), (b2, c2) = spec["friction"]
         out = replace(out, joint1=JointFriction(viscous=b1, coulomb=c1), joint2=JointFriction(viscous=b2, coulomb=c2))
+    if spec.get("hubs"):
+        out = replace(out, hub1=replace(p.hub1, inertia=spec["hubs"][0] * p.hub1.inertia),
+                      hub2=replace(p.hub2, inertia=spec["hubs"][1] * p.hub2.inertia))
     return out
 
 
@@ -174,6 +172,8 @@ def truth_values(p, spec: dict) -> dict:
     if spec.get("friction"):
         for k in ("joint1", "joint2"):
             out[f"{k}.viscous"], out[f"{k}.coulomb"] = getattr(t, k).viscous, getattr(t, k).coulomb
+    if spec.get("hubs"):
+        out["hub1.inertia"], out["hub2.inertia"] = t.hub1.inertia, t.hub2.inertia
     return out
 
 
@@ -248,7 +248,8 @@ def fit_case(case: dict) -> dict:
     exc = design_excitation(start, case["duration"], step=STEP)
     record, _ = measure(plant, exc, case["seed"])
     record_s = time.perf_counter() - began
-    fit = identify(record, fit_arm, friction=bool(case.get("friction")), max_evaluations=case["max_evaluations"])
+    fit = identify(record, fit_arm, friction=bool(case.get("friction")), hubs=bool(case.get("hubs")),
+                   max_evaluations=case["max_evaluations"])
     truth = true_parameters(p, case)
     limit = tuple(p.limits.torque) if p.limits.torque is not None else TORQUE_LIMIT
     from flexcontrol.model.parameters import with_modes
@@ -511,7 +512,7 @@ def _texts(arm, specs, results, checks, quick: bool) -> tuple[str, list]:
              f"{1 / STEP:g} Hz, read through encoders with white noise of {ENCODER_NOISE:g} rad and {ENCODER_BITS}-bit "
              f"counts ({q:.3g} rad); the fit starts from the study's arm and uses its model (arm (c): the exact model without shortening, {FRICTION_FIT_MODES} modes per link, from the same numbers; see the findings).")
     kinds = [("flexural_rigidity", "EI"), ("mass", "payload"), ("damping", "damping"), ("viscous", "viscous friction"),
-             ("coulomb", "Coulomb friction")]
+             ("coulomb", "Coulomb friction"), ("inertia", "hub inertia")]
     worst = [(lab, *_largest(specs, results, k), TOLERANCES[k]) for k, lab in kinds]
     acc = "Largest errors on the exact-plant arms: " + "; ".join(
         f"{lab} {e:.2f} % at {where} (tolerance {100 * tol:g} %)" for lab, e, where, tol in worst if where != "-") + "."

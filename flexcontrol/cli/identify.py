@@ -83,6 +83,9 @@ def identify_cmd(
     out: Path = typer.Option(..., "--out", "-o", help="Fitted parameter file (.toml)."),
     damping: str = typer.Option("all", "--damping", help="Damping estimated: all (one ratio) or per-link."),
     friction: bool = typer.Option(False, "--friction", help="Also estimate each joint's viscous and Coulomb friction."),
+    hubs: bool = typer.Option(False, "--hubs", help="Also estimate each hub's rotary inertia."),
+    model: str = typer.Option("explicit", "--model", help="Fit model: explicit, exact[:N] or exact-no-shortening[:N] "
+                                                          "(N modes per link), from the start parameters."),
     max_evaluations: int = typer.Option(300, "--max-evaluations", help="Most simulations of the fit."),
     start: str = typer.Option("arm", "--start", help="Start of the fit: arm (the --params values) or frf "
                                                      "(EI, payload and damping from the record's resonances)."),
@@ -121,13 +124,23 @@ def identify_cmd(
         fail(f"--curvature-weight must be a finite number >= 0 (got {curvature_weight})")
     if gauge_offset is not None and not all(math.isfinite(c) and c != 0 for c in gauge_offset):
         fail(f"--gauge-offset must be two finite non-zero distances in m (got {list(gauge_offset)})")
+    if model.startswith("fem") or model.endswith(".toml"):
+        fail(f"--model must be explicit, exact[:N] or exact-no-shortening[:N] (got {model!r})")
     record = read_record(data, gauge_offset=gauge_offset)
     arm = load_arm(preset, params)
+    if model != "explicit":
+        from flexcontrol.errors import InputError
+        from flexcontrol.model.plant import plant_from_spec
+
+        try:
+            arm = plant_from_spec(arm, model)
+        except InputError as err:
+            fail(f"--model {err.reason} (got {model!r})")
     info(f"identify: {len(record.t)} samples over {record.duration:g} s on the {arm.model} model "
          f"({'+'.join(str(m.n) for m in arm.modes)} modes) ...")
     with heartbeat("identify"):
         fit = identify(record, arm, damping=damping, friction=friction, max_evaluations=max_evaluations,
-                       start=start, curvature_weight=curvature_weight)
+                       start=start, curvature_weight=curvature_weight, hubs=hubs)
     atomic_write_text(out, fit.parameters.to_toml())
     if plot is not None:
         from flexcontrol.viz.identification_plots import plot_identification

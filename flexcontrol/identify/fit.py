@@ -123,12 +123,13 @@ class Identification:
 class _Problem:
     """Scaled unknowns <-> arm, and the residual of one candidate."""
 
-    def __init__(self, arm, record: JointRecord, damping: str, friction: bool = False, curvature_weight: float = 1.0):
+    def __init__(self, arm, record: JointRecord, damping: str, friction: bool = False, curvature_weight: float = 1.0,
+                 hubs: bool = False):
         from flexcontrol.model.arm import Arm
 
         self.arm, self.record, self.per_link = arm, record, damping == "per-link"
         self.base = arm.parameters
-        self.unknowns = unknowns_for(self.base, damping=damping, friction=friction)
+        self.unknowns = unknowns_for(self.base, damping=damping, friction=friction, hubs=hubs)
         lo = np.array([u.scaled(u.bounds[0]) for u in self.unknowns])
         hi = np.array([u.scaled(u.bounds[1]) for u in self.unknowns])
         self.bounds = (lo, hi)
@@ -249,7 +250,7 @@ def _covariance(prob: _Problem, sol):
 
 def identify(record: JointRecord, arm, *, damping: str = "all", friction: bool = False,
              max_evaluations: int = 200, progress=None, start: str = "arm",
-             curvature_weight: float = 1.0) -> Identification:
+             curvature_weight: float = 1.0, hubs: bool = False) -> Identification:
     """Estimate EI per link, the payload mass, modal damping (and joint friction) from a joint
     record.
 
@@ -281,6 +282,8 @@ def identify(record: JointRecord, arm, *, damping: str = "all", friction: bool =
         channel's error is scaled by ``curvature_weight * s_theta / s_kappa_i`` (the RMS of the
         measured angles over that channel's RMS, both about their first sample), so that a
         relative error weighs alike in every channel; 0 fits the joint angles only.
+    hubs : bool
+        Also estimate each hub's rotary inertia (kg m^2).
 
     Returns
     -------
@@ -297,7 +300,7 @@ def identify(record: JointRecord, arm, *, damping: str = "all", friction: bool =
         raise InputError("start", start, f"must be one of {', '.join(STARTS)}")
     curvature_weight = nonnegative("curvature_weight", curvature_weight)
     started = time.perf_counter()
-    prob = _Problem(arm, record, damping, friction=bool(friction), curvature_weight=curvature_weight)
+    prob = _Problem(arm, record, damping, friction=bool(friction), curvature_weight=curvature_weight, hubs=bool(hubs))
     frf_info = _frf_start(prob, record, arm, damping) if start == "frf" else None
 
     x, stages = prob.x0, []

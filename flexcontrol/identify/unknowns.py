@@ -12,6 +12,8 @@ damping (or damping.linkN)  (ratio)      the start's largest ratio, else 0.005; 
 joint1/2.viscous            N m s/rad    the start's, else 1e-4; 1e-8 to 10
 joint1/2.coulomb            N m          the start's, else 1e-4; 1e-8 to 10 (stiction keeps its
                                          ratio to Coulomb friction)
+hub1/2.inertia              kg m^2       the start's, at least a tenth of the link's own joint
+                                         inertia; 0.1 to 10 times
 ==========================  ===========  ==========================================================
 """
 
@@ -75,7 +77,7 @@ def _factor(name, unit, start, ref, setter) -> Unknown:
     return Unknown(name, unit, start, ref, (FACTOR_BOUNDS[0] * ref, FACTOR_BOUNDS[1] * ref), setter)
 
 
-def unknowns_for(p, *, damping: str = "all", friction: bool = False) -> list[Unknown]:
+def unknowns_for(p, *, damping: str = "all", friction: bool = False, hubs: bool = False) -> list[Unknown]:
     """The unknowns of a fit from start parameters ``p`` (see the module's table).
 
     Parameters
@@ -86,6 +88,8 @@ def unknowns_for(p, *, damping: str = "all", friction: bool = False) -> list[Unk
         One damping ratio for every mode, or one per link.
     friction : bool
         Also estimate each joint's viscous and Coulomb friction.
+    hubs : bool
+        Also estimate each hub's rotary inertia.
 
     Returns
     -------
@@ -112,4 +116,9 @@ def unknowns_for(p, *, damping: str = "all", friction: bool = False) -> list[Unk
             out.append(Unknown(f"{k}.viscous", "N m s/rad", b, b, FRICTION_BOUNDS,
                                lambda q, v, k=k: _link(q, k, viscous=float(v))))
             out.append(Unknown(f"{k}.coulomb", "N m", c, c, FRICTION_BOUNDS, _set_coulomb(k, ratio)))
+    if hubs:
+        for k, link in (("hub1", p.link1), ("hub2", p.link2)):
+            j = getattr(p, k).inertia
+            out.append(_factor(f"{k}.inertia", "kg m^2", j, max(j, 0.1 * link.joint_inertia),
+                               lambda q, v, k=k: _link(q, k, inertia=float(v))))
     return out

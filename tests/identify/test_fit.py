@@ -169,3 +169,30 @@ def test_cli_writes_the_fit_report_and_refuses_outputs_onto_inputs(tmp_path):
     same = run("-o", str(start), "--params", str(start))
     assert same.returncode == 2 and "is the --params input file" in same.stderr and "Traceback" not in same.stderr
     assert start.read_text() == before
+
+
+def test_hub_inertias_are_identified_with_the_rest():
+    """A record of the explicit arm (no model error) with hub inertias x0.8 and x1.25 besides EI2
+    x0.85 and a 0.15 kg payload, with 1e-4 rad encoder noise: every unknown within 1 % (measured
+    0.01 to 0.8 %; the noise and the record's length set the scatter)."""
+    import flexcontrol as fc
+    from flexcontrol.design import measurement_model
+    from flexcontrol.identify import design_excitation
+    from flexcontrol.identify.data import held
+
+    start = fc.Arm.from_preset()
+    p = start.parameters
+    truth = dataclasses.replace(p, link2=dataclasses.replace(p.link2, flexural_rigidity=0.85, damping=(0.01, 0.01)),
+                                link1=dataclasses.replace(p.link1, damping=(0.01, 0.01)),
+                                payload=dataclasses.replace(p.payload, mass=0.15),
+                                hub1=dataclasses.replace(p.hub1, inertia=0.8 * p.hub1.inertia),
+                                hub2=dataclasses.replace(p.hub2, inertia=1.25 * p.hub2.inertia))
+    exc = design_excitation(start, 8.0)
+    tr = fc.simulate(fc.Arm(truth), np.zeros(6), duration=exc.duration - exc.step, torque=held(exc.t, exc.u), dt=exc.step)
+    sensor = measurement_model(start, noise_std=(1e-4, 1e-4, 0.0, 0.0), seed=5, rate=1.0 / exc.step)
+    theta = np.array([sensor(t, np.r_[q, qd])[:2] for t, q, qd in zip(tr.t, tr.q, tr.qd)])
+    fit = identify(JointRecord(tr.t, theta, tr.u[:len(tr.t)]), start, hubs=True, max_evaluations=200)
+    true = {"link1.flexural_rigidity": 1.0, "link2.flexural_rigidity": 0.85, "payload.mass": 0.15, "damping": 0.01,
+            "hub1.inertia": truth.hub1.inertia, "hub2.inertia": truth.hub2.inertia}
+    for k, v in true.items():
+        assert fit.estimates[k] == pytest.approx(v, rel=0.01), k
