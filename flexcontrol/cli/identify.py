@@ -128,14 +128,7 @@ def identify_cmd(
         fail(f"--model must be explicit, exact[:N] or exact-no-shortening[:N] (got {model!r})")
     record = read_record(data, gauge_offset=gauge_offset)
     arm = load_arm(preset, params)
-    if model != "explicit":
-        from flexcontrol.errors import InputError
-        from flexcontrol.model.plant import plant_from_spec
-
-        try:
-            arm = plant_from_spec(arm, model)
-        except InputError as err:
-            fail(f"--model {err.reason} (got {model!r})")
+    arm = _fit_model(arm, model)
     info(f"identify: {len(record.t)} samples over {record.duration:g} s on the {arm.model} model "
          f"({'+'.join(str(m.n) for m in arm.modes)} modes) ...")
     with heartbeat("identify"):
@@ -152,6 +145,25 @@ def identify_cmd(
     if json_:
         typer.echo(to_json({**fit.to_dict(), "out": str(out)}))
         return
+    _print_fit(fit, out, plot)
+
+
+def _fit_model(arm, model: str):
+    """The start arm on the fit model ``model`` (``explicit``, ``exact[:N]``, ...)."""
+    if model == "explicit":
+        return arm
+    from flexcontrol.errors import InputError
+    from flexcontrol.model.plant import plant_from_spec
+
+    try:
+        return plant_from_spec(arm, model)
+    except InputError as err:
+        fail(f"--model {err.reason} (got {model!r})")
+        raise
+
+
+def _print_fit(fit, out: Path, plot: Optional[Path]) -> None:
+    """The estimates with their standard errors, the FRF start, residuals and cost."""
     units = fit.info["units"]
     rows = [(f"{k} (start {_number(fit.start[k])})", f"{_number(v)} +- {_number(fit.standard_errors[k])}",
              units.get(k, "")) for k, v in fit.estimates.items()]
