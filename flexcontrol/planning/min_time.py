@@ -31,8 +31,8 @@ Examples
 >>> from flexcontrol.planning.paths import line
 >>> c = math.cos(math.pi / 4)
 >>> path = line((0.4 * c, 0.4 * c), (0.8 * c, 0.8 * c), 1.5)   # needs 0.47 N m on joint 1 in 1.5 s
->>> r = shortest_duration(Arm.from_preset(model="exact"), path, low=1.5, high=2.5, rel_tol=0.2,
-...                       torque_limit=(0.3, 1.0))
+>>> r = shortest_duration(Arm.from_preset(model="exact"), path, low=1.5, high=2.5, rel_tol=0.5,
+...                       torque_limit=(0.3, 1.0))          # a coarse bracket: two plans
 >>> r.success, 1.5 <= r.infeasible_below < r.duration <= 2.5
 (True, True)
 """
