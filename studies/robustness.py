@@ -16,8 +16,9 @@ sensor noise (LQG)         a new noise seed per run
 =========================  =========================================================
 
 The Monte Carlo plants are the exact model without the links' axial shortening
-(``MC_MODEL``): every drawn plant is a new compiled model, and the shortening's quartic kinetic
-energy makes each compilation and run ten times dearer (the full sweep would take hours). The
+(``MC_MODEL``): the shortening's quartic kinetic energy makes each evaluation of the model four
+times dearer (2.1 against 0.53 us a state with three modes per link; every drawn plant shares its
+mode count's compiled library, :mod:`flexcontrol.model.parametric`). The
 manoeuvre is slow: at 1 rad/s of shoulder rate the first flexible frequency with the joints held
 is 0.442 Hz with the shortening and 0.427 Hz without (0.438 Hz at rest; the model-fidelity
 study), so the omission shifts it by 3.5 %; the planned moves on plant corners below use the
