@@ -52,11 +52,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
 from flexcontrol.errors import ParameterError
+from flexcontrol.model.loads import _value as _checked
+from flexcontrol.model.loads import table_from
 
 __all__ = ["Actuator", "actuator_from", "rotor_inertia_matrix", "torque_limits", "torque_lag_rates",
            "actuator_toml"]
@@ -65,15 +67,8 @@ _KEYS = {"gear_ratio", "rotor_inertia", "torque_constant", "current_limit", "cur
 
 
 def _value(name: str, v: Any, *, positive: bool, optional: bool = False) -> float | None:
-    if v is None and optional:
-        return None
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise ParameterError(name, v, "must be a finite number")
-    if v < 0 or (positive and v == 0):
-        raise ParameterError(name, v, "must be > 0" if positive else "must be >= 0")
-    if v != 0 and not 1e-12 <= abs(v) <= 1e12:
-        raise ParameterError(name, v, "must lie between 1e-12 and 1e+12 in SI units")
-    return float(v)
+    """:func:`flexcontrol.model.loads._value` (a finite SI number in range), or None if optional."""
+    return None if v is None and optional else _checked(name, v, positive=positive)
 
 
 @dataclass(frozen=True)
@@ -144,18 +139,7 @@ class Actuator:
 
 def actuator_from(data: Any, key: str) -> Actuator:
     """The :class:`Actuator` of table ``key`` of a parameter file (absent: an ideal torque source)."""
-    if data is None:
-        return Actuator()
-    if not isinstance(data, Mapping):
-        raise ParameterError(key, data, "must be a table")
-    unknown = sorted(set(data) - _KEYS)
-    if unknown:
-        raise ParameterError(f"{key}.{unknown[0]}"[:80], "unknown key",
-                             f"is not a parameter (known: {', '.join(sorted(_KEYS))})")
-    try:
-        return Actuator(**dict(data))
-    except ParameterError as err:
-        raise ParameterError(f"{key}.{err.field}", err.value, err.reason) from None
+    return table_from(data, key, Actuator, _KEYS)
 
 
 _UNITS = {"gear_ratio": "motor turns per joint turn", "rotor_inertia": "kg m^2, motor side",

@@ -123,16 +123,22 @@ class JointFriction:
 
 def friction_from(data: Any, key: str) -> JointFriction:
     """The :class:`JointFriction` of table ``key`` of a parameter file (absent: frictionless)."""
+    return table_from(data, key, JointFriction, _FRICTION_KEYS)
+
+
+def table_from(data: Any, key: str, cls: type, keys: set[str]):
+    """``cls(**data)`` from table ``key`` of a parameter file with the keys ``keys`` (absent:
+    ``cls()``); an error names ``key.field``."""
     if data is None:
-        return JointFriction()
+        return cls()
     if not isinstance(data, Mapping):
         raise ParameterError(key, data, "must be a table")
-    unknown = sorted(set(data) - _FRICTION_KEYS)
+    unknown = sorted(set(data) - keys)
     if unknown:
         raise ParameterError(f"{key}.{unknown[0]}"[:80], "unknown key",
-                             f"is not a parameter (known: {', '.join(sorted(_FRICTION_KEYS))})")
+                             f"is not a parameter (known: {', '.join(sorted(keys))})")
     try:
-        return JointFriction(**dict(data))
+        return cls(**dict(data))
     except ParameterError as err:
         raise ParameterError(f"{key}.{err.field}", err.value, err.reason) from None
 
