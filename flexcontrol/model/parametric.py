@@ -45,11 +45,12 @@ def library(arm) -> tuple[tuple, str, object, np.ndarray]:
         names = tuple(sorted(arm.coefficients))
         return (("explicit-parametric", names), "fc_model_explicit_parametric",
                 lambda: explicit_functions(names), explicit_parameters(arm))
-    layout, _ = _pack(_constants(arm))
+    layout, values = _pack(_constants(arm))          # the mode integrals once: layout and numbers
     n = tuple(m.n for m in arm.modes)
-    tag = arm.model.replace("-", "_")
+    tag, shortening = arm.model.replace("-", "_"), arm.shortening
     return ((arm.model + "-parametric", n, layout), f"fc_model_{tag}_parametric_{n[0]}_{n[1]}",
-            lambda: exact_parametric_functions(layout, n, arm.shortening), exact_parameters(arm))
+            lambda: exact_parametric_functions(layout, n, shortening),
+            np.concatenate([values, _tail(arm)]).astype(float))
 
 
 def _constants(arm) -> dict:
