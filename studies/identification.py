@@ -106,12 +106,11 @@ class TrueArm:
     plant : str
         Plant specification of the record.
     fit : str or None
-        Model of the fit, ``KIND:N`` (a model kind with N modes per link) built from the start
-        arm's parameters; None: the start arm's own model and modes.
+        Fit model ``KIND:N`` built from the start arm's parameters (None: the start arm's own).
     judged : bool
         Whether the arm's estimates and design are checks (False: reported beside a judged twin).
     hubs : (float, float) or None
-        Factors on the start arm's hub inertias; the fit then estimates them.
+        Factors on the start hub inertias (then estimated).
     """
 
     key: str
@@ -231,14 +230,13 @@ def fit_case(case: dict) -> dict:
 
     from flexcontrol import Arm, ArmParameters
     from flexcontrol.identify import design_excitation, identify
+    from flexcontrol.model.parameters import with_modes
     from flexcontrol.studies.setup import TORQUE_LIMIT
 
     start = Arm(ArmParameters.from_dict(case["start"]), model=case["model"])
     p = start.parameters
     fit_arm = start
     if case.get("fit"):
-        from flexcontrol.model.parameters import with_modes
-
         kind, n = case["fit"].split(":")
         fit_arm = Arm(with_modes(p, int(n)), model=kind)
     plant = true_plant(p, case)
@@ -252,8 +250,6 @@ def fit_case(case: dict) -> dict:
                    max_evaluations=case["max_evaluations"])
     truth = true_parameters(p, case)
     limit = tuple(p.limits.torque) if p.limits.torque is not None else TORQUE_LIMIT
-    from flexcontrol.model.parameters import with_modes
-
     fitted = with_modes(fit.parameters, p.link1.modes)       # the designs all use the start arm's model
     runs = {name: _design_run(q, start.model, plant, limit) for name, q in zip(DESIGNS, (fitted, truth, p))}
     return {"truth": truth_values(p, case), "estimates": fit.estimates, "standard_errors": fit.standard_errors,
@@ -267,7 +263,7 @@ def fit_case(case: dict) -> dict:
 def tolerance(name: str, spec: dict) -> float | None:
     """Relative tolerance of unknown ``name`` on true arm ``spec``; None where it is not judged
     (damping on the finite-element arm, whose damping is not one modal ratio)."""
-    if name == "damping" and not checked(spec):
+    if name == "damping" and spec["plant"].split(":")[0] != CHECKED_PLANT:
         return None
     return TOLERANCES[name.rsplit(".", 1)[-1]]
 
@@ -531,11 +527,14 @@ def _texts(arm, specs, results, checks, quick: bool) -> tuple[str, list]:
     lqr = " ".join(_lqr_text(s, r) for s, r in done)
     ap = arm.parameters
     why = (f"Tolerances: EI {100 * TOLERANCES['flexural_rigidity']:g} %, payload {100 * TOLERANCES['mass']:g} %, "
-           f"damping {100 * TOLERANCES['damping']:g} %, friction {100 * TOLERANCES['viscous']:g} %. The fit's model "
-           f"({arm.model}, {ap.link1.modes} + {ap.link2.modes} modes) is not the plant, so the estimates carry its error "
-           "as well as the noise's; the standard errors measure only the latter, and the errors are larger than them. "
-           "Damping and friction dissipate little energy over a record and are the first to absorb model error.")
-    if any(not checked(s) for s in specs):
+           f"damping {100 * TOLERANCES['damping']:g} %, friction {100 * TOLERANCES['viscous']:g} %, hub inertia "
+           f"{100 * TOLERANCES['inertia']:g} %. The start arm's model ({arm.model}, {ap.link1.modes} + {ap.link2.modes} "
+           "modes) is not the plant, so its estimates carry its error as well as the noise's; the standard errors measure "
+           "only the latter, and the errors are larger than them. Damping and friction dissipate little energy over a "
+           "record and are the first to absorb model error; with friction or hub inertias among the unknowns it shifts "
+           f"EI2 and the payload, so arms (c) and (e) are fitted on exact-no-shortening:{FRICTION_FIT_MODES} and their "
+           "twins (c') and (e') on the start arm's model are reported, not checked.")
+    if any(s["plant"].split(":")[0] != CHECKED_PLANT for s in specs):
         why += (" The finite-element arm's damping is proportional to stiffness (a higher mode is damped more), which "
                 "one modal ratio cannot represent: its estimates are reported against the tolerances, not checked, "
                 "and its damping ratio is not judged.")
