@@ -3,10 +3,11 @@
 :func:`export_rti` writes a self-contained C99 project for a :class:`~flexcontrol.mpc.nonlinear.NonlinearMPC`
 in ``mode="rti"`` on the DAQP QP solver (:class:`~flexcontrol.mpc.dense.DenseQP`, the default):
 
-* ``fc_model.c`` / ``fc_model.h``: CasADi's generated code of the one-sample RK4 shooting map with
-  its exact Jacobians, ``(x, u) -> (x_next, A, B)`` (the same ``rk4_steps`` as the Python
-  controller), and of the model's explicit dynamics ``(x, u) -> dx/dt`` and tip position (the plant
-  of ``mpc_loop``; ``fc_plant_data.h`` and ``fc_loop.h``, shared with the linear MPC's export:
+* ``fc_model.c`` / ``fc_model.h``: CasADi's generated code of the model's ODE with its Jacobian,
+  and on it the one-sample RK4 shooting map with its exact Jacobians, ``(x, u) -> (x_next, A, B)``
+  (the same ``rk4_steps`` and the same C as the Python controller's,
+  :mod:`flexcontrol.mpc.shooting_batch`), and of the model's explicit dynamics
+  ``(x, u) -> dx/dt`` and tip position (the plant of ``mpc_loop``; ``fc_plant_data.h`` and ``fc_loop.h``, shared with the linear MPC's export:
   :mod:`flexcontrol.mpc.codegen_common`);
 * ``fc_rti.c`` / ``fc_rti.h``: condensing, QP data, DAQP solve, shift and fallback in plain C
   (static memory; ``init``, ``prepare``, ``feedback``, ``shift``, ``step``);
@@ -155,17 +156,29 @@ def _data_header(mpc, sizes) -> str:
 
 
 def _model_code(mpc, out: Path) -> dict:
-    """Write ``fc_model.c``/``.h`` (RK4 map with dense Jacobians; the plant's model and tip); work sizes."""
-    import casadi as ca
-
-    from flexcontrol.mpc.base import rk4_step_function
+    """Write ``fc_model.c``/``.h`` (the model's ODE and its Jacobian, the RK4 map with its dense
+    Jacobians built on them, the plant's model and tip); work sizes."""
+    from flexcontrol.mpc.shooting_batch import SENSITIVITY_C, ode_jacobian_function, size_macros
 
     p = mpc.problem
-    F = rk4_step_function(p.arm, p.dt, mpc.rk4_steps)
-    x, u = ca.SX.sym("x", p.nx), ca.SX.sym("u", 2)
-    xn, A, B = F(x, u)
-    Fd = ca.Function("fc_rk4_step", [x, u], [xn, ca.densify(A), ca.densify(B)], ["x", "u"], ["x_next", "A", "B"])
-    return write_model(out, [Fd, *plant_functions(p.arm)])
+    sizes = write_model(out, [ode_jacobian_function(p.arm), *plant_functions(p.arm)])
+    sizes["arg"], sizes["res"] = max(sizes["arg"], 2), max(sizes["res"], 3)
+    signature = "int fc_rk4_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem)"
+    step = (f"\n/* The RK4 shooting map of the controller ({mpc.rk4_steps} steps over {float(p.dt):.17g} s, the "
+            "torque held) with its exact Jacobians: (x, u) -> (x_next, A, B), A and B dense column-major. */\n"
+            + size_macros(p.nx) + SENSITIVITY_C
+            + f"{signature} {{\n  casadi_real S[FC_NX * FC_NZ];\n  int i;\n  (void)mem;\n"
+            f"  if (fc_rk4_sens({mpc.rk4_steps}, {float(p.dt):.17g}, arg[0], arg[1], res[0], S, iw, w)) return 1;\n"
+            "  for (i = 0; i < FC_NX * FC_NX; ++i) res[1][i] = S[i];\n"
+            "  for (i = 0; i < FC_NX * FC_NU; ++i) res[2][i] = S[FC_NX * FC_NX + i];\n"
+            "  return 0;\n}\n#undef FC_NX\n#undef FC_NU\n#undef FC_NZ\n")
+    with open(out / "fc_model.c", "a") as fh:
+        fh.write(step)
+    header = (out / "fc_model.h").read_text()
+    mark = "#ifdef __cplusplus\n} /* extern \"C\" */"
+    (out / "fc_model.h").write_text(header.replace(mark, f"{signature};\n{mark}", 1) if mark in header
+                                    else header + f"{signature};\n")
+    return sizes
 
 
 def export_rti(mpc, out) -> list[Path]:

@@ -61,7 +61,7 @@ class RealTimeIteration:
     @property
     def F(self):
         """The RK4 step with its Jacobians as a CasADi function (compiled on first use: only
-        without the batch library, whose results are bitwise the same, is it needed)."""
+        without the batch library, whose results agree to round-off, is it needed)."""
         if self._F is None:
             p = self.problem
             self._F = rk4_step_function(p.arm, p.dt, self._rk4_steps, compiled=True)
@@ -99,7 +99,7 @@ class RealTimeIteration:
         """Move the plan ``(X (N + 1, nx), U (N, nu))`` one sample on: the next linearisation
         trajectory (last torque held, last state simulated on) and the shifted primal/dual."""
         if self._batch is not None:
-            xN = np.asarray(self._batch(np.asarray(X[-1:], float), np.asarray(U[-1:], float))[0][0]).ravel()
+            xN = self._batch(np.asarray(X[-1:], float), np.asarray(U[-1:], float), jacobians=False)[0]
         else:
             xN = np.asarray(self.F(X[-1], U[-1])[0]).ravel()
         self.Xg = np.vstack([X[1:], xN[None]])

@@ -1,11 +1,20 @@
 """The RK4 shooting map with its Jacobians over a batch of stages, in one compiled call.
 
-:func:`rk4_batch` compiles ``(x, u) -> (x_next, dF/dx, dF/du)`` (:func:`~flexcontrol.mpc.base.rk4_step_function`,
-the same CasADi expression, outputs densified) with a C loop over the stages that writes straight
-into numpy arrays: the real-time iteration's linearisation then costs the generated code's
-arithmetic alone (CasADi's mapped call adds the conversion of its outputs, about a third of the
-preparation on the preset arm). Same code, same compiler flags (``-O2``) as the mapped
-function: the same numbers.
+:func:`rk4_batch` compiles ``(x, u) -> (x_next, dF/dx, dF/du)``, the map of
+:func:`~flexcontrol.mpc.base.rk4_step_function` (``steps`` classical RK4 steps over ``dt`` s with
+the torque held), as a C loop over the stages that writes straight into numpy arrays: the
+real-time iteration's linearisation then costs arithmetic alone.
+
+The generated code is the model's ODE with its Jacobian ``d(xdot)/d(x, u)`` (CasADi, dense); the
+loop carries the sensitivity ``S = dx/d(x0, u)`` through each RK4 stage,
+``dk_i = f_x(x_i) S_i + [0 | f_u(x_i)]`` with ``S_i`` the stage's combination of ``S`` and the
+previous ``dk``, exactly as the stages combine the states: the exact derivative of the discrete
+map (not of the ODE's flow), the same quantity CasADi's ``jacobian`` of the unrolled steps gives,
+evaluated in a different order (agreement to round-off, ``tests/mpc/test_rti_batch.py``). The
+unrolled expression is about ten times larger (35 000 instructions for one step on the preset
+arm, against 3 400 for the ODE and its Jacobian) and grows with ``steps``; it took about 16 s to
+compile per step at ``-O2``, this takes about a second, once per arm (``dt`` and ``steps`` are
+arguments).
 """
 
 from __future__ import annotations
@@ -15,13 +24,91 @@ import weakref
 
 import numpy as np
 
-__all__ = ["rk4_batch"]
+__all__ = ["rk4_batch", "ode_jacobian_function", "SENSITIVITY_C", "size_macros"]
 
 _CACHE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+#: C of one sample of RK4 steps with the sensitivities (see the module docstring); needs
+#: ``fc_ode_jac`` (CasADi: ``(x, u) -> (xdot, d(xdot)/d(x, u))``, dense) and the FC_NX, FC_NU,
+#: FC_NZ = FC_NX + FC_NU macros. ``S`` is column-major ``FC_NX x FC_NZ``: ``A`` then ``B``.
+SENSITIVITY_C = r"""
+static void fc_dk(const casadi_real* J, const casadi_real* S, casadi_real* dk) {
+  /* dk = J_x S + [0 | J_u] (column-major, FC_NX x FC_NZ) */
+  int i, j, l;
+  for (j = 0; j < FC_NZ; ++j) {
+    for (i = 0; i < FC_NX; ++i) dk[i + FC_NX * j] = j >= FC_NX ? J[i + FC_NX * j] : 0.0;
+    for (l = 0; l < FC_NX; ++l) {
+      const casadi_real s = S[l + FC_NX * j];
+      if (s != 0.0) for (i = 0; i < FC_NX; ++i) dk[i + FC_NX * j] += J[i + FC_NX * l] * s;
+    }
+  }
+}
+
+/* steps RK4 steps of dt / steps s from x0 with u held: xn, and S = d(xn)/d(x0, u) unless S is 0 */
+static int fc_rk4_sens(int steps, double dt, const casadi_real* x0, const casadi_real* u, casadi_real* xn,
+                       casadi_real* S, casadi_int* iw, casadi_real* w) {
+  const casadi_real* arg[2]; casadi_real* res[2];
+  casadi_real xs[FC_NX], k[FC_NX], acc[FC_NX], Ss[FC_NX * FC_NZ], dk[FC_NX * FC_NZ], accS[FC_NX * FC_NZ],
+      J[FC_NX * FC_NZ];
+  static const double c[4] = {0.0, 0.5, 0.5, 1.0}, wt[4] = {1.0, 2.0, 2.0, 1.0};
+  const double h = dt / steps;
+  int s, st, i;
+  for (i = 0; i < FC_NX; ++i) xn[i] = x0[i];
+  if (S) {
+    for (i = 0; i < FC_NX * FC_NZ; ++i) S[i] = 0.0;
+    for (i = 0; i < FC_NX; ++i) S[i + FC_NX * i] = 1.0;
+  }
+  for (s = 0; s < steps; ++s) {
+    for (st = 0; st < 4; ++st) {
+      const double a = c[st] * h;
+      for (i = 0; i < FC_NX; ++i) xs[i] = st ? xn[i] + a * k[i] : xn[i];
+      if (S) for (i = 0; i < FC_NX * FC_NZ; ++i) Ss[i] = st ? S[i] + a * dk[i] : S[i];
+      arg[0] = xs; arg[1] = u; res[0] = k; res[1] = S ? J : 0;
+      if (fc_ode_jac(arg, res, iw, w, 0)) return 1;
+      for (i = 0; i < FC_NX; ++i) acc[i] = st ? acc[i] + wt[st] * k[i] : k[i];
+      if (S) {
+        fc_dk(J, Ss, dk);
+        for (i = 0; i < FC_NX * FC_NZ; ++i) accS[i] = st ? accS[i] + wt[st] * dk[i] : dk[i];
+      }
+    }
+    for (i = 0; i < FC_NX; ++i) xn[i] = xn[i] + h / 6.0 * acc[i];
+    if (S) for (i = 0; i < FC_NX * FC_NZ; ++i) S[i] = S[i] + h / 6.0 * accS[i];
+  }
+  return 0;
+}
+"""
+
+_BATCH_C = r"""
+int fc_rk4_batch(int n, int steps, double dt, int jac, const double* X, const double* U, double* xn, double* S) {
+  casadi_int iw[FC_SZ_IW]; casadi_real w[FC_SZ_W];
+  int k;
+  for (k = 0; k < n; ++k)
+    if (fc_rk4_sens(steps, dt, X + (long)k * FC_NX, U + (long)k * FC_NU, xn + (long)k * FC_NX,
+                    jac ? S + (long)k * FC_NX * FC_NZ : 0, iw, w)) return 1;
+  return 0;
+}
+"""
+
+
+def ode_jacobian_function(arm):
+    """CasADi ``fc_ode_jac(x, u) -> (xdot, d(xdot)/d(x, u))`` (dense) of ``arm``'s ODE (SX)."""
+    import casadi as ca
+
+    f = arm.casadi_function("ode")
+    x, u = ca.SX.sym("x", 2 * arm.nq), ca.SX.sym("u", 2)
+    xd = f(x, u)
+    return ca.Function("fc_ode_jac", [x, u], [xd, ca.densify(ca.jacobian(xd, ca.vertcat(x, u)))])
+
+
+def size_macros(nx: int, nu: int = 2) -> str:
+    """The FC_NX, FC_NU and FC_NZ macros of :data:`SENSITIVITY_C`."""
+    return f"#define FC_NX {nx}\n#define FC_NU {nu}\n#define FC_NZ {nx + nu}\n"
 
 
 def rk4_batch(arm, dt: float, steps: int):
     """``f(X (n, nx), U (n, 2)) -> (Xn (n, nx), A (n, nx, nx), B (n, nx, 2))``, or None without a compiler.
+
+    ``f(X, U, jacobians=False)`` returns ``Xn`` alone (the sensitivities are not computed).
 
     Parameters
     ----------
@@ -36,45 +123,40 @@ def rk4_batch(arm, dt: float, steps: int):
     -------
     callable or None
     """
-    import casadi as ca
-
-    from flexcontrol.model.native import casadi_source, load_library
-    from flexcontrol.mpc.base import rk4_step_function
-
     cache = _CACHE.setdefault(arm, {})
-    key = (float(dt), int(steps))
-    if key in cache:
-        return cache[key]
-    F = rk4_step_function(arm, dt, steps)
-    nx = 2 * arm.nq
-    x, u = ca.SX.sym("x", nx), ca.SX.sym("u", 2)
-    G = ca.Function("fc_rk4_stage", [x, u], [ca.densify(o) for o in F(x, u)])
-    loop = (f"int fc_rk4_batch(int n, const double* X, const double* U, double* xn, double* A, double* B) {{\n"
-            f"  const casadi_real* arg[{max(G.sz_arg(), 2)}]; casadi_real* res[{max(G.sz_res(), 3)}];\n"
-            f"  casadi_int iw[{G.sz_iw() + 1}]; casadi_real w[{G.sz_w() + 1}];\n  int k;\n"
-            f"  for (k = 0; k < n; ++k) {{\n"
-            f"    arg[0] = X + (long)k * {nx}; arg[1] = U + (long)k * 2;\n"
-            f"    res[0] = xn + (long)k * {nx}; res[1] = A + (long)k * {nx * nx}; res[2] = B + (long)k * {2 * nx};\n"
-            f"    if (fc_rk4_stage(arg, res, iw, w, 0)) return 1;\n  }}\n  return 0;\n}}\n")
-    lib = load_library("fc_rk4_batch", casadi_source(G) + loop, ("fc_rk4_batch",), opt="-O2")
-    cache[key] = None if lib is None else _caller(lib, nx)
-    return cache[key]
+    if "lib" not in cache:
+        cache["lib"] = _library(arm)
+    lib = cache["lib"]
+    return None if lib is None else _caller(lib, 2 * arm.nq, float(dt), int(steps))
 
 
-def _caller(lib, nx: int):
+def _library(arm):
+    from flexcontrol.model.native import casadi_source, load_library
+
+    G = ode_jacobian_function(arm)
+    sizes = size_macros(2 * arm.nq) + f"#define FC_SZ_IW {G.sz_iw() + 1}\n#define FC_SZ_W {G.sz_w() + 1}\n"
+    return load_library("fc_rk4_batch", casadi_source(G) + sizes + SENSITIVITY_C + _BATCH_C, ("fc_rk4_batch",),
+                        opt="-O2")
+
+
+def _caller(lib, nx: int, dt: float, steps: int):
     c = lib.fc_rk4_batch
     c.restype = ctypes.c_int
-    c.argtypes = [ctypes.c_int] + [ctypes.c_void_p] * 5
+    c.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_int] + [ctypes.c_void_p] * 4
 
-    def fn(X, U):
+    def fn(X, U, jacobians: bool = True):
         X = np.ascontiguousarray(X, dtype=float)
         U = np.ascontiguousarray(U, dtype=float)
         n = X.shape[0]
-        xn, A, B = np.empty((n, nx)), np.empty((n, nx, nx)), np.empty((n, 2, nx))
-        if c(n, X.ctypes.data, U.ctypes.data, xn.ctypes.data, A.ctypes.data, B.ctypes.data):
-            A.fill(np.nan)
-        # CasADi's dense outputs are column-major: A[k] holds dF/dx transposed
-        return xn, A.transpose(0, 2, 1), B.transpose(0, 2, 1)
+        xn = np.empty((n, nx))
+        S = np.empty((n, nx + 2, nx)) if jacobians else xn
+        if c(n, steps, dt, int(jacobians), X.ctypes.data, U.ctypes.data, xn.ctypes.data, S.ctypes.data):
+            xn.fill(np.nan)
+            S.fill(np.nan)
+        if not jacobians:
+            return xn
+        # S[k] holds d(xn)/d(x0, u) column by column: its transpose's blocks are A and B
+        return xn, S[:, :nx].transpose(0, 2, 1), S[:, nx:].transpose(0, 2, 1)
 
     fn.library = lib       # kept alive with the function
     return fn

@@ -3,9 +3,9 @@
 # generated controller and the Python one make the same floating-point operations.
 CC ?= cc
 CFLAGS ?= -O2
-# the generated model (about 2 MB of straight-line arithmetic): -O1 compiles in a third of the time
-# of -O2 for nearly its speed; any level gives the same results (no -ffast-math, no FMA contraction)
-MODEL_CFLAGS ?= -O1
+# the generated model (the ODE with its Jacobian, about 0.1 MB, and the RK4 sensitivities on it):
+# any level gives the same results (no -ffast-math, no FMA contraction)
+MODEL_CFLAGS ?= -O2
 STD = -std=c99
 DAQP_FLAGS = -O3 -fassociative-math -fno-signed-zeros -fno-trapping-math
 INC = -I. -Idaqp/include
