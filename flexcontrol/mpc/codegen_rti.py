@@ -161,17 +161,18 @@ def _model_code(mpc, out: Path) -> dict:
     from flexcontrol.mpc.shooting_batch import SENSITIVITY_C, ode_jacobian_function, size_macros
 
     p = mpc.problem
-    sizes = write_model(out, [ode_jacobian_function(p.arm), *plant_functions(p.arm)])
+    G, kinematic = ode_jacobian_function(p.arm)
+    sizes = write_model(out, [G, *plant_functions(p.arm)])
     sizes["arg"], sizes["res"] = max(sizes["arg"], 2), max(sizes["res"], 3)
     signature = "int fc_rk4_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem)"
     step = (f"\n/* The RK4 shooting map of the controller ({mpc.rk4_steps} steps over {float(p.dt):.17g} s, the "
             "torque held) with its exact Jacobians: (x, u) -> (x_next, A, B), A and B dense column-major. */\n"
-            + size_macros(p.nx) + SENSITIVITY_C
+            + size_macros(p.nx, kinematic) + SENSITIVITY_C
             + f"{signature} {{\n  casadi_real S[FC_NX * FC_NZ];\n  int i;\n  (void)mem;\n"
             f"  if (fc_rk4_sens({mpc.rk4_steps}, {float(p.dt):.17g}, arg[0], arg[1], res[0], S, iw, w)) return 1;\n"
             "  for (i = 0; i < FC_NX * FC_NX; ++i) res[1][i] = S[i];\n"
             "  for (i = 0; i < FC_NX * FC_NU; ++i) res[2][i] = S[FC_NX * FC_NX + i];\n"
-            "  return 0;\n}\n#undef FC_NX\n#undef FC_NU\n#undef FC_NZ\n")
+            "  return 0;\n}\n#undef FC_NX\n#undef FC_NU\n#undef FC_NZ\n#undef FC_NR\n#undef FC_KIN\n")
     with open(out / "fc_model.c", "a") as fh:
         fh.write(step)
     header = (out / "fc_model.h").read_text()

@@ -167,5 +167,5 @@ def compiled_rti(mpc) -> CompiledRTI | None:
     with tempfile.TemporaryDirectory() as tmp:
         export_rti(mpc, tmp)
         source = unity_source(Path(tmp))
-    library = build_library("fc_rti", source, opt="-O2")
+    library = build_library("fc_rti", source, opt="-O3")
     return None if library is None else CompiledRTI(mpc, library)

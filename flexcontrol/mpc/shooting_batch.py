@@ -29,17 +29,22 @@ __all__ = ["rk4_batch", "ode_jacobian_function", "SENSITIVITY_C", "size_macros"]
 _CACHE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
 #: C of one sample of RK4 steps with the sensitivities (see the module docstring); needs
-#: ``fc_ode_jac`` (CasADi: ``(x, u) -> (xdot, d(xdot)/d(x, u))``, dense) and the FC_NX, FC_NU,
-#: FC_NZ = FC_NX + FC_NU macros. ``S`` is column-major ``FC_NX x FC_NZ``: ``A`` then ``B``.
+#: ``fc_ode_jac`` (:func:`ode_jacobian_function`) and :func:`size_macros`. ``S`` is column-major
+#: ``FC_NX x FC_NZ``: ``A`` then ``B``.
 SENSITIVITY_C = r"""
 static void fc_dk(const casadi_real* J, const casadi_real* S, casadi_real* dk) {
-  /* dk = J_x S + [0 | J_u] (column-major, FC_NX x FC_NZ) */
+  /* dk = J_x S + [0 | J_u] (column-major, FC_NX x FC_NZ). With FC_KIN the state is (q, qd) and
+   * xdot = (qd, qdd): J holds the FC_NR = FC_NX / 2 rows of qdd, and the rows of qd are S's own
+   * (the same numbers as the full product with J's zeros and ones). */
   int i, j, l;
   for (j = 0; j < FC_NZ; ++j) {
-    for (i = 0; i < FC_NX; ++i) dk[i + FC_NX * j] = j >= FC_NX ? J[i + FC_NX * j] : 0.0;
+    casadi_real* d = dk + FC_NX * j + (FC_NX - FC_NR);
+    const casadi_real* sj = S + FC_NX * j;
+    if (FC_KIN) for (i = 0; i < FC_NX - FC_NR; ++i) dk[FC_NX * j + i] = sj[FC_NR + i];
+    for (i = 0; i < FC_NR; ++i) d[i] = j >= FC_NX ? J[i + FC_NR * j] : 0.0;
     for (l = 0; l < FC_NX; ++l) {
-      const casadi_real s = S[l + FC_NX * j];
-      if (s != 0.0) for (i = 0; i < FC_NX; ++i) dk[i + FC_NX * j] += J[i + FC_NX * l] * s;
+      const casadi_real s = sj[l];
+      for (i = 0; i < FC_NR; ++i) d[i] += J[i + FC_NR * l] * s;
     }
   }
 }
@@ -49,7 +54,7 @@ static int fc_rk4_sens(int steps, double dt, const casadi_real* x0, const casadi
                        casadi_real* S, casadi_int* iw, casadi_real* w) {
   const casadi_real* arg[2]; casadi_real* res[2];
   casadi_real xs[FC_NX], k[FC_NX], acc[FC_NX], Ss[FC_NX * FC_NZ], dk[FC_NX * FC_NZ], accS[FC_NX * FC_NZ],
-      J[FC_NX * FC_NZ];
+      J[FC_NR * FC_NZ];
   static const double c[4] = {0.0, 0.5, 0.5, 1.0}, wt[4] = {1.0, 2.0, 2.0, 1.0};
   const double h = dt / steps;
   int s, st, i;
@@ -91,18 +96,31 @@ int fc_rk4_batch(int n, int steps, double dt, int jac, const double* X, const do
 
 
 def ode_jacobian_function(arm):
-    """CasADi ``fc_ode_jac(x, u) -> (xdot, d(xdot)/d(x, u))`` (dense) of ``arm``'s ODE (SX)."""
+    """CasADi ``fc_ode_jac(x, u) -> (xdot, J)`` of ``arm``'s ODE (SX, dense outputs) and whether
+    it is kinematic.
+
+    ``J = d(xdot)/d(x, u)``; when ``xdot``'s first half is the state's second half (``x = (q, qd)``,
+    ``xdot = (qd, qdd)``: every model here) only the rows of ``qdd`` (the second half) are
+    generated, and the flag is True.
+    """
     import casadi as ca
 
     f = arm.casadi_function("ode")
-    x, u = ca.SX.sym("x", 2 * arm.nq), ca.SX.sym("u", 2)
+    nx = 2 * arm.nq
+    x, u = ca.SX.sym("x", nx), ca.SX.sym("u", 2)
     xd = f(x, u)
-    return ca.Function("fc_ode_jac", [x, u], [xd, ca.densify(ca.jacobian(xd, ca.vertcat(x, u)))])
+    z = ca.vertcat(x, u)
+    top = ca.densify(ca.jacobian(xd[:nx // 2], z))
+    kinematic = bool(top.is_constant()) and np.array_equal(
+        np.array(ca.DM(top)), np.hstack([np.zeros((nx // 2, nx // 2)), np.eye(nx // 2), np.zeros((nx // 2, 2))]))
+    rows = xd[nx // 2:] if kinematic else xd
+    return ca.Function("fc_ode_jac", [x, u], [xd, ca.densify(ca.jacobian(rows, z))]), kinematic
 
 
-def size_macros(nx: int, nu: int = 2) -> str:
-    """The FC_NX, FC_NU and FC_NZ macros of :data:`SENSITIVITY_C`."""
-    return f"#define FC_NX {nx}\n#define FC_NU {nu}\n#define FC_NZ {nx + nu}\n"
+def size_macros(nx: int, kinematic: bool, nu: int = 2) -> str:
+    """The size macros of :data:`SENSITIVITY_C` (FC_NX, FC_NU, FC_NZ, FC_NR rows of J, FC_KIN)."""
+    return (f"#define FC_NX {nx}\n#define FC_NU {nu}\n#define FC_NZ {nx + nu}\n"
+            f"#define FC_NR {nx // 2 if kinematic else nx}\n#define FC_KIN {int(kinematic)}\n")
 
 
 def rk4_batch(arm, dt: float, steps: int):
@@ -133,10 +151,10 @@ def rk4_batch(arm, dt: float, steps: int):
 def _library(arm):
     from flexcontrol.model.native import casadi_source, load_library
 
-    G = ode_jacobian_function(arm)
-    sizes = size_macros(2 * arm.nq) + f"#define FC_SZ_IW {G.sz_iw() + 1}\n#define FC_SZ_W {G.sz_w() + 1}\n"
+    G, kinematic = ode_jacobian_function(arm)
+    sizes = size_macros(2 * arm.nq, kinematic) + f"#define FC_SZ_IW {G.sz_iw() + 1}\n#define FC_SZ_W {G.sz_w() + 1}\n"
     return load_library("fc_rk4_batch", casadi_source(G) + sizes + SENSITIVITY_C + _BATCH_C, ("fc_rk4_batch",),
-                        opt="-O2")
+                        opt="-O3")
 
 
 def _caller(lib, nx: int, dt: float, steps: int):

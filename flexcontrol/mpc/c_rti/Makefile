@@ -2,10 +2,11 @@
 # DAQP is compiled with the flags of its Python package (daqp 0.11.0's setup.py), so that the
 # generated controller and the Python one make the same floating-point operations.
 CC ?= cc
-CFLAGS ?= -O2
-# the generated model (the ODE with its Jacobian, about 0.1 MB, and the RK4 sensitivities on it):
-# any level gives the same results (no -ffast-math, no FMA contraction)
-MODEL_CFLAGS ?= -O2
+# -O3 steps in about two thirds of -O2's time; any level gives the same results (no -ffast-math,
+# no FMA contraction: IEEE arithmetic in the written order)
+CFLAGS ?= -O3
+# the generated model (the ODE with its Jacobian, about 0.1 MB, and the RK4 sensitivities on it)
+MODEL_CFLAGS ?= -O3
 STD = -std=c99
 DAQP_FLAGS = -O3 -fassociative-math -fno-signed-zeros -fno-trapping-math
 INC = -I. -Idaqp/include
