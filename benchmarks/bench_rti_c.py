@@ -5,8 +5,8 @@ target=(0.5, 0.5))``: horizon ``--horizon`` (default 30), 100 Hz, the default we
 set-point transition and soft deflection bounds, DAQP) on the preset arm, 3 s closed loop from
 rest on the design model.
 
-* C: ``flexcontrol export mpc nmpc-rti``'s project built with its Makefile (``-O2``, the
-  generated model ``-O1``), its ``mpc_loop`` (plant: the generated explicit model, RK4), which
+* C: ``flexcontrol export mpc nmpc-rti``'s project built with its Makefile (``-O3``, the
+  generated model ``-O3``), its ``mpc_loop`` (plant: the generated explicit model, RK4), which
   times each phase with ``clock_gettime``;
 * Python: the same controller on :func:`flexcontrol.simulate` (the design model, dop853), timed
   with ``time.perf_counter`` by the controller itself (``statistics()``: ``feedback_time`` from
