@@ -51,6 +51,7 @@ from flexcontrol.studies.framework import StudyError, StudyResult, run_cases, sa
 NAME = "identification"
 TITLE = "Identification from measured joint data"
 SWEEPS = True  # its fits spread over the pool (flexcontrol.studies.batch)
+QUICK_COST = 2.0  # the quick variant, serial in one worker of `study all --quick`
 
 #: Record length (quick, full), s, and sample interval, s.
 RECORD = (6.0, 8.0)

@@ -30,6 +30,7 @@ from flexcontrol.studies.framework import StudyResult, run_cases, save_figure_pa
 NAME = "model-validation"
 TITLE = "Model validation"
 SWEEPS = True  # its cases spread over the pool (flexcontrol.studies.batch)
+QUICK_COST = 2.0  # the quick variant, serial in one worker of `study all --quick`
 
 #: Seed of the random states of the model-vs-derivation comparison.
 SEED = 20240601

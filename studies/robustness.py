@@ -70,6 +70,7 @@ from flexcontrol.viz.plotting import PALETTE, figure_legend, pyplot, style_for
 NAME = "robustness"
 TITLE = "Robustness: Monte Carlo over plants and loops, and planned moves on plant corners"
 SWEEPS = True  # its cases spread over the pool (flexcontrol.studies.batch)
+QUICK_COST = 3.0  # the quick variant, serial in one worker of `study all --quick`: about model fidelity's
 
 START, TARGET = (0.0, 0.3), (0.2, 0.5)
 DURATION = (3.0, 4.0)

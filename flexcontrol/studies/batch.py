@@ -2,12 +2,13 @@
 
 ``flexcontrol study all`` runs every study. A study that sweeps cases (``SWEEPS = True`` in its
 module: the robustness Monte Carlo, the identification fits, the model validation's arms) already
-spreads its cases over the pool's workers; a study that times controllers against their sample
+spreads its cases over the pool's workers (at full size; its quick variant is small and runs as a
+single study); a study that times controllers against their sample
 period (``TIMED = True``: the controller comparison, the tip tracking) must have the machine to
 itself, or its real-time verdicts would measure the other studies' load. The others are single
 computations. With the local executor and more than one worker, :func:`run_studies` first runs
 those single studies in a pool of worker processes, one study per worker at a time (longest first,
-by ``COST``, so that the workers finish together), then the others one after another in this
+by ``COST``, or ``QUICK_COST`` for the quick variants, so that the workers finish together), then the others one after another in this
 process. Every study
 writes the same files as alone (its results do not depend on the process it runs in); the
 callback ``on_done`` sees each result as it completes.
@@ -26,15 +27,19 @@ from typing import Callable
 __all__ = ["run_studies", "alone"]
 
 
-def alone(study) -> bool:
+def alone(study, quick: bool = False) -> bool:
     """True if ``study`` (a registered :class:`~flexcontrol.studies.framework.Study`) runs on its
-    own: it sweeps cases over the pool itself, or it times controllers."""
+    own: it times controllers, or (``quick=False``) it sweeps cases over the pool itself. The
+    quick variants of the sweeps are a few dozen cases: they run side by side with the single
+    studies, each in one worker with the serial executor (the same results: every case carries
+    its own seed)."""
     mod = study.load()
-    return bool(getattr(mod, "SWEEPS", False) or getattr(mod, "TIMED", False))
+    return bool(getattr(mod, "TIMED", False) or (not quick and getattr(mod, "SWEEPS", False)))
 
 
-def _cost(study) -> float:
-    return float(getattr(study.load(), "COST", 1.0))
+def _cost(study, quick: bool) -> float:
+    mod = study.load()
+    return float(getattr(mod, "QUICK_COST", getattr(mod, "COST", 1.0)) if quick else getattr(mod, "COST", 1.0))
 
 
 def _init(ppid: int, messages: bool) -> None:
@@ -73,9 +78,9 @@ def run_studies(names: list[str], arm, out_dir, *, quick: bool, workers: int, on
     """
     from flexcontrol.studies.framework import STUDIES
 
-    single = [n for n in names if n in STUDIES and not alone(STUDIES[n])
+    single = [n for n in names if n in STUDIES and not alone(STUDIES[n], quick)
               and STUDIES[n].module.startswith("flexcontrol.studies.builtin.")]
-    single.sort(key=lambda n: -_cost(STUDIES[n]))
+    single.sort(key=lambda n: -_cost(STUDIES[n], quick))
     rest = [n for n in names if n not in single]
     if single and workers > 1:
         ctx = multiprocessing.get_context("spawn")

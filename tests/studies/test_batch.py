@@ -34,3 +34,6 @@ def test_sweeping_and_timed_studies_run_on_their_own():
     assert alone(STUDIES["robustness"]) and alone(STUDIES["identification"]) and alone(STUDIES["model-validation"])
     assert alone(STUDIES["controller-comparison"]) and alone(STUDIES["tip-tracking"])
     assert not alone(STUDIES["model-fidelity"]) and not alone(STUDIES["open-loop-response"])
+    # quick variants: only the timed studies keep the machine to themselves
+    assert not any(alone(STUDIES[n], quick=True) for n in ("robustness", "identification", "model-validation"))
+    assert alone(STUDIES["controller-comparison"], quick=True) and alone(STUDIES["tip-tracking"], quick=True)
