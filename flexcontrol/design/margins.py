@@ -31,7 +31,6 @@ True
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -253,16 +252,25 @@ def _phase_margin(resp: _Response, w, L) -> tuple[float, float, float]:
     return pm, fc, delay
 
 
-def _disk_margin(A, b, c, dt, w):
-    import control as ct
+def _disk_margin(L) -> tuple[float, tuple[float, float], float]:
+    """Balanced (skew 0) disk margin of a single loop from its response ``L`` over the grid:
+    (margin, disk gain interval, disk phase margin deg).
 
-    L = ct.ss(A, b[:, None], c[None, :], np.zeros((1, 1)), dt)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        dm, _, dpm = ct.disk_margins(L, w, skew=0.0)
-    a = float(dm)
+    :func:`control.disk_margins`'s computation for a SISO loop (python-control 0.10:
+    ``DM = 1 / |S - 1/2|`` with ``S = 1 / (1 + L)``, the gamma bounds, the gain and phase margins
+    of the disk; worst case over the grid), on the response already computed for the other
+    margins: the library evaluates its own response one frequency at a time (without slycot),
+    which made the disk margins most of a design's margin analysis.
+    ``tests/design/test_design_margins.py`` checks the two against each other.
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dm = 1.0 / np.abs(1.0 / (1.0 + L) - 0.5)
+        g_min, g_max = (1 - 0.5 * dm) / (1 + 0.5 * dm), (1 + 0.5 * dm) / (1 - 0.5 * dm)
+        c = (1 + g_min * g_max) / (g_min + g_max)
+        dpm = np.where(np.isinf(g_max), 90.0, np.where(np.abs(c) >= 1.0, math.inf, np.degrees(np.arccos(c))))
+    a = float(np.min(dm)) if len(dm) else math.inf
     lo, hi = ((1 - a / 2) / (1 + a / 2), (1 + a / 2) / (1 - a / 2)) if a < 2 else (0.0, math.inf)
-    return a, (lo, hi), float(dpm)
+    return a, (lo, hi), float(np.min(dpm)) if len(dpm) else math.inf
 
 
 def _peaks(loop: LoopModel, w) -> tuple[float, float]:
@@ -287,7 +295,7 @@ def loop_margins(arm, design, *, disk: bool = True, peaks: bool = True) -> Margi
     design : Design
         Any design with a sampled loop model (:attr:`Design.loop`).
     disk : bool
-        Compute the disk margins (:func:`control.disk_margins`, the slow part); without them
+        Compute the disk margins (balanced, as :func:`control.disk_margins`); without them
         the disk fields are nan.
     peaks : bool
         Compute the peaks of S and T (nan without).
@@ -316,7 +324,7 @@ def loop_margins(arm, design, *, disk: bool = True, peaks: bool = True) -> Margi
         L = resp(w)
         lower, upper = _gain_margins(loop, i, resp, w, L)
         pm, fc, delay = _phase_margin(resp, w, L)
-        dm, dgm, dpm = _disk_margin(A, b, c, loop.dt, w) if disk else (math.nan, (math.nan, math.nan), math.nan)
+        dm, dgm, dpm = _disk_margin(L) if disk else (math.nan, (math.nan, math.nan), math.nan)
         chans[name] = ChannelMargins(gain_margin_lower=lower, gain_margin_upper=upper, phase_margin_deg=pm,
                                      crossover_hz=fc, delay_margin_s=delay, disk_margin=dm,
                                      disk_gain_margin=dgm, disk_phase_margin_deg=dpm)
