@@ -324,6 +324,7 @@ SPILLOVER_RADIUS = 1.0 + 1e-4
 
 
 _REFINED: dict = {}
+_FINE: dict = {}
 
 
 def refined_model(arm, theta, rate):
@@ -338,11 +339,16 @@ def refined_model(arm, theta, rate):
     if key in _REFINED:
         return _REFINED[key]
     p = arm.parameters
-    links = []
-    for link in (p.link1, p.link2):
-        damping = tuple(link.damping) + ((link.damping[-1],) if link.damping else ())
-        links.append(dataclasses.replace(link, modes=link.modes + 1, damping=damping if link.damping else ()))
-    fine = Arm(dataclasses.replace(p, link1=links[0], link2=links[1]), model=arm.model)
+    fine = _FINE.get((p, arm.model))
+    if fine is None:      # one refined arm per design arm: its symbolic model is derived once
+        links = []
+        for link in (p.link1, p.link2):
+            damping = tuple(link.damping) + ((link.damping[-1],) if link.damping else ())
+            links.append(dataclasses.replace(link, modes=link.modes + 1, damping=damping if link.damping else ()))
+        fine = Arm(dataclasses.replace(p, link1=links[0], link2=links[1]), model=arm.model)
+        if len(_FINE) > 8:
+            _FINE.clear()
+        _FINE[(p, arm.model)] = fine
     lm = linearize_matrices(fine, theta, dt=1.0 / rate)
     n1, n2 = arm.modes[0].n, arm.modes[1].n
     q = [0, 1] + [2 + j for j in range(n1)] + [3 + n1 + j for j in range(n2)]

@@ -81,18 +81,17 @@ def _candidates(arm, theta, lm, rate, left, output=None):
     J = np.diag(arm.mass_matrix(q))[:2]
     w1 = 2 * math.pi * float(modal_controllability(arm, theta, rate=rate).frequencies_hz[0])
     f = np.geomspace(1e-3, 10.0, 9)
+    grid = [(kp1, kp2, kd1, kd2) for kp1 in J[0] * w1 ** 2 * f for kp2 in J[1] * w1 ** 2 * f
+            for kd1 in J[0] * w1 * f for kd2 in J[1] * w1 * f]
+    Ks = np.array([_pd_gain(arm.nq, g[:2], g[2:], output) for g in grid])
+    Z = np.linalg.eigvals(lm.A[None] - lm.B[None] @ Ks)       # one batched call: the same LAPACK per matrix
     out = []
-    for kp1 in J[0] * w1 ** 2 * f:
-        for kp2 in J[1] * w1 ** 2 * f:
-            for kd1 in J[0] * w1 * f:
-                for kd2 in J[1] * w1 * f:
-                    K = _pd_gain(arm.nq, (kp1, kp2), (kd1, kd2), output)
-                    z = np.linalg.eigvals(lm.A - lm.B @ K)
-                    if np.max(np.abs(z)) >= 1.0:
-                        continue
-                    sig, zmin = modal_rates(z, rate, left)
-                    if zmin >= MIN_DAMPING:
-                        out.append((sig, zmin, kp1, kp2, kd1, kd2))
+    for g, z in zip(grid, Z):
+        if np.max(np.abs(z)) >= 1.0:
+            continue
+        sig, zmin = modal_rates(z, rate, left)
+        if zmin >= MIN_DAMPING:
+            out.append((sig, zmin, *g))
     return sorted(out, reverse=True)
 
 
