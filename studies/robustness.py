@@ -24,6 +24,11 @@ is 0.442 Hz with the shortening and 0.427 Hz without (0.438 Hz at rest; the mode
 study), so the omission shifts it by 3.5 %; the planned moves on plant corners below use the
 exact model with the shortening.
 
+NMPC-RTI runs as its generated C code in this process (:mod:`flexcontrol.mpc.compiled_rti`): the
+same linearisation, condensing, DAQP solve, warm start and fallback as the Python controller,
+whose torques it matches to about 1e-12 N m; on a drawn plant the ten runs of a case give the same
+outcomes and metrics to 5e-11 relative, in about half the time per run.
+
 The plants are common to all controllers (plant k is the same draw for each: common random
 numbers). A case is one controller on one drawn plant (the plant parameters are the case), with
 ``DRAWS`` loop draws (torque gain, delay, noise seed) inside it; ``runs = cases x DRAWS``.

@@ -14,4 +14,6 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "NonlinearMPC": ".nonlinear",
     "build": ".factory",
     "KINDS": ".factory",
+    "CompiledRTI": ".compiled_rti",
+    "compiled_rti": ".compiled_rti",
 })

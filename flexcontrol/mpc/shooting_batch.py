@@ -10,11 +10,12 @@ loop carries the sensitivity ``S = dx/d(x0, u)`` through each RK4 stage,
 ``dk_i = f_x(x_i) S_i + [0 | f_u(x_i)]`` with ``S_i`` the stage's combination of ``S`` and the
 previous ``dk``, exactly as the stages combine the states: the exact derivative of the discrete
 map (not of the ODE's flow), the same quantity CasADi's ``jacobian`` of the unrolled steps gives,
-evaluated in a different order (agreement to round-off, ``tests/mpc/test_rti_batch.py``). The
-unrolled expression is about ten times larger (35 000 instructions for one step on the preset
-arm, against 3 400 for the ODE and its Jacobian) and grows with ``steps``; it took about 16 s to
-compile per step at ``-O2``, this takes about a second, once per arm (``dt`` and ``steps`` are
-arguments).
+evaluated in a different order (agreement to round-off, ``tests/mpc/test_rti_batch.py``). For
+the models here ``xdot = (qd, qdd)``: only the rows of ``qdd`` are generated, and the rows of
+``qd`` are copied. The unrolled expression is about ten times larger and grows with ``steps``;
+``benchmarks/bench_rk4_batch.py`` measured 17.6 s against 1.5 s to compile on the preset arm
+(one step, 481 against 232 us per call of 30 stages) and 201 s against 12 s on the exact model
+with two steps. One library per arm: ``dt`` and ``steps`` are arguments.
 """
 
 from __future__ import annotations

@@ -43,3 +43,36 @@ def test_the_rti_shift_simulates_the_last_state_with_the_batch():
     ref = np.asarray(rk4_step_function(Arm.from_preset(), solver.problem.dt, solver._rk4_steps,
                                        compiled=False)(X[-1], U[-1])[0]).ravel()
     np.testing.assert_allclose(solver.Xg[-1], ref, rtol=1e-12, atol=1e-14)
+
+
+class _NonKinematicArm:
+    """An ODE whose first half is not the state's second half (the generic path of the C loop)."""
+
+    nq = 2
+
+    def casadi_function(self, name):
+        import casadi as ca
+
+        assert name == "ode"
+        x, u = ca.SX.sym("x", 4), ca.SX.sym("u", 2)
+        xd = ca.vertcat(ca.sin(x[1]) + 0.3 * x[2] * u[0], x[0] * x[3] - u[1], ca.cos(x[0] + x[2]), x[1] ** 2 + u[0] * u[1])
+        return ca.Function("ode", [x, u], [xd])
+
+
+@pytest.mark.parametrize("arm", [Arm.from_preset(), _NonKinematicArm()], ids=["kinematic", "generic"])
+def test_both_paths_of_the_sensitivities_equal_casadis_jacobian(arm):
+    from flexcontrol.mpc.shooting_batch import ode_jacobian_function
+
+    assert ode_jacobian_function(arm)[1] is isinstance(arm, Arm)
+    batch = rk4_batch(arm, 0.01, 2)
+    F = rk4_step_function(arm, 0.01, 2, compiled=False)
+    nx = 2 * arm.nq
+    rng = np.random.default_rng(5)
+    X, U = rng.uniform(-0.5, 0.5, (4, nx)) * np.r_[np.ones(2), np.full(nx - 2, 1e-2)], rng.uniform(-0.5, 0.5, (4, 2))
+    xn, A, B = batch(X, U)
+    for k in range(4):
+        ref = [np.asarray(v) for v in F(X[k], U[k])]
+        # the same derivative, summed in another order: round-off of values of order 1
+        np.testing.assert_allclose(xn[k], ref[0].ravel(), rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(A[k], ref[1], rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(B[k], ref[2], rtol=1e-10, atol=1e-12)
