@@ -62,7 +62,9 @@ class CompiledModel:
     functions : dict
         ``{"fd": f(q, qd, u) -> qdd, "ode": f(x, u) -> xdot, "mass": f(q) -> B,
         "bias": f(q, qd) -> h}`` (CasADi SX functions with dense outputs), each with the
-        parameters ``p`` as a last input if ``n_params > 0``.
+        parameters ``p`` as a last input if ``n_params > 0``. ``"rk4": nq`` (an int) with ``"fd"``
+        adds ``rk4(x, u, h) -> (x_next, s1, s2, s3)``, one classical RK4 step of ``h`` s on the
+        forward dynamics (called, not copied) and its three inner stage points.
     n_params : int
         Length of ``p`` (0: the functions have no parameter input; an empty one is added).
 
@@ -77,7 +79,7 @@ class CompiledModel:
 
         fns = {}
         for key, f in functions.items():
-            if key == "fd" and "ode" in functions:
+            if (key == "fd" and "ode" in functions) or key == "rk4":
                 continue
             n_own = f.n_in() - (1 if n_params else 0)
             sym = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(n_own)] + [ca.SX.sym("p", n_params)]
@@ -89,6 +91,10 @@ class CompiledModel:
             sym = [ca.MX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(3)] + [ca.MX.sym("p", n_params)]
             nq = f.nnz_in(0)
             fns["fd"] = ca.Function("fcm_fd", sym, [fns["ode"](ca.vertcat(sym[0], sym[1]), sym[2], sym[3])[nq:]])
+        if "rk4" in functions and "fd" in fns:
+            # one classical RK4 step of the held-torque ODE (x, u, h) -> (x_next, the three inner
+            # stage points), written as numpy writes it, on calls of the compiled forward dynamics
+            fns["rk4"] = _rk4_step(fns["fd"], functions["rk4"], n_params)
         src = casadi_source(*fns.values()) + "\n".join(_wrapper(f, k) for k, f in fns.items())
         lib = load_library(name, src, [f"fc_{k}{x}" for k in fns for x in ("", "_batch")])
         if lib is None:
@@ -145,6 +151,26 @@ class CompiledModel:
         if getattr(self.lib, f"fc_{key}_batch")(n, *[a.ctypes.data for a in args], pp, out.ctypes.data):
             raise RuntimeError(f"compiled model function {key} failed")
         return out
+
+
+def _rk4_step(fd, nq: int, n_params: int):
+    """MX function ``(x, u, h[, p]) -> (x_next, s1, s2, s3)`` of one RK4 step on ``fd`` (called, not inlined)."""
+    import casadi as ca
+
+    x, u, h, p = ca.MX.sym("x", 2 * nq), ca.MX.sym("u", 2), ca.MX.sym("h"), ca.MX.sym("p", n_params)
+
+    def accel(y):
+        return ca.vertcat(y[nq:], fd(y[:nq], y[nq:], u, p))
+
+    k1 = accel(x)
+    s1 = x + 0.5 * h * k1
+    k2 = accel(s1)
+    s2 = x + 0.5 * h * k2
+    k3 = accel(s2)
+    s3 = x + h * k3
+    k4 = accel(s3)
+    xn = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function("fcm_rk4", [x, u, h, p], [ca.vertcat(xn, s1, s2, s3)])
 
 
 class BoundModel:

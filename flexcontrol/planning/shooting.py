@@ -2,14 +2,17 @@
 
 One RK4 step of ``dt`` (``substeps`` classical Runge-Kutta steps, torque held) maps
 ``(x_k, u_k)`` to ``x_{k+1}``. Rather than differentiating an unrolled step symbolically (a large
-expression that takes a minute to compile), three small functions of the model are compiled once
+expression that takes a minute to compile), small functions of the model are compiled once
 per parameter set through the package's compile-and-load path and cached by their source hash:
 
 * inverse-dynamics terms ``B(q)``, ``h(q, qd)`` and the Jacobians of ``B(q) a + h(q, qd)`` with
   respect to ``q`` and ``qd`` (at a given acceleration ``a``); under gravity or joint friction
   ``h`` includes them (``h = h_inertial + g(q) + f(qd)``, :mod:`flexcontrol.model.loads`), so
   the step Jacobians stay exact;
-* the tip position and its Jacobian.
+* the tip position and its Jacobian;
+* one classical RK4 step on the compiled forward dynamics (a call of its code, not a copy), so
+  that a rollout costs one call per RK4 step instead of four: the same arithmetic as the numpy
+  stages it replaces, bit for bit.
 
 The forward dynamics ``B qdd = Q u - h - K q - D qd`` is solved in numpy (batched), and the
 exact Jacobian of a step follows by the chain rule through the RK4 stages:
@@ -71,7 +74,7 @@ class _Evaluator:
             from flexcontrol.model.native import compiler_available
 
             if compiler_available() is not None:
-                self.native = CompiledModel(f"fc_plan_{key}", fns)
+                self.native = CompiledModel(f"fc_plan_{key}", {**fns, "rk4": nq})
         except (ImportError, OSError):
             self.native = None
         self.fns, self._maps = fns, {}
@@ -88,6 +91,13 @@ class _Evaluator:
     def fd(self, q, qd, u):
         """Joint accelerations (n, nq)."""
         return self._call("fd", q, qd, u)
+
+    def rk4(self, x, u, h: float):
+        """One RK4 step of ``h`` s from states ``x`` (n, nx) under held ``u`` (n, 2) in one compiled
+        call: ``(x_next (n, nx), inner stage points (n, 3, nx))``."""
+        n, nx = x.shape
+        out = self.native.batch("rk4", x, u, np.full((n, 1), float(h)))
+        return out[:, :nx], out[:, nx:].reshape(n, 3, nx)
 
     def idj(self, q, qd, a):
         """B (n, nq, nq), h (n, nq), d(B a + h)/dq and dh/dqd (n, nq, nq)."""
@@ -154,10 +164,14 @@ class DiscreteModel:
         X = np.empty((m, L + 1, nx))
         S = np.empty((m, L, 4 * self.substeps, nx))
         X[:, 0] = X0
+        compiled = self.ev.native is not None
         for j in range(L):
             x, u = X[:, j], U[:, j]
             for s in range(self.substeps):
                 S[:, j, 4 * s] = x
+                if compiled:      # the same arithmetic in one call (the loop below, in C)
+                    x, S[:, j, 4 * s + 1:4 * s + 4] = self.ev.rk4(x, u, h)
+                    continue
                 k1 = self._accel(x, u)
                 S[:, j, 4 * s + 1] = x + 0.5 * h * k1
                 k2 = self._accel(S[:, j, 4 * s + 1], u)
