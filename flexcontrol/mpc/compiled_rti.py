@@ -95,7 +95,9 @@ class CompiledRTI:
     def __init__(self, mpc, library: Path):
         self.problem = mpc.problem
         self._mpc = mpc
-        fd, copy = tempfile.mkstemp(prefix="fc_rti_", suffix=".so")
+        # beside the library in the cache (a folder libraries load from; a temporary folder may be
+        # mounted without execution; not named *.so, which the cache's pruning counts)
+        fd, copy = tempfile.mkstemp(prefix=".fc_rti_", suffix=".copy", dir=Path(library).parent)
         os.close(fd)
         try:
             shutil.copyfile(library, copy)
