@@ -94,7 +94,6 @@ class CompiledRTI:
 
     def __init__(self, mpc, library: Path):
         self.problem = mpc.problem
-        self._mpc = mpc
         # beside the library in the cache (a folder libraries load from; a temporary folder may be
         # mounted without execution; not named *.so, which the cache's pruning counts)
         fd, copy = tempfile.mkstemp(prefix=".fc_rti_", suffix=".copy", dir=Path(library).parent)
@@ -108,7 +107,6 @@ class CompiledRTI:
         lib.fc_rti_step.restype = ctypes.c_int
         lib.fc_rti_step.argtypes = [ctypes.c_double, ctypes.c_void_p, ctypes.c_void_p]
         lib.fc_rti_init.restype = ctypes.c_int
-        self._u = np.empty(2)
         self.reset()
 
     @property

@@ -142,10 +142,9 @@ def rk4_batch(arm, dt: float, steps: int):
     -------
     callable or None
     """
-    cache = _CACHE.setdefault(arm, {})
-    if "lib" not in cache:
-        cache["lib"] = _library(arm)
-    lib = cache["lib"]
+    if arm not in _CACHE:
+        _CACHE[arm] = _library(arm)      # one library per arm (None without a compiler)
+    lib = _CACHE[arm]
     return None if lib is None else _caller(lib, 2 * arm.nq, float(dt), int(steps))
 
 

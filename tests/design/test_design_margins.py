@@ -116,8 +116,6 @@ def test_disk_margins_equal_python_controls(arm, static_designs, name):
     the same loop and grid: the same formulas, evaluated at the same frequencies; they differ by
     the response's round-off (a solve per frequency against a batched one), ~1e-15 relative,
     lifted by 1/|1 + L| near the worst frequency: 1e-10 is far below any design decision."""
-    import warnings
-
     import control as ct
 
     from flexcontrol.design.margins import _channel, frequency_grid
@@ -128,9 +126,7 @@ def test_disk_margins_equal_python_controls(arm, static_designs, name):
     for i, ch in enumerate(m.channels):
         A, b, c = _channel(d.loop, i)
         L = ct.ss(A, b[:, None], c[None, :], np.zeros((1, 1)), d.loop.dt)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            dm, _, dpm = ct.disk_margins(L, w, skew=0.0)
+        dm, _, dpm = ct.disk_margins(L, w, skew=0.0)
         assert m[ch].disk_margin == pytest.approx(float(dm), rel=1e-10)
         assert m[ch].disk_phase_margin_deg == pytest.approx(float(dpm), rel=1e-10)
         assert 0.1 < m[ch].disk_margin < 2.0       # a finite margin: the comparison is not of infinities

@@ -12,23 +12,6 @@ from flexcontrol.mpc.shooting_batch import rk4_batch
 pytestmark = pytest.mark.skipif(compiler_available() is None, reason="needs a C compiler")
 
 
-def test_the_batch_equals_casadis_rk4_step():
-    arm = Arm.from_preset()
-    batch = rk4_batch(arm, 0.01, 2)
-    F = rk4_step_function(arm, 0.01, 2, compiled=False)   # CasADi's virtual machine: nothing compiled
-    rng = np.random.default_rng(2)
-    X = np.c_[rng.uniform(-1, 1, (7, 2)), rng.uniform(-1e-3, 1e-3, (7, 4)), rng.uniform(-1, 1, (7, 6))]
-    U = rng.uniform(-0.5, 0.5, (7, 2))
-    xn, A, B = batch(X, U)
-    for k in range(7):
-        ref = [np.asarray(v) for v in F(X[k], U[k])]
-        # the same expression graph, compiled or interpreted: equal to round-off of a few
-        # operations on values of order 1 (the C compiler may contract multiply-adds)
-        np.testing.assert_allclose(xn[k], ref[0].ravel(), rtol=1e-12, atol=1e-14)
-        np.testing.assert_allclose(A[k], ref[1], rtol=1e-11, atol=1e-13)
-        np.testing.assert_allclose(B[k], ref[2], rtol=1e-11, atol=1e-13)
-
-
 def test_the_rti_shift_simulates_the_last_state_with_the_batch():
     from flexcontrol.controllers import build
 
@@ -60,19 +43,23 @@ class _NonKinematicArm:
 
 
 @pytest.mark.parametrize("arm", [Arm.from_preset(), _NonKinematicArm()], ids=["kinematic", "generic"])
-def test_both_paths_of_the_sensitivities_equal_casadis_jacobian(arm):
+def test_the_batch_equals_casadis_rk4_step(arm):
+    """Both paths of the C loop (the preset's kinematic ODE, a generic one) against CasADi's
+    Jacobian of the unrolled RK4 steps in its virtual machine (nothing compiled)."""
     from flexcontrol.mpc.shooting_batch import ode_jacobian_function
 
     assert ode_jacobian_function(arm)[1] is isinstance(arm, Arm)
     batch = rk4_batch(arm, 0.01, 2)
     F = rk4_step_function(arm, 0.01, 2, compiled=False)
-    nx = 2 * arm.nq
-    rng = np.random.default_rng(5)
-    X, U = rng.uniform(-0.5, 0.5, (4, nx)) * np.r_[np.ones(2), np.full(nx - 2, 1e-2)], rng.uniform(-0.5, 0.5, (4, 2))
+    nq = arm.nq
+    rng = np.random.default_rng(2)
+    X = np.c_[rng.uniform(-1, 1, (7, 2)), rng.uniform(-1e-3, 1e-3, (7, nq - 2)), rng.uniform(-1, 1, (7, nq))]
+    U = rng.uniform(-0.5, 0.5, (7, 2))
     xn, A, B = batch(X, U)
-    for k in range(4):
+    for k in range(7):
         ref = [np.asarray(v) for v in F(X[k], U[k])]
-        # the same derivative, summed in another order: round-off of values of order 1
+        # the same derivative, summed in another order: round-off of a few operations on values
+        # of order 1 (the states are the same operations in the same order)
         np.testing.assert_allclose(xn[k], ref[0].ravel(), rtol=1e-12, atol=1e-14)
-        np.testing.assert_allclose(A[k], ref[1], rtol=1e-10, atol=1e-12)
-        np.testing.assert_allclose(B[k], ref[2], rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(A[k], ref[1], rtol=1e-11, atol=1e-13)
+        np.testing.assert_allclose(B[k], ref[2], rtol=1e-11, atol=1e-13)
