@@ -10,19 +10,18 @@ from flexcontrol import Arm, ArmParameters
 from flexcontrol.cli.app import main
 from flexcontrol.errors import InputError
 from flexcontrol.report.build import ReportError, build_report, find_results
-from flexcontrol.studies.framework import run_study
 
 NASTY = '#panic("x") *bold* _u_ $x$ <lab> @ref [c] `code` \\ "q" // not a comment'
 DESCRIPTION = '#set text(fill: red) = heading? #{1 + 1}'
 
 
-@pytest.fixture(scope="module")
-def results(tmp_path_factory):
+@pytest.fixture
+def results(quick_study):
+    """Two quick studies on the benchmark arm under a name and description full of markup
+    (read only: a test that changes them works on a copy)."""
     p = ArmParameters.from_preset()
     arm = Arm(dataclasses.replace(p, name=NASTY, description=DESCRIPTION))
-    out = tmp_path_factory.mktemp("results")
-    for name in ("model-validation", "open-loop-response"):
-        run_study(name, arm, out, quick=True)
+    out, _ = quick_study(("model-validation", "open-loop-response"), arm)
     return out, arm
 
 
@@ -95,18 +94,13 @@ def test_cli_study_run(tmp_path, capsys):
     assert "executor" in capsys.readouterr().err
 
 
-def test_report_accepts_several_names_after_one_study_option(tmp_path):
+def test_report_accepts_several_names_after_one_study_option(quick_study, tmp_path):
     import subprocess
     import sys
 
-    from flexcontrol.studies.framework import run_study
-    from flexcontrol import Arm
-
-    arm = Arm.from_preset()
-    for name in ("open-loop-response",):
-        run_study(name, arm, tmp_path, quick=True)
+    out, _ = quick_study("open-loop-response")
     r = subprocess.run([sys.executable, "-m", "flexcontrol.cli.app", "-q", "report", "--study", "open-loop-response",
-                        "open-loop-response", "--results", str(tmp_path), "-o", str(tmp_path / "r.pdf")],
+                        "open-loop-response", "--results", str(out), "-o", str(tmp_path / "r.pdf")],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "r.pdf").stat().st_size > 1000

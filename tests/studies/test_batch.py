@@ -8,7 +8,7 @@ from flexcontrol.studies.batch import alone, run_studies
 from flexcontrol.studies.framework import RESULTS_FILE, STUDIES, run_study
 
 
-def test_single_studies_side_by_side_write_what_they_write_alone(tmp_path):
+def test_single_studies_side_by_side_write_what_they_write_alone(tmp_path, quick_study):
     arm = Arm.from_preset()
     names = ["open-loop-response", "configuration-dependence"]
     seen, ran_here = [], []
@@ -22,8 +22,8 @@ def test_single_studies_side_by_side_write_what_they_write_alone(tmp_path):
                 on_done=lambda name, status, success, message, wall: seen.append((name, status, success)))
     assert sorted(seen) == sorted((n, "success", True) for n in names) and ran_here == []
     for name in names:
-        run_study(name, arm, tmp_path / "alone", quick=True, executor="serial")
-        a, b = (json.loads((tmp_path / d / name / RESULTS_FILE).read_text()) for d in ("batch", "alone"))
+        alone_dir, _ = quick_study(name)  # the study run alone, in whichever process of the session
+        a, b = (json.loads((d / name / RESULTS_FILE).read_text()) for d in (tmp_path / "batch", alone_dir))
         for d in (a, b):
             d.pop("provenance", None)
             d.pop("wall_time_s", None)

@@ -70,10 +70,10 @@ def test_a_starved_fit_fails_its_checks_visibly(starved, tmp_path):
     assert ident.TITLE in text and "Estimates against the true arms" in text and "Failed checks" in text
 
 
-def test_a_failed_estimate_is_a_failed_check(starved):
+def test_a_failed_estimate_is_a_failed_check(quick):
     """An estimate out of its tolerance is a failed check, named with its error."""
     spec = ident.cases(Arm.from_preset(), True)[0]
-    res = json.loads(next((starved[0] / ident.NAME / "cases").glob("*.json")).read_text())["result"]
+    res = json.loads(next((quick[0] / ident.NAME / "cases").glob("*.json")).read_text())["result"]
     good = dict(res, estimates=dict(res["truth"]))
     assert all(c[1] for c in ident.checks_of([spec], [good])[:-1])
     bad = dict(good, estimates=dict(good["estimates"], **{"payload.mass": 1.2 * res["truth"]["payload.mass"]}))
@@ -84,10 +84,9 @@ def test_a_failed_estimate_is_a_failed_check(starved):
     assert ident.checks_of([fem], [bad]) == [] and {r["name"]: r["within"] for r in ident.error_rows(fem, bad)}["payload.mass"] is False
 
 
-@pytest.fixture(scope="module")
-def quick(tmp_path_factory):
-    out = tmp_path_factory.mktemp("results")
-    res = run_study(ident.NAME, Arm.from_preset(), out, quick=True)
+@pytest.fixture
+def quick(quick_study):
+    out, res = quick_study(ident.NAME)
     return out, res, _doc(out)
 
 
@@ -114,8 +113,12 @@ def test_quick_estimates_within_tolerance(quick, tmp_path):
     assert ident.TITLE in _report_text(out, tmp_path)
 
 
-def test_quick_resumes_from_its_cases(quick):
+def test_quick_resumes_from_its_cases(quick, tmp_path):
     """A second run loads the stored fit instead of fitting again: the same tables."""
-    out, _, doc = quick
+    import shutil
+
+    src, _, doc = quick
+    out = tmp_path / "res"
+    shutil.copytree(src, out)   # the session's run stays as it was
     again = run_study(ident.NAME, Arm.from_preset(), out, quick=True)
     assert [t["rows"] for t in again.to_dict()["tables"]] == [t["rows"] for t in doc["tables"]]

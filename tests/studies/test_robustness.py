@@ -5,16 +5,14 @@ import json
 import numpy as np
 import pytest
 
-from flexcontrol.studies.framework import run_cases, run_study
+from flexcontrol.studies.framework import run_cases
 from flexcontrol.studies.builtin import robustness as rb
 from flexcontrol.studies.setup import OUTCOMES, classify
 
 
-@pytest.fixture(scope="module")
-def study(tmp_path_factory, arm):
-    out = tmp_path_factory.mktemp("results")
-    res = run_study(rb.NAME, arm, out, quick=True)
-    return out, res
+@pytest.fixture
+def study(quick_study):
+    return quick_study(rb.NAME)
 
 
 def test_draws_stay_inside_the_stated_distributions(arm):
@@ -64,15 +62,6 @@ def test_quick_monte_carlo(study, arm):
     assert doc["findings"] and doc["seeds"]["monte_carlo"] == rb.SEED
 
 
-def test_results_are_bit_identical_serial_and_pool(study, arm, tmp_path):
-    out, _ = study
-    cases = [c for c in rb.make_cases(arm, True) if c["controller"] in ("pd", "dlqr")][:2]
-    cases = [dict(c, duration=0.5, draws=1) for c in cases]
-    a = run_cases(cases, rb.evaluate_case, out_dir=tmp_path / "a", executor="serial")
-    b = run_cases(cases, rb.evaluate_case, out_dir=tmp_path / "b", executor="local")
-    assert json.dumps(a) == json.dumps(b)
-
-
 def test_plan_plants_are_the_stated_corners(arm):
     plants = rb.plan_plants(arm)
     assert tuple(plants) == rb.PLAN_PLANTS
@@ -112,18 +101,19 @@ def test_plan_comparison_table(study):
     assert inv[2] == "success" and float(inv[3]) < 1.0 and float(inv[3]) * 10 < float(ct[3])
 
 
-def test_results_do_not_depend_on_the_pool_size(study, arm, tmp_path):
+def test_results_are_bit_identical_serial_and_pool_of_any_size(arm, tmp_path):
     from flexcontrol.studies.executors import WORKERS
 
     cases = [c for c in rb.make_cases(arm, True) if c["controller"] in ("pd", "lqr", "dlqr")][:3]
     cases = [dict(c, duration=0.5, draws=1) for c in cases]
     a = run_cases(cases, rb.evaluate_case, out_dir=tmp_path / "a", executor="serial")
-    token = WORKERS.set(3)
+    b = run_cases(cases, rb.evaluate_case, out_dir=tmp_path / "b", executor="local")  # the default pool
+    token = WORKERS.set(3)  # more workers than this machine may have cores
     try:
-        b = run_cases(cases, rb.evaluate_case, out_dir=tmp_path / "b", executor="local")
+        c = run_cases(cases, rb.evaluate_case, out_dir=tmp_path / "c", executor="local")
     finally:
         WORKERS.reset(token)
-    assert json.dumps(a) == json.dumps(b)
+    assert json.dumps(a) == json.dumps(b) == json.dumps(c)
 
 
 def test_workers_must_be_a_positive_count():

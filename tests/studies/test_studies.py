@@ -26,11 +26,10 @@ def arm():
     return Arm.from_preset()
 
 
-@pytest.fixture(scope="module")
-def quick_results(tmp_path_factory, arm):
-    out = tmp_path_factory.mktemp("results")
-    res = {name: run_study(name, arm, out, quick=True) for name in ("model-validation", "open-loop-response")}
-    return out, res
+@pytest.fixture
+def quick_results(quick_study):
+    """``{name: (out_dir, result)}`` of the two quick studies on the benchmark arm."""
+    return {name: quick_study(name) for name in ("model-validation", "open-loop-response")}
 
 
 def _load(out, name):
@@ -56,8 +55,7 @@ def test_published_table_at_printed_precision():
 
 
 def test_model_validation_quick(quick_results, arm):
-    out, res = quick_results
-    r = res["model-validation"]
+    out, r = quick_results["model-validation"]
     assert r.success, r.message
     doc = _load(out, "model-validation")
     m = doc["metrics"]
@@ -89,8 +87,7 @@ def test_model_validation_quick(quick_results, arm):
 
 
 def test_study_writes_png_and_pdf_pairs(quick_results):
-    out, res = quick_results
-    for name, r in res.items():
+    for name, (out, r) in quick_results.items():
         d = out / name
         pngs = {Path(f).stem for f in r.figures if f.endswith(".png")}
         pdfs = {Path(f).stem for f in r.figures if f.endswith(".pdf")}
@@ -102,8 +99,7 @@ def test_study_writes_png_and_pdf_pairs(quick_results):
 
 
 def test_open_loop_response_quick(quick_results, arm):
-    out, res = quick_results
-    r = res["open-loop-response"]
+    out, r = quick_results["open-loop-response"]
     assert r.success, r.message
     m = r.metrics
     # deflections are physical: nonzero, within the small-deflection validity region
@@ -120,10 +116,10 @@ def test_open_loop_response_quick(quick_results, arm):
 
 
 def test_results_are_deterministic(quick_results, arm, tmp_path):
-    out, _ = quick_results
+    # the stored runs may come from another process of the session: the same bytes
     for name in ("open-loop-response", "model-validation"):
         run_study(name, arm, tmp_path, quick=True)
-        a, b = out / name, tmp_path / name
+        a, b = quick_results[name][0] / name, tmp_path / name
         assert (a / RESULTS_FILE).read_bytes() == (b / RESULTS_FILE).read_bytes()
         files = sorted(p.relative_to(a) for p in a.rglob("*") if p.is_file() and p.name != TIMING_FILE)
         for f in files:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from flexcontrol import Arm
-from flexcontrol.studies.framework import RESULTS_FILE, STUDIES, TIMING_FILE, run_study
+from flexcontrol.studies.framework import RESULTS_FILE, STUDIES, TIMING_FILE
 from flexcontrol.studies.builtin import configuration_dependence as cd
 from flexcontrol.studies.builtin import controller_comparison as cc
 
@@ -14,13 +14,6 @@ from flexcontrol.studies.builtin import controller_comparison as cc
 @pytest.fixture(scope="module")
 def arm():
     return Arm.from_preset()
-
-
-@pytest.fixture(scope="module")
-def results(tmp_path_factory, arm):
-    out = tmp_path_factory.mktemp("results")
-    res = {name: run_study(name, arm, out, quick=True) for name in (cd.NAME, cc.NAME)}
-    return out, res
 
 
 def _load(out, name):
@@ -40,9 +33,8 @@ def test_registered():
 
 
 # ---------------------------------------------------------------------------------- configuration dependence
-def test_configuration_dependence_quick(results, arm):
-    out, res = results
-    r = res[cd.NAME]
+def test_configuration_dependence_quick(quick_study, arm):
+    out, r = quick_study(cd.NAME)
     assert r.success, r.message
     doc = _load(out, cd.NAME)
     assert (out / cd.NAME / TIMING_FILE).is_file()
@@ -85,10 +77,9 @@ def test_eigen_check_direct(arm):
 
 
 # ---------------------------------------------------------------------------------- controller comparison
-def test_controller_comparison_quick(results, arm):
+def test_controller_comparison_quick(quick_study, arm):
     """Designed on the explicit model, run on the exact plant: files, limits, outcomes, honest verdicts."""
-    out, res = results
-    r = res[cc.NAME]
+    out, r = quick_study(cc.NAME)
     assert r.success, r.message
     doc = _load(out, cc.NAME)
     assert doc["quick"] is True

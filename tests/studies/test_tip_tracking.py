@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from flexcontrol import Arm
-from flexcontrol.studies.framework import RESULTS_FILE, STUDIES, TIMING_FILE, run_study
+from flexcontrol.studies.framework import RESULTS_FILE, STUDIES, TIMING_FILE
 from flexcontrol.studies.builtin import tip_tracking as tt
 
 
@@ -17,10 +17,9 @@ def arm():
     return Arm.from_preset()
 
 
-@pytest.fixture(scope="module")
-def quick_run(tmp_path_factory, arm):
-    out = tmp_path_factory.mktemp("results")
-    res = run_study(tt.NAME, arm, out, quick=True)
+@pytest.fixture
+def quick_run(quick_study):
+    out, res = quick_study(tt.NAME)
     return out, res, json.loads((out / tt.NAME / RESULTS_FILE).read_text())
 
 
