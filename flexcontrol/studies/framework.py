@@ -418,6 +418,7 @@ def save_figure_pair(fig, out_dir: str | Path, stem: str) -> tuple[str, str]:
     No timestamps are embedded, so equal figures give equal bytes. Returns the two file names
     relative to ``out_dir``.
     """
+    import matplotlib
     import matplotlib.pyplot as plt
 
     from flexcontrol.viz.plotting import fit_to_page
@@ -426,9 +427,16 @@ def save_figure_pair(fig, out_dir: str | Path, stem: str) -> tuple[str, str]:
     names = (f"{stem}.png", f"{stem}.pdf")
     fit_to_page(fig)
     try:
-        for nm, meta in zip(names, ({"Software": None}, {"CreationDate": None, "Producer": None, "Creator": None})):
-            with atomic_path(out / nm) as tmp:
-                fig.savefig(tmp, format=nm.rsplit(".", 1)[1], dpi=150, metadata=meta)
+        with atomic_path(out / names[0]) as tmp:
+            fig.savefig(tmp, format="png", dpi=150, metadata={"Software": None})
+        # the PDF keeps the layout just computed for the PNG (positions are fractions of the
+        # figure, from the same type sizes in points): without its engine the figure is drawn
+        # once, not laid out and drawn twice more
+        if fig.get_layout_engine() is not None:
+            with matplotlib.rc_context({"figure.autolayout": False, "figure.constrained_layout.use": False}):
+                fig.set_layout_engine(None)
+        with atomic_path(out / names[1]) as tmp:
+            fig.savefig(tmp, format="pdf", dpi=150, metadata={"CreationDate": None, "Producer": None, "Creator": None})
     finally:
         plt.close(fig)
     return names
