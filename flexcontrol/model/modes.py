@@ -32,6 +32,7 @@ Examples
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -117,6 +118,13 @@ def frequency_roots(mu: float, j: float, n: int) -> list[float]:
     """
     if n < 1:
         raise ValueError(f"n must be >= 1 (got {n})")
+    return list(_roots(float(mu), float(j), int(n)))
+
+
+@functools.lru_cache(maxsize=256)
+def _roots(mu: float, j: float, n: int) -> tuple[float, ...]:
+    """:func:`frequency_roots`, remembered: an arm's links are solved again each time an arm of the
+    same parameters is built (a study builds its design arm many times)."""
     upper = (n + 2) * math.pi + 2.0
     grid = np.concatenate([np.geomspace(1e-6, 0.5, 240), np.arange(0.51, upper, 0.01)])
     values = _det_grid(grid, mu, j)  # the scan, vectorised; each bracket is confirmed by _det
@@ -130,7 +138,7 @@ def frequency_roots(mu: float, j: float, n: int) -> list[float]:
         elif d0 * d1 < 0.0:
             roots.append(float(brentq(_det, grid[i], grid[i + 1], args=(mu, j), xtol=1e-14, rtol=1e-15)))
         if len(roots) == n:
-            return roots
+            return tuple(roots)
     raise ModeSolveError(
         f"could not bracket mode {len(roots) + 1} of the clamped-mass beam "
         f"(tip mass ratio {mu:g}, tip inertia ratio {j:g}) below beta*l = {upper:.3g}"
