@@ -35,8 +35,11 @@ NQ = 6
 
 
 def supports(arm) -> bool:
-    """True if ``arm`` is served by a parametric library (no gravity)."""
-    return arm.parameters.gravity == (0.0, 0.0) and (arm.nq == NQ or not arm.explicit)
+    """True if ``arm`` is served by a parametric library: no gravity, and the explicit model with two
+    modes per link or an exact model. The explicit model with other mode counts (its Lagrangian
+    derivation, B truncated to first order) has no parametric library: the exact ones would give
+    it other dynamics than its own functions."""
+    return arm.parameters.gravity == (0.0, 0.0) and (arm.explicit or arm.exact)
 
 
 def library(arm) -> tuple[tuple, str, object, np.ndarray]:

@@ -75,3 +75,35 @@ def test_friction_shares_the_library_and_gravity_keeps_its_own():
     assert not np.allclose(rough.forward_dynamics(q, qd, u), plain.forward_dynamics(q, qd, u))
     assert plain._native.model is not heavy._native.model
     assert heavy._native.model.n_params == 0
+
+
+def test_the_explicit_model_with_other_mode_counts_keeps_its_own_dynamics_when_compiled():
+    """The explicit model with three modes per link is its Lagrangian derivation (B truncated to
+    first order): compiling it must not swap in another model. Before and after its compiled form
+    exists, B, h and the forward dynamics are the derivation's, to round-off (1e-12 relative: the
+    same expressions, evaluated by generated C instead of CasADi's virtual machine)."""
+    import dataclasses
+
+    import numpy as np
+
+    from flexcontrol import Arm, ArmParameters
+    from flexcontrol.model import parametric
+
+    p = ArmParameters.from_preset()
+    p = dataclasses.replace(p, link1=dataclasses.replace(p.link1, modes=3, damping=()),
+                            link2=dataclasses.replace(p.link2, modes=3, damping=()))
+    arm = Arm(p)
+    assert not parametric.supports(arm)
+    rng = np.random.default_rng(3)
+    # deflections of 5 % of the link length: the truncated and the exact kinetic energy differ
+    # there by about 1e-3 relative, a thousand times the tolerance
+    q = np.column_stack([rng.uniform(-3, 3, (20, 2)), 0.05 * rng.uniform(-1, 1, (20, 6))])
+    qd, u = rng.normal(size=q.shape), rng.normal(size=(20, 2))
+    before = arm.mass_matrix(q), arm.bias_forces(q, qd)
+    fd = np.asarray(arm.casadi_function("forward_dynamics").map(20)(q.T, qd.T, u.T)).T
+    assert arm._native is not None   # the compiled form, built here
+    after = arm.mass_matrix(q), arm.bias_forces(q, qd)
+    for a, b in zip(before, after):
+        assert np.max(np.abs(a - b)) <= 1e-12 * np.max(np.abs(b))
+    got = np.array([arm.forward_dynamics(q[k], qd[k], u[k]) for k in range(20)])
+    assert np.max(np.abs(got - fd)) <= 1e-12 * np.max(np.abs(fd))
