@@ -41,13 +41,34 @@ ARMS = ("preset", "payload x3", "EI x0.5")
 DESIGNS = {"pd": design_pd, "place": design_place, "lqr": design_lqr, "lqg": design_lqg}
 
 
+class _Built(dict):
+    """``built[an]`` is ``(arm, designs)``, ``designs[dn]`` the default design ``dn`` of arm ``an``,
+    each made at its first use: a process (one of the test workers) makes only the designs of the
+    tests it runs, each once."""
+
+    def __init__(self, make):
+        super().__init__()
+        self._make = make
+
+    def __missing__(self, key):
+        self[key] = value = self._make(key)
+        return value
+
+
+def _arm_and_designs(an):
+    arm = Arm(_variant(an))
+    return arm, _Built(lambda dn: DESIGNS[dn](arm, theta_ref=TARGET))
+
+
 @pytest.fixture(scope="module")
 def built():
-    out = {}
-    for an in ARMS:
-        arm = Arm(_variant(an))
-        out[an] = (arm, {dn: fn(arm, theta_ref=TARGET) for dn, fn in DESIGNS.items()})
-    return out
+    return _Built(_arm_and_designs)
+
+
+@pytest.fixture(scope="module")
+def three_mode_plant():
+    """The exact model with three modes per link, the plant of the designs' extra-mode checks."""
+    return Arm(_variant("3 modes"), model="exact")
 
 
 def _controlled_damping(arm, d):
@@ -95,14 +116,14 @@ def test_default_lqr_settles_the_exact_plant_tip(built, an):
     assert _tip_settling(plant, tr, TARGET) <= 4.0, an
 
 
-def test_default_lqr_on_three_modes_per_link():
+def test_default_lqr_on_three_modes_per_link(three_mode_plant):
     arm = Arm(_variant("3 modes"))
     d = design_lqr(arm, theta_ref=TARGET)
     m = loop_margins(arm, d, disk=False, peaks=False)
     assert d.stable and m.one_sample_delay_stable
     assert all(c.gain_margin_upper >= 2 and c.phase_margin_deg >= 30 for c in m.channels.values())
     assert _controlled_damping(arm, d) >= 0.05
-    plant = Arm(_variant("3 modes"), model="exact")
+    plant = three_mode_plant
     tr = simulate(plant, np.zeros(plant.nq), duration=6.0, controller=d)
     assert tr.success and _tip_settling(plant, tr, TARGET) <= 4.0
 
@@ -115,9 +136,9 @@ def test_pd_left_alone_modes_are_reported(built):
 
 
 @pytest.mark.parametrize("dn", ["pd", "place", "lqr", "lqg"])
-def test_default_designs_survive_one_more_mode_per_link(built, dn):
+def test_default_designs_survive_one_more_mode_per_link(built, three_mode_plant, dn):
     # designed on 2 + 2 modes, run on the exact model with 3 + 3: the extra elbow mode (105 Hz,
     # tiny effective inertia) is what a too large elbow rate gain destabilises within 50 ms
-    plant = Arm(_variant("3 modes"), model="exact")
+    plant = three_mode_plant
     tr = simulate(plant, np.zeros(plant.nq), duration=2.0, controller=built["preset"][1][dn])
     assert tr.success, (dn, tr.message)

@@ -104,13 +104,27 @@ def test_instantaneous_inertia_is_the_schur_complement(arm):
         assert J[i] == pytest.approx(schur, rel=1e-10)
 
 
-def test_elbow_instantaneous_inertia_falls_with_modes(arm):
-    # the elbow drives the bare tip of link 1 (no stator inertia in the model): the inertia it
-    # sees at an impulse falls as modes are added, the shoulder's stays at its hub's
-    J = [instantaneous_inertia(check_model(arm, TH, 1000.0, extra=e).arm, TH) for e in (0, 1, 2, 3)]
+def _assert_elbow_inertia_falls(arm, J):
     elbow = [j[1] for j in J]
     assert all(a > 2 * b for a, b in zip(elbow, elbow[1:]))
     assert all(abs(j[0] - arm.parameters.hub1.inertia) < 0.01 * arm.parameters.hub1.inertia for j in J)
+
+
+def test_elbow_instantaneous_inertia_falls_with_modes(arm):
+    # the elbow drives the bare tip of link 1 (no stator inertia in the model): the inertia it
+    # sees at an impulse falls as modes are added, the shoulder's stays at its hub's. At rest the
+    # check plants' mass matrix is the exact model's (no deflection, nothing truncated), whose
+    # symbolic model costs a fraction of the general derivation's with 3 to 5 modes per link
+    plants = [check_model(arm, TH, 1000.0, extra=e).arm for e in (0, 1, 2, 3)]
+    assert [p.modes[0].n for p in plants] == [2, 3, 4, 5]
+    _assert_elbow_inertia_falls(arm, [instantaneous_inertia(Arm(p.parameters, model="exact-no-shortening"), TH)
+                                      for p in plants])
+
+
+@pytest.mark.slow
+def test_elbow_instantaneous_inertia_of_the_check_plants_falls_with_modes(arm):
+    J = [instantaneous_inertia(check_model(arm, TH, 1000.0, extra=e).arm, TH) for e in (0, 1, 2, 3)]
+    _assert_elbow_inertia_falls(arm, J)
 
 
 def test_on_plant_reports_every_gain_pair(designs):

@@ -12,10 +12,11 @@ SCRIPT = textwrap.dedent("""
     import math
     from flexcontrol import Arm, design_lqg, design_lqr, design_place, loop_margins
     arm = Arm.from_preset()
-    for d in (design_lqr(arm, theta_ref=(0.5, 0.5)), design_lqr(arm, theta_ref=(0.5, 0.5), discrete=True),
-              design_place(arm, theta_ref=(0.5, 0.5)), design_lqg(arm, theta_ref=(0.5, 0.5))):
+    dlqr = design_lqr(arm, theta_ref=(0.5, 0.5), discrete=True)
+    for d in (design_lqr(arm, theta_ref=(0.5, 0.5)), dlqr, design_place(arm, theta_ref=(0.5, 0.5)),
+              design_lqg(arm, theta_ref=(0.5, 0.5))):
         assert d.stable, d.name
-    m = loop_margins(arm, design_lqr(arm, theta_ref=(0.5, 0.5), discrete=True))
+    m = loop_margins(arm, dlqr)
     assert m.success and all(math.isfinite(c.disk_margin) for c in m.channels.values()), m.message
     assert "slycot" not in sys.modules or sys.modules["slycot"] is None
     print("ok")

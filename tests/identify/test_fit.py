@@ -140,13 +140,14 @@ def test_recovers_its_own_model_with_root_curvatures(arm):
     assert max(fit.info["rms_curvature_per_m"]) < 1e-4 * np.max(np.abs(rec.kappa))
 
 
-def test_cli_writes_the_fit_report_and_refuses_outputs_onto_inputs(tmp_path):
+def test_cli_writes_the_fit_report_and_refuses_outputs_onto_inputs(tmp_path, monkeypatch, capsys):
     """``identify --plot`` writes the figure beside the fitted file; an output onto the record or
-    onto the other output is refused with status 2 before any fitting."""
-    import subprocess
-    import sys
+    onto the other output is refused with status 2 before any fitting. (The command's entry point
+    in this process: what is checked is its files, status and message, not the interpreter.)"""
+    from types import SimpleNamespace
 
     import flexcontrol as fc
+    from flexcontrol.cli.app import main
     from flexcontrol.identify import design_excitation
     from flexcontrol.identify.data import held
 
@@ -156,8 +157,13 @@ def test_cli_writes_the_fit_report_and_refuses_outputs_onto_inputs(tmp_path):
     rec = tmp_path / "rec.csv"
     np.savetxt(rec, np.column_stack([tr.t, tr.q[:, :2], tr.u]), delimiter=",",
                header="t,theta1,theta2,u1,u2", comments="")
-    run = lambda *a: subprocess.run([sys.executable, "-m", "flexcontrol.cli.app", "identify", str(rec), *a],  # noqa: E731
-                                    capture_output=True, text=True, cwd=tmp_path)
+    monkeypatch.chdir(tmp_path)
+
+    def run(*a):
+        capsys.readouterr()
+        code = main(["identify", str(rec), *a])
+        return SimpleNamespace(returncode=code, stderr=capsys.readouterr().err)
+
     ok = run("-o", "fit.toml", "--plot", "fit.png", "--max-evaluations", "2")
     assert ok.returncode == 0, ok.stderr
     assert (tmp_path / "fit.png").stat().st_size > 0 and (tmp_path / "fit.toml").exists()

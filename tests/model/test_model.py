@@ -25,14 +25,20 @@ def _rel(a, b, axis):
     return np.linalg.norm(a - b, axis=axis) / np.maximum(np.linalg.norm(b, axis=axis), 1e-300)
 
 
+# 400 random states over the whole joint range: every term of B and h (affine in the deflections,
+# trigonometric in theta2, quadratic in the rates) is excited at almost any state, so more states
+# only repeat the check; the derivation's h (a large symbolic expression) costs ~5 ms a state
+N_STATES = 400
+
+
 def test_inertia_matrix_matches_derivation(arm, derived, rng):
-    q, _ = random_states(rng, 1200)
+    q, _ = random_states(rng, N_STATES)
     Be, Bd = arm.mass_matrix(q), derived.mass_matrix(q)
     assert np.max(_rel(Be, Bd, (1, 2))) < RTOL_MODEL
 
 
 def test_bias_forces_match_derivation(arm, derived, rng):
-    q, qd = random_states(rng, 1200)
+    q, qd = random_states(rng, N_STATES)
     he, hd = arm.bias_forces(q, qd), derived.bias_forces(q, qd)
     assert np.max(_rel(he, hd, 1)) < RTOL_MODEL
 
@@ -225,7 +231,9 @@ def test_compact_general_model_equals_derivation(n):
     p = dataclasses.replace(base, link1=dataclasses.replace(base.link1, modes=n, damping=()),
                             link2=dataclasses.replace(base.link2, modes=n, damping=()))
     arm = Arm(p)
-    d = LagrangianModel(p, arm.modes)
+    # the arm's own derivation of these parameters (the one its compact form is read off; a second
+    # LagrangianModel(p, arm.modes) is the same deterministic derivation, built again)
+    d = arm._derived
     rng = np.random.default_rng(5)
     q = np.column_stack([rng.uniform(-3, 3, (100, 2)), rng.uniform(-0.02, 0.02, (100, 2 * n))])
     qd = rng.normal(size=q.shape)

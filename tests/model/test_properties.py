@@ -32,13 +32,12 @@ def arms(draw):
 SETTINGS = settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
-@SETTINGS
-@given(arms(), st.integers(0, 2**32 - 1))
-def test_explicit_equals_derivation_for_random_arms(p, seed):
+def _explicit_equals_derivation(p, seed, n):
+    """The explicit model of arm ``p`` against an independent symbolic derivation at ``n`` random
+    states (the derivation, a symbolic model of the arm, is most of the cost of one arm)."""
     arm = Arm(p)
     d = LagrangianModel(p, arm.modes)
     rng = np.random.default_rng(seed)
-    n = 64
     q = np.column_stack([rng.uniform(-np.pi, np.pi, (n, 2)), rng.uniform(-0.02, 0.02, (n, 4)) * p.link1.length])
     qd = rng.normal(size=(n, 6))
     Be, Bd = arm.mass_matrix(q), d.mass_matrix(q)
@@ -46,6 +45,22 @@ def test_explicit_equals_derivation_for_random_arms(p, seed):
     # same truncated Lagrangian, two independent routes: round-off only
     assert np.max(np.linalg.norm(Be - Bd, axis=(1, 2)) / np.linalg.norm(Bd, axis=(1, 2))) < 1e-10
     assert np.max(np.linalg.norm(he - hd, axis=1) / np.linalg.norm(hd, axis=1)) < 1e-10
+
+
+# Five arms: a wrong or mis-scaled coefficient of the explicit model shows on any arm whose
+# masses do not hide it, and 16 random states of an arm over the whole joint range excite every
+# term (B is affine in the deflections and trigonometric in theta2; h quadratic in the rates).
+@settings(max_examples=5, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(arms(), st.integers(0, 2**32 - 1))
+def test_explicit_equals_derivation_for_random_arms(p, seed):
+    _explicit_equals_derivation(p, seed, n=16)
+
+
+@pytest.mark.slow
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(arms(), st.integers(0, 2**32 - 1))
+def test_explicit_equals_derivation_for_many_random_arms(p, seed):
+    _explicit_equals_derivation(p, seed, n=64)
 
 
 @SETTINGS

@@ -8,6 +8,7 @@ its convergence in elements and the third-order size of the difference; errors.
 """
 
 import dataclasses
+import functools
 import math
 import sys
 from unittest import mock
@@ -20,6 +21,12 @@ from flexcontrol.errors import InputError, ParameterError
 from flexcontrol.model.spinup_beam import SpinupBeam, simulate_spinup
 
 BEAM = SpinupBeam()
+
+
+@functools.cache
+def _spinup(modes, duration):
+    """The stiffened default beam's run, made once per process (two tests use the 3-mode, 8 s run)."""
+    return simulate_spinup(BEAM, modes=modes, duration=duration)
 #: First clamped-free frequency of the default beam, rad/s (beta_1 L = 1.8751, textbook).
 OMEGA_1 = 1.8751**2 * math.sqrt(14000.0 / 1.2) / 10.0**2
 
@@ -66,7 +73,7 @@ def test_stiffened_model_stays_bounded_and_settles():
 
 
 def test_convergence_in_modes():
-    peaks = {n: simulate_spinup(BEAM, modes=n, duration=8.0).largest_deflection for n in (1, 2, 3, 5)}
+    peaks = {n: _spinup(n, 8.0).largest_deflection for n in (1, 2, 3, 5)}
     err = {n: abs(peaks[n] - peaks[5]) for n in (1, 2, 3)}
     assert err[3] < err[1] and err[3] < err[2]
     assert err[3] < 1e-3 * abs(peaks[5])   # the higher modes carry little of a quasi-static lag
@@ -107,7 +114,7 @@ def test_stiffened_model_follows_the_finite_element_beam():
     from flexcontrol.model.fem_beam import simulate_fem_spinup
 
     fem = simulate_fem_spinup(BEAM, elements=8, duration=8.0)
-    am = simulate_spinup(BEAM, modes=3, duration=8.0)
+    am = _spinup(3, 8.0)
     assert fem.success and fem.model == "fem:8"
     assert _difference(am, fem) < 2 * _third_order(fem.largest_deflection, BEAM.length)
 
