@@ -48,6 +48,18 @@ __all__ = ["LagrangianModel"]
 _NODES, _WEIGHTS = np.polynomial.legendre.leggauss(48)
 
 
+class _Lazy(dict):
+    """A dict whose missing entries are made by ``make(key)`` (a ``KeyError`` for unknown keys)."""
+
+    def __init__(self, make):
+        super().__init__()
+        self._make = make
+
+    def __missing__(self, key):
+        self[key] = value = self._make(key)
+        return value
+
+
 def _rot(a):
     return ca.vertcat(ca.horzcat(ca.cos(a), -ca.sin(a)), ca.horzcat(ca.sin(a), ca.cos(a)))
 
@@ -100,7 +112,8 @@ class LagrangianModel:
                     ang_p=th1 + alpha1 + th2 + alpha2)
 
     @cached_property
-    def _functions(self) -> dict[str, ca.Function]:
+    def _symbolic(self) -> dict:
+        """The symbols ``q, qd``, the kinematics and the inertia matrix ``B(q)`` (truncated or not)."""
         p = self.parameters
         nq = self.nq
         q = ca.SX.sym("q", nq)
@@ -133,15 +146,27 @@ class LagrangianModel:
             B = B_lin
         else:
             B = B_full
-        Bdot_qd = ca.jtimes(B @ qd, q, qd)
-        h = Bdot_qd - 0.5 * ca.gradient(ca.dot(qd, B @ qd), q)
-        return {
-            "B": ca.Function("B", [q], [B], ["q"], ["B"]),
-            "h": ca.Function("h", [q, qd], [h], ["q", "qd"], ["h"]),
-            "T": ca.Function("T", [q, qd], [0.5 * ca.dot(qd, B @ qd)], ["q", "qd"], ["T"]),
-            "tip": ca.Function("tip", [q], [k["tip"]], ["q"], ["tip"]),
-            "joint2": ca.Function("joint2", [q], [k["joint2"]], ["q"], ["joint2"]),
-        }
+        return {"q": q, "qd": qd, "k": k, "B": B}
+
+    def _make(self, name: str) -> ca.Function:
+        s = self._symbolic
+        q, qd, B = s["q"], s["qd"], s["B"]
+        if name == "B":
+            return ca.Function("B", [q], [B], ["q"], ["B"])
+        if name == "h":   # Christoffel symbols of B
+            h = ca.jtimes(B @ qd, q, qd) - 0.5 * ca.gradient(ca.dot(qd, B @ qd), q)
+            return ca.Function("h", [q, qd], [h], ["q", "qd"], ["h"])
+        if name == "T":
+            return ca.Function("T", [q, qd], [0.5 * ca.dot(qd, B @ qd)], ["q", "qd"], ["T"])
+        if name in ("tip", "joint2"):
+            return ca.Function(name, [q], [s["k"][name]], ["q"], [name])
+        raise KeyError(name)
+
+    @cached_property
+    def _functions(self) -> dict[str, ca.Function]:
+        """The model's CasADi functions by name, each built at its first use (the inertia matrix's
+        structure needs B alone; the bias forces' expression is the largest)."""
+        return _Lazy(self._make)
 
     def function(self, name: str) -> ca.Function:
         """The CasADi function ``B(q)``, ``h(q, qd)``, ``T(q, qd)``, ``tip(q)`` or ``joint2(q)``."""
