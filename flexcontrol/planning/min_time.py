@@ -26,14 +26,12 @@ as it can:
 
 Examples
 --------
->>> import math
 >>> from flexcontrol import Arm
 >>> from flexcontrol.planning.paths import line
->>> c = math.cos(math.pi / 4)
->>> path = line((0.4 * c, 0.4 * c), (0.8 * c, 0.8 * c), 1.5)   # needs 0.47 N m on joint 1 in 1.5 s
->>> r = shortest_duration(Arm.from_preset(model="exact"), path, low=1.5, high=2.5, rel_tol=0.5,
-...                       torque_limit=(0.3, 1.0))          # a coarse bracket: two plans
->>> r.success, 1.5 <= r.infeasible_below < r.duration <= 2.5
+>>> path = line((0.5, 0.5), (0.45, 0.55), 0.6)   # a 7 cm move: needs 1.2 N m on joint 1 in 0.6 s
+>>> r = shortest_duration(Arm.from_preset(model="exact"), path, rel_tol=0.5, torque_limit=(0.8, 0.8),
+...                       max_iter=15)      # a coarse bracket: two plans
+>>> r.success, 0.6 <= r.infeasible_below < r.duration <= 1.2
 (True, True)
 """
 

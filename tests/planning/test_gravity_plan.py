@@ -31,28 +31,27 @@ def arm():
                                       payload=dataclasses.replace(p.payload, mass=0.02)))
 
 
-@pytest.fixture(scope="module")
-def plan(arm):
+def test_plan_under_gravity_holds_its_rest_states_and_replays(arm):
+    # one test (not two sharing a module fixture): under pytest-xdist a shared fixture would be
+    # planned again on each worker
     c = math.cos(math.pi / 4)
-    return plan_inversion(arm, line((0.4 * c, 0.4 * c), (0.6 * c, 0.6 * c), 2.5))
+    plan = plan_inversion(arm, line((0.4 * c, 0.4 * c), (0.6 * c, 0.6 * c), 1.5))
 
-
-def test_plan_under_gravity_starts_and_ends_at_the_held_rest_states(arm, plan):
+    # starts and ends at the held rest states
     for k, tip in ((0, plan.tip_ref[0]), (-1, plan.tip_ref[-1])):
         x, u = arm.equilibrium(plan.x_ref[k, :2])
         np.testing.assert_allclose(arm.tip_position(x[:arm.nq]), tip, rtol=0, atol=1e-9)
     np.testing.assert_allclose(plan.holding_torque, arm.equilibrium(plan.x_ref[-1, :2])[1], rtol=1e-9)
     np.testing.assert_allclose(plan.feedforward(plan.t[-1] + 1.0)[0], plan.holding_torque, rtol=0, atol=0)
-    # measured 5.5e-4 m: the torque's high-pass penalty sees the step between the start's and the
+    # measured 5.4e-4 m: the torque's high-pass penalty sees the step between the start's and the
     # end's holding torques in its periodic extension and bends the torque near the start
     assert plan.residual < 1e-3
 
-
-def test_plan_under_gravity_replays_open_loop_and_closed_loop(arm, plan):
+    # replayed open loop and closed loop
     tr, err = track_plan(arm, plan, np.zeros((2, 2 * arm.nq)), settle=0.5)
     assert tr.success
-    assert err["tip_rms_move"] < 2e-4            # measured 9e-5 m (the plan's own tip error)
-    assert err["final_tip_error"] < 1e-6         # at rest at the target (measured 1.7e-8 m)
+    assert err["tip_rms_move"] < 2e-4            # measured 1.2e-4 m (the plan's own tip error)
+    assert err["final_tip_error"] < 1e-6         # at rest at the target (measured 3.6e-9 m)
     assert np.max(np.abs(tr.qd[-1])) < 1e-3
     exact3 = plant_from_spec(arm, "exact:3")
     tr, err = track_plan(arm, plan, plan_lqr(arm, plan), settle=1.0, plant=exact3)

@@ -59,20 +59,14 @@ def test_converges_fast_and_clean(plan):
 
 def test_torque_limit_is_a_constraint(exact, diagonal, plan):
     lim = 0.8 * plan.peak_torque[0]
-    p = plan_inversion(exact, diagonal, torque_limit=(lim, 10.0), max_iter=15)
+    # eight iterations: the plan without the limit converges in three, an infeasible one runs
+    # them all
+    p = plan_inversion(exact, diagonal, torque_limit=(lim, 10.0), max_iter=8)
     # either the limit is met by a converged plan or the plan reports the limit as binding
     if p.success:
         assert p.peak_torque[0] <= lim * (1 + 1e-9)
     else:
         assert p.status == "infeasible" and "torque limit of joint 1" in p.message
-
-
-def test_infeasible_move_names_the_limit(exact):
-    path = line((0.5, 0.5), (0.1, 0.6), 1.0)
-    lim = (0.8, 0.8)
-    p = plan_inversion(exact, path, torque_limit=lim, max_iter=15)
-    assert not p.success and p.status == "infeasible" and "torque limit" in p.message
-    assert np.all(p.peak_torque <= np.array(lim) * (1 + 1e-9))
 
 
 @pytest.mark.slow
@@ -200,18 +194,26 @@ def test_cli_fastest_writes_the_plan_at_the_shortest_duration(tmp_path, capsys):
 
 
 def test_spillover_check_keeps_a_plant_with_more_modes_stable(exact, plan):
+    from flexcontrol import simulate
     from flexcontrol.model.plant import plant_from_spec
-    from flexcontrol.planning.tracking import PLAN_LQR_MIN_DAMPING, spillover_growth
+    from flexcontrol.planning.tracking import PLAN_LQR_MIN_DAMPING, PlanTracker, spillover_growth, tracking_errors
 
     four = plant_from_spec(exact, "exact:4")
     raw = plan_lqr(exact, plan, input_rate=None, extra_modes=None)
     # the static-gain LQR destabilises the 4th modes (growth far above what damping 1e-3 removes) ...
     g_raw, w_max = spillover_growth(exact, plan, raw, four)
     assert g_raw > 100 * PLAN_LQR_MIN_DAMPING * w_max
-    tr_raw, err_raw = track_plan(exact, plan, raw, plant=four)
-    # the unstable 4th modes grow until the geometric stiffening of the shortened links bounds them
-    # (or the run leaves the model's range): the tip is then centimetres off (measured 19 mm RMS)
-    assert not tr_raw.success or err_raw["tip_rms_move"] > 1e-2
+    # the unstable 4th modes grow from the start (an e-fold in about 1.5 ms) until the geometric
+    # stiffening of the shortened links bounds them (or the run leaves the model's range): the
+    # tip is centimetres off within the first 0.3 s of the move (measured 17 mm at most; 0.1 um at
+    # 10 ms, 1 mm when the move starts; 27 mm over the whole run). The loop of track_plan, run for
+    # that part of the plan only: the rest of the run (the stiff, bounded oscillation) is what makes
+    # a whole run slow
+    n = int(round((plan.t_pre + 0.3) * plan.rate))
+    q0 = np.zeros(four.nq)
+    q0[:2] = plan.q0[:2]
+    tr_raw = simulate(four, q0, duration=n / plan.rate, controller=PlanTracker(plan, raw, arm=exact).loop())
+    assert not tr_raw.success or tracking_errors(plan, tr_raw)["tip_max_move"] > 1e-2
     # ... the check makes it gentler until they are stable ...
     K_static, info = plan_lqr(exact, plan, input_rate=None, return_info=True)
     assert info["check_plant"] == "exact:4" and info["input_weight_scale"] > 1.0

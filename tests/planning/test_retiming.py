@@ -20,10 +20,6 @@ def exact():
     return Arm.from_preset(model="exact")
 
 
-@pytest.fixture(scope="module")
-def plans(exact):
-    path = line(START, END, FAST)
-    return path, plan_inversion(exact, path, retime=False), plan_inversion(exact, path)
 
 
 def test_warp_vanishes_with_three_derivatives_at_both_ends():
@@ -69,10 +65,25 @@ def test_problem_jacobian_includes_the_warp_columns(exact):
         assert np.max(np.abs(J[:, j].toarray().ravel() - fd)) < 1e-6 * max(1.0, np.max(np.abs(fd)))
 
 
-def test_retiming_makes_the_fast_move_feasible(plans):
-    path, fixed, retimed = plans
-    # the fixed septic law: the constrained optimum misses the 0.1 mm tolerance (it is diagnosed)
+def test_retiming_makes_the_fast_move_feasible_and_replays(exact):
+    # one test (not two sharing a module fixture): under pytest-xdist a shared fixture would be
+    # planned again on each worker
+    from flexcontrol.model.plant import plant_from_spec
+    from flexcontrol.planning.tracking import replay_plan
+
+    path = line(START, END, FAST)
+    # the fixed septic law: the constrained optimum misses the 0.1 mm tolerance (it is diagnosed).
+    # The damped iteration alone reaches it: it stops when the tip error no longer falls, with the
+    # segment joins closed (the SQP of the default order runs its 40 iterations without
+    # converging and hands over to the same damped iteration)
+    fixed = plan_inversion(exact, path, retime=False, solver="gauss-newton")
     assert not fixed.success and fixed.residual > 1e-4
+    assert fixed.status == "infeasible" and fixed.iterations < 40
+    assert fixed.info["defect_history"][-1] <= fixed.info["defect_tol"]
+    # retimed, in the default order: the SQP does not converge (in 15 iterations, as in the
+    # default 40) and the damped iteration from the same start converges in 9, so this is the plan
+    # of the default settings (test_default_settings_plan_the_fast_move, slow, checks that)
+    retimed = plan_inversion(exact, path, max_iter=15)
     assert retimed.success and retimed.residual <= 1e-4
     info = retimed.info
     assert info["retimed"] and 0 < info["max_time_shift_s"] < 0.05 * path.duration
@@ -90,12 +101,20 @@ def test_retiming_makes_the_fast_move_feasible(plans):
     assert retimed.peak_torque[0] < fixed.peak_torque[0]
     assert retimed.high_frequency_fraction(10.0) <= 0.01
 
-
-def test_replay_of_the_retimed_plan_on_the_exact_plant(exact, plans):
-    from flexcontrol.model.plant import plant_from_spec
-    from flexcontrol.planning.tracking import replay_plan
-
-    _, _, plan = plans
-    tr, err = replay_plan(exact, plan, plant=plant_from_spec(exact, "exact:3"))
+    # the replay of the retimed plan on the exact plant with a third mode per link
+    tr, err = replay_plan(exact, retimed, plant=plant_from_spec(exact, "exact:3"))
     # an unmodelled third mode per link: the target is 1 mm RMS during the move
     assert tr.success and err["tip_rms_move"] < 1e-3 and err["final_tip_error"] < 1e-3
+
+
+@pytest.mark.slow
+def test_default_settings_plan_the_fast_move(exact):
+    path = line(START, END, FAST)
+    fixed = plan_inversion(exact, path, retime=False)
+    assert not fixed.success and fixed.residual > 1e-4
+    retimed = plan_inversion(exact, path)
+    assert retimed.success and retimed.residual <= 1e-4
+    # the plan of the quick test (15 iterations) is this one
+    quick = plan_inversion(exact, path, max_iter=15)
+    assert quick.iterations == retimed.iterations
+    assert np.array_equal(quick.u_ff, retimed.u_ff) and np.array_equal(quick.x_ref, retimed.x_ref)
