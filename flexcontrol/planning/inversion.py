@@ -55,6 +55,7 @@ Examples
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import time
@@ -238,7 +239,13 @@ def _solve(arm, s: _Setup, path, o: InversionOptions, initial, gn_first: bool = 
     """Best of the starting points, then the iteration: the SQP, and the damped iteration from the
     same start if the SQP fails without being stationary. ``gn_first`` (the shortest-duration
     search) runs the damped iteration first and the SQP only if it fails: a trial then converges
-    whenever either would, and fails only if the default order fails too."""
+    whenever either would, and fails only if the default order fails too.
+
+    A solve under torque limits that fails is tried once more without them: the limit rows rank
+    the starting points by their torque spikes, not by how near they are to the move, and their
+    kinks stall the iteration. A plan found that way which keeps every torque within its limit
+    solves the limited problem as well (its limit rows are zero), so it is returned; otherwise
+    the limited solve's failure stands."""
     from flexcontrol.planning.baselines import computed_torque_plan
 
     if initial is not None:
@@ -249,24 +256,38 @@ def _solve(arm, s: _Setup, path, o: InversionOptions, initial, gn_first: bool = 
             starts.append(_guess(s, plan_linear(arm, path, dt=o.dt, tol=o.tol, elbow=o.elbow), path.duration))
         except InputError:
             pass
-    costs = [s.problem.evaluate(w).cost for w in starts]
+    kw = dict(max_iter=o.max_iter, tip_tol=o.tip_tol, defect_tol=o.defect_tol, limit_tol=_limit_tol(s))
+    res = _iterate(s.problem, starts, o.solver, gn_first, kw)
+    if res.status == "converged" or s.problem.umax is None:
+        return res
+    free = copy.copy(s.problem)
+    free.umax = None
+    res_free = _iterate(free, starts, o.solver, gn_first, kw)
+    if res_free.status == "converged" and np.all(np.abs(res_free.ev.U) <= s.problem.umax):
+        ev = s.problem.evaluate(res_free.ev.w)   # the same residuals: no torque beyond its limit
+        return dataclasses.replace(res_free, ev=ev)
+    return res
+
+
+def _iterate(problem, starts, solver: str, gn_first: bool, kw: dict):
+    """The iteration of :func:`_solve` on ``problem`` from the best of ``starts``."""
+    costs = [problem.evaluate(w).cost for w in starts]
     costs = [c if np.isfinite(c) else np.inf for c in costs]
     w0 = starts[int(np.argmin(costs))]
-    kw = dict(max_iter=o.max_iter, tip_tol=o.tip_tol, defect_tol=o.defect_tol, limit_tol=_limit_tol(s))
-    if o.solver != "sqp":
-        return SOLVERS[o.solver](s.problem, w0, **kw)
+    if solver != "sqp":
+        return SOLVERS[solver](problem, w0, **kw)
     # the exact-penalty limit rows are not smooth; the damped iteration copes with a start far
     # outside the limits, where full SQP steps fail, and with a move that rides a limit
     if gn_first:
-        res2 = SOLVERS["gauss-newton"](s.problem, w0, **kw)
+        res2 = SOLVERS["gauss-newton"](problem, w0, **kw)
         if res2.status == "converged":
             return res2
-        res = SOLVERS["sqp"](s.problem, w0, **kw)
+        res = SOLVERS["sqp"](problem, w0, **kw)
     else:
-        res = SOLVERS["sqp"](s.problem, w0, **kw)
+        res = SOLVERS["sqp"](problem, w0, **kw)
         if res.status in ("converged", "stationary"):
             return res
-        res2 = SOLVERS["gauss-newton"](s.problem, w0, **kw)
+        res2 = SOLVERS["gauss-newton"](problem, w0, **kw)
     if res2.status == "converged" or (res.status == "diverged" and res2.status != "diverged"):
         return res2
     return res

@@ -241,3 +241,17 @@ def test_tracker_with_input_rate_state(exact, plan):
     assert np.allclose(out[-1], du, rtol=0, atol=1e-15)
     t.reset()
     assert np.allclose(t.controller(0.0, plan.x_ref[0] + dx), -K[0] @ np.concatenate([dx, np.zeros(2)]), rtol=0, atol=1e-15)
+
+
+def test_a_move_within_the_limits_is_planned_under_them(exact):
+    """A 7 cm move in 1.09 s needs 0.21 N m: under limits of 0.8 N m it is feasible and must be
+    planned so. The limit rows rank the starts by their torque spikes (the linear inversion's
+    reach several N m) and stall the limited iteration; the planner then solves without them and
+    keeps that plan, whose torques stay within the limits."""
+    path = line((0.5, 0.5), (0.45, 0.55), 1.09)
+    lim = np.array([0.8, 0.8])
+    free = plan_inversion(exact, path, torque_limit=(1e3, 1e3), max_iter=8)
+    assert free.success and np.all(free.peak_torque < 0.5 * lim)   # the premise: far inside the limits
+    p = plan_inversion(exact, path, torque_limit=tuple(lim), max_iter=8)
+    assert p.success and p.status == "converged" and np.all(p.peak_torque <= lim)
+    assert p.residual <= 1e-4
