@@ -62,42 +62,75 @@ BAD = [
 ]
 
 
-@pytest.mark.parametrize("args,message", BAD)
-def test_bad_cli_input(tmp_path, args, message):
-    (tmp_path / "bad.toml").write_text("x = = 1")
+def _bad_files(folder):
+    (folder / "bad.toml").write_text("x = = 1")
     from flexcontrol.model.parameters import ArmParameters
 
     text = ArmParameters.from_preset().to_toml()
     i = text.index("[link2]")
-    (tmp_path / "neg.toml").write_text(text[:i] + text[i:].replace("flexural_rigidity = 1.0", "flexural_rigidity = -2.0", 1))
-    r = run(args, cwd=tmp_path)
+    (folder / "neg.toml").write_text(text[:i] + text[i:].replace("flexural_rigidity = 1.0", "flexural_rigidity = -2.0", 1))
+
+
+def _check_refused(folder, message, status, err):
     if message is None:  # a run that starts outside the model's validity: status 1, file with the one state
-        assert r.returncode == 1 and "deflection" in r.stderr
+        assert status == 1 and "deflection" in err
         return
-    assert r.returncode == 2, r.stderr
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: ") and message in lines[0], r.stderr
-    assert "Traceback" not in r.stderr
-    assert not (tmp_path / "X.npz").exists() and not (tmp_path / "X.txt").exists()
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml", "neg.toml"]
+    assert status == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and message in lines[0], err
+    assert "Traceback" not in err
+    assert not (folder / "X.npz").exists() and not (folder / "X.txt").exists()
+    assert sorted(p.name for p in folder.iterdir()) == ["bad.toml", "neg.toml"]
 
 
-def test_help_everywhere():
+@pytest.mark.parametrize("args,message", BAD)
+def test_bad_cli_input(tmp_path, monkeypatch, capsys, args, message):
+    # in this process: main() is what the installed command runs (the cases below run it in a
+    # process of its own, for the exit status and stderr of the real command)
+    _bad_files(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    status = main(args)
+    _check_refused(tmp_path, message, status, capsys.readouterr().err)
+
+
+@pytest.mark.parametrize("args,message", [BAD[9], BAD[11]])
+def test_bad_cli_input_in_a_process_of_its_own(tmp_path, args, message):
+    _bad_files(tmp_path)
+    r = run(args, cwd=tmp_path)
+    _check_refused(tmp_path, message, r.returncode, r.stderr)
+
+
+def test_help_everywhere(capsys):
     for cmd in ([], ["params"], ["modes"], ["simulate"]):
-        r = run(cmd + ["--help"])
-        assert r.returncode == 0 and "Usage" in r.stdout
+        assert main(cmd + ["--help"]) == 0
+        assert "Usage" in capsys.readouterr().out
+    r = run(["--help"])  # and the installed command, in a process of its own
+    assert r.returncode == 0 and "Usage" in r.stdout
 
 
 def test_ctrl_c_exits_130_without_output(tmp_path):
+    import os
+    import re
     import signal
     import time
 
     out = tmp_path / "long.npz"
     proc = subprocess.Popen(EXE + ["simulate", "--duration", "500", "--method", "bdf", "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
-    time.sleep(4.0)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
+                            env=dict(os.environ, FLEXCONTROL_HEARTBEAT="0.2"))
+    # Ctrl-C once the run is under way: a heartbeat at 1 s or later (start-up, which builds the model
+    # functions in CasADi, is over), however long start-up takes on a loaded machine
+    beat = re.compile(r"^simulate: still working \((\d+) s elapsed\)$")
+    head, deadline = [], time.monotonic() + 240
+    while time.monotonic() < deadline:
+        line = proc.stderr.readline()
+        head.append(line)
+        m = beat.match(line.rstrip("\n"))
+        if not line or (m and int(m.group(1)) >= 1):
+            break
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
+    _, rest = proc.communicate(timeout=60)
+    err = "".join(head) + rest
     assert proc.returncode == 130, err
     assert err.strip().splitlines()[-1] == "interrupted" and "Traceback" not in err
     assert list(tmp_path.iterdir()) == []
@@ -108,30 +141,35 @@ def test_ctrl_c_exits_130_without_output(tmp_path):
     ["--controller", "pd", "--target", "0.1", "0.1", "--duration", "1"],
     ["--controller", "lmpc", "--target", "0.2", "0.2", "--duration", "0.5", "--horizon", "10", "--torque-limit", "1", "0.5"],
 ])
-def test_simulate_with_controllers_strict_json(tmp_path, args):
+def test_simulate_with_controllers_strict_json(tmp_path, monkeypatch, capsys, args):
+    monkeypatch.chdir(tmp_path)
     out = tmp_path / "cl.npz"
-    r = run(["simulate"] + args + ["--out", str(out), "--json"], cwd=tmp_path)
-    assert r.returncode == 0, r.stderr
-    data = json.loads(r.stdout, parse_constant=lambda c: pytest.fail(f"non-JSON constant {c}"))
+    status = main(["simulate"] + args + ["--out", str(out), "--json"])
+    std = capsys.readouterr()
+    assert status == 0, std.err
+    data = json.loads(std.out, parse_constant=lambda c: pytest.fail(f"non-JSON constant {c}"))
     assert data["success"] is True and out.exists()
     if "--torque-limit" in args:
         with np.load(out, allow_pickle=False) as z:
             assert np.all(np.abs(z["u"]) <= np.array([1.0, 0.5]))
 
 
-def test_plan_then_simulate_plan(tmp_path):
+def test_plan_then_simulate_plan(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
     plan = tmp_path / "p.npz"
-    r = run(["plan", "--from", "0.2828", "0.2828", "--to", "0.5657", "0.5657", "--duration", "1.5", "--out", str(plan)],
-            cwd=tmp_path)
-    assert r.returncode == 0, r.stderr
-    r = run(["simulate", "--plan", str(plan), "--controller", "lqr", "--json"], cwd=tmp_path)
-    assert r.returncode == 0, r.stderr
-    data = json.loads(r.stdout)
+    status = main(["plan", "--from", "0.2828", "0.2828", "--to", "0.5657", "0.5657", "--duration", "1.5",
+                   "--out", str(plan)])
+    assert status == 0, capsys.readouterr().err
+    capsys.readouterr()
+    status = main(["simulate", "--plan", str(plan), "--controller", "lqr", "--json"])
+    std = capsys.readouterr()
+    assert status == 0, std.err
+    data = json.loads(std.out)
     # inversion + LQR on the benchmark move: sub-millimetre tip tracking (target <= 1 mm residual)
     err = data["tracking"]
     assert err["tip_rms_move_m"] < 1e-3 and err["residual_vibration_m"] < 1e-3
-    r = run(["simulate", "--plan", str(plan), "--controller", "lqg"], cwd=tmp_path)
-    assert r.returncode == 2 and "must be 'lqr' or 'pd'" in r.stderr
+    assert main(["simulate", "--plan", str(plan), "--controller", "lqg"]) == 2
+    assert "must be 'lqr' or 'pd'" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("args,message", [
@@ -143,17 +181,20 @@ def test_plan_then_simulate_plan(tmp_path):
     (["--duration", "0.2", "--target", "1", "1"], "--target does not apply to open loop"),
     (["--controller", "lqr", "--target", "0.5", "0.5", "--duration", "0.2", "--plant", ""], "plant"),
 ])
-def test_options_that_do_not_apply_are_refused(tmp_path, args, message):
-    r = run(["simulate"] + args + ["--out", str(tmp_path / "x.npz")], cwd=tmp_path)
-    assert r.returncode == 2 and message in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+def test_options_that_do_not_apply_are_refused(tmp_path, monkeypatch, capsys, args, message):
+    monkeypatch.chdir(tmp_path)
+    status = main(["simulate"] + args + ["--out", str(tmp_path / "x.npz")])
+    err = capsys.readouterr().err
+    assert status == 2 and message in err and len(err.strip().splitlines()) == 1, err
     assert list(tmp_path.iterdir()) == []
 
 
-def test_torque_limit_saturates_a_linear_design(tmp_path):
+def test_torque_limit_saturates_a_linear_design(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
     out = tmp_path / "s.npz"
-    r = run(["simulate", "--controller", "lqr", "--target", "0.5", "0.5", "--duration", "1", "--torque-limit", "0.3",
-             "0.15", "--out", str(out)], cwd=tmp_path)
-    assert r.returncode == 0, r.stderr
+    status = main(["simulate", "--controller", "lqr", "--target", "0.5", "0.5", "--duration", "1", "--torque-limit",
+                   "0.3", "0.15", "--out", str(out)])
+    assert status == 0, capsys.readouterr().err
     with np.load(out, allow_pickle=False) as z:
         peak = np.abs(z["u"]).max(axis=0)
     # saturation is exact: the recorded torque is the applied, clipped one (no tolerance needed beyond round-off)
@@ -161,18 +202,21 @@ def test_torque_limit_saturates_a_linear_design(tmp_path):
     assert peak[0] > 0.29  # the limit is reached on this step, so the test would see a missing clip
 
 
-def test_open_loop_plot_without_out(tmp_path):
-    r = run(["simulate", "--duration", "0.2", "--torque", "const:0.1,0", "--plot", str(tmp_path / "p.png")], cwd=tmp_path)
-    assert r.returncode == 0, r.stderr
+def test_open_loop_plot_without_out(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    status = main(["simulate", "--duration", "0.2", "--torque", "const:0.1,0", "--plot", str(tmp_path / "p.png")])
+    assert status == 0, capsys.readouterr().err
     assert (tmp_path / "p.png").stat().st_size > 1000
 
 
-def test_design_reports_the_check_plant_beside_the_design_model():
-    r = run(["design", "lqr", "--target", "0.2", "1.0", "--json"])
-    assert r.returncode == 0, r.stderr
-    c = json.loads(r.stdout)["check_plant"]
+def test_design_reports_the_check_plant_beside_the_design_model(capsys):
+    status = main(["design", "lqr", "--target", "0.2", "1.0", "--json"])
+    std = capsys.readouterr()
+    assert status == 0, std.err
+    c = json.loads(std.out)["check_plant"]
     assert c["analysed"] and c["modes_per_link"] == 5 and c["damping"] == 0.0
     assert set(c["spectral_radius"]) == {"1x1", "1.5x1", "1x1.5"}
     assert c["stable"] == (max(c["spectral_radius"].values()) < 1 + 1e-9)
-    text = run(["design", "lqr", "--target", "0.2", "1.0"]).stdout
+    assert main(["design", "lqr", "--target", "0.2", "1.0"]) == 0
+    text = capsys.readouterr().out
     assert "margins on the design model, tau1" in text and "on the check plant (5 modes per link, undamped" in text

@@ -90,14 +90,20 @@ def test_simulate_in_a_pipe_says_it_is_working_before_its_result(tmp_path):
     assert "still working" not in r.stdout
 
 
-@pytest.mark.parametrize("sig,method,status,last", [(signal.SIGINT, "dop853", 130, "interrupted"),
-                                                    (signal.SIGTERM, "dop853", 143, None)])
-def test_interruption_is_unchanged(tmp_path, sig, method, status, last):
-    out = tmp_path / "long.npz"
-    # a short run first builds the compiled model into the cache, so that the signal below meets
-    # the simulation and not the first compilation (a cold cache compiles for several seconds)
+@pytest.fixture(scope="module")
+def compiled(tmp_path_factory):
+    """A short run that builds the compiled model into the cache, so that the signals below meet the
+    simulation and not the first compilation (a cold cache compiles for several seconds); returns
+    the integration method."""
+    method = "dop853"
     subprocess.run(EXE + ["simulate", "--duration", "0.01", "--method", method], capture_output=True, text=True,
-                   cwd=tmp_path, env=_env(0), timeout=600)
+                   cwd=tmp_path_factory.mktemp("warm"), env=_env(0), timeout=600)
+    return method
+
+
+@pytest.mark.parametrize("sig,status,last", [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, None)])
+def test_interruption_is_unchanged(compiled, tmp_path, sig, status, last):
+    out, method = tmp_path / "long.npz", compiled
     proc = subprocess.Popen(EXE + ["simulate", "--duration", "500", "--method", method, "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path, env=_env(0.2))
     # signal once the run is under way (a heartbeat at 1 s or later: start-up, which builds the model

@@ -82,19 +82,44 @@ CLI = [
 ]
 
 
+def _corpus_argv(args, folder):
+    return [a.replace("CORPUS", str(CORPUS)).replace("OUT", str(folder / "OUT")) for a in args]
+
+
+def _check_refused(folder, message, status, err):
+    assert status == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and message in lines[0], err
+    assert "Traceback" not in err
+    assert (folder / "OUT.npz").read_bytes() == b"keep"
+    assert sorted(p.name for p in folder.iterdir()) == ["OUT.npz"]
+
+
 @pytest.mark.parametrize("args,message", CLI)
-def test_cli_corpus(tmp_path, args, message):
-    out = tmp_path / "OUT.npz"
-    out.write_bytes(b"keep")  # an existing file must not be overwritten by a failing run
-    argv = [a.replace("CORPUS", str(CORPUS)).replace("OUT", str(tmp_path / "OUT")) for a in args]
-    r = subprocess.run([sys.executable, "-m", "flexcontrol.cli.app"] + argv, capture_output=True, text=True,
-                       cwd=tmp_path, timeout=300)
-    assert r.returncode == 2, r.stderr
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: ") and message in lines[0], r.stderr
-    assert "Traceback" not in r.stderr
-    assert out.read_bytes() == b"keep"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["OUT.npz"]
+def test_cli_corpus(tmp_path, monkeypatch, capsys, args, message):
+    # in this process: main() is what the installed command runs (test_cli_corpus_in_a_process_of_its_own
+    # runs a sample of the corpus as the real command, for its exit status and stderr)
+    from flexcontrol.cli.app import main
+
+    (tmp_path / "OUT.npz").write_bytes(b"keep")  # an existing file must not be overwritten by a failing run
+    monkeypatch.chdir(tmp_path)
+    status = main(_corpus_argv(args, tmp_path))
+    _check_refused(tmp_path, message, status, capsys.readouterr().err)
+
+
+#: One invocation of each kind of refusal: a bad option value, a size refused before allocating, an
+#: empty value and a plan input that is no archive (an animation input:
+#: test_animate_refuses_an_empty_trajectory_file_in_a_process_of_its_own; a parameter file and an
+#: unknown command: tests/cli/test_cli.py::test_bad_cli_input_in_a_process_of_its_own).
+IN_A_PROCESS = [CLI[4], CLI[15], CLI[24], CLI[35]]
+
+
+@pytest.mark.parametrize("args,message", IN_A_PROCESS)
+def test_cli_corpus_in_a_process_of_its_own(tmp_path, args, message):
+    (tmp_path / "OUT.npz").write_bytes(b"keep")
+    r = subprocess.run([sys.executable, "-m", "flexcontrol.cli.app"] + _corpus_argv(args, tmp_path),
+                       capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    _check_refused(tmp_path, message, r.returncode, r.stderr)
 
 
 RESULTS = json.loads((CORPUS / "results" / "expected.json").read_text())
@@ -186,17 +211,30 @@ def test_trajectory_csv_reversed_time(arm, tmp_path):
         Trajectory.load(path)
 
 
+def _check_animate_refused(folder, name, status, err):
+    assert status == 2, err
+    defect = TRAJECTORIES[name][1]
+    assert err.strip() == f"error: trajectory file {name!r} {defect}" or (
+        len(err.strip().splitlines()) == 1 and defect in err), err
+    assert not (folder / "a.gif").exists()
+
+
 @pytest.mark.parametrize("name", ["empty.npz", "truncated.npz", "reversed_t.npz"])
-def test_animate_refuses_bad_trajectory_files(tmp_path, name):
+def test_animate_refuses_bad_trajectory_files(tmp_path, monkeypatch, capsys, name):
     # an empty archive used to end as "interrupted" with exit 130 (EOFError read as end of input)
-    build, defect = TRAJECTORIES[name]
-    build(tmp_path / name)
-    r = subprocess.run([sys.executable, "-m", "flexcontrol.cli.app", "animate", name, "--out", "a.gif"],
+    from flexcontrol.cli.app import main
+
+    TRAJECTORIES[name][0](tmp_path / name)
+    monkeypatch.chdir(tmp_path)
+    status = main(["animate", name, "--out", "a.gif"])
+    _check_animate_refused(tmp_path, name, status, capsys.readouterr().err)
+
+
+def test_animate_refuses_an_empty_trajectory_file_in_a_process_of_its_own(tmp_path):
+    TRAJECTORIES["empty.npz"][0](tmp_path / "empty.npz")
+    r = subprocess.run([sys.executable, "-m", "flexcontrol.cli.app", "animate", "empty.npz", "--out", "a.gif"],
                        capture_output=True, text=True, cwd=tmp_path, timeout=300)
-    assert r.returncode == 2, r.stderr
-    assert r.stderr.strip() == f"error: trajectory file {name!r} {defect}" or (
-        len(r.stderr.strip().splitlines()) == 1 and defect in r.stderr), r.stderr
-    assert not (tmp_path / "a.gif").exists()
+    _check_animate_refused(tmp_path, "empty.npz", r.returncode, r.stderr)
 
 
 def _plan_npz(path, **override):

@@ -2,31 +2,77 @@
 library's SHA-256 and its own key (not by loading it), rebuilds it with one warning line and
 simulates."""
 
+import contextlib
 import hashlib
+import json
 import os
 import shutil
 import subprocess
 import sys
+import warnings
 
 import pytest
+
+from flexcontrol.model import native
 
 CMD = [sys.executable, "-m", "flexcontrol.cli.app", "simulate", "--duration", "0.1"]
 
 
-def _run(cache):
+def _env(cache):
     env = dict(os.environ, FLEXCONTROL_CACHE=str(cache), MPLBACKEND="Agg", FLEXCONTROL_HEARTBEAT="0")
     env.pop("FLEXCONTROL_NO_COMPILE", None)
-    return subprocess.run(CMD, env=env, capture_output=True, text=True, timeout=300)
+    return env
+
+
+def _run(cache):
+    return subprocess.run(CMD, env=_env(cache), capture_output=True, text=True, timeout=300)
+
+
+@contextlib.contextmanager
+def _locked(path):
+    """An exclusive lock on ``path`` between the processes of one test session (POSIX ``flock``)."""
+    import fcntl
+
+    with open(path, "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
 
 
 @pytest.fixture(scope="module")
-def seeded(tmp_path_factory):
+def first_runs(tmp_path_factory):
+    """Three open-loop runs started at once on one empty cache: ``(cache, [(status, stderr), ...])``.
+    Run once per test session (under pytest-xdist, by the first worker to ask, under a file lock;
+    the others read its record); the cache they leave is the seed of the damage tests below, which
+    work on copies of it."""
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent  # the session's folder, shared by its workers
+    shared = root / "reliability-cache"
+    shared.mkdir(exist_ok=True)
+    cache, record = shared / "cache", shared / "runs.json"
+    with _locked(shared / "lock"):
+        if not record.exists():
+            shutil.rmtree(cache, ignore_errors=True)  # a run that raised part-way
+            procs = [subprocess.Popen(CMD, env=_env(cache), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                     for _ in range(3)]
+            runs = [(p.wait(timeout=300), p.stderr.read()) for p in procs]
+            for p in procs:
+                p.stdout.close()
+                p.stderr.close()
+            record.write_text(json.dumps(runs))
+    return cache, [tuple(r) for r in json.loads(record.read_text())]
+
+
+@pytest.fixture(scope="module")
+def seeded(first_runs):
     """A cache holding the model and driver libraries of one open-loop run."""
-    cache = tmp_path_factory.mktemp("cache")
-    r = _run(cache)
+    cache, runs = first_runs
     if not list(cache.glob("fc_model_*.so")):
         pytest.skip("no C compiler")
-    assert r.returncode == 0, r.stderr
+    assert [rc for rc, _ in runs] == [0, 0, 0], runs
     return cache
 
 
@@ -61,9 +107,13 @@ REASON = {"truncated": "its bytes do not match their SHA-256", "flipped": "its b
           "folder": "it is not a regular file", "hash-missing": "its hash file is missing",
           "hash-folder": "its hash file is missing", "hash-wrong": "its bytes do not match their SHA-256"}
 
-#: every kind on the model's library; the driver goes through the same code, two kinds suffice.
-#: ~1.7 s each (two runs, one compiling): the quick set covers bytes, folders and the hash file.
-QUICK = {("fc_model", "truncated"), ("fc_model", "folder"), ("fc_model", "hash-wrong"), ("fc_driver", "flipped")}
+#: Every kind is checked on a small library in this process (test_each_kind_of_damage_is_found_and_
+#: rebuilt_once: the load_library call through which the model's and the driver's libraries are
+#: loaded, its integrity check and rebuild, on a compilation of milliseconds). Here, in the command
+#: itself (two runs, one compiling a real library, ~2 s each): damaged bytes of the model's library
+#: (both libraries rebuilt in one command: test_swapped_libraries_are_both_rebuilt_with_one_warning);
+#: every other kind on the model's library and two on the driver's with -m slow.
+QUICK = {("fc_model", "truncated")}
 CASES = [pytest.param(lib, k, marks=() if (lib, k) in QUICK else pytest.mark.slow)
          for lib, k in [("fc_model", k) for k in sorted(DAMAGE)] + [("fc_driver", "truncated"), ("fc_driver", "flipped")]]
 
@@ -88,18 +138,44 @@ def test_damaged_library_is_rebuilt_with_one_warning(seeded, tmp_path, library, 
     assert again.returncode == 0 and again.stderr.strip() == "success: reached t = 0.1 s", again.stderr
 
 
-def test_concurrent_first_runs_share_one_cache(tmp_path):
+PROBE = "int fc_probe(void) { return 7; }\n"
+
+
+@pytest.fixture(scope="module")
+def probe(tmp_path_factory):
+    """A small library (one function) built into a cache of its own."""
+    if native.compiler_available() is None:
+        pytest.skip("no C compiler")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("FLEXCONTROL_CACHE", str(tmp_path_factory.mktemp("probe")))
+        return native.build_library("fc_probe", PROBE)
+
+
+@pytest.mark.parametrize("kind", sorted(DAMAGE))
+def test_each_kind_of_damage_is_found_and_rebuilt_once(probe, tmp_path, monkeypatch, kind):
+    cache = tmp_path / "cache"
+    shutil.copytree(probe.parent, cache)
+    monkeypatch.setenv("FLEXCONTROL_CACHE", str(cache))
+    monkeypatch.setattr(native, "_REPAIRED", [])  # a command of its own: its first repair is warned about
+    lib, original = cache / probe.name, probe.read_bytes()
+    DAMAGE[kind](lib)
+    with pytest.warns(RuntimeWarning) as rec:
+        handle = native.load_library("fc_probe", PROBE, ("fc_probe",))
+    assert [str(w.message) for w in rec] == [f"cached library {lib.name} failed its integrity check "
+                                             f"({REASON[kind]}); rebuilding it"]
+    assert handle.fc_probe() == 7
+    # rebuilt from the same source: the same bytes, with its hash beside it; then reused silently
+    assert lib.is_file() and lib.read_bytes() == original
+    assert lib.with_suffix(".sha256").read_text().strip() == hashlib.sha256(original).hexdigest()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert native.build_library("fc_probe", PROBE) == lib
+
+
+def test_concurrent_first_runs_share_one_cache(first_runs):
     # three processes compile the same libraries into an empty cache at once: each publishes
     # atomically, so every run loads a complete library and the cache ends consistent
-    cache = tmp_path / "cache"
-    env = dict(os.environ, FLEXCONTROL_CACHE=str(cache), MPLBACKEND="Agg", FLEXCONTROL_HEARTBEAT="0")
-    env.pop("FLEXCONTROL_NO_COMPILE", None)
-    procs = [subprocess.Popen(CMD, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-             for _ in range(3)]
-    results = [(p.wait(timeout=300), p.stderr.read()) for p in procs]
-    for p in procs:
-        p.stdout.close()
-        p.stderr.close()
+    cache, results = first_runs
     assert [rc for rc, _ in results] == [0, 0, 0], results
     assert all(err.strip() == "success: reached t = 0.1 s" for _, err in results), results
     libs = sorted(cache.glob("*.so"))

@@ -56,19 +56,14 @@ def test_trajectory_metadata_of_raw_bytes_is_one_error_line(trajectory, tmp_path
     assert "must hold its metadata as one JSON text" in one_error_line(capsys.readouterr().err)
 
 
-@pytest.fixture(scope="module")
-def stored_results(tmp_path_factory):
-    """A results folder with one study's stored results, written by the study itself (quick)."""
-    out = tmp_path_factory.mktemp("results") / "results"
-    assert main(["--quiet", "study", "run", "open-loop-response", "--quick", "--out", str(out)]) == 0
-    return out
-
-
 @pytest.fixture()
-def results_dir(stored_results, tmp_path):
+def results_dir(quick_study, tmp_path):
+    """A copy of a results folder with one study's stored results, written by the study itself (its
+    quick run, shared by the test session)."""
     import shutil
 
-    return Path(shutil.copytree(stored_results, tmp_path / "results"))
+    stored, _ = quick_study("open-loop-response")
+    return Path(shutil.copytree(stored, tmp_path / "results", ignore=shutil.ignore_patterns(".complete")))
 
 
 def test_deeply_nested_results_and_timing_files_name_the_file(results_dir, tmp_path, capsys):
