@@ -2,10 +2,15 @@
 same torques as the Python controller, a closed loop that reaches the target, no allocation in the
 step, and the command line's refusals."""
 
+import contextlib
 import dataclasses
+import hashlib
+import os
 import re
 import shutil
 import subprocess
+import types
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -43,45 +48,136 @@ def _light_arm():
     return Arm(dataclasses.replace(p, link1=l1, payload=dataclasses.replace(p.payload, mass=0.5 * p.payload.mass)))
 
 
-def _export_and_make(mpc, out):
+@contextlib.contextmanager
+def _locked(path):
+    """An exclusive lock on ``path`` between the processes of one test session (POSIX ``flock``;
+    without it, each process builds for itself)."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield
+        return
+    with open(path, "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def session_folder(tmp_path_factory, name):
+    """``name`` in the test session's temporary folder, shared by its workers."""
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent  # the session's folder, shared by its workers
+    return root / name
+
+
+def tree_digest(out, parts, drop=None):
+    """SHA-256 of the files ``parts`` (files or folders under ``out``), without the lines matching
+    the regular expression ``drop`` (a generator's date stamp)."""
+    h = hashlib.sha256()
+    for part in parts:
+        files = [out / part] if (out / part).is_file() else sorted(f for f in (out / part).rglob("*") if f.is_file())
+        for f in files:
+            text = f.read_bytes()
+            if drop is not None:
+                text = re.sub(drop, b"", text, flags=re.M)
+            h.update(f.relative_to(out).as_posix().encode() + b"\0" + hashlib.sha256(text).digest())
+    return h.hexdigest()
+
+
+def make_sharing(out, cmd, objects, cache, digest):
+    """Run ``cmd`` (make in the exported project ``out``) with the object files ``objects`` (paths
+    under ``out``) compiled once per session: the first project compiles them with its own Makefile
+    rule, the later ones start from copies, made after their export and so newer than their
+    sources (make keeps them). ``digest`` (:func:`tree_digest` of the objects' sources, headers and
+    Makefile) keys the copies: a project whose inputs differ compiles its own."""
+    cached = cache / digest
+    with _locked(f"{cache}.lock"):
+        if not (cached / ".complete").exists():
+            subprocess.run(cmd + objects, check=True, capture_output=True)
+            shutil.rmtree(cached, ignore_errors=True)      # a copy that stopped part-way
+            cached.mkdir(parents=True)
+            for o in objects:
+                shutil.copyfile(out / o, cached / Path(o).name)
+            (cached / ".complete").touch()
+        else:
+            for o in objects:
+                (out / o).parent.mkdir(parents=True, exist_ok=True)
+                shutil.copyfile(cached / Path(o).name, out / o)
+    subprocess.run(cmd, check=True, capture_output=True)
+
+
+@pytest.fixture(scope="session")
+def daqp_cache(tmp_path_factory):
+    """Folder of DAQP's object files for :func:`make_sharing`: every exported project holds the
+    same vendored DAQP sources and compiles them with the same rule and flags (DAQP is most of a
+    project's build)."""
+    return session_folder(tmp_path_factory, "rti-daqp-objects")
+
+
+def _export_and_make(mpc, out, daqp_cache):
     export_rti(mpc, out)
-    # the generated model at -O0: compiles in seconds and gives the same results as the default -O1
-    # (no -ffast-math, no FMA contraction: every level keeps IEEE arithmetic)
-    subprocess.run(["make", "-s", "-j2", "-C", str(out), "MODEL_CFLAGS=-O0"], check=True, capture_output=True)
+    cmd = ["make", "-s", "-j2", "-C", str(out)]          # the Makefile's own flags
+    objects = [f"build/daqp_{f.stem}.o" for f in sorted((out / "daqp" / "src").glob("*.c"))]
+    make_sharing(out, cmd, objects, daqp_cache, tree_digest(out, ["Makefile", "daqp"]))
     return out
 
 
-def _sampled_states(arm, make, duration):
-    """States at the controller samples of a Python closed loop from rest (the check's procedure)."""
-    ctrl = make()
-    tr = fc.simulate(arm, np.zeros(arm.nq), duration=duration, controller=ctrl)
-    t = np.asarray(tr.t)
-    x = np.column_stack([np.asarray(tr.q), np.asarray(tr.qd)])
-    k = np.round(t * ctrl.rate)
-    keep = np.abs(t * ctrl.rate - k) < 1e-6
-    return t[keep], x[keep]
+class _Recorder:
+    """A control law that records its calls: the sample times and states it was given and the
+    torques it returned."""
+
+    def __init__(self, law):
+        self.law, self.calls = law, []
+
+    def reset(self):
+        self.law.reset()
+        self.calls = []
+
+    def __call__(self, t, x):
+        u = np.array(self.law(t, x), float)
+        self.calls.append((float(t), np.array(x, float), u))
+        return u
 
 
-def _replay_error(arm, make, out, duration, tmp_path):
-    ts, xs = _sampled_states(arm, make, duration)
-    ctrl = make()
-    upy = np.array([np.asarray(ctrl.controller(ti, xi), float) for ti, xi in zip(ts, xs)])
-    assert not np.any(ctrl.design.statistics().fallback)
+def _python_run(arm, ctrl, duration):
+    """A Python closed loop of ``ctrl`` (a sampled controller) from rest; returns the sample times,
+    the states the controller was given (and the run's last state, the sample after the run) and
+    its torques for them: the rows of the replay and the torques to compare."""
+    law = _Recorder(ctrl.controller)
+    loop = types.SimpleNamespace(controller=law, rate=ctrl.rate, arm=ctrl.arm, torque_limit=ctrl.torque_limit)
+    tr = fc.simulate(arm, np.zeros(arm.nq), duration=duration, controller=loop)
+    assert len(law.calls) == round(duration * ctrl.rate)            # one call per sample
+    law(float(tr.t[-1]), np.concatenate([tr.q[-1], tr.qd[-1]]))
+    return tuple(np.array(v) for v in zip(*law.calls))
+
+
+def _c_replay(out, ts, xs, tmp_path):
+    """The generated controller's torques for the sampled states (``mpc_replay``)."""
     csv = tmp_path / "states.csv"
     np.savetxt(csv, np.column_stack([ts, xs]), delimiter=",")
     r = subprocess.run([str(out / "mpc_replay"), str(csv)], capture_output=True, text=True, timeout=60, check=True)
-    uc = np.loadtxt(r.stdout.splitlines(), delimiter=",", ndmin=2)
+    return np.loadtxt(r.stdout.splitlines(), delimiter=",", ndmin=2)
+
+
+def _replay_error(arm, make, out, duration, tmp_path):
+    ctrl = make()
+    ts, xs, upy = _python_run(arm, ctrl, duration)
+    assert not np.any(ctrl.design.statistics().fallback)
+    uc = _c_replay(out, ts, xs, tmp_path)
     assert uc.shape == upy.shape
     assert np.max(np.abs(upy)) > 0.1            # the manoeuvre drives the arm
     return float(np.max(np.abs(uc - upy))), upy
 
 
 @pytest.fixture(scope="module")
-def preset_build(tmp_path_factory):
+def preset_build(tmp_path_factory, daqp_cache):
     """The default controller of the acceptance check (horizon 30, 100 Hz), exported and built."""
     arm = Arm.from_preset()
     ctrl = fc.build_controller("nmpc-rti", arm, target=(0.5, 0.5))
-    return arm, _export_and_make(ctrl.design, tmp_path_factory.mktemp("rti_preset"))
+    return arm, _export_and_make(ctrl.design, tmp_path_factory.mktemp("rti_preset"), daqp_cache)
 
 
 def test_replay_matches_python_on_the_preset(preset_build, tmp_path):
@@ -90,25 +186,26 @@ def test_replay_matches_python_on_the_preset(preset_build, tmp_path):
     assert _replay_error(arm, make, out, 1.0, tmp_path)[0] <= REPLAY_BAR
 
 
-def test_replay_matches_python_on_another_arm(tmp_path, monkeypatch):
-    # the Python controller on CasADi's virtual machine (compiling a new arm's RK4 map takes over a
-    # minute; the results are the same to rounding)
+def test_replay_matches_python_on_another_arm(tmp_path, monkeypatch, daqp_cache):
+    # the Python controller on CasADi's virtual machine: its shooting map and sensitivities are
+    # CasADi's own evaluation, not the C that the export shares with the compiled controller (the
+    # results are the same to rounding)
     monkeypatch.setenv("FLEXCONTROL_NO_COMPILE", "1")
     arm = _other_arm()
     make = lambda: fc.build_controller("nmpc-rti", arm, target=(0.4, -0.3), horizon=12,  # noqa: E731
                                        torque_limit=(0.3, 0.15))
-    out = _export_and_make(make().design, tmp_path / "c")
+    out = _export_and_make(make().design, tmp_path / "c", daqp_cache)
     err, u = _replay_error(arm, make, out, 0.6, tmp_path)
     assert err <= REPLAY_BAR
     assert np.max(np.abs(u[:, 0])) == pytest.approx(0.3, abs=1e-12)    # the torque limit binds
     assert _loop_error(out, 6.0) <= 0.01                                # slower with the limit
 
 
-def test_replay_and_closed_loop_on_a_third_arm(tmp_path, monkeypatch):
+def test_replay_and_closed_loop_on_a_third_arm(tmp_path, monkeypatch, daqp_cache):
     monkeypatch.setenv("FLEXCONTROL_NO_COMPILE", "1")                  # as above
     arm = _light_arm()
     make = lambda: fc.build_controller("nmpc-rti", arm, target=(-0.3, 0.6), horizon=20)  # noqa: E731
-    out = _export_and_make(make().design, tmp_path / "c")
+    out = _export_and_make(make().design, tmp_path / "c", daqp_cache)
     assert _replay_error(arm, make, out, 0.5, tmp_path)[0] <= REPLAY_BAR
     assert _loop_error(out) <= 0.01
 
@@ -122,7 +219,7 @@ def _loop_error(out, duration=None):
     return float(re.fullmatch(r"final joint error (\S+) rad at t = \S+ s", r.stdout.strip().splitlines()[-1]).group(1))
 
 
-def test_fallbacks_match_python(tmp_path):
+def test_fallbacks_match_python(tmp_path, daqp_cache):
     """A QP iteration limit of 2 with binding torque limits: failed solves, the shifted previous plan,
     the saturated LQR and the cold restarts after them take the same course in C as in Python."""
     from flexcontrol.mpc.nonlinear import NonlinearMPC
@@ -131,20 +228,13 @@ def test_fallbacks_match_python(tmp_path):
     arm = Arm.from_preset()
     p = build("nmpc-rti", arm, target=(0.5, 0.5), horizon=10, torque_limit=(0.3, 0.15)).problem
     make = lambda: NonlinearMPC(p, mode="rti", settings=OSQPSettings(max_iter=2))  # noqa: E731
-    out = _export_and_make(make(), tmp_path / "c")
+    out = _export_and_make(make(), tmp_path / "c", daqp_cache)
     ctrl = make()
-    tr = fc.simulate(arm, np.zeros(arm.nq), duration=0.6, controller=ctrl)
-    kinds = set(ctrl.statistics().fallback_kind)
+    ts, xs, upy = _python_run(arm, ctrl, 0.6)
+    kinds = set(ctrl.statistics().fallback_kind[:-1])              # the run's samples
     assert {"lqr", "shifted-plan"} <= kinds
-    t = np.asarray(tr.t)
-    keep = np.abs(t * 100.0 - np.round(t * 100.0)) < 1e-6
-    xs = np.column_stack([np.asarray(tr.q), np.asarray(tr.qd)])[keep]
-    ctrl = make()
-    upy = np.array([ctrl(ti, xi) for ti, xi in zip(t[keep], xs)])
-    np.savetxt(tmp_path / "s.csv", np.column_stack([t[keep], xs]), delimiter=",")
-    r = subprocess.run([str(out / "mpc_replay"), str(tmp_path / "s.csv")], capture_output=True, text=True,
-                       timeout=60, check=True)
-    uc = np.loadtxt(r.stdout.splitlines(), delimiter=",", ndmin=2)
+    uc = _c_replay(out, ts, xs, tmp_path)
+    assert uc.shape == upy.shape
     assert np.max(np.abs(uc - upy)) <= REPLAY_BAR
 
 

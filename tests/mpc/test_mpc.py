@@ -229,14 +229,18 @@ def test_rti_keeps_limits_and_stabilises(arm):
     assert mpc.setup_count == 1 and not np.any(mpc.statistics().fallback)
 
 
-def test_rti_cost_close_to_ipopt(arm):
-    ocp = _ocp(arm, horizon=8, target=(0.3, 0.2))
+# IPOPT's solves dominate (4 to 22 iterations a sample, each with the exact Hessians of the
+# horizon's RK4 maps): the quick run is the same transfer at horizon 5, in a third of horizon 8's time
+@pytest.mark.parametrize("horizon", [5, pytest.param(8, marks=pytest.mark.slow)])
+def test_rti_cost_close_to_ipopt(arm, horizon):
+    ocp = _ocp(arm, horizon=horizon, target=(0.3, 0.2))
     costs = {}
     for mode in ("rti", "ipopt"):
         mpc = NonlinearMPC(ocp, mode=mode)
         tr = _run(arm, mpc, 0.6)
         assert not np.any(mpc.statistics().fallback)
         assert np.all(np.abs(tr.u) <= np.asarray(LIMIT) + 1e-9)
+        assert np.all(np.max(np.abs(tr.u), axis=0) > 0.99 * np.asarray(LIMIT))  # both limits bind
         costs[mode] = closed_loop_cost(ocp, tr)
     # RTI takes one Gauss-Newton step per sample from the shifted plan; at 100 Hz the plan
     # changes little, so the closed-loop cost is within 2 % of IPOPT's converged NMPC.

@@ -110,9 +110,12 @@ def test_ctrl_c_ends_an_nmpc_run_at_once(tmp_path):
         import os, signal, threading, time
         import numpy as np
         from flexcontrol import Arm, simulate
-        from flexcontrol.mpc import build
+        from flexcontrol.mpc.nonlinear import NonlinearMPC
+        from flexcontrol.mpc.problem import MPCProblem, MPCWeights
         arm = Arm.from_preset()
-        c = build("nmpc", arm, target=(0.5, 0.5), horizon=20)
+        # the generic weights: the factory's defaults (the DLQR's) add seconds of start-up
+        # (python-control's import) and nothing to the interrupt's path through IPOPT
+        c = NonlinearMPC(MPCProblem.create(arm, target=(0.5, 0.5), horizon=10, weights=MPCWeights()), mode="ipopt")
         c(0.0, np.zeros(12))
         threading.Timer(0.5, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
         t0 = time.time()
