@@ -303,6 +303,14 @@ class CondensedQP:
             self.solver.warm_start(x=warm_x, y=warm_y)
         return self.solver.solve(raise_error=False)
 
+    def restart(self) -> None:
+        """Make the next solve start as a fresh QP's first does: from the zero iterate, with the
+        settings' step size ``rho`` (OSQP keeps its last iterate and adapts ``rho`` from solve to
+        solve). The matrices and their factorisation are kept."""
+        if self.setup_count:
+            self.solver.update_settings(rho=float(self.settings.rho))
+            self.solver.warm_start(x=np.zeros(self.nvar), y=np.zeros(self.nrows))
+
     def accepted(self, res) -> bool:
         S = self._osqp.SolverStatus
         return res.info.status_val in (S.OSQP_SOLVED, S.OSQP_SOLVED_INACCURATE) and bool(np.all(np.isfinite(res.x)))

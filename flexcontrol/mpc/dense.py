@@ -149,5 +149,8 @@ class DenseQP(CondensedQP):
                        _Info(_EXIT.get(int(flag), f"exit flag {flag}"), int(flag), int(info["iterations"]),
                              float(info["solve_time"]), float(fval) if ok else np.nan))
 
+    def restart(self) -> None:
+        """Nothing to forget: every solve starts from the active set it is given."""
+
     def accepted(self, res) -> bool:
         return res.info.status_val > 0 and bool(np.all(np.isfinite(res.x)))

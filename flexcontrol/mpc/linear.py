@@ -220,7 +220,9 @@ class LinearMPC(MPCBase):
         return cz_mask
 
     def reset(self) -> None:
-        """Forget the previous plan and the statistics (the QP itself is kept)."""
+        """Forget the previous plan and the statistics: the next run repeats a fresh controller's
+        (the QP and its factorisation are kept, its solver restarted)."""
+        self._qp.restart()
         self.stats = []
         self._plan = None
         self._plan_k = 0

@@ -259,3 +259,25 @@ def test_ipopt_nmpc_stabilises(arm):
     mpc = NonlinearMPC(_ocp(arm, horizon=10), mode="ipopt")
     tr = _run(arm, mpc, 5.0)
     _check_stabilised(arm, tr, TARGET)
+
+
+@pytest.mark.parametrize("formulation", ["condensed", "sparse"])
+def test_a_reset_controller_repeats_a_fresh_one(arm, formulation):
+    """After ``reset()`` a run repeats a fresh controller's bit for bit, on a plant that is not the
+    design model: OSQP keeps its last iterate and its adapted step size between solves, which a
+    reset must forget (else a Monte Carlo's runs would depend on which ran before them)."""
+    from flexcontrol.model.plant import plant_from_spec
+
+    plant = plant_from_spec(arm, "exact:3")
+    q0 = np.zeros(plant.nq)
+    first = LinearMPC(_ocp(arm), formulation=formulation)
+    ref = simulate(plant, q0, duration=0.5, controller=first, torque_limit=False)
+    again = simulate(plant, q0, duration=0.5, controller=first, torque_limit=False)  # simulate resets it
+    fresh = simulate(plant, q0, duration=0.5, controller=LinearMPC(_ocp(arm), formulation=formulation),
+                     torque_limit=False)
+    assert np.max(np.abs(ref.u)) > 0.99 * LIMIT[1]   # the limit binds: the QP's active set matters
+    assert np.array_equal(ref.u, fresh.u)
+    # the restarted solver refactorises its KKT matrix for the reset step size: the same numbers to
+    # round-off (measured 8.5e-12 N m on the sparse form, 0 on the condensed one); without the
+    # restart the sparse form's torques were 0.058 N m apart
+    assert np.max(np.abs(again.u - ref.u)) <= 1e-9
