@@ -16,6 +16,7 @@ SETTINGS = settings(max_examples=10, deadline=None, suppress_health_check=[Healt
 def test_unbracketed_root_names_the_mode(monkeypatch):
     # a frequency function that never changes sign: the solver must say which mode it lost
     monkeypatch.setattr(modes_module, "_det", lambda b, mu, j: 1.0 + b)
+    modes_module._roots.cache_clear()  # roots already found with the true function are remembered
     with pytest.raises(ModeSolveError, match="could not bracket mode 1"):
         modes_module.frequency_roots(0.0, 0.0, 2)
 
