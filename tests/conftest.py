@@ -55,7 +55,7 @@ def plan_file(tmp_path_factory):
 
 
 @contextlib.contextmanager
-def _locked(path):
+def locked(path):
     """An exclusive lock on ``path`` between the processes of one test session (POSIX ``flock``;
     without it, each process computes for itself)."""
     try:
@@ -71,6 +71,14 @@ def _locked(path):
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
+def session_folder(tmp_path_factory, name):
+    """``name`` in the test session's temporary folder, shared by its pytest-xdist workers."""
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent  # the session's folder, shared by its workers
+    return root / name
+
+
 @pytest.fixture(scope="session")
 def quick_study(tmp_path_factory):
     """``quick_study(name, arm=None) -> (out_dir, result)``: study ``name``'s quick run on ``arm``
@@ -81,10 +89,7 @@ def quick_study(tmp_path_factory):
     test_results_are_deterministic check that). ``result`` holds the stored ``results.json``
     (``success``, ``message``, ``metrics``, ``figures``, ``data``, ...). Read only: a test that
     changes the files works on a copy."""
-    root = tmp_path_factory.getbasetemp()
-    if os.environ.get("PYTEST_XDIST_WORKER"):
-        root = root.parent  # the session's folder, shared by its workers
-    root = root / "quick-studies"
+    root = session_folder(tmp_path_factory, "quick-studies")
     root.mkdir(exist_ok=True)
 
     def get(name, arm=None):
@@ -96,7 +101,7 @@ def quick_study(tmp_path_factory):
         names = (name,) if isinstance(name, str) else tuple(name)
         ident = json.dumps([names, arm.model, p.name, p.description, p.digest()])
         out = root / hashlib.sha256(ident.encode()).hexdigest()[:16]
-        with _locked(f"{out}.lock"):
+        with locked(f"{out}.lock"):
             if not (out / ".complete").exists():
                 shutil.rmtree(out, ignore_errors=True)  # a run that raised part-way
                 for n in names:

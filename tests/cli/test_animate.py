@@ -1,10 +1,8 @@
 """``flexcontrol animate`` draws a trajectory on the plant it was simulated on."""
 
-import fcntl
-import os
-
 import numpy as np
 import pytest
+from conftest import locked, session_folder
 from PIL import Image
 
 from flexcontrol.cli.app import main
@@ -16,17 +14,12 @@ def closed_loop(tmp_path_factory):
     """A closed-loop run on simulate's default plant (exact:3, 8 coordinates), read only. Made once
     per test session: under pytest-xdist by the first worker to ask, under a file lock (the file is
     written atomically, so once it exists it is complete)."""
-    root = tmp_path_factory.getbasetemp()
-    if os.environ.get("PYTEST_XDIST_WORKER"):
-        root = root.parent  # the session's folder, shared by its workers
-    out = root / "animate-closed-loop" / "f.npz"
+    out = session_folder(tmp_path_factory, "animate-closed-loop") / "f.npz"
     out.parent.mkdir(exist_ok=True)
-    with open(out.parent / "lock", "a") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
+    with locked(out.parent / "lock"):
         if not out.exists():
             assert main(["--quiet", "simulate", "--controller", "lqr", "--target", "0.2", "0.2", "--duration", "0.2",
                          "--out", str(out), "--json"]) == 0
-        fcntl.flock(lock, fcntl.LOCK_UN)
     return out
 
 

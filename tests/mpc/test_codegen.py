@@ -8,7 +8,8 @@ import subprocess
 
 import numpy as np
 import pytest
-from test_codegen_rti import _light_arm, _other_arm, make_sharing, session_folder, tree_digest
+from conftest import session_folder
+from test_codegen_rti import _light_arm, _other_arm, make_sharing, tree_digest
 
 from flexcontrol import Arm
 from flexcontrol.cli.app import main

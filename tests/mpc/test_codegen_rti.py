@@ -2,10 +2,8 @@
 same torques as the Python controller, a closed loop that reaches the target, no allocation in the
 step, and the command line's refusals."""
 
-import contextlib
 import dataclasses
 import hashlib
-import os
 import re
 import shutil
 import subprocess
@@ -14,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import locked, session_folder
 
 import flexcontrol as fc
 from flexcontrol import Arm
@@ -48,31 +47,6 @@ def _light_arm():
     return Arm(dataclasses.replace(p, link1=l1, payload=dataclasses.replace(p.payload, mass=0.5 * p.payload.mass)))
 
 
-@contextlib.contextmanager
-def _locked(path):
-    """An exclusive lock on ``path`` between the processes of one test session (POSIX ``flock``;
-    without it, each process builds for itself)."""
-    try:
-        import fcntl
-    except ImportError:  # pragma: no cover - not POSIX
-        yield
-        return
-    with open(path, "a") as fh:
-        fcntl.flock(fh, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(fh, fcntl.LOCK_UN)
-
-
-def session_folder(tmp_path_factory, name):
-    """``name`` in the test session's temporary folder, shared by its workers."""
-    root = tmp_path_factory.getbasetemp()
-    if os.environ.get("PYTEST_XDIST_WORKER"):
-        root = root.parent  # the session's folder, shared by its workers
-    return root / name
-
-
 def tree_digest(out, parts, drop=None):
     """SHA-256 of the files ``parts`` (files or folders under ``out``), without the lines matching
     the regular expression ``drop`` (a generator's date stamp)."""
@@ -94,7 +68,7 @@ def make_sharing(out, cmd, objects, cache, digest):
     sources (make keeps them). ``digest`` (:func:`tree_digest` of the objects' sources, headers and
     Makefile) keys the copies: a project whose inputs differ compiles its own."""
     cached = cache / digest
-    with _locked(f"{cache}.lock"):
+    with locked(f"{cache}.lock"):
         if not (cached / ".complete").exists():
             subprocess.run(cmd + objects, check=True, capture_output=True)
             shutil.rmtree(cached, ignore_errors=True)      # a copy that stopped part-way

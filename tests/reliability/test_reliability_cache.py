@@ -2,7 +2,6 @@
 library's SHA-256 and its own key (not by loading it), rebuilds it with one warning line and
 simulates."""
 
-import contextlib
 import hashlib
 import json
 import os
@@ -12,6 +11,7 @@ import sys
 import warnings
 
 import pytest
+from conftest import locked, session_folder
 
 from flexcontrol.model import native
 
@@ -28,32 +28,16 @@ def _run(cache):
     return subprocess.run(CMD, env=_env(cache), capture_output=True, text=True, timeout=300)
 
 
-@contextlib.contextmanager
-def _locked(path):
-    """An exclusive lock on ``path`` between the processes of one test session (POSIX ``flock``)."""
-    import fcntl
-
-    with open(path, "a") as fh:
-        fcntl.flock(fh, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(fh, fcntl.LOCK_UN)
-
-
 @pytest.fixture(scope="module")
 def first_runs(tmp_path_factory):
     """Three open-loop runs started at once on one empty cache: ``(cache, [(status, stderr), ...])``.
     Run once per test session (under pytest-xdist, by the first worker to ask, under a file lock;
     the others read its record); the cache they leave is the seed of the damage tests below, which
     work on copies of it."""
-    root = tmp_path_factory.getbasetemp()
-    if os.environ.get("PYTEST_XDIST_WORKER"):
-        root = root.parent  # the session's folder, shared by its workers
-    shared = root / "reliability-cache"
+    shared = session_folder(tmp_path_factory, "reliability-cache")
     shared.mkdir(exist_ok=True)
     cache, record = shared / "cache", shared / "runs.json"
-    with _locked(shared / "lock"):
+    with locked(shared / "lock"):
         if not record.exists():
             shutil.rmtree(cache, ignore_errors=True)  # a run that raised part-way
             procs = [subprocess.Popen(CMD, env=_env(cache), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
